@@ -1,0 +1,454 @@
+//! Small dense kernels on reusable, column-major buffers.
+//!
+//! The per-eigenvalue work of eigenstructure assignment is a handful of QR factorisations of
+//! matrices no larger than about 20 x 14. At that size the blocked, SIMD-dispatched kernels of
+//! faer (and nalgebra's dynamic decompositions, which allocate on every call) spend more time on
+//! set-up than on arithmetic, so the hot path uses these unblocked Householder and Jacobi
+//! kernels instead. Every buffer is owned by a caller-held workspace and only grows, so a
+//! design (or a Monte Carlo sample that redesigns) allocates nothing once its workspace is warm.
+
+/// A column-major matrix whose storage is reused across calls.
+#[derive(Clone, Debug, Default)]
+pub struct Dense {
+    rows: usize,
+    cols: usize,
+    data: Vec<f64>,
+}
+
+impl Dense {
+    /// Resize to `rows x cols` and fill with zeros, reusing the existing capacity.
+    pub fn reset(&mut self, rows: usize, cols: usize) {
+        self.rows = rows;
+        self.cols = cols;
+        self.data.clear();
+        self.data.resize(rows * cols, 0.0);
+    }
+
+    pub fn rows(&self) -> usize {
+        self.rows
+    }
+
+    pub fn cols(&self) -> usize {
+        self.cols
+    }
+
+    #[inline]
+    pub fn get(&self, i: usize, j: usize) -> f64 {
+        self.data[i + j * self.rows]
+    }
+
+    #[inline]
+    pub fn set(&mut self, i: usize, j: usize, value: f64) {
+        self.data[i + j * self.rows] = value;
+    }
+
+    #[inline]
+    pub fn col(&self, j: usize) -> &[f64] {
+        &self.data[j * self.rows..(j + 1) * self.rows]
+    }
+
+    #[inline]
+    pub fn col_mut(&mut self, j: usize) -> &mut [f64] {
+        &mut self.data[j * self.rows..(j + 1) * self.rows]
+    }
+
+    fn swap_cols(&mut self, a: usize, b: usize) {
+        if a != b {
+            for i in 0..self.rows {
+                self.data.swap(i + a * self.rows, i + b * self.rows);
+            }
+        }
+    }
+
+    /// Largest absolute entry (0 for an empty matrix).
+    pub fn max_abs(&self) -> f64 {
+        self.data.iter().fold(0.0, |m, v| m.max(v.abs()))
+    }
+}
+
+#[inline]
+pub fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+#[inline]
+pub fn norm(a: &[f64]) -> f64 {
+    // Scaled to avoid overflow for the large-magnitude columns of badly scaled plants.
+    let scale = a.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    if scale == 0.0 || !scale.is_finite() {
+        return scale;
+    }
+    scale * a.iter().map(|v| (v / scale).powi(2)).sum::<f64>().sqrt()
+}
+
+/// Householder QR with column pivoting, `A P = Q R`, computed in place.
+///
+/// After [`PivotedQr::factor`] the upper triangle of `a` holds `R`, the part below the diagonal
+/// the Householder vectors (with implicit unit leading entry), `tau` their scalars and `perm`
+/// the column permutation (`A[:, perm[k]]` is the k-th column of `A P`).
+#[derive(Clone, Debug, Default)]
+pub struct PivotedQr {
+    pub a: Dense,
+    tau: Vec<f64>,
+    perm: Vec<usize>,
+    col_norms: Vec<f64>,
+    rank: usize,
+}
+
+impl PivotedQr {
+    /// Factor the matrix currently stored in `self.a`; returns the numerical rank, the number
+    /// of diagonal entries of `R` above `rtol * |R[0, 0]|`.
+    pub fn factor(&mut self, rtol: f64) -> usize {
+        let (m, n) = (self.a.rows, self.a.cols);
+        let k = m.min(n);
+        self.tau.clear();
+        self.tau.resize(k, 0.0);
+        self.perm.clear();
+        self.perm.extend(0..n);
+        self.col_norms.clear();
+        self.col_norms.extend((0..n).map(|j| norm(self.a.col(j))));
+        let mut r00 = 0.0;
+        self.rank = 0;
+        for step in 0..k {
+            // Pivot: the remaining column of largest norm (recomputed, not downdated: the
+            // matrices are tiny and recomputation keeps the rank decision reliable).
+            for j in step..n {
+                self.col_norms[j] = norm(&self.a.col(j)[step..]);
+            }
+            let p = (step..n)
+                .max_by(|&x, &y| self.col_norms[x].total_cmp(&self.col_norms[y]))
+                .unwrap_or(step);
+            self.a.swap_cols(step, p);
+            self.perm.swap(step, p);
+            self.col_norms.swap(step, p);
+
+            let alpha_norm = self.col_norms[step];
+            if step == 0 {
+                r00 = alpha_norm;
+            }
+            if alpha_norm <= rtol * r00 || alpha_norm == 0.0 {
+                // The rest of the matrix is numerically zero.
+                for j in step..n {
+                    for i in step..m {
+                        self.a.set(i, j, 0.0);
+                    }
+                }
+                break;
+            }
+            self.rank += 1;
+            let x0 = self.a.get(step, step);
+            let beta = if x0 >= 0.0 { -alpha_norm } else { alpha_norm };
+            let v0 = x0 - beta;
+            let tau = (beta - x0) / beta;
+            {
+                let col = self.a.col_mut(step);
+                for v in &mut col[step + 1..] {
+                    *v /= v0;
+                }
+                col[step] = beta;
+            }
+            self.tau[step] = tau;
+            for j in step + 1..n {
+                let mut s = self.a.get(step, j);
+                for i in step + 1..m {
+                    s += self.a.get(i, step) * self.a.get(i, j);
+                }
+                s *= tau;
+                self.a.set(step, j, self.a.get(step, j) - s);
+                for i in step + 1..m {
+                    let vij = self.a.get(i, j) - s * self.a.get(i, step);
+                    self.a.set(i, j, vij);
+                }
+            }
+        }
+        self.rank
+    }
+
+    pub fn rank(&self) -> usize {
+        self.rank
+    }
+
+    /// `|R[i, i]|` for the first `rank` pivots (used as a rank-revealing measure).
+    pub fn r_diag(&self, i: usize) -> f64 {
+        self.a.get(i, i).abs()
+    }
+
+    /// Apply `Q^T` to a vector of length `rows` in place.
+    pub fn apply_qt(&self, x: &mut [f64]) {
+        let m = self.a.rows;
+        for step in 0..self.rank {
+            let mut s = x[step];
+            for i in step + 1..m {
+                s += self.a.get(i, step) * x[i];
+            }
+            s *= self.tau[step];
+            x[step] -= s;
+            for i in step + 1..m {
+                x[i] -= s * self.a.get(i, step);
+            }
+        }
+    }
+
+    /// Apply `Q` to a vector of length `rows` in place.
+    pub fn apply_q(&self, x: &mut [f64]) {
+        let m = self.a.rows;
+        for step in (0..self.rank).rev() {
+            let mut s = x[step];
+            for i in step + 1..m {
+                s += self.a.get(i, step) * x[i];
+            }
+            s *= self.tau[step];
+            x[step] -= s;
+            for i in step + 1..m {
+                x[i] -= s * self.a.get(i, step);
+            }
+        }
+    }
+
+    /// The orthonormal complement of the column space: columns `rank..rows` of `Q`.
+    pub fn null_complement(&self, out: &mut Dense) {
+        let m = self.a.rows;
+        out.reset(m, m - self.rank);
+        for (c, j) in (self.rank..m).enumerate() {
+            let col = out.col_mut(c);
+            col[j] = 1.0;
+            self.apply_q(col);
+        }
+    }
+
+    /// Solve the upper-triangular system `R[:r, :r] y = b[:r]` in place (`r = rank`).
+    fn solve_r(&self, b: &mut [f64]) {
+        for i in (0..self.rank).rev() {
+            let mut s = b[i];
+            for j in i + 1..self.rank {
+                s -= self.a.get(i, j) * b[j];
+            }
+            b[i] = s / self.a.get(i, i);
+        }
+    }
+}
+
+/// Minimum-norm least squares `min ||A x - b||`, `min ||x||`, through a complete orthogonal
+/// decomposition (pivoted QR, then a QR of the transposed leading rows when `A` is rank
+/// deficient or wide). Exact for consistent systems, including square ones. Factor once with
+/// [`LeastSquares::factor`], then [`LeastSquares::solve`] for as many right-hand sides as needed.
+#[derive(Clone, Debug, Default)]
+pub struct LeastSquares {
+    pub qr: PivotedQr,
+    second: PivotedQr,
+    rhs: Vec<f64>,
+    tmp: Vec<f64>,
+}
+
+impl LeastSquares {
+    /// Factor the matrix placed in `self.qr.a`; returns its numerical rank.
+    pub fn factor(&mut self, rtol: f64) -> usize {
+        let n = self.qr.a.cols;
+        let r = self.qr.factor(rtol);
+        if r > 0 && r < n {
+            // [R11 R12] has full row rank r; with [R11 R12]^T P2 = Z [L; 0] its minimum-norm
+            // solution is y = Z [L^-T P2^T c; 0].
+            self.second.a.reset(n, r);
+            for i in 0..r {
+                for j in i..n {
+                    self.second.a.set(j, i, self.qr.a.get(i, j));
+                }
+            }
+            self.second.factor(0.0);
+        }
+        r
+    }
+
+    /// Solve for the factored matrix and right-hand side `b` (length = rows), writing `x`
+    /// (length = columns).
+    pub fn solve(&mut self, b: &[f64], x: &mut [f64]) {
+        let n = self.qr.a.cols;
+        let r = self.qr.rank;
+        debug_assert_eq!(b.len(), self.qr.a.rows);
+        debug_assert_eq!(x.len(), n);
+        x.iter_mut().for_each(|v| *v = 0.0);
+        if r == 0 {
+            return;
+        }
+        self.rhs.clear();
+        self.rhs.extend_from_slice(b);
+        self.qr.apply_qt(&mut self.rhs);
+        self.tmp.clear();
+        self.tmp.resize(n, 0.0);
+        if r == n {
+            self.qr.solve_r(&mut self.rhs);
+            self.tmp.copy_from_slice(&self.rhs[..n]);
+        } else {
+            for k in 0..r {
+                self.tmp[k] = self.rhs[self.second.perm[k]];
+            }
+            for i in 0..r {
+                let mut s = self.tmp[i];
+                for j in 0..i {
+                    s -= self.second.a.get(j, i) * self.tmp[j];
+                }
+                self.tmp[i] = s / self.second.a.get(i, i);
+            }
+            self.second.apply_q(&mut self.tmp);
+        }
+        for k in 0..n {
+            x[self.qr.perm[k]] = self.tmp[k];
+        }
+    }
+}
+
+/// Singular values (and optionally right singular vectors) by one-sided Jacobi rotations.
+///
+/// Accurate to high relative precision, which matters for the condition numbers reported to
+/// users; the matrices here are at most about 20 x 20.
+#[derive(Clone, Debug, Default)]
+pub struct JacobiSvd {
+    pub a: Dense,
+    pub v: Dense,
+    sigma: Vec<f64>,
+}
+
+impl JacobiSvd {
+    /// Orthogonalise the columns of `self.a` in place (`A V = U Sigma`); with `want_v`
+    /// accumulate `V` in `self.v`. Returns the singular values, unsorted, one per column.
+    pub fn compute(&mut self, want_v: bool) -> &[f64] {
+        let (m, n) = (self.a.rows, self.a.cols);
+        if want_v {
+            self.v.reset(n, n);
+            for j in 0..n {
+                self.v.set(j, j, 1.0);
+            }
+        }
+        for _sweep in 0..60 {
+            let mut rotated = false;
+            for p in 0..n {
+                for q in p + 1..n {
+                    let alpha = dot(self.a.col(p), self.a.col(p));
+                    let beta = dot(self.a.col(q), self.a.col(q));
+                    let gamma = dot(self.a.col(p), self.a.col(q));
+                    if gamma == 0.0 || gamma.abs() <= 1e-15 * (alpha * beta).sqrt() {
+                        continue;
+                    }
+                    rotated = true;
+                    let zeta = (beta - alpha) / (2.0 * gamma);
+                    let t = zeta.signum() / (zeta.abs() + (1.0 + zeta * zeta).sqrt());
+                    let c = 1.0 / (1.0 + t * t).sqrt();
+                    let s = c * t;
+                    rotate(&mut self.a, m, p, q, c, s);
+                    if want_v {
+                        rotate(&mut self.v, n, p, q, c, s);
+                    }
+                }
+            }
+            if !rotated {
+                break;
+            }
+        }
+        self.sigma.clear();
+        self.sigma.extend((0..n).map(|j| norm(self.a.col(j))));
+        &self.sigma
+    }
+
+    /// 2-norm condition number `sigma_max / sigma_min` of the matrix in `self.a` (infinite if
+    /// singular).
+    pub fn condition_number(&mut self) -> f64 {
+        let s = self.compute(false);
+        let (lo, hi) = s.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), &v| {
+            (lo.min(v), hi.max(v))
+        });
+        if lo == 0.0 {
+            f64::INFINITY
+        } else {
+            hi / lo
+        }
+    }
+}
+
+fn rotate(a: &mut Dense, m: usize, p: usize, q: usize, c: f64, s: f64) {
+    for i in 0..m {
+        let ap = a.get(i, p);
+        let aq = a.get(i, q);
+        a.set(i, p, c * ap - s * aq);
+        a.set(i, q, s * ap + c * aq);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn fill(d: &mut Dense, rows: usize, cols: usize, vals: &[f64]) {
+        d.reset(rows, cols);
+        for i in 0..rows {
+            for j in 0..cols {
+                d.set(i, j, vals[i * cols + j]);
+            }
+        }
+    }
+
+    #[test]
+    fn least_squares_overdetermined_matches_normal_equations() {
+        let mut ls = LeastSquares::default();
+        fill(&mut ls.qr.a, 3, 2, &[1.0, 0.0, 1.0, 1.0, 1.0, 2.0]);
+        let mut x = [0.0; 2];
+        assert_eq!(ls.factor(1e-12), 2);
+        ls.solve(&[6.0, 0.0, 0.0], &mut x);
+        // Normal equations: [[3,3],[3,5]] x = [6,0] -> x = [5, -3]
+        assert!(
+            (x[0] - 5.0).abs() < 1e-12 && (x[1] + 3.0).abs() < 1e-12,
+            "{x:?}"
+        );
+    }
+
+    #[test]
+    fn least_squares_underdetermined_is_minimum_norm() {
+        let mut ls = LeastSquares::default();
+        fill(&mut ls.qr.a, 1, 3, &[1.0, 2.0, 2.0]);
+        let mut x = [0.0; 3];
+        ls.factor(1e-12);
+        ls.solve(&[9.0], &mut x);
+        // x = a^T b / |a|^2 = [1, 2, 2]
+        for (v, e) in x.iter().zip([1.0, 2.0, 2.0]) {
+            assert!((v - e).abs() < 1e-12, "{x:?}");
+        }
+    }
+
+    #[test]
+    fn least_squares_rank_deficient_is_minimum_norm() {
+        let mut ls = LeastSquares::default();
+        // Two identical columns: minimum-norm splits the weight equally.
+        fill(&mut ls.qr.a, 2, 2, &[1.0, 1.0, 1.0, 1.0]);
+        let mut x = [0.0; 2];
+        assert_eq!(ls.factor(1e-12), 1);
+        ls.solve(&[2.0, 2.0], &mut x);
+        assert!(
+            (x[0] - 1.0).abs() < 1e-12 && (x[1] - 1.0).abs() < 1e-12,
+            "{x:?}"
+        );
+    }
+
+    #[test]
+    fn null_complement_is_orthonormal_and_annihilated() {
+        // Null space of S = [1 1 0; 0 1 1] via QR of S^T.
+        let mut qr = PivotedQr::default();
+        fill(&mut qr.a, 3, 2, &[1.0, 0.0, 1.0, 1.0, 0.0, 1.0]);
+        assert_eq!(qr.factor(1e-12), 2);
+        let mut n = Dense::default();
+        qr.null_complement(&mut n);
+        assert_eq!(n.cols(), 1);
+        let v = n.col(0);
+        assert!((norm(v) - 1.0).abs() < 1e-14);
+        assert!((v[0] + v[1]).abs() < 1e-14 && (v[1] + v[2]).abs() < 1e-14);
+    }
+
+    #[test]
+    fn jacobi_condition_number_of_diagonal() {
+        let mut svd = JacobiSvd::default();
+        fill(&mut svd.a, 2, 2, &[3.0, 0.0, 0.0, 0.5]);
+        assert!((svd.condition_number() - 6.0).abs() < 1e-12);
+        // A rotation does not change it.
+        let (c, s) = (0.6, 0.8);
+        fill(&mut svd.a, 2, 2, &[3.0 * c, -0.5 * s, 3.0 * s, 0.5 * c]);
+        assert!((svd.condition_number() - 6.0).abs() < 1e-12);
+    }
+}

@@ -1,0 +1,15 @@
+//! Pure-Rust numerics of mares-ea: eigenstructure assignment, fixed-step RK4 closed-loop
+//! simulation and Monte Carlo robustness sweeps. Nothing here knows about Python; the
+//! `mares-ea-python` crate converts and validates at the boundary.
+//!
+//! Conventions: matrices are column-major slices, feedback is `u = -K x` (closed loop
+//! `A - B K`), angles are radians.
+
+pub mod dense;
+pub mod eigenstructure;
+pub mod error;
+pub mod spectrum;
+
+pub use eigenstructure::{Design, DesignWarning, Designer, Method, Problem, WarningKind};
+pub use error::{CoreError, ErrorKind};
+pub use spectrum::Complex;
