@@ -8,6 +8,7 @@
 pub mod dense;
 pub mod eigenstructure;
 pub mod error;
+pub mod mares;
 pub mod spectrum;
 
 pub use eigenstructure::{Design, DesignWarning, Designer, Method, Problem, WarningKind};

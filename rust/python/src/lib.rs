@@ -1,1 +1,53 @@
+//! `mares_ea._core`: the thin PyO3 layer over `mares-ea-core`.
+//!
+//! It converts numpy arrays to the core's column-major slices and back, maps core errors to
+//! typed Python exceptions, and releases the GIL around heavy work. Validation a user needs
+//! explained lives in the Python package; the checks repeated here keep a bad call from
+//! reaching the core (a Rust panic must never reach Python).
 
+use pyo3::prelude::*;
+
+mod convert;
+mod eigenstructure;
+mod mares;
+
+pyo3::create_exception!(
+    _core,
+    EigenstructureError,
+    pyo3::exceptions::PyValueError,
+    "Eigenstructure assignment could not produce a trustworthy gain."
+);
+pyo3::create_exception!(
+    _core,
+    SimulationError,
+    pyo3::exceptions::PyValueError,
+    "A closed-loop simulation could not be run as asked."
+);
+pyo3::create_exception!(
+    _core,
+    SweepError,
+    pyo3::exceptions::PyValueError,
+    "A Monte Carlo sweep was misconfigured."
+);
+
+/// Turn a core error into the Python exception of its category.
+pub(crate) fn to_py_err(e: mares_ea_core::CoreError) -> PyErr {
+    use mares_ea_core::ErrorKind;
+    match e.kind {
+        ErrorKind::Design => EigenstructureError::new_err(e.message),
+        ErrorKind::Simulation => SimulationError::new_err(e.message),
+        ErrorKind::Sweep => SweepError::new_err(e.message),
+    }
+}
+
+#[pymodule]
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    let py = m.py();
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    m.add("EigenstructureError", py.get_type::<EigenstructureError>())?;
+    m.add("SimulationError", py.get_type::<SimulationError>())?;
+    m.add("SweepError", py.get_type::<SweepError>())?;
+    m.add_function(wrap_pyfunction!(eigenstructure::assign_eigenstructure, m)?)?;
+    mares::register(m)?;
+    Ok(())
+}

@@ -1,0 +1,25 @@
+"""mares-ea: eigenstructure assignment, closed-loop simulation and Monte Carlo robustness
+sweeps for AUV pitch-depth control, with the MARES bottom-following design as reference.
+
+Conventions: state feedback ``u = -K x`` (closed loop ``A - B K``, as scipy, python-control
+and MATLAB); integrator states ``xi' = r - E x`` appended after the plant states; angles in
+radians.
+"""
+
+from . import mares
+from ._core import EigenstructureError, SimulationError, SweepError
+from ._core import __version__ as __version__
+from .eigenstructure import EigenstructureDesign, EigenstructureWarning, assign_eigenstructure
+from .plant import LinearPlant, augment_integrators
+
+__all__ = [
+    "EigenstructureDesign",
+    "EigenstructureError",
+    "EigenstructureWarning",
+    "LinearPlant",
+    "SimulationError",
+    "SweepError",
+    "assign_eigenstructure",
+    "augment_integrators",
+    "mares",
+]

@@ -1,0 +1,27 @@
+"""Type stubs of the Rust extension module ``mares_ea._core`` (checked by mypy stubtest)."""
+
+import numpy as np
+from numpy.typing import NDArray
+from typing import Any
+
+__version__: str
+MARES_PARAMETER_NAMES: list[str]
+MARES_NOMINAL: list[float]
+
+class EigenstructureError(ValueError): ...
+class SimulationError(ValueError): ...
+class SweepError(ValueError): ...
+
+def assign_eigenstructure(
+    a: NDArray[np.float64],
+    b: NDArray[np.float64],
+    eigenvalues: NDArray[np.complex128],
+    desired: NDArray[np.complex128] | None = None,
+    weights: NDArray[np.float64] | None = None,
+    method: str = "cls",
+    state_names: list[str] = ...,
+) -> dict[str, Any]: ...
+def mares_diving_model(
+    params: list[float],
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]: ...
+def mares_allocation(l_v: float) -> NDArray[np.float64]: ...
