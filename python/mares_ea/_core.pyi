@@ -1,8 +1,21 @@
 """Type stubs of the Rust extension module ``mares_ea._core`` (checked by mypy stubtest)."""
 
+from typing import Any
+
 import numpy as np
 from numpy.typing import NDArray
-from typing import Any
+
+__all__ = [
+    "EigenstructureError",
+    "MARES_NOMINAL",
+    "MARES_PARAMETER_NAMES",
+    "SimulationError",
+    "SweepError",
+    "__version__",
+    "assign_eigenstructure",
+    "mares_allocation",
+    "mares_diving_model",
+]
 
 __version__: str
 MARES_PARAMETER_NAMES: list[str]

@@ -254,9 +254,7 @@ def assign_eigenstructure(
             raise EigenstructureError(
                 f"weights must be ({plant.n_states}, {plant.n_states}), got {W.shape}"
             )
-    raw = _core.assign_eigenstructure(
-        plant.A, plant.B, lams, D, W, method, list(plant.state_names)
-    )
+    raw = _core.assign_eigenstructure(plant.A, plant.B, lams, D, W, method, list(plant.state_names))
     messages = [msg for _, _, msg in raw["warnings"]]
     for msg in messages:
         _warnings.warn(msg, EigenstructureWarning, stacklevel=2)

@@ -16,6 +16,7 @@ Fossen's ``z' = w - u0 theta``; it is reproduced verbatim.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, fields
+from typing import ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -80,7 +81,7 @@ class MaresParameters:
     l_v: float = _NOMINAL["l_v"]
     """Lever arm of each vertical thruster about the centre, m."""
 
-    PROVENANCE = {
+    PROVENANCE: ClassVar[dict[str, str]] = {
         "m11": "estimate: 32 kg vehicle + prolate-spheroid surge added mass (1.5 m x 0.2 m)",
         "m33": "estimate: 32 kg vehicle + prolate-spheroid heave added mass",
         "m55": "estimate: rigid-body pitch inertia of a 1.5 m, 32 kg cylinder + added inertia",

@@ -104,15 +104,14 @@ class LinearPlant:
             e = _frozen(E, "E")
             g = _frozen(G, "G")
             if e.shape[1] != n or g.shape != (n, e.shape[0]):
-                raise ValueError(
-                    f"E must be (p, {n}) and G ({n}, p); got E {e.shape}, G {g.shape}"
-                )
+                raise ValueError(f"E must be (p, {n}) and G ({n}, p); got E {e.shape}, G {g.shape}")
         e.flags.writeable = False
         g.flags.writeable = False
         self._E, self._G = e, g
         if output_names is None:
             output_names = [
-                self._state_names[int(np.argmax(np.abs(row)))] if np.count_nonzero(row) == 1
+                self._state_names[int(np.argmax(np.abs(row)))]
+                if np.count_nonzero(row) == 1
                 else f"y{i}"
                 for i, row in enumerate(e)
             ]
@@ -318,7 +317,7 @@ def augment_integrators(
     integrators: list[tuple[str, int]] = []
     row = n
     first_rows = []
-    for out, (name, o) in enumerate(spec):
+    for out, (name, _) in enumerate(spec):
         k = plant.index(name)
         E[out, k] = 1.0
         A[row, :] = 0.0
@@ -334,9 +333,7 @@ def augment_integrators(
             state_names.append(f"xi2_{name}")
             integrators.append((name, 2))
             row += 1
-    aug = LinearPlant(
-        A, B, state_names, plant.input_names, E=E, G=G, output_names=names
-    )
+    aug = LinearPlant(A, B, state_names, plant.input_names, E=E, G=G, output_names=names)
     aug._base = plant
     aug._integrators = tuple(integrators)
     return aug

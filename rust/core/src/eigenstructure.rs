@@ -550,7 +550,7 @@ impl Designer {
     /// Rows of the subspace basis that hold `v` (all of them but the `w` rows).
     fn v_rows(p: &Problem, complex: bool) -> impl Iterator<Item = usize> {
         let (n, m) = (p.n, p.m);
-        (0..n).chain((if complex { n + m..2 * n + m } else { 0..0 }).into_iter())
+        (0..n).chain(if complex { n + m..2 * n + m } else { 0..0 })
     }
 
     fn fit_specified(
@@ -855,7 +855,7 @@ impl Designer {
             f64::INFINITY
         };
         out.condition_number = cond;
-        if !(cond < SINGULAR) {
+        if cond.is_nan() || cond >= SINGULAR {
             // The right singular vector of the smallest singular value names the columns that
             // combine to (almost) zero.
             let coefs: Vec<f64> = (0..n).map(|j| self.svd.v.get(j, imin).abs()).collect();

@@ -17,8 +17,9 @@ pub const N_INPUTS: usize = 3;
 pub const N_THRUSTERS: usize = 4;
 
 /// Parameter order of [`diving_model`] and of the Monte Carlo sweeps.
-pub const PARAMETER_NAMES: [&str; 11] =
-    ["m11", "m33", "m55", "X_u", "X_q", "Z_w", "Z_theta", "M_u", "M_q", "u0", "l_v"];
+pub const PARAMETER_NAMES: [&str; 11] = [
+    "m11", "m33", "m55", "X_u", "X_q", "Z_w", "Z_theta", "M_u", "M_q", "u0", "l_v",
+];
 
 /// Nominal values (see the Python `MaresParameters` for units and provenance).
 pub fn nominal() -> [f64; 11] {

@@ -16,15 +16,27 @@ pub fn col_major(a: &PyReadonlyArray2<'_, f64>) -> (usize, usize, Vec<f64>) {
 pub fn col_major_complex(a: &PyReadonlyArray2<'_, Complex64>) -> (usize, usize, Vec<Complex>) {
     let v = a.as_array();
     let (r, c) = v.dim();
-    (r, c, v.t().iter().map(|z| Complex::new(z.re, z.im)).collect())
+    (
+        r,
+        c,
+        v.t().iter().map(|z| Complex::new(z.re, z.im)).collect(),
+    )
 }
 
 pub fn complex_vec(a: &PyReadonlyArray1<'_, Complex64>) -> Vec<Complex> {
-    a.as_array().iter().map(|z| Complex::new(z.re, z.im)).collect()
+    a.as_array()
+        .iter()
+        .map(|z| Complex::new(z.re, z.im))
+        .collect()
 }
 
 /// A C-ordered numpy array from a column-major buffer.
-pub fn to_numpy<'py>(py: Python<'py>, rows: usize, cols: usize, data: &[f64]) -> Bound<'py, PyArray2<f64>> {
+pub fn to_numpy<'py>(
+    py: Python<'py>,
+    rows: usize,
+    cols: usize,
+    data: &[f64],
+) -> Bound<'py, PyArray2<f64>> {
     Array2::from_shape_fn((rows, cols), |(i, j)| data[i + j * rows]).into_pyarray(py)
 }
 

@@ -6,7 +6,9 @@ use pyo3::types::PyDict;
 
 use mares_ea_core::{Designer, Method, Problem, WarningKind};
 
-use crate::convert::{col_major, col_major_complex, complex_to_numpy, complex_vec, to_numpy, to_numpy_complex};
+use crate::convert::{
+    col_major, col_major_complex, complex_to_numpy, complex_vec, to_numpy, to_numpy_complex,
+};
 use crate::{to_py_err, EigenstructureError};
 
 pub fn parse_method(method: &str) -> PyResult<Method> {
@@ -80,7 +82,10 @@ pub fn assign_eigenstructure<'py>(
     let out = PyDict::new(py);
     out.set_item("K", to_numpy(py, m, n, &design.k))?;
     out.set_item("eigenvalues", complex_to_numpy(py, &design.eigenvalues))?;
-    out.set_item("eigenvectors", to_numpy_complex(py, n, n, &design.eigenvectors))?;
+    out.set_item(
+        "eigenvectors",
+        to_numpy_complex(py, n, n, &design.eigenvectors),
+    )?;
     out.set_item("residuals", design.residuals.clone().into_pyarray(py))?;
     out.set_item("condition_number", design.condition_number)?;
     out.set_item(
