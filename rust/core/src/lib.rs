@@ -9,6 +9,9 @@ pub mod dense;
 pub mod eigenstructure;
 pub mod error;
 pub mod mares;
+pub mod metrics;
+pub mod reference;
+pub mod simulate;
 pub mod spectrum;
 
 pub use eigenstructure::{Design, DesignWarning, Designer, Method, Problem, WarningKind};

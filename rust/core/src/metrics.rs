@@ -1,0 +1,290 @@
+//! Time-domain metrics of a closed-loop run, accumulated sample by sample so that Monte Carlo
+//! sweeps get them without storing trajectories.
+//!
+//! Per tracked output, with `delta = r_final - r_initial` the total reference change:
+//! * overshoot: `100 * max(0, max_t sign(delta) (y - r_final)) / |delta|` (%);
+//! * undershoot: `100 * max(0, max_t -sign(delta) (y - r_initial)) / |delta|` (%), motion the
+//!   wrong way first;
+//! * rise time: from the first crossing of 10 % to the first crossing of 90 % of the change
+//!   (linear interpolation between samples);
+//! * settling time: from the last change of the reference until `y` stays within 2 % of
+//!   `|delta|` around `r_final` (interpolated; infinite if it has not settled by the end);
+//! * steady-state error `r_final - y(t_end)`; the maximum `|r - y|`; `r - y` where the last ramp
+//!   ends (NaN without a ramp).
+//!
+//! Metrics relative to `delta` are NaN when the reference does not change. Per input: the peak
+//! `|u|` applied and the fraction of samples where the command was saturated.
+
+use crate::reference::ReferenceShape;
+
+/// Number of values per tracked output and per input in [`Metrics::flatten`].
+pub const OUTPUT_METRICS: usize = 7;
+pub const INPUT_METRICS: usize = 2;
+pub const OUTPUT_METRIC_NAMES: [&str; OUTPUT_METRICS] = [
+    "overshoot",
+    "undershoot",
+    "rise_time",
+    "settling_time",
+    "steady_state_error",
+    "max_error",
+    "ramp_end_error",
+];
+pub const INPUT_METRIC_NAMES: [&str; INPUT_METRICS] = ["peak", "saturated_fraction"];
+
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct OutputMetrics {
+    pub overshoot: f64,
+    pub undershoot: f64,
+    pub rise_time: f64,
+    pub settling_time: f64,
+    pub steady_state_error: f64,
+    pub max_error: f64,
+    pub ramp_end_error: f64,
+}
+
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct InputMetrics {
+    pub peak: f64,
+    pub saturated_fraction: f64,
+}
+
+#[derive(Clone, Debug, Default)]
+pub struct Metrics {
+    pub outputs: Vec<OutputMetrics>,
+    pub inputs: Vec<InputMetrics>,
+}
+
+impl Metrics {
+    /// `[outputs x OUTPUT_METRICS, inputs x INPUT_METRICS]` in declaration order.
+    pub fn flatten(&self, out: &mut [f64]) {
+        let mut k = 0;
+        for o in &self.outputs {
+            for v in [
+                o.overshoot,
+                o.undershoot,
+                o.rise_time,
+                o.settling_time,
+                o.steady_state_error,
+                o.max_error,
+                o.ramp_end_error,
+            ] {
+                out[k] = v;
+                k += 1;
+            }
+        }
+        for i in &self.inputs {
+            out[k] = i.peak;
+            out[k + 1] = i.saturated_fraction;
+            k += 2;
+        }
+    }
+}
+
+#[derive(Clone, Debug, Default)]
+struct OutputState {
+    shape: Option<ReferenceShape>,
+    delta: f64,
+    max_beyond: f64,
+    max_wrong_way: f64,
+    t10: Option<f64>,
+    t90: Option<f64>,
+    /// Time at which `y` last entered the settling band after being outside it (and whether it
+    /// is outside now).
+    settle_at: f64,
+    outside: bool,
+    max_error: f64,
+    ramp_end_error: f64,
+    last_error: f64,
+    prev: Option<(f64, f64)>,
+}
+
+/// Streaming accumulator; reset it for each run.
+#[derive(Clone, Debug, Default)]
+pub struct MetricsAccumulator {
+    outputs: Vec<OutputState>,
+    peaks: Vec<f64>,
+    saturated: Vec<usize>,
+    samples: usize,
+    h: f64,
+}
+
+impl MetricsAccumulator {
+    pub fn reset(&mut self, shapes: &[ReferenceShape], n_inputs: usize, h: f64) {
+        self.outputs.clear();
+        for s in shapes {
+            self.outputs.push(OutputState {
+                shape: Some(*s),
+                delta: s.last - s.initial,
+                settle_at: s.settled_from as f64 * h,
+                ramp_end_error: f64::NAN,
+                ..Default::default()
+            });
+        }
+        self.peaks.clear();
+        self.peaks.resize(n_inputs, 0.0);
+        self.saturated.clear();
+        self.saturated.resize(n_inputs, 0);
+        self.samples = 0;
+        self.h = h;
+    }
+
+    /// Add grid sample `k`: tracked outputs `y`, references `r`, applied inputs and which of
+    /// the commands were saturated.
+    pub fn push(&mut self, k: usize, y: &[f64], r: &[f64], u: &[f64], saturated: &[bool]) {
+        let t = k as f64 * self.h;
+        for (o, st) in self.outputs.iter_mut().enumerate() {
+            let shape = st.shape.expect("reset");
+            let (yo, ro) = (y[o], r[o]);
+            let err = ro - yo;
+            st.max_error = st.max_error.max(err.abs());
+            st.last_error = err;
+            if shape.ramp_end == Some(k) {
+                st.ramp_end_error = err;
+            }
+            if st.delta != 0.0 {
+                let sgn = st.delta.signum();
+                st.max_beyond = st.max_beyond.max(sgn * (yo - shape.last));
+                st.max_wrong_way = st.max_wrong_way.max(-sgn * (yo - shape.initial));
+                // Progress through the change, 0 at r_initial and 1 at r_final.
+                let frac = (yo - shape.initial) / st.delta;
+                if let Some((tp, fp)) = st.prev {
+                    for (level, slot) in [(0.1, &mut st.t10), (0.9, &mut st.t90)] {
+                        if slot.is_none() && fp < level && frac >= level {
+                            *slot = Some(tp + (t - tp) * (level - fp) / (frac - fp));
+                        }
+                    }
+                } else if frac >= 0.1 {
+                    st.t10 = Some(t);
+                    if frac >= 0.9 {
+                        st.t90 = Some(t);
+                    }
+                }
+                if k >= shape.settled_from {
+                    let band = 0.02 * st.delta.abs();
+                    let dev = (yo - shape.last).abs();
+                    let was_outside = st.outside;
+                    st.outside = dev > band;
+                    if was_outside && !st.outside {
+                        // Entered the band between the previous sample and this one.
+                        let (tp, fp) = st.prev.expect("a previous sample");
+                        let dev_prev = ((shape.initial + fp * st.delta) - shape.last).abs();
+                        st.settle_at = tp + (t - tp) * (dev_prev - band) / (dev_prev - dev);
+                    }
+                }
+                st.prev = Some((t, frac));
+            }
+        }
+        for (j, (&uj, &sat)) in u.iter().zip(saturated).enumerate() {
+            self.peaks[j] = self.peaks[j].max(uj.abs());
+            self.saturated[j] += sat as usize;
+        }
+        self.samples += 1;
+    }
+
+    pub fn finish(&self, out: &mut Metrics) {
+        out.outputs.clear();
+        for st in &self.outputs {
+            let shape = st.shape.expect("reset");
+            let rel = |v: f64| {
+                if st.delta == 0.0 {
+                    f64::NAN
+                } else {
+                    100.0 * v.max(0.0) / st.delta.abs()
+                }
+            };
+            let (rise_time, settling_time) = if st.delta == 0.0 {
+                (f64::NAN, f64::NAN)
+            } else {
+                let rise = match (st.t10, st.t90) {
+                    (Some(a), Some(b)) => b - a,
+                    _ => f64::INFINITY,
+                };
+                let t_change = shape.settled_from as f64 * self.h;
+                let settle = if st.outside {
+                    f64::INFINITY
+                } else {
+                    st.settle_at - t_change
+                };
+                (rise, settle)
+            };
+            out.outputs.push(OutputMetrics {
+                overshoot: rel(st.max_beyond),
+                undershoot: rel(st.max_wrong_way),
+                rise_time,
+                settling_time,
+                steady_state_error: st.last_error,
+                max_error: st.max_error,
+                ramp_end_error: st.ramp_end_error,
+            });
+        }
+        out.inputs.clear();
+        for (j, &peak) in self.peaks.iter().enumerate() {
+            let frac = if self.samples == 0 {
+                0.0
+            } else {
+                self.saturated[j] as f64 / self.samples as f64
+            };
+            out.inputs.push(InputMetrics {
+                peak,
+                saturated_fraction: frac,
+            });
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn first_order_step_has_textbook_rise_and_settling() {
+        // y = 1 - exp(-t/tau) for a unit step at t = 0: rise tau ln 9, settling tau ln 50.
+        let (tau, h, n) = (0.5, 1e-4, 100_000);
+        let shape = ReferenceShape {
+            initial: 0.0,
+            last: 1.0,
+            settled_from: 0,
+            ramp_end: None,
+        };
+        let mut acc = MetricsAccumulator::default();
+        acc.reset(&[shape], 0, h);
+        for k in 0..=n {
+            let y = 1.0 - (-(k as f64 * h) / tau).exp();
+            acc.push(k, &[y], &[1.0], &[], &[]);
+        }
+        let mut m = Metrics::default();
+        acc.finish(&mut m);
+        let o = m.outputs[0];
+        assert!(
+            (o.rise_time - tau * 9f64.ln()).abs() < 1e-6,
+            "{}",
+            o.rise_time
+        );
+        assert!(
+            (o.settling_time - tau * 50f64.ln()).abs() < 1e-6,
+            "{}",
+            o.settling_time
+        );
+        assert_eq!(o.overshoot, 0.0);
+        assert!(o.max_error == 1.0);
+    }
+
+    #[test]
+    fn overshoot_of_a_bump() {
+        let shape = ReferenceShape {
+            initial: 0.0,
+            last: 2.0,
+            settled_from: 0,
+            ramp_end: None,
+        };
+        let mut acc = MetricsAccumulator::default();
+        acc.reset(&[shape], 1, 0.1);
+        for (k, y) in [0.0, 1.0, 2.5, 2.0, 2.0].iter().enumerate() {
+            acc.push(k, &[*y], &[2.0], &[1.0], &[k == 1]);
+        }
+        let mut m = Metrics::default();
+        acc.finish(&mut m);
+        assert!((m.outputs[0].overshoot - 25.0).abs() < 1e-12);
+        assert!((m.inputs[0].saturated_fraction - 0.2).abs() < 1e-12);
+    }
+}

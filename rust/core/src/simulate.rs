@@ -1,0 +1,681 @@
+//! Fixed-step classic RK4 for the closed loop `x' = A x + B u + G r`, `u = -K x`, optionally
+//! with actuator saturation and a first-order actuator lag.
+//!
+//! Without saturation the loop is linear and time-invariant, and RK4 with references that are
+//! linear inside each step collapses exactly (in exact arithmetic) to
+//! `x_{k+1} = P x_k + G0 r(t_k+) + G1 r(t_k + h/2) + G2 r(t_{k+1}-)`, with `H = h (A - B K)`,
+//! `P = I + H + H^2/2 + H^3/6 + H^4/24`, `G0 = h/6 (I + H + H^2/2 + H^3/4) G`,
+//! `G1 = h/6 (4I + 2H + H^2/2) G` and `G2 = h/6 G`: one matrix-vector product per step
+//! instead of four stages. With saturation the four-stage form is used. Both give the same
+//! numbers up to rounding (tested).
+//!
+//! A lag `T_j u_j' = sat(u_cmd)_j - u_j` is integrated as extra states (applied input `u` in
+//! the plant), so the lagged but unsaturated loop is still linear and collapses too.
+//!
+//! The step loops are generic over the state dimension: for up to 16 states they run on
+//! nalgebra's stack-allocated const-generic matrices (unrolled products, no heap), beyond that
+//! on dynamic ones. Nothing is allocated inside the step loop.
+
+use nalgebra::{Const, DMatrix, DVector, DefaultAllocator, Dim, Dyn, OMatrix, OVector};
+
+use crate::error::CoreError;
+use crate::metrics::MetricsAccumulator;
+use crate::reference::GridReference;
+
+/// Trajectory storage limit of one simulation.
+pub const MAX_RECORDING_BYTES: u64 = 2 << 30;
+
+/// Bytes of a recorded trajectory (`t`, `x`, `u`, `u_commanded`, `r`, `y`) of `n_steps` steps.
+pub fn recording_bytes(n_steps: u64, n: u64, m: u64, p: u64) -> u64 {
+    (n_steps + 1)
+        .saturating_mul(1 + n + 2 * m + 2 * p)
+        .saturating_mul(8)
+}
+
+/// How commanded inputs are limited before they reach the plant.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Saturation {
+    None,
+    /// Per-input bounds.
+    Box {
+        lo: Vec<f64>,
+        hi: Vec<f64>,
+    },
+    /// Actuator bounds through an allocation `u = P f` (`m x q`, column-major): the command is
+    /// allocated with the minimum-norm `f = P^+ u`, each actuator clipped, and `u = P f` applied.
+    Allocation {
+        alloc: Vec<f64>,
+        pinv: Vec<f64>,
+        q: usize,
+        lo: Vec<f64>,
+        hi: Vec<f64>,
+    },
+}
+
+impl Saturation {
+    /// Allocation saturation from `P` (`m x q`, column-major) and actuator bounds.
+    pub fn allocation(
+        m: usize,
+        alloc: Vec<f64>,
+        lo: Vec<f64>,
+        hi: Vec<f64>,
+    ) -> Result<Self, CoreError> {
+        let q = lo.len();
+        if alloc.len() != m * q || hi.len() != q {
+            return Err(CoreError::simulation(format!(
+                "allocation matrix must be {m} x {q} (inputs x actuators) with {q} bounds"
+            )));
+        }
+        check_bounds(&lo, &hi, "actuator")?;
+        let p = DMatrix::from_column_slice(m, q, &alloc);
+        let pinv = p
+            .clone()
+            .pseudo_inverse(1e-12)
+            .map_err(|e| CoreError::simulation(format!("allocation matrix: {e}")))?;
+        if (&p * &pinv - DMatrix::identity(m, m)).amax() > 1e-9 {
+            return Err(CoreError::simulation(
+                "the allocation matrix must have full row rank (every input reachable by the actuators)",
+            ));
+        }
+        Ok(Saturation::Allocation {
+            alloc,
+            pinv: pinv.as_slice().to_vec(),
+            q,
+            lo,
+            hi,
+        })
+    }
+
+    pub fn boxed(lo: Vec<f64>, hi: Vec<f64>) -> Result<Self, CoreError> {
+        check_bounds(&lo, &hi, "input")?;
+        Ok(Saturation::Box { lo, hi })
+    }
+
+    /// `u = sat(cmd)`, marking which commands were changed. `scratch` holds `q` values.
+    fn apply(&self, cmd: &[f64], u: &mut [f64], saturated: &mut [bool], scratch: &mut [f64]) {
+        match self {
+            Saturation::None => {
+                u.copy_from_slice(cmd);
+                saturated.iter_mut().for_each(|s| *s = false);
+            }
+            Saturation::Box { lo, hi } => {
+                for j in 0..cmd.len() {
+                    u[j] = cmd[j].clamp(lo[j], hi[j]);
+                    saturated[j] = u[j] != cmd[j];
+                }
+            }
+            Saturation::Allocation {
+                alloc,
+                pinv,
+                q,
+                lo,
+                hi,
+            } => {
+                let m = cmd.len();
+                let mut clipped = false;
+                for a in 0..*q {
+                    let f: f64 = (0..m).map(|j| pinv[a + j * q] * cmd[j]).sum();
+                    scratch[a] = f.clamp(lo[a], hi[a]);
+                    clipped |= scratch[a] != f;
+                }
+                for j in 0..m {
+                    u[j] = if clipped {
+                        (0..*q).map(|a| alloc[j + a * m] * scratch[a]).sum()
+                    } else {
+                        cmd[j]
+                    };
+                    saturated[j] = clipped && (u[j] - cmd[j]).abs() > 1e-12 * cmd[j].abs().max(1.0);
+                }
+            }
+        }
+    }
+
+    fn actuators(&self) -> usize {
+        match self {
+            Saturation::Allocation { q, .. } => *q,
+            _ => 0,
+        }
+    }
+
+    fn inputs(&self) -> Option<usize> {
+        match self {
+            Saturation::None => None,
+            Saturation::Box { lo, .. } => Some(lo.len()),
+            Saturation::Allocation { alloc, q, .. } => Some(alloc.len() / q.max(&1)),
+        }
+    }
+}
+
+fn check_bounds(lo: &[f64], hi: &[f64], what: &str) -> Result<(), CoreError> {
+    if lo.len() != hi.len() {
+        return Err(CoreError::simulation(format!(
+            "{what} bounds: lower and upper differ in length"
+        )));
+    }
+    for (j, (l, h)) in lo.iter().zip(hi).enumerate() {
+        if l.is_nan() || h.is_nan() || l > h || *l > 0.0 || *h < 0.0 {
+            return Err(CoreError::simulation(format!(
+                "{what} {j}: bounds [{l}, {h}] must satisfy lower <= 0 <= upper (no NaN)"
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// A closed loop to simulate (column-major matrices): plant `(A, B)`, reference entry `G`,
+/// tracked outputs `E`, gain `K`, saturation and optional per-input lag time constants.
+#[derive(Clone, Debug)]
+pub struct ClosedLoop {
+    pub n: usize,
+    pub m: usize,
+    pub p: usize,
+    pub a: Vec<f64>,
+    pub b: Vec<f64>,
+    pub g: Vec<f64>,
+    pub e: Vec<f64>,
+    pub k: Vec<f64>,
+    pub saturation: Saturation,
+    pub lag: Option<Vec<f64>>,
+}
+
+impl ClosedLoop {
+    pub fn validate(&self) -> Result<(), CoreError> {
+        let (n, m, p) = (self.n, self.m, self.p);
+        let shapes = [
+            ("A", self.a.len(), n * n),
+            ("B", self.b.len(), n * m),
+            ("G", self.g.len(), n * p),
+            ("E", self.e.len(), p * n),
+            ("K", self.k.len(), m * n),
+        ];
+        for (name, got, want) in shapes {
+            if got != want {
+                return Err(CoreError::simulation(format!(
+                    "{name} has {got} entries, expected {want} (n = {n} states, m = {m} inputs, p = {p} references)"
+                )));
+            }
+        }
+        for (name, v) in [
+            ("A", &self.a),
+            ("B", &self.b),
+            ("G", &self.g),
+            ("E", &self.e),
+            ("K", &self.k),
+        ] {
+            if v.iter().any(|x| !x.is_finite()) {
+                return Err(CoreError::non_finite(crate::ErrorKind::Simulation, name));
+            }
+        }
+        if let Some(inputs) = self.saturation.inputs() {
+            if inputs != m {
+                return Err(CoreError::simulation(format!(
+                    "saturation is for {inputs} inputs but the plant has {m}"
+                )));
+            }
+        }
+        if let Some(lag) = &self.lag {
+            if lag.len() != m || lag.iter().any(|t| !(t.is_finite() && *t > 0.0)) {
+                return Err(CoreError::simulation(format!(
+                    "actuator lag needs {m} positive finite time constants"
+                )));
+            }
+        }
+        Ok(())
+    }
+
+    /// State dimension integrated (plant states plus lag states).
+    pub fn dim(&self) -> usize {
+        self.n + if self.lag.is_some() { self.m } else { 0 }
+    }
+}
+
+/// Outcome of a run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct RunSummary {
+    /// Grid samples written (`n_steps + 1` unless the run diverged).
+    pub samples: usize,
+    pub diverged: bool,
+}
+
+/// Where a run writes its trajectory (row-major, one row per grid sample).
+pub struct Recording<'a> {
+    pub x: &'a mut [f64],
+    pub u: &'a mut [f64],
+    pub u_commanded: &'a mut [f64],
+}
+
+/// Run options: step, initial state (`n`, plus lag states start at the applied input) and the
+/// divergence limit on `max |x|`.
+#[derive(Clone, Debug)]
+pub struct RunOptions<'a> {
+    pub x0: &'a [f64],
+    pub divergence_limit: f64,
+}
+
+/// Simulate `cl` over the grid of `refs`; metrics go to `metrics`, the trajectory to `rec`.
+pub fn simulate(
+    cl: &ClosedLoop,
+    refs: &GridReference,
+    opts: &RunOptions,
+    rec: Option<Recording>,
+    metrics: &mut MetricsAccumulator,
+) -> Result<RunSummary, CoreError> {
+    cl.validate()?;
+    if refs.p != cl.p {
+        return Err(CoreError::simulation(format!(
+            "{} reference signals for {} tracked outputs",
+            refs.p, cl.p
+        )));
+    }
+    if !(refs.h > 0.0 && refs.h.is_finite()) {
+        return Err(CoreError::simulation(format!(
+            "dt must be positive and finite, got {}",
+            refs.h
+        )));
+    }
+    if opts.x0.len() != cl.n || opts.x0.iter().any(|v| !v.is_finite()) {
+        return Err(CoreError::simulation(format!(
+            "x0 must hold {} finite values",
+            cl.n
+        )));
+    }
+    if let Some(r) = &rec {
+        let rows = refs.n_steps + 1;
+        if r.x.len() < rows * cl.n || r.u.len() < rows * cl.m || r.u_commanded.len() < rows * cl.m {
+            return Err(CoreError::simulation(
+                "recording buffers too small for the grid",
+            ));
+        }
+    }
+    metrics.reset(&refs.shapes, cl.m, refs.h);
+    macro_rules! dispatch {
+        ($($d:literal)*) => {
+            match cl.dim() {
+                $($d => Kernel::<Const<$d>>::new(cl, refs.h, Const::<$d>).run(cl, refs, opts, rec, metrics),)*
+                d => Kernel::<Dyn>::new(cl, refs.h, Dyn(d)).run(cl, refs, opts, rec, metrics),
+            }
+        };
+    }
+    Ok(dispatch!(1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16))
+}
+
+/// The loop in integrated coordinates `z = [x; u_lag]`: `z' = Az z + Bz sat(-Kz z) + Gz r`.
+struct Kernel<D: Dim>
+where
+    DefaultAllocator: nalgebra::allocator::Allocator<D, D>
+        + nalgebra::allocator::Allocator<D, Dyn>
+        + nalgebra::allocator::Allocator<Dyn, D>
+        + nalgebra::allocator::Allocator<D>
+        + nalgebra::allocator::Allocator<Dyn>,
+{
+    az: OMatrix<f64, D, D>,
+    bz: OMatrix<f64, D, Dyn>,
+    kz: OMatrix<f64, Dyn, D>,
+    gz: OMatrix<f64, D, Dyn>,
+    ez: OMatrix<f64, Dyn, D>,
+    /// Collapsed LTI form: `P` and `[G0 G1 G2]`, when there is no saturation.
+    lti: Option<(OMatrix<f64, D, D>, OMatrix<f64, D, Dyn>)>,
+    dim: D,
+}
+
+impl<D: Dim> Kernel<D>
+where
+    DefaultAllocator: nalgebra::allocator::Allocator<D, D>
+        + nalgebra::allocator::Allocator<D, Dyn>
+        + nalgebra::allocator::Allocator<Dyn, D>
+        + nalgebra::allocator::Allocator<D>
+        + nalgebra::allocator::Allocator<Dyn>,
+{
+    fn new(cl: &ClosedLoop, h: f64, dim: D) -> Self {
+        let (n, m, p) = (cl.n, cl.m, cl.p);
+        let lag = cl.lag.as_deref();
+        // Plant block; with a lag the plant is driven by the lag states and the lag states by
+        // the saturated command.
+        let az =
+            OMatrix::<f64, D, D>::from_fn_generic(dim, dim, |i, j| match (i < n, j < n, lag) {
+                (true, true, _) => cl.a[i + j * n],
+                (true, false, Some(_)) => cl.b[i + (j - n) * n],
+                (false, false, Some(t)) if i == j => -1.0 / t[i - n],
+                _ => 0.0,
+            });
+        let bz = OMatrix::<f64, D, Dyn>::from_fn_generic(dim, Dyn(m), |i, j| match lag {
+            None => cl.b[i + j * n],
+            Some(t) => {
+                if i >= n && i - n == j {
+                    1.0 / t[j]
+                } else {
+                    0.0
+                }
+            }
+        });
+        let kz = OMatrix::<f64, Dyn, D>::from_fn_generic(Dyn(m), dim, |i, j| {
+            if j < n {
+                cl.k[i + j * m]
+            } else {
+                0.0
+            }
+        });
+        let gz = OMatrix::<f64, D, Dyn>::from_fn_generic(dim, Dyn(p), |i, j| {
+            if i < n {
+                cl.g[i + j * n]
+            } else {
+                0.0
+            }
+        });
+        let ez = OMatrix::<f64, Dyn, D>::from_fn_generic(Dyn(p), dim, |i, j| {
+            if j < n {
+                cl.e[i + j * p]
+            } else {
+                0.0
+            }
+        });
+        let lti = matches!(cl.saturation, Saturation::None).then(|| {
+            let hm = (&az - &bz * &kz) * h;
+            let h2 = &hm * &hm;
+            let h3 = &h2 * &hm;
+            let h4 = &h3 * &hm;
+            let eye = OMatrix::<f64, D, D>::identity_generic(dim, dim);
+            let pm = &eye + &hm + &h2 * 0.5 + &h3 * (1.0 / 6.0) + &h4 * (1.0 / 24.0);
+            let c = h / 6.0;
+            let g0 = (&eye + &hm + &h2 * 0.5 + &h3 * 0.25) * &gz * c;
+            let g1 = (&eye * 4.0 + &hm * 2.0 + &h2 * 0.5) * &gz * c;
+            let g2 = &gz * c;
+            let mut gall = OMatrix::<f64, D, Dyn>::zeros_generic(dim, Dyn(3 * p));
+            gall.columns_mut(0, p).copy_from(&g0);
+            gall.columns_mut(p, p).copy_from(&g1);
+            gall.columns_mut(2 * p, p).copy_from(&g2);
+            (pm, gall)
+        });
+        Self {
+            az,
+            bz,
+            kz,
+            gz,
+            ez,
+            lti,
+            dim,
+        }
+    }
+
+    fn run(
+        &self,
+        cl: &ClosedLoop,
+        refs: &GridReference,
+        opts: &RunOptions,
+        mut rec: Option<Recording>,
+        metrics: &mut MetricsAccumulator,
+    ) -> RunSummary {
+        let (n, m, p) = (cl.n, cl.m, cl.p);
+        let dim = self.dim;
+        let mut z = OVector::<f64, D>::zeros_generic(dim, Const::<1>);
+        let mut z_next = z.clone();
+        let mut stage = z.clone();
+        let mut acc = z.clone();
+        let mut u_cmd = DVector::<f64>::zeros(m);
+        let mut u_sat = DVector::<f64>::zeros(m);
+        let mut saturated = vec![false; m];
+        let mut y = DVector::<f64>::zeros(p);
+        let mut rvec = DVector::<f64>::zeros(3 * p);
+        let mut r = DVector::<f64>::zeros(p);
+        let mut scratch = vec![0.0; cl.saturation.actuators()];
+        for i in 0..n {
+            z[i] = opts.x0[i];
+        }
+        if cl.lag.is_some() {
+            u_cmd.gemv(-1.0, &self.kz, &z, 0.0);
+            cl.saturation.apply(
+                u_cmd.as_slice(),
+                u_sat.as_mut_slice(),
+                &mut saturated,
+                &mut scratch,
+            );
+            for j in 0..m {
+                z[n + j] = u_sat[j];
+            }
+        }
+        let limit = opts.divergence_limit;
+        let mut samples = 0;
+        for k in 0..=refs.n_steps {
+            // Outputs at grid point k.
+            u_cmd.gemv(-1.0, &self.kz, &z, 0.0);
+            cl.saturation.apply(
+                u_cmd.as_slice(),
+                u_sat.as_mut_slice(),
+                &mut saturated,
+                &mut scratch,
+            );
+            let applied: &[f64] = if cl.lag.is_some() {
+                &z.as_slice()[n..n + m]
+            } else {
+                u_sat.as_slice()
+            };
+            y.gemv(1.0, &self.ez, &z, 0.0);
+            let r_k = &refs.start[k * p..(k + 1) * p];
+            metrics.push(k, y.as_slice(), r_k, applied, &saturated);
+            if let Some(rec) = rec.as_mut() {
+                rec.x[k * n..(k + 1) * n].copy_from_slice(&z.as_slice()[..n]);
+                rec.u[k * m..(k + 1) * m].copy_from_slice(applied);
+                rec.u_commanded[k * m..(k + 1) * m].copy_from_slice(u_cmd.as_slice());
+            }
+            samples = k + 1;
+            if k == refs.n_steps {
+                break;
+            }
+            let (r0, rh, r1) = (
+                &refs.start[k * p..(k + 1) * p],
+                &refs.mid[k * p..(k + 1) * p],
+                &refs.end[k * p..(k + 1) * p],
+            );
+            match &self.lti {
+                Some((pm, gall)) => {
+                    rvec.as_mut_slice()[..p].copy_from_slice(r0);
+                    rvec.as_mut_slice()[p..2 * p].copy_from_slice(rh);
+                    rvec.as_mut_slice()[2 * p..].copy_from_slice(r1);
+                    z_next.gemv(1.0, pm, &z, 0.0);
+                    z_next.gemv(1.0, gall, &rvec, 1.0);
+                }
+                None => {
+                    let h = refs.h;
+                    // k1..k4 accumulated into acc with weights 1, 2, 2, 1.
+                    r.as_mut_slice().copy_from_slice(r0);
+                    self.deriv(
+                        cl,
+                        &z,
+                        &r,
+                        &mut acc,
+                        &mut u_cmd,
+                        &mut u_sat,
+                        &mut saturated,
+                        &mut scratch,
+                    );
+                    stage.copy_from(&z);
+                    stage.axpy(0.5 * h, &acc, 1.0);
+                    z_next.copy_from(&acc);
+                    r.as_mut_slice().copy_from_slice(rh);
+                    self.deriv(
+                        cl,
+                        &stage,
+                        &r,
+                        &mut acc,
+                        &mut u_cmd,
+                        &mut u_sat,
+                        &mut saturated,
+                        &mut scratch,
+                    );
+                    z_next.axpy(2.0, &acc, 1.0);
+                    stage.copy_from(&z);
+                    stage.axpy(0.5 * h, &acc, 1.0);
+                    self.deriv(
+                        cl,
+                        &stage,
+                        &r,
+                        &mut acc,
+                        &mut u_cmd,
+                        &mut u_sat,
+                        &mut saturated,
+                        &mut scratch,
+                    );
+                    z_next.axpy(2.0, &acc, 1.0);
+                    stage.copy_from(&z);
+                    stage.axpy(h, &acc, 1.0);
+                    r.as_mut_slice().copy_from_slice(r1);
+                    self.deriv(
+                        cl,
+                        &stage,
+                        &r,
+                        &mut acc,
+                        &mut u_cmd,
+                        &mut u_sat,
+                        &mut saturated,
+                        &mut scratch,
+                    );
+                    z_next.axpy(1.0, &acc, 1.0);
+                    // z_next = z + h/6 * sum
+                    z_next.axpy(1.0, &z, h / 6.0);
+                }
+            }
+            std::mem::swap(&mut z, &mut z_next);
+            if z.iter().any(|v| !(v.abs() <= limit)) {
+                return RunSummary {
+                    samples,
+                    diverged: true,
+                };
+            }
+        }
+        RunSummary {
+            samples,
+            diverged: false,
+        }
+    }
+
+    /// `out = Az z + Bz sat(-Kz z) + Gz r`.
+    #[allow(clippy::too_many_arguments)]
+    fn deriv(
+        &self,
+        cl: &ClosedLoop,
+        z: &OVector<f64, D>,
+        r: &DVector<f64>,
+        out: &mut OVector<f64, D>,
+        u_cmd: &mut DVector<f64>,
+        u_sat: &mut DVector<f64>,
+        saturated: &mut [bool],
+        scratch: &mut [f64],
+    ) {
+        u_cmd.gemv(-1.0, &self.kz, z, 0.0);
+        cl.saturation
+            .apply(u_cmd.as_slice(), u_sat.as_mut_slice(), saturated, scratch);
+        out.gemv(1.0, &self.az, z, 0.0);
+        out.gemv(1.0, &self.bz, u_sat, 1.0);
+        out.gemv(1.0, &self.gz, r, 1.0);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::metrics::Metrics;
+    use crate::reference::Signal;
+
+    /// Double integrator with an integrator on x0: states [x0, x1, xi], u = -K x.
+    fn tracking_loop(saturation: Saturation) -> ClosedLoop {
+        // x0' = x1, x1' = u, xi' = r - x0.
+        let a = vec![0.0, 0.0, -1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+        ClosedLoop {
+            n: 3,
+            m: 1,
+            p: 1,
+            a,
+            b: vec![0.0, 1.0, 0.0],
+            g: vec![0.0, 0.0, 1.0],
+            e: vec![1.0, 0.0, 0.0],
+            // Poles at -1, -2, -3: s^3 + 6 s^2 + 11 s + 6 -> K = [11, 6, -6].
+            k: vec![11.0, 6.0, -6.0],
+            saturation,
+            lag: None,
+        }
+    }
+
+    fn run(cl: &ClosedLoop, h: f64, n_steps: usize) -> (Vec<f64>, Metrics) {
+        let step = Signal::new(vec![1.0], vec![0.0], vec![1.0], 0.0).unwrap();
+        let (refs, _) = GridReference::sample(&[step], h, n_steps);
+        let rows = n_steps + 1;
+        let (mut x, mut u, mut uc) = (
+            vec![0.0; rows * cl.n],
+            vec![0.0; rows * cl.m],
+            vec![0.0; rows * cl.m],
+        );
+        let mut acc = MetricsAccumulator::default();
+        let opts = RunOptions {
+            x0: &[0.0; 3],
+            divergence_limit: 1e10,
+        };
+        let s = simulate(
+            cl,
+            &refs,
+            &opts,
+            Some(Recording {
+                x: &mut x,
+                u: &mut u,
+                u_commanded: &mut uc,
+            }),
+            &mut acc,
+        )
+        .unwrap();
+        assert_eq!(s.samples, rows);
+        let mut m = Metrics::default();
+        acc.finish(&mut m);
+        (x, m)
+    }
+
+    #[test]
+    fn collapsed_lti_equals_four_stage_rk4() {
+        let lti = tracking_loop(Saturation::None);
+        // Bounds never reached: the four-stage path on the same linear loop.
+        let wide = tracking_loop(Saturation::boxed(vec![-1e9], vec![1e9]).unwrap());
+        let (x1, m1) = run(&lti, 0.01, 1000);
+        let (x2, _) = run(&wide, 0.01, 1000);
+        let diff = x1
+            .iter()
+            .zip(&x2)
+            .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+        assert!(diff < 1e-13, "{diff}");
+        assert!(m1.outputs[0].steady_state_error.abs() < 1e-3);
+    }
+
+    #[test]
+    fn saturation_bounds_the_applied_input() {
+        let cl = tracking_loop(Saturation::boxed(vec![-0.5], vec![0.5]).unwrap());
+        let (_, m) = run(&cl, 0.01, 2000);
+        assert!(m.inputs[0].peak <= 0.5 + 1e-15);
+        assert!(m.inputs[0].saturated_fraction > 0.0);
+    }
+
+    #[test]
+    fn divergence_is_flagged() {
+        let mut cl = tracking_loop(Saturation::None);
+        cl.k = vec![-10.0, 0.0, 0.0];
+        let step = Signal::constant(1.0);
+        let (refs, _) = GridReference::sample(&[step], 0.1, 10_000);
+        let mut acc = MetricsAccumulator::default();
+        let opts = RunOptions {
+            x0: &[1.0, 0.0, 0.0],
+            divergence_limit: 1e6,
+        };
+        let s = simulate(&cl, &refs, &opts, None, &mut acc).unwrap();
+        assert!(s.diverged && s.samples < 10_001);
+    }
+
+    #[test]
+    fn allocation_saturation_clips_each_actuator() {
+        // Two actuators driving one input: u = f1 + f2, each |f| <= 1.
+        let s =
+            Saturation::allocation(1, vec![1.0, 1.0], vec![-1.0, -1.0], vec![1.0, 1.0]).unwrap();
+        let (mut u, mut sat, mut scratch) = ([0.0], [false], [0.0; 2]);
+        s.apply(&[5.0], &mut u, &mut sat, &mut scratch);
+        assert_eq!(u[0], 2.0);
+        assert!(sat[0]);
+        s.apply(&[1.5], &mut u, &mut sat, &mut scratch);
+        assert_eq!(u[0], 1.5);
+        assert!(!sat[0]);
+    }
+}
