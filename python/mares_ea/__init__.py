@@ -11,15 +11,22 @@ from ._core import EigenstructureError, SimulationError, SweepError
 from ._core import __version__ as __version__
 from .eigenstructure import EigenstructureDesign, EigenstructureWarning, assign_eigenstructure
 from .plant import LinearPlant, augment_integrators
+from .reference import Reference
+from .simulate import Saturation, Trajectory, TrajectoryMetrics, simulate
 
 __all__ = [
     "EigenstructureDesign",
     "EigenstructureError",
     "EigenstructureWarning",
     "LinearPlant",
+    "Reference",
+    "Saturation",
     "SimulationError",
     "SweepError",
+    "Trajectory",
+    "TrajectoryMetrics",
     "assign_eigenstructure",
     "augment_integrators",
     "mares",
+    "simulate",
 ]

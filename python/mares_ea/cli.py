@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
 from . import __version__
 
@@ -14,6 +15,22 @@ def _design(args: argparse.Namespace) -> int:
 
     design = mares.paper_design(method=args.method)
     print(design.report())
+    return 0
+
+
+def _reproduce(args: argparse.Namespace) -> int:
+    import time
+
+    from .report import reproduce
+
+    start = time.perf_counter()
+    reproduce(args.out)
+    print(
+        f"wrote {args.out}/report.md, metrics.json and figures "
+        f"in {time.perf_counter() - start:.1f} s",
+        file=sys.stderr,
+    )
+    print((Path(args.out) / "report.md").read_text())
     return 0
 
 
@@ -29,6 +46,13 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("design", help="design the paper's controller and print its report")
     p.add_argument("--method", choices=("cls", "projection"), default="cls")
     p.set_defaults(func=_design)
+
+    p = sub.add_parser(
+        "reproduce",
+        help="reproduce the paper (design, Figs. 3-5, claims, second integrator, saturation)",
+    )
+    p.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    p.set_defaults(func=_reproduce)
     return parser
 
 

@@ -24,6 +24,8 @@ from numpy.typing import NDArray
 from . import _core
 from .eigenstructure import EigenstructureDesign, Method, assign_eigenstructure
 from .plant import LinearPlant, augment_integrators
+from .reference import Reference
+from .simulate import Saturation
 
 __all__ = [
     "INPUT_NAMES",
@@ -35,10 +37,13 @@ __all__ = [
     "THRUSTER_LIMIT",
     "THRUSTER_NAMES",
     "MaresParameters",
+    "Scenario",
     "allocation_matrix",
     "diving_model",
     "paper_design",
     "paper_plant",
+    "scenario",
+    "thruster_saturation",
 ]
 
 STATE_NAMES = ("u", "w", "q", "theta", "z")
@@ -203,3 +208,59 @@ def paper_design(
             desired=PAPER_EIGENVECTORS,
             method=method,
         )
+
+
+def thruster_saturation(
+    limit: float = THRUSTER_LIMIT, params: MaresParameters | None = None
+) -> Saturation:
+    """The 4-thruster limits ``|F_i| <= limit`` (N) behind :func:`allocation_matrix`."""
+    p = params or MaresParameters()
+    return Saturation.actuators(allocation_matrix(p.l_v), limit)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A closed-loop test of the paper: references per tracked output and a duration."""
+
+    name: str
+    reference: dict[str, Reference]
+    t_final: float
+    description: str
+
+
+SLOPE_ANGLE = np.deg2rad(15.0)
+"""The paper's constant-slope bottom, 15 degrees, in radians."""
+
+
+def scenario(name: str, params: MaresParameters | None = None) -> Scenario:
+    """The paper's Section 5 scenarios, from rest at the linearisation point.
+
+    ``"depth_step"`` (Fig. 3): depth reference +1 m at t = 1 s, pitch reference 0; 20 s.
+    ``"slope"`` (Figs. 4-5): pitch reference +15 degrees (0.2618 rad) at t = 5 s; depth
+    reference 0 until 5 s, then a ramp of ``-u0 sin(15 deg)`` (-0.2588 m/s) until 20 s, then
+    held; 40 s.
+    """
+    u0 = (params or MaresParameters()).u0
+    if name == "depth_step":
+        return Scenario(
+            name,
+            {"theta": Reference.constant(0.0), "z": Reference.step(1.0, 1.0)},
+            20.0,
+            "depth reference step of +1 m at t = 1 s, pitch reference 0 (paper Fig. 3)",
+        )
+    if name == "slope":
+        rate = -u0 * float(np.sin(SLOPE_ANGLE))
+        return Scenario(
+            name,
+            {
+                "theta": Reference.step(5.0, float(SLOPE_ANGLE)),
+                "z": Reference.ramp(5.0, rate, end=20.0),
+            },
+            40.0,
+            "15-degree constant-slope bottom: pitch step to 15 deg at 5 s, depth ramp "
+            f"{rate:.4f} m/s from 5 s to 20 s (paper Figs. 4-5)",
+        )
+    raise ValueError(f"unknown scenario {name!r}: use 'depth_step' or 'slope'")
+
+
+SCENARIOS = ("depth_step", "slope")

@@ -10,6 +10,7 @@ use pyo3::prelude::*;
 mod convert;
 mod eigenstructure;
 mod mares;
+mod simulate;
 
 pyo3::create_exception!(
     _core,
@@ -49,5 +50,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("SweepError", py.get_type::<SweepError>())?;
     m.add_function(wrap_pyfunction!(eigenstructure::assign_eigenstructure, m)?)?;
     mares::register(m)?;
+    m.add_function(wrap_pyfunction!(simulate::simulate, m)?)?;
+    m.add_function(wrap_pyfunction!(simulate::reference_values, m)?)?;
     Ok(())
 }

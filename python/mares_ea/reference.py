@@ -1,0 +1,137 @@
+"""Reference signals for tracked outputs: steps, ramps, piecewise-linear and sampled signals.
+
+Every reference is a piecewise-linear function of time with possible jumps; references add
+(``Reference.step(5, 0.26) + Reference.ramp(5, -0.26, end=20)``) and scale. The simulator
+evaluates each RK4 step ``[t_k, t_k + h]`` on the signal *on that interval*: right limit at
+``t_k``, value at the midpoint, left limit at ``t_k + h``, so a jump on a grid point acts from
+that point on. A breakpoint between grid points is snapped to the nearest grid point (with a
+``RuntimeWarning``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from . import _core
+
+__all__ = ["Reference"]
+
+Component = tuple[list[float], list[float], list[float], float]
+
+
+def _finite(values: ArrayLike, name: str) -> NDArray[np.float64]:
+    arr = np.asarray(values, dtype=np.float64).reshape(-1)
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite (no NaN or Inf)")
+    return arr
+
+
+class Reference:
+    """A scalar reference signal ``r(t)``, the sum of its components.
+
+    Build with the class methods and combine with ``+``, ``-`` and scalar ``*``. Call it to
+    evaluate: ``ref(t)`` (right limits at jumps) or ``ref(t, side="left")``.
+    """
+
+    __slots__ = ("_parts",)
+
+    def __init__(self, parts: Sequence[Component] = ()) -> None:
+        self._parts: tuple[Component, ...] = tuple(parts)
+
+    # -- constructors ----------------------------------------------------------------------
+    @classmethod
+    def constant(cls, value: float) -> Reference:
+        """``r(t) = value``."""
+        (v,) = _finite([value], "value")
+        return cls([([0.0], [float(v)], [float(v)], 0.0)])
+
+    @classmethod
+    def step(cls, time: float, amplitude: float, initial: float = 0.0) -> Reference:
+        """``initial`` before ``time``, ``initial + amplitude`` from ``time`` on (s)."""
+        t, a, i = _finite([time, amplitude, initial], "step time, amplitude and initial value")
+        return cls([([float(t)], [float(i)], [float(i + a)], 0.0)])
+
+    @classmethod
+    def ramp(cls, start: float, slope: float, end: float | None = None) -> Reference:
+        """0 before ``start``, then rising with ``slope`` (units/s) until ``end`` (held after),
+        or forever when ``end`` is None."""
+        start_, slope_ = _finite([start, slope], "ramp start and slope")
+        if end is None:
+            return cls([([float(start_)], [0.0], [0.0], float(slope_))])
+        (end_,) = _finite([end], "ramp end")
+        if not end_ > start_:
+            raise ValueError(f"ramp end ({end_}) must be after its start ({start_})")
+        top = float(slope_ * (end_ - start_))
+        return cls([([float(start_), float(end_)], [0.0, top], [0.0, top], 0.0)])
+
+    @classmethod
+    def piecewise_linear(cls, times: ArrayLike, values: ArrayLike) -> Reference:
+        """Linear interpolation through ``(times, values)``, constant outside.
+
+        Repeat a time to make a jump: ``times=[0, 5, 5, 10]``, ``values=[0, 0, 1, 1]``.
+        """
+        t = _finite(times, "times")
+        v = _finite(values, "values")
+        if t.shape != v.shape or t.size == 0:
+            raise ValueError("times and values must be non-empty and of the same length")
+        if np.any(np.diff(t) < 0):
+            raise ValueError("times must be non-decreasing")
+        uniq, first = np.unique(t, return_index=True)
+        last = np.searchsorted(t, uniq, side="right") - 1
+        if np.any(last - first > 1):
+            raise ValueError("a time may appear at most twice (once for each side of a jump)")
+        return cls([(uniq.tolist(), v[first].tolist(), v[last].tolist(), 0.0)])
+
+    @classmethod
+    def sampled(cls, t: ArrayLike, values: ArrayLike) -> Reference:
+        """A signal sampled at times ``t`` (e.g. the simulation grid), linear between samples
+        (so RK4's midpoint sees the average of neighbouring samples)."""
+        t_ = _finite(t, "t")
+        if np.any(np.diff(t_) <= 0):
+            raise ValueError("sample times must be strictly increasing")
+        return cls.piecewise_linear(t_, values)
+
+    # -- algebra ---------------------------------------------------------------------------
+    def __add__(self, other: Reference | float) -> Reference:
+        if isinstance(other, (int, float, np.floating, np.integer)):
+            other = Reference.constant(float(other))
+        if not isinstance(other, Reference):
+            return NotImplemented
+        return Reference(self._parts + other._parts)
+
+    __radd__ = __add__
+
+    def __mul__(self, factor: float) -> Reference:
+        if not isinstance(factor, (int, float, np.floating, np.integer)):
+            return NotImplemented
+        f = float(factor)
+        return Reference(
+            [(t, [f * x for x in lv], [f * x for x in rv], f * s) for t, lv, rv, s in self._parts]
+        )
+
+    __rmul__ = __mul__
+
+    def __neg__(self) -> Reference:
+        return self * -1.0
+
+    def __sub__(self, other: Reference | float) -> Reference:
+        return self + (-other)
+
+    # -- evaluation ------------------------------------------------------------------------
+    def __call__(self, t: ArrayLike, side: Literal["left", "right"] = "right") -> NDArray[np.float64]:
+        """Values at times ``t``; at a jump, its right (default) or left limit."""
+        arr = np.asarray(t, dtype=np.float64)
+        out = _core.reference_values(list(self._parts), arr.reshape(-1), side)
+        return out.reshape(arr.shape)
+
+    @property
+    def components(self) -> tuple[Component, ...]:
+        """The ``(times, left, right, tail_slope)`` pieces whose sum is the signal."""
+        return self._parts
+
+    def __repr__(self) -> str:
+        return f"Reference({len(self._parts)} component(s))"

@@ -1,0 +1,310 @@
+"""The paper reproduction: ``mares-ea reproduce --out DIR``.
+
+Designs the paper's controller, simulates its Section 5 scenarios, checks its claims with
+numbers, goes beyond it (a second depth integrator, the paper's future work; the 10 N
+thruster limits) and writes ``report.md``, ``metrics.json`` and PNG figures.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import mares
+from .eigenstructure import EigenstructureDesign, assign_eigenstructure
+from .plant import augment_integrators
+from .simulate import Trajectory, simulate
+
+__all__ = ["NO_OVERSHOOT_TOLERANCE", "reproduce", "second_integrator_design"]
+
+NO_OVERSHOOT_TOLERANCE = 0.1
+"""Overshoot (% of the reference change) below which a response counts as overshoot-free
+(numerical rounding of a monotone response gives ~1e-12 %)."""
+
+SECOND_INTEGRATOR_EIGENVALUE = -1.2
+"""The eigenvalue added for the second depth integrator (chosen among -1, -1.2, -2.2, -4 as
+the one with the least pitch overshoot on the slope; see report)."""
+
+
+def second_integrator_design() -> EigenstructureDesign:
+    """The paper's future work: a second integrator on depth (``xi2_z' = xi_z``).
+
+    Table 2 eigenvalues plus :data:`SECOND_INTEGRATOR_EIGENVALUE`, Table 3 eigenvectors with
+    the new state free, the new column free.
+    """
+    plant = augment_integrators(mares.diving_model(), {"theta": 1, "z": 2})
+    desired = np.full((8, 8), complex(np.nan, 0.0))
+    desired[:7, :7] = mares.PAPER_EIGENVECTORS
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return assign_eigenstructure(
+            plant,
+            eigenvalues=np.r_[mares.PAPER_EIGENVALUES, SECOND_INTEGRATOR_EIGENVALUE],
+            desired=desired,
+        )
+
+
+def _json_safe(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_safe(v) for v in value]
+    if isinstance(value, (float, np.floating)):
+        v = float(value)
+        return v if math.isfinite(v) else ("inf" if v > 0 else "-inf" if v < 0 else None)
+    if isinstance(value, (np.integer,)):
+        return int(value)
+    if isinstance(value, np.bool_):
+        return bool(value)
+    return value
+
+
+def _plot_states(tr: Trajectory, path: Path, title: str) -> None:
+    import matplotlib.pyplot as plt
+
+    names = ["u", "w", "q", "theta", "z"]
+    fig, axes = plt.subplots(len(names), 1, figsize=(8, 9), sharex=True)
+    units = {"u": "m/s", "w": "m/s", "q": "rad/s", "theta": "rad", "z": "m"}
+    for ax, name in zip(axes, names, strict=True):
+        ax.plot(tr.t, tr.state(name), label=name)
+        if name in tr.output_names:
+            ax.plot(tr.t, tr.r[:, tr.output_names.index(name)], "--", label=f"r_{name}")
+        ax.set_ylabel(f"{name} [{units[name]}]")
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="right", fontsize=8)
+    axes[-1].set_xlabel("t [s]")
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _plot_errors(trajectories: dict[str, Trajectory], path: Path, title: str) -> None:
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
+    for label, tr in trajectories.items():
+        for ax, name in zip(axes, ("theta", "z"), strict=True):
+            ax.plot(tr.t, tr.error[:, tr.output_names.index(name)], label=label)
+    axes[0].set_ylabel("pitch error r - theta [rad]")
+    axes[1].set_ylabel("depth error r - z [m]")
+    axes[1].set_xlabel("t [s]")
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _plot_eigenvalues(design: EigenstructureDesign, path: Path) -> None:
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 3))
+    desired = mares.PAPER_EIGENVALUES.real
+    ax.plot(desired, np.zeros_like(desired), "o", mfc="none", ms=12, label="Table 2 desired")
+    obtained = mares.PAPER_OBTAINED_EIGENVALUES
+    ax.plot(obtained, 0.3 * np.ones_like(obtained), "s", label="Table 2 'obtained' (paper)")
+    eig = np.linalg.eigvals(design.closed_loop)
+    ax.plot(eig.real, eig.imag, "x", ms=9, label="eig(A - BK), this design")
+    ax.set_xlabel("Re")
+    ax.set_ylabel("Im")
+    ax.set_ylim(-0.5, 0.8)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title("Closed-loop eigenvalues")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _fmt(v: float, digits: int = 3) -> str:
+    if isinstance(v, float) and math.isnan(v):
+        return "n/a"
+    if isinstance(v, float) and math.isinf(v):
+        return "not settled"
+    return f"{v:.{digits}g}"
+
+
+def reproduce(out: str | Path) -> dict[str, Any]:
+    """Write the reproduction to ``out`` (created if needed); returns the metrics written to
+    ``metrics.json``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+
+    design = mares.paper_design()
+    design2 = second_integrator_design()
+    sat = mares.thruster_saturation()
+    runs: dict[str, dict[str, Trajectory]] = {}
+    for name in mares.SCENARIOS:
+        sc = mares.scenario(name)
+        runs[name] = {
+            "paper": simulate(design, None, sc.reference, sc.t_final),
+            "second_integrator": simulate(design2, None, sc.reference, sc.t_final),
+            "saturated": simulate(design, None, sc.reference, sc.t_final, saturation=sat),
+        }
+
+    _plot_states(runs["depth_step"]["paper"], out / "fig3_depth_step.png",
+                 "Depth step of +1 m at t = 1 s (paper Fig. 3)")
+    _plot_states(runs["slope"]["paper"], out / "fig4_slope_states.png",
+                 "15-degree slope: pitch step + depth ramp (paper Fig. 4)")
+    _plot_errors({"paper design": runs["slope"]["paper"],
+                  "second depth integrator": runs["slope"]["second_integrator"]},
+                 out / "fig5_slope_errors.png", "Tracking errors on the slope (paper Fig. 5)")
+    _plot_eigenvalues(design, out / "eigenvalues.png")
+    _plot_states(runs["depth_step"]["saturated"], out / "saturated_depth_step.png",
+                 "Depth step with 10 N thruster limits")
+    _plot_states(runs["slope"]["saturated"], out / "saturated_slope.png",
+                 "Slope with 10 N thruster limits")
+
+    metrics = {
+        "design": {
+            "requested_eigenvalues": design.requested_eigenvalues.real.tolist(),
+            "achieved_eigenvalues": design.eigenvalues.real.tolist(),
+            "max_eigenvalue_error": float(np.max(np.abs(design.eigenvalues - design.requested_eigenvalues))),
+            "paper_obtained_eigenvalues": mares.PAPER_OBTAINED_EIGENVALUES.tolist(),
+            "residuals": design.residuals.tolist(),
+            "condition_number": design.condition_number,
+            "K": design.K.tolist(),
+        },
+        "second_integrator_design": {
+            "eigenvalues": design2.eigenvalues.real.tolist(),
+            "condition_number": design2.condition_number,
+        },
+        "runs": {
+            sc: {label: tr.metrics().flat() | {"diverged": tr.diverged} for label, tr in trs.items()}
+            for sc, trs in runs.items()
+        },
+    }
+    (out / "metrics.json").write_text(json.dumps(_json_safe(metrics), indent=2) + "\n")
+    (out / "report.md").write_text(_report_text(design, design2, runs))
+    return metrics
+
+
+def _report_text(design: EigenstructureDesign, design2: EigenstructureDesign,
+                 runs: dict[str, dict[str, Trajectory]]) -> str:
+    tol = NO_OVERSHOOT_TOLERANCE
+    m = {sc: {k: tr.metrics() for k, tr in trs.items()} for sc, trs in runs.items()}
+    step, slope = m["depth_step"]["paper"], m["slope"]["paper"]
+    step2, slope2 = m["depth_step"]["second_integrator"], m["slope"]["second_integrator"]
+    ok = lambda cond: "**holds**" if cond else "**does not hold**"  # noqa: E731
+    tr_slope = runs["slope"]["paper"]
+    ramp = (tr_slope.t > 10.0) & (tr_slope.t <= 20.0)
+    pitch_ramp_err = float(np.max(np.abs(tr_slope.error[ramp, tr_slope.output_names.index("theta")])))
+    err = float(np.max(np.abs(design.eigenvalues - design.requested_eigenvalues)))
+    lines = [
+        "# Reproduction of the MARES pitch-depth EA controller",
+        "",
+        "Generated by `mares-ea reproduce`. Model: the paper's `A` (eq. 21) verbatim; `B` "
+        "reconstructed from estimated masses (the paper does not give it; see "
+        "`mares.MaresParameters.PROVENANCE`). Feedback `u = -K x` (the paper's `K` is the "
+        "negative of ours). RK4, dt = 0.01 s.",
+        "",
+        "## Eigenvalues (Table 2)",
+        "",
+        "| | " + " | ".join(f"l{i + 1}" for i in range(7)) + " |",
+        "|---|" + "---|" * 7,
+        "| desired | " + " | ".join(f"{v.real:g}" for v in design.requested_eigenvalues) + " |",
+        "| paper 'obtained' | " + " | ".join(f"{v:.2f}" for v in mares.PAPER_OBTAINED_EIGENVALUES) + " |",
+        "| this design | " + " | ".join(f"{v.real:.6f}" for v in design.eigenvalues) + " |",
+        "",
+        f"A full-state EA assigns the eigenvalues exactly (max error {err:.1e}); the paper's "
+        "-4.58 and -1.71 cannot come from `K = U V^-1` with full-state feedback (see "
+        "docs/paper-design.md). Eigenvector residuals per column: "
+        + ", ".join(f"{r:.3f}" for r in design.residuals)
+        + " (columns 1, 2, 6, 7 ask for entries tied by an integrator row). Eigenvector "
+        f"condition number {design.condition_number:.0f}. See `eigenvalues.png`.",
+        "",
+        "## The paper's claims, checked",
+        "",
+        "| claim | measured | verdict |",
+        "|---|---|---|",
+        f"| no overshoot in depth, depth step (Fig. 3) | {_fmt(step.outputs['z']['overshoot'])} % | "
+        f"{ok(step.outputs['z']['overshoot'] < tol)} |",
+        f"| no overshoot in depth, slope (Fig. 4) | {_fmt(slope.outputs['z']['overshoot'])} % | "
+        f"{ok(slope.outputs['z']['overshoot'] < tol)} |",
+        f"| no overshoot in pitch, slope (Fig. 4) | {_fmt(slope.outputs['theta']['overshoot'])} % | "
+        f"{ok(slope.outputs['theta']['overshoot'] < tol)} |",
+        f"| zero steady pitch error, slope (Fig. 5) | {_fmt(abs(slope.outputs['theta']['steady_state_error']))} rad "
+        f"at 40 s | {ok(abs(slope.outputs['theta']['steady_state_error']) < 1e-3)} |",
+        f"| zero pitch error during the ramp (Fig. 5) | max {_fmt(pitch_ramp_err)} rad for "
+        f"10 s < t <= 20 s | {ok(pitch_ramp_err < 1e-3)} |",
+        f"| depth error during the ramp below 0.25 m (Fig. 5) | max {_fmt(slope.outputs['z']['max_error'])} m, "
+        f"{_fmt(abs(slope.outputs['z']['ramp_end_error']))} m at the ramp end | "
+        f"{ok(slope.outputs['z']['max_error'] < 0.25)} |",
+        "",
+        f"Overshoot counts as absent below {tol} % of the reference change. Depth-step coupling "
+        f"into pitch: max |theta| = {_fmt(step.outputs['theta']['max_error'])} rad. Depth rise "
+        f"time {_fmt(step.outputs['z']['rise_time'])} s, settling (2 %) "
+        f"{_fmt(step.outputs['z']['settling_time'])} s. Peak generalised forces on the slope: "
+        + ", ".join(f"{k} {_fmt(v['peak'])}" for k, v in slope.inputs.items())
+        + " (N, N, N m). Figures: `fig3_depth_step.png`, `fig4_slope_states.png`, "
+        "`fig5_slope_errors.png`.",
+        "",
+        "Two claims differ in number. The depth ramp also pulls pitch off its reference "
+        "while the ramp lasts (the depth integrator's demand couples into pitch through "
+        "the achieved eigenvectors), and the steady error of a one-integrator loop to a "
+        "ramp depends on the gain, hence on `B`, which we had to reconstruct; with our `B` "
+        "both errors are larger than the paper shows. The qualitative claims (bounded errors "
+        "during the ramp that vanish when it ends, no overshoot) hold.",
+        "",
+        "## Beyond the paper: a second depth integrator (its future work)",
+        "",
+        f"States `[u, w, q, theta, z, xi_theta, xi_z, xi2_z]`, `xi2_z' = xi_z`; eigenvalues "
+        f"Table 2 plus {SECOND_INTEGRATOR_EIGENVALUE}, Table 3 eigenvectors (new entries free), "
+        f"condition number {design2.condition_number:.0f}.",
+        "",
+        "| slope scenario | one integrator (paper) | two integrators |",
+        "|---|---|---|",
+        f"| depth error at the ramp end | {_fmt(slope.outputs['z']['ramp_end_error'])} m | "
+        f"{_fmt(slope2.outputs['z']['ramp_end_error'])} m |",
+        f"| max depth error | {_fmt(slope.outputs['z']['max_error'])} m | {_fmt(slope2.outputs['z']['max_error'])} m |",
+        f"| depth overshoot | {_fmt(slope.outputs['z']['overshoot'])} % | {_fmt(slope2.outputs['z']['overshoot'])} % |",
+        f"| pitch overshoot | {_fmt(slope.outputs['theta']['overshoot'])} % | {_fmt(slope2.outputs['theta']['overshoot'])} % |",
+        f"| depth-step overshoot | {_fmt(step.outputs['z']['overshoot'])} % | {_fmt(step2.outputs['z']['overshoot'])} % |",
+        "",
+        "The second integrator removes the ramp error, but it **cannot** keep the no-overshoot "
+        "property, whatever the eigenstructure: at equilibrium `xi2_z' = xi_z = 0`, so "
+        "`xi_z(inf) - xi_z(0) = integral of (r_z - z) dt = 0`. After a depth step or a ramp "
+        "that stops, the error must change sign, i.e. depth overshoots. Removing the ramp "
+        "error without overshoot needs a two-degree-of-freedom structure (reference "
+        "feedforward of the ramp rate), not more integral action; that is not implemented "
+        "here.",
+        "",
+        "## With the 10 N thruster limits",
+        "",
+        "Each of the 4 thrusters limited to 10 N (allocation `X = F1 + F2`, `Z = F3 + F4`, "
+        "`M = l_v (F3 - F4)`); the commanded generalised force is allocated with minimum norm, "
+        "each thruster clipped.",
+        "",
+        "| scenario | depth overshoot | pitch overshoot | steady depth error | time saturated (Z) |",
+        "|---|---|---|---|---|",
+    ]
+    for sc in mares.SCENARIOS:
+        ms = m[sc]["saturated"]
+        lines.append(
+            f"| {sc} | {_fmt(ms.outputs['z']['overshoot'])} % | {_fmt(ms.outputs['theta']['overshoot'])} % | "
+            f"{_fmt(ms.outputs['z']['steady_state_error'])} m | {100 * ms.inputs['Z']['saturated_fraction']:.0f} % |"
+        )
+    peak_step = m["depth_step"]["paper"].inputs["Z"]["peak"]
+    sat_step = m["depth_step"]["saturated"].outputs["z"]["overshoot"]
+    lines += [
+        "",
+        f"No: the property does not survive saturation. Unsaturated, the depth step asks for "
+        f"a heave force of {_fmt(peak_step)} N, far above the 20 N the two vertical thrusters "
+        f"give; saturated, the integrators wind up and depth overshoots by {_fmt(sat_step)} %. "
+        "(The estimate of `B` matters here: a heavier vehicle asks for more force.) Figures "
+        "`saturated_depth_step.png`, `saturated_slope.png`. Anti-windup or slower "
+        "eigenvalues are needed before this controller meets the real thrusters.",
+        "",
+    ]
+    return "\n".join(lines)

@@ -1,0 +1,301 @@
+"""Closed-loop simulation with fixed-step classic RK4 (Rust core).
+
+The loop is ``x' = A x + B u + G r``, ``u = -K x`` over the full (augmented) state, with
+optional actuator saturation and a first-order actuator lag. See :func:`simulate`.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from . import _core
+from ._core import SimulationError
+from .plant import LinearPlant
+from .reference import Reference
+
+__all__ = [
+    "Saturation",
+    "SimulationError",
+    "Trajectory",
+    "TrajectoryMetrics",
+    "simulate",
+]
+
+
+@dataclass(frozen=True)
+class Saturation:
+    """Actuator limits applied to the commanded input ``u = -K x``.
+
+    Use :meth:`box` for per-input bounds or :meth:`actuators` for bounds on actuators behind
+    an allocation ``u = P f`` (the command is allocated with the minimum-norm ``f = P^+ u``,
+    each actuator clipped, and ``P f`` applied).
+    """
+
+    lower: tuple[float, ...]
+    upper: tuple[float, ...]
+    allocation: NDArray[np.float64] | None = field(default=None, compare=False)
+
+    @classmethod
+    def box(cls, lower: ArrayLike, upper: ArrayLike) -> Saturation:
+        """Per-input bounds ``lower <= u <= upper`` (each must contain 0)."""
+        lo = np.atleast_1d(np.asarray(lower, dtype=float))
+        hi = np.atleast_1d(np.asarray(upper, dtype=float))
+        return cls(tuple(lo.tolist()), tuple(hi.tolist()))
+
+    @classmethod
+    def symmetric(cls, limit: ArrayLike) -> Saturation:
+        """Per-input bounds ``|u| <= limit``."""
+        lim = np.atleast_1d(np.asarray(limit, dtype=float))
+        return cls.box(-lim, lim)
+
+    @classmethod
+    def actuators(cls, allocation: ArrayLike, limit: ArrayLike) -> Saturation:
+        """Bounds ``|f_a| <= limit`` on the actuators of ``u = allocation @ f``."""
+        P = np.array(allocation, dtype=float)
+        if P.ndim != 2:
+            raise SimulationError(f"allocation must be 2-D (inputs x actuators), got {P.shape}")
+        lim = np.broadcast_to(np.asarray(limit, dtype=float), (P.shape[1],))
+        return cls(tuple((-lim).tolist()), tuple(lim.tolist()), P)
+
+
+@dataclass(frozen=True)
+class TrajectoryMetrics:
+    """Time-domain metrics of a run (see ``mares_ea_core::metrics`` for definitions).
+
+    ``outputs[name]`` has ``overshoot`` and ``undershoot`` (% of the reference change),
+    ``rise_time`` (10-90 %, s), ``settling_time`` (2 % band after the last reference change,
+    s; inf if not settled), ``steady_state_error``, ``max_error`` (max ``|r - y|``) and
+    ``ramp_end_error`` (``r - y`` where the last ramp ends; NaN without a ramp). Quantities
+    relative to the reference change are NaN when the reference does not change.
+    ``inputs[name]`` has ``peak`` (max ``|u|`` applied) and ``saturated_fraction``.
+    """
+
+    outputs: dict[str, dict[str, float]]
+    inputs: dict[str, dict[str, float]]
+    diverged: bool
+
+    def flat(self) -> dict[str, float]:
+        """``{"overshoot_z": ..., "peak_X": ...}``: the names Monte Carlo sweeps use."""
+        out = {f"{k}_{o}": v for o, d in self.outputs.items() for k, v in d.items()}
+        out.update({f"{k}_{i}": v for i, d in self.inputs.items() for k, v in d.items()})
+        return out
+
+
+def _metrics(raw: Mapping[str, Any], outputs: Sequence[str], inputs: Sequence[str], diverged: bool) -> TrajectoryMetrics:
+    values = list(raw["values"])
+    on, inn = list(raw["output_names"]), list(raw["input_names"])
+    out: dict[str, dict[str, float]] = {}
+    k = 0
+    for name in outputs:
+        out[name] = dict(zip(on, values[k : k + len(on)], strict=True))
+        k += len(on)
+    ins: dict[str, dict[str, float]] = {}
+    for name in inputs:
+        ins[name] = dict(zip(inn, values[k : k + len(inn)], strict=True))
+        k += len(inn)
+    return TrajectoryMetrics(out, ins, diverged)
+
+
+@dataclass(frozen=True, eq=False)
+class Trajectory:
+    """A simulated closed-loop run on the grid ``t_k = k dt``.
+
+    Attributes
+    ----------
+    t : (N,) ndarray, s
+    x : (N, n) ndarray
+        States, including integrator states, in ``state_names`` order.
+    u, u_commanded : (N, m) ndarray
+        Applied (saturated, lagged) and commanded ``-K x`` inputs.
+    r, y : (N, p) ndarray
+        References (right limits at the grid points) and tracked outputs ``E x``.
+    diverged : bool
+        True if the run stopped because ``max |x|`` exceeded the divergence limit (or became
+        non-finite); the arrays then end at the last finite sample.
+    """
+
+    t: NDArray[np.float64]
+    x: NDArray[np.float64]
+    u: NDArray[np.float64]
+    u_commanded: NDArray[np.float64]
+    r: NDArray[np.float64]
+    y: NDArray[np.float64]
+    state_names: tuple[str, ...]
+    input_names: tuple[str, ...]
+    output_names: tuple[str, ...]
+    diverged: bool
+    _metrics: TrajectoryMetrics = field(repr=False)
+
+    def metrics(self) -> TrajectoryMetrics:
+        """Overshoot, rise and settling time, errors per output; peak and saturation per input."""
+        return self._metrics
+
+    def state(self, name: str) -> NDArray[np.float64]:
+        """The time series of one state by name."""
+        return self.x[:, self.state_names.index(name)]
+
+    @property
+    def error(self) -> NDArray[np.float64]:
+        """Tracking errors ``r - y``, (N, p)."""
+        return self.r - self.y
+
+
+def _references(reference: Any, plant: LinearPlant) -> list[Reference]:
+    p = plant.n_outputs
+    if reference is None:
+        refs: list[Any] = [0.0] * p
+    elif isinstance(reference, (Reference, int, float)):
+        refs = [reference]
+    elif isinstance(reference, Mapping):
+        unknown = set(reference) - set(plant.output_names)
+        if unknown:
+            raise SimulationError(
+                f"references given for {sorted(unknown)}, but the tracked outputs are "
+                f"{list(plant.output_names)}"
+            )
+        refs = [reference.get(name, 0.0) for name in plant.output_names]
+    else:
+        refs = list(reference)
+    if len(refs) != p:
+        raise SimulationError(
+            f"{len(refs)} reference(s) for {p} tracked output(s) {list(plant.output_names)}"
+        )
+    out = []
+    for r in refs:
+        if isinstance(r, Reference):
+            out.append(r)
+        elif isinstance(r, (int, float, np.floating, np.integer)):
+            out.append(Reference.constant(float(r)))
+        else:
+            raise SimulationError(f"a reference must be a Reference or a number, got {type(r).__name__}")
+    return out
+
+
+def simulate(
+    plant: LinearPlant | Any,
+    K: ArrayLike | None,
+    reference: Reference | Sequence[Reference | float] | Mapping[str, Reference | float] | None,
+    t_final: float,
+    *,
+    dt: float = 0.01,
+    x0: ArrayLike | None = None,
+    saturation: Saturation | None = None,
+    lag: float | ArrayLike | None = None,
+    divergence_limit: float = 1e10,
+) -> Trajectory:
+    """Simulate the closed loop ``x' = A x + B u + G r``, ``u = -K x`` with classic RK4.
+
+    Parameters
+    ----------
+    plant : LinearPlant or EigenstructureDesign
+        The plant (with integrators, if it tracks references). Given a design, ``K`` may be
+        None and the design's gain and plant are used.
+    K : (m, n) array_like
+        State-feedback gain (``u = -K x``).
+    reference : Reference, number, sequence, or mapping output name -> Reference
+        One reference per tracked output (``plant.output_names``); a number is a constant.
+    t_final : float
+        Duration, s. The grid is ``t_k = k dt`` for ``k = 0..ceil(t_final / dt)``.
+    dt : float, default 0.01
+        RK4 step, s.
+    x0 : (n,) array_like, optional
+        Initial state (default zeros: at rest at the linearisation point).
+    saturation : Saturation, optional
+        Actuator limits; without them the loop is linear and the exact collapsed form of RK4
+        is used (one matrix-vector product per step).
+    lag : float or (m,) array_like, optional
+        First-order actuator time constants (s): ``T u' = sat(u_cmd) - u``.
+    divergence_limit : float, default 1e10
+        The run stops (and is flagged ``diverged``) when ``max |x|`` exceeds this.
+
+    Returns
+    -------
+    Trajectory
+
+    Raises
+    ------
+    SimulationError
+        Bad shapes or values, ``dt <= 0``, a grid too large to record (over 2 GiB), bounds
+        that exclude 0.
+    """
+    from .eigenstructure import EigenstructureDesign
+
+    if isinstance(plant, EigenstructureDesign):
+        if K is None:
+            K = plant.K
+        plant = plant.plant
+    plant = LinearPlant.coerce(plant)
+    if K is None:
+        raise SimulationError("give the gain K (or pass an EigenstructureDesign as plant)")
+    Kmat = np.array(K, dtype=np.float64)
+    n, m = plant.n_states, plant.n_inputs
+    if Kmat.shape != (m, n):
+        raise SimulationError(f"K must be ({m}, {n}) for this plant, got {Kmat.shape}")
+    for name, value in (("t_final", t_final), ("dt", dt), ("divergence_limit", divergence_limit)):
+        if not (isinstance(value, (int, float, np.floating)) and math.isfinite(value) and value > 0):
+            raise SimulationError(f"{name} must be a positive finite number, got {value!r}")
+    n_steps = math.ceil(t_final / dt - 1e-9)
+    if n_steps > 2**40:
+        raise SimulationError(f"t_final / dt = {t_final / dt:.3g} steps is too many; increase dt")
+    x0v = np.zeros(n) if x0 is None else np.array(x0, dtype=np.float64).reshape(-1)
+    if x0v.shape != (n,) or not np.all(np.isfinite(x0v)):
+        raise SimulationError(f"x0 must be {n} finite values")
+    refs = _references(reference, plant)
+    bounds = None
+    allocation = None
+    if saturation is not None:
+        bounds = (list(saturation.lower), list(saturation.upper))
+        allocation = saturation.allocation
+    lag_v = None
+    if lag is not None:
+        lag_v = np.broadcast_to(np.asarray(lag, dtype=float), (m,)).tolist()
+    raw = _core.simulate(
+        plant.A,
+        plant.B,
+        plant.G,
+        plant.E,
+        Kmat,
+        [list(r.components) for r in refs],
+        float(dt),
+        int(n_steps),
+        x0v.tolist(),
+        bounds,
+        allocation,
+        lag_v,
+        float(divergence_limit),
+    )
+    if raw["snapped"]:
+        warnings.warn(
+            f"a reference breakpoint is not on the time grid (dt = {dt}); it was moved to the "
+            "nearest grid point",
+            RuntimeWarning,
+            stacklevel=2,
+        )
+    if raw["diverged"]:
+        warnings.warn(
+            f"the trajectory diverged (max |x| > {divergence_limit:g}) at t = "
+            f"{raw['t'][-1] + dt:.4g} s; arrays end at the last finite sample",
+            RuntimeWarning,
+            stacklevel=2,
+        )
+    x = raw["x"]
+    return Trajectory(
+        t=raw["t"],
+        x=x,
+        u=raw["u"],
+        u_commanded=raw["u_commanded"],
+        r=raw["r"],
+        y=x @ plant.E.T,
+        state_names=plant.state_names,
+        input_names=plant.input_names,
+        output_names=plant.output_names,
+        diverged=bool(raw["diverged"]),
+        _metrics=_metrics(raw["metrics"], plant.output_names, plant.input_names, bool(raw["diverged"])),
+    )

@@ -1,0 +1,152 @@
+//! Binding of the RK4 closed-loop simulator and of reference-signal evaluation.
+
+use numpy::ndarray::Array2;
+use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1, PyReadonlyArray2};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+use mares_ea_core::metrics::{Metrics, MetricsAccumulator, INPUT_METRIC_NAMES, OUTPUT_METRIC_NAMES};
+use mares_ea_core::reference::{GridReference, Side, Signal};
+use mares_ea_core::simulate::{
+    recording_bytes, simulate as run, ClosedLoop, Recording, RunOptions, Saturation, MAX_RECORDING_BYTES,
+};
+
+use crate::convert::col_major;
+use crate::{to_py_err, SimulationError};
+
+/// One component of a reference: `(times, left, right, tail_slope)`.
+pub type Component = (Vec<f64>, Vec<f64>, Vec<f64>, f64);
+
+pub fn signal(parts: Vec<Component>) -> PyResult<Signal> {
+    let signals = parts
+        .into_iter()
+        .map(|(t, l, r, s)| Signal::new(t, l, r, s))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(to_py_err)?;
+    Ok(if signals.is_empty() { Signal::constant(0.0) } else { Signal::sum(&signals) })
+}
+
+/// Values of a reference at times `t` (left or right limits at breakpoints).
+#[pyfunction]
+#[pyo3(signature = (parts, t, side="right"))]
+pub fn reference_values<'py>(
+    py: Python<'py>,
+    parts: Vec<Component>,
+    t: PyReadonlyArray1<'py, f64>,
+    side: &str,
+) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    let side = match side {
+        "left" => Side::Left,
+        "right" => Side::Right,
+        other => return Err(SimulationError::new_err(format!("side must be 'left' or 'right', got {other:?}"))),
+    };
+    let s = signal(parts)?;
+    Ok(t.as_array().iter().map(|&ti| s.value(ti, side)).collect::<Vec<f64>>().into_pyarray(py))
+}
+
+pub fn saturation_from(
+    m: usize,
+    bounds: Option<(Vec<f64>, Vec<f64>)>,
+    allocation: Option<PyReadonlyArray2<'_, f64>>,
+) -> PyResult<Saturation> {
+    match (bounds, allocation) {
+        (None, _) => Ok(Saturation::None),
+        (Some((lo, hi)), None) => {
+            if lo.len() != m {
+                return Err(SimulationError::new_err(format!("{} input bounds for {m} inputs", lo.len())));
+            }
+            Saturation::boxed(lo, hi).map_err(to_py_err)
+        }
+        (Some((lo, hi)), Some(p)) => {
+            let (rows, _, p) = col_major(&p);
+            if rows != m {
+                return Err(SimulationError::new_err(format!(
+                    "allocation matrix has {rows} rows for {m} inputs"
+                )));
+            }
+            Saturation::allocation(m, p, lo, hi).map_err(to_py_err)
+        }
+    }
+}
+
+pub fn metrics_dict<'py>(py: Python<'py>, m: &Metrics) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    let mut flat = vec![0.0; m.outputs.len() * OUTPUT_METRIC_NAMES.len() + m.inputs.len() * INPUT_METRIC_NAMES.len()];
+    m.flatten(&mut flat);
+    d.set_item("values", flat)?;
+    d.set_item("output_names", OUTPUT_METRIC_NAMES.to_vec())?;
+    d.set_item("input_names", INPUT_METRIC_NAMES.to_vec())?;
+    Ok(d)
+}
+
+/// Run one simulation; returns a dict of arrays, metrics and flags.
+#[pyfunction]
+#[pyo3(signature = (a, b, g, e, k, references, dt, n_steps, x0, bounds=None, allocation=None, lag=None, divergence_limit=1e10))]
+#[allow(clippy::too_many_arguments)]
+pub fn simulate<'py>(
+    py: Python<'py>,
+    a: PyReadonlyArray2<'py, f64>,
+    b: PyReadonlyArray2<'py, f64>,
+    g: PyReadonlyArray2<'py, f64>,
+    e: PyReadonlyArray2<'py, f64>,
+    k: PyReadonlyArray2<'py, f64>,
+    references: Vec<Vec<Component>>,
+    dt: f64,
+    n_steps: usize,
+    x0: Vec<f64>,
+    bounds: Option<(Vec<f64>, Vec<f64>)>,
+    allocation: Option<PyReadonlyArray2<'py, f64>>,
+    lag: Option<Vec<f64>>,
+    divergence_limit: f64,
+) -> PyResult<Bound<'py, PyDict>> {
+    let (n, _, a) = col_major(&a);
+    let (_, m, b) = col_major(&b);
+    let (_, p, g) = col_major(&g);
+    let (_, _, e) = col_major(&e);
+    let (_, _, k) = col_major(&k);
+    let saturation = saturation_from(m, bounds, allocation)?;
+    let cl = ClosedLoop { n, m, p, a, b, g, e, k, saturation, lag };
+    cl.validate().map_err(to_py_err)?;
+    if !(dt > 0.0 && dt.is_finite()) {
+        return Err(SimulationError::new_err(format!("dt must be positive and finite, got {dt}")));
+    }
+    let bytes = recording_bytes(n_steps as u64, n as u64, m as u64, p as u64);
+    if bytes > MAX_RECORDING_BYTES {
+        return Err(SimulationError::new_err(format!(
+            "{n_steps} steps would need {:.1} GiB to record the trajectory (limit {} GiB); \
+             increase dt or shorten t_final",
+            bytes as f64 / (1u64 << 30) as f64,
+            MAX_RECORDING_BYTES >> 30
+        )));
+    }
+    if references.len() != p {
+        return Err(SimulationError::new_err(format!("{} references for {p} tracked outputs", references.len())));
+    }
+    let signals = references.into_iter().map(signal).collect::<PyResult<Vec<_>>>()?;
+    let rows = n_steps + 1;
+    let (mut x, mut u, mut uc) = (vec![0.0; rows * n], vec![0.0; rows * m], vec![0.0; rows * m]);
+    let (summary, metrics, refs, snapped) = py.detach(|| {
+        let (refs, snapped) = GridReference::sample(&signals, dt, n_steps);
+        let mut acc = MetricsAccumulator::default();
+        let opts = RunOptions { x0: &x0, divergence_limit };
+        let rec = Recording { x: &mut x, u: &mut u, u_commanded: &mut uc };
+        let summary = run(&cl, &refs, &opts, Some(rec), &mut acc);
+        let mut metrics = Metrics::default();
+        acc.finish(&mut metrics);
+        (summary, metrics, refs, snapped)
+    });
+    let summary = summary.map_err(to_py_err)?;
+    let s = summary.samples;
+    let out = PyDict::new(py);
+    let t: Vec<f64> = (0..s).map(|i| i as f64 * dt).collect();
+    out.set_item("t", t.into_pyarray(py))?;
+    let table = |data: Vec<f64>, cols: usize| Array2::from_shape_vec((rows, cols), data).expect("sized").slice_move(numpy::ndarray::s![..s, ..]);
+    out.set_item("x", table(x, n).into_pyarray(py))?;
+    out.set_item("u", table(u, m).into_pyarray(py))?;
+    out.set_item("u_commanded", table(uc, m).into_pyarray(py))?;
+    out.set_item("r", table(refs.start, p).into_pyarray(py))?;
+    out.set_item("diverged", summary.diverged)?;
+    out.set_item("snapped", snapped)?;
+    out.set_item("metrics", metrics_dict(py, &metrics)?)?;
+    Ok(out)
+}
