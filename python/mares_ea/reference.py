@@ -122,7 +122,9 @@ class Reference:
         return self + (-other)
 
     # -- evaluation ------------------------------------------------------------------------
-    def __call__(self, t: ArrayLike, side: Literal["left", "right"] = "right") -> NDArray[np.float64]:
+    def __call__(
+        self, t: ArrayLike, side: Literal["left", "right"] = "right"
+    ) -> NDArray[np.float64]:
         """Values at times ``t``; at a jump, its right (default) or left limit."""
         arr = np.asarray(t, dtype=np.float64)
         out = _core.reference_values(list(self._parts), arr.reshape(-1), side)

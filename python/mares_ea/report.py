@@ -153,24 +153,41 @@ def reproduce(out: str | Path) -> dict[str, Any]:
             "saturated": simulate(design, None, sc.reference, sc.t_final, saturation=sat),
         }
 
-    _plot_states(runs["depth_step"]["paper"], out / "fig3_depth_step.png",
-                 "Depth step of +1 m at t = 1 s (paper Fig. 3)")
-    _plot_states(runs["slope"]["paper"], out / "fig4_slope_states.png",
-                 "15-degree slope: pitch step + depth ramp (paper Fig. 4)")
-    _plot_errors({"paper design": runs["slope"]["paper"],
-                  "second depth integrator": runs["slope"]["second_integrator"]},
-                 out / "fig5_slope_errors.png", "Tracking errors on the slope (paper Fig. 5)")
+    _plot_states(
+        runs["depth_step"]["paper"],
+        out / "fig3_depth_step.png",
+        "Depth step of +1 m at t = 1 s (paper Fig. 3)",
+    )
+    _plot_states(
+        runs["slope"]["paper"],
+        out / "fig4_slope_states.png",
+        "15-degree slope: pitch step + depth ramp (paper Fig. 4)",
+    )
+    _plot_errors(
+        {
+            "paper design": runs["slope"]["paper"],
+            "second depth integrator": runs["slope"]["second_integrator"],
+        },
+        out / "fig5_slope_errors.png",
+        "Tracking errors on the slope (paper Fig. 5)",
+    )
     _plot_eigenvalues(design, out / "eigenvalues.png")
-    _plot_states(runs["depth_step"]["saturated"], out / "saturated_depth_step.png",
-                 "Depth step with 10 N thruster limits")
-    _plot_states(runs["slope"]["saturated"], out / "saturated_slope.png",
-                 "Slope with 10 N thruster limits")
+    _plot_states(
+        runs["depth_step"]["saturated"],
+        out / "saturated_depth_step.png",
+        "Depth step with 10 N thruster limits",
+    )
+    _plot_states(
+        runs["slope"]["saturated"], out / "saturated_slope.png", "Slope with 10 N thruster limits"
+    )
 
     metrics = {
         "design": {
             "requested_eigenvalues": design.requested_eigenvalues.real.tolist(),
             "achieved_eigenvalues": design.eigenvalues.real.tolist(),
-            "max_eigenvalue_error": float(np.max(np.abs(design.eigenvalues - design.requested_eigenvalues))),
+            "max_eigenvalue_error": float(
+                np.max(np.abs(design.eigenvalues - design.requested_eigenvalues))
+            ),
             "paper_obtained_eigenvalues": mares.PAPER_OBTAINED_EIGENVALUES.tolist(),
             "residuals": design.residuals.tolist(),
             "condition_number": design.condition_number,
@@ -181,7 +198,9 @@ def reproduce(out: str | Path) -> dict[str, Any]:
             "condition_number": design2.condition_number,
         },
         "runs": {
-            sc: {label: tr.metrics().flat() | {"diverged": tr.diverged} for label, tr in trs.items()}
+            sc: {
+                label: tr.metrics().flat() | {"diverged": tr.diverged} for label, tr in trs.items()
+            }
             for sc, trs in runs.items()
         },
     }
@@ -190,8 +209,11 @@ def reproduce(out: str | Path) -> dict[str, Any]:
     return metrics
 
 
-def _report_text(design: EigenstructureDesign, design2: EigenstructureDesign,
-                 runs: dict[str, dict[str, Trajectory]]) -> str:
+def _report_text(
+    design: EigenstructureDesign,
+    design2: EigenstructureDesign,
+    runs: dict[str, dict[str, Trajectory]],
+) -> str:
     tol = NO_OVERSHOOT_TOLERANCE
     m = {sc: {k: tr.metrics() for k, tr in trs.items()} for sc, trs in runs.items()}
     step, slope = m["depth_step"]["paper"], m["slope"]["paper"]
@@ -199,7 +221,9 @@ def _report_text(design: EigenstructureDesign, design2: EigenstructureDesign,
     ok = lambda cond: "**holds**" if cond else "**does not hold**"  # noqa: E731
     tr_slope = runs["slope"]["paper"]
     ramp = (tr_slope.t > 10.0) & (tr_slope.t <= 20.0)
-    pitch_ramp_err = float(np.max(np.abs(tr_slope.error[ramp, tr_slope.output_names.index("theta")])))
+    pitch_ramp_err = float(
+        np.max(np.abs(tr_slope.error[ramp, tr_slope.output_names.index("theta")]))
+    )
     err = float(np.max(np.abs(design.eigenvalues - design.requested_eigenvalues)))
     lines = [
         "# Reproduction of the MARES pitch-depth EA controller",
@@ -214,7 +238,9 @@ def _report_text(design: EigenstructureDesign, design2: EigenstructureDesign,
         "| | " + " | ".join(f"l{i + 1}" for i in range(7)) + " |",
         "|---|" + "---|" * 7,
         "| desired | " + " | ".join(f"{v.real:g}" for v in design.requested_eigenvalues) + " |",
-        "| paper 'obtained' | " + " | ".join(f"{v:.2f}" for v in mares.PAPER_OBTAINED_EIGENVALUES) + " |",
+        "| paper 'obtained' | "
+        + " | ".join(f"{v:.2f}" for v in mares.PAPER_OBTAINED_EIGENVALUES)
+        + " |",
         "| this design | " + " | ".join(f"{v.real:.6f}" for v in design.eigenvalues) + " |",
         "",
         f"A full-state EA assigns the eigenvalues exactly (max error {err:.1e}); the paper's "

@@ -44,7 +44,8 @@ class Saturation:
 
     @classmethod
     def box(cls, lower: ArrayLike, upper: ArrayLike) -> Saturation:
-        """Per-input bounds ``lower <= u <= upper`` (each must contain 0)."""
+        """Per-input bounds ``lower <= u <= upper`` (each must contain 0; scalars apply to
+        every input)."""
         lo = np.atleast_1d(np.asarray(lower, dtype=float))
         hi = np.atleast_1d(np.asarray(upper, dtype=float))
         return cls(tuple(lo.tolist()), tuple(hi.tolist()))
@@ -88,7 +89,9 @@ class TrajectoryMetrics:
         return out
 
 
-def _metrics(raw: Mapping[str, Any], outputs: Sequence[str], inputs: Sequence[str], diverged: bool) -> TrajectoryMetrics:
+def _metrics(
+    raw: Mapping[str, Any], outputs: Sequence[str], inputs: Sequence[str], diverged: bool
+) -> TrajectoryMetrics:
     values = list(raw["values"])
     on, inn = list(raw["output_names"]), list(raw["input_names"])
     out: dict[str, dict[str, float]] = {}
@@ -174,7 +177,9 @@ def _references(reference: Any, plant: LinearPlant) -> list[Reference]:
         elif isinstance(r, (int, float, np.floating, np.integer)):
             out.append(Reference.constant(float(r)))
         else:
-            raise SimulationError(f"a reference must be a Reference or a number, got {type(r).__name__}")
+            raise SimulationError(
+                f"a reference must be a Reference or a number, got {type(r).__name__}"
+            )
     return out
 
 
@@ -239,7 +244,9 @@ def simulate(
     if Kmat.shape != (m, n):
         raise SimulationError(f"K must be ({m}, {n}) for this plant, got {Kmat.shape}")
     for name, value in (("t_final", t_final), ("dt", dt), ("divergence_limit", divergence_limit)):
-        if not (isinstance(value, (int, float, np.floating)) and math.isfinite(value) and value > 0):
+        if not (
+            isinstance(value, (int, float, np.floating)) and math.isfinite(value) and value > 0
+        ):
             raise SimulationError(f"{name} must be a positive finite number, got {value!r}")
     n_steps = math.ceil(t_final / dt - 1e-9)
     if n_steps > 2**40:
@@ -251,8 +258,11 @@ def simulate(
     bounds = None
     allocation = None
     if saturation is not None:
-        bounds = (list(saturation.lower), list(saturation.upper))
         allocation = saturation.allocation
+        lo, hi = np.asarray(saturation.lower), np.asarray(saturation.upper)
+        if allocation is None and lo.size == 1:
+            lo, hi = np.repeat(lo, m), np.repeat(hi, m)
+        bounds = (lo.tolist(), hi.tolist())
     lag_v = None
     if lag is not None:
         lag_v = np.broadcast_to(np.asarray(lag, dtype=float), (m,)).tolist()
@@ -297,5 +307,7 @@ def simulate(
         input_names=plant.input_names,
         output_names=plant.output_names,
         diverged=bool(raw["diverged"]),
-        _metrics=_metrics(raw["metrics"], plant.output_names, plant.input_names, bool(raw["diverged"])),
+        _metrics=_metrics(
+            raw["metrics"], plant.output_names, plant.input_names, bool(raw["diverged"])
+        ),
     )

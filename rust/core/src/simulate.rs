@@ -299,6 +299,8 @@ pub fn simulate(
     Ok(dispatch!(1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16))
 }
 
+type Collapsed<D> = (OMatrix<f64, D, D>, OMatrix<f64, D, Dyn>);
+
 /// The loop in integrated coordinates `z = [x; u_lag]`: `z' = Az z + Bz sat(-Kz z) + Gz r`.
 struct Kernel<D: Dim>
 where
@@ -313,8 +315,8 @@ where
     kz: OMatrix<f64, Dyn, D>,
     gz: OMatrix<f64, D, Dyn>,
     ez: OMatrix<f64, Dyn, D>,
-    /// Collapsed LTI form: `P` and `[G0 G1 G2]`, when there is no saturation.
-    lti: Option<(OMatrix<f64, D, D>, OMatrix<f64, D, Dyn>)>,
+    /// Collapsed LTI form `(P, [G0 G1 G2])`, when there is no saturation.
+    lti: Option<Collapsed<D>>,
     dim: D,
 }
 
@@ -535,7 +537,7 @@ where
                 }
             }
             std::mem::swap(&mut z, &mut z_next);
-            if z.iter().any(|v| !(v.abs() <= limit)) {
+            if z.iter().any(|v| v.is_nan() || v.abs() > limit) {
                 return RunSummary {
                     samples,
                     diverged: true,

@@ -5,10 +5,13 @@ use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use mares_ea_core::metrics::{Metrics, MetricsAccumulator, INPUT_METRIC_NAMES, OUTPUT_METRIC_NAMES};
+use mares_ea_core::metrics::{
+    Metrics, MetricsAccumulator, INPUT_METRIC_NAMES, OUTPUT_METRIC_NAMES,
+};
 use mares_ea_core::reference::{GridReference, Side, Signal};
 use mares_ea_core::simulate::{
-    recording_bytes, simulate as run, ClosedLoop, Recording, RunOptions, Saturation, MAX_RECORDING_BYTES,
+    recording_bytes, simulate as run, ClosedLoop, Recording, RunOptions, Saturation,
+    MAX_RECORDING_BYTES,
 };
 
 use crate::convert::col_major;
@@ -23,7 +26,11 @@ pub fn signal(parts: Vec<Component>) -> PyResult<Signal> {
         .map(|(t, l, r, s)| Signal::new(t, l, r, s))
         .collect::<Result<Vec<_>, _>>()
         .map_err(to_py_err)?;
-    Ok(if signals.is_empty() { Signal::constant(0.0) } else { Signal::sum(&signals) })
+    Ok(if signals.is_empty() {
+        Signal::constant(0.0)
+    } else {
+        Signal::sum(&signals)
+    })
 }
 
 /// Values of a reference at times `t` (left or right limits at breakpoints).
@@ -38,10 +45,18 @@ pub fn reference_values<'py>(
     let side = match side {
         "left" => Side::Left,
         "right" => Side::Right,
-        other => return Err(SimulationError::new_err(format!("side must be 'left' or 'right', got {other:?}"))),
+        other => {
+            return Err(SimulationError::new_err(format!(
+                "side must be 'left' or 'right', got {other:?}"
+            )))
+        }
     };
     let s = signal(parts)?;
-    Ok(t.as_array().iter().map(|&ti| s.value(ti, side)).collect::<Vec<f64>>().into_pyarray(py))
+    Ok(t.as_array()
+        .iter()
+        .map(|&ti| s.value(ti, side))
+        .collect::<Vec<f64>>()
+        .into_pyarray(py))
 }
 
 pub fn saturation_from(
@@ -53,7 +68,10 @@ pub fn saturation_from(
         (None, _) => Ok(Saturation::None),
         (Some((lo, hi)), None) => {
             if lo.len() != m {
-                return Err(SimulationError::new_err(format!("{} input bounds for {m} inputs", lo.len())));
+                return Err(SimulationError::new_err(format!(
+                    "{} input bounds for {m} inputs",
+                    lo.len()
+                )));
             }
             Saturation::boxed(lo, hi).map_err(to_py_err)
         }
@@ -71,7 +89,11 @@ pub fn saturation_from(
 
 pub fn metrics_dict<'py>(py: Python<'py>, m: &Metrics) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
-    let mut flat = vec![0.0; m.outputs.len() * OUTPUT_METRIC_NAMES.len() + m.inputs.len() * INPUT_METRIC_NAMES.len()];
+    let mut flat = vec![
+        0.0;
+        m.outputs.len() * OUTPUT_METRIC_NAMES.len()
+            + m.inputs.len() * INPUT_METRIC_NAMES.len()
+    ];
     m.flatten(&mut flat);
     d.set_item("values", flat)?;
     d.set_item("output_names", OUTPUT_METRIC_NAMES.to_vec())?;
@@ -105,10 +127,23 @@ pub fn simulate<'py>(
     let (_, _, e) = col_major(&e);
     let (_, _, k) = col_major(&k);
     let saturation = saturation_from(m, bounds, allocation)?;
-    let cl = ClosedLoop { n, m, p, a, b, g, e, k, saturation, lag };
+    let cl = ClosedLoop {
+        n,
+        m,
+        p,
+        a,
+        b,
+        g,
+        e,
+        k,
+        saturation,
+        lag,
+    };
     cl.validate().map_err(to_py_err)?;
     if !(dt > 0.0 && dt.is_finite()) {
-        return Err(SimulationError::new_err(format!("dt must be positive and finite, got {dt}")));
+        return Err(SimulationError::new_err(format!(
+            "dt must be positive and finite, got {dt}"
+        )));
     }
     let bytes = recording_bytes(n_steps as u64, n as u64, m as u64, p as u64);
     if bytes > MAX_RECORDING_BYTES {
@@ -120,16 +155,33 @@ pub fn simulate<'py>(
         )));
     }
     if references.len() != p {
-        return Err(SimulationError::new_err(format!("{} references for {p} tracked outputs", references.len())));
+        return Err(SimulationError::new_err(format!(
+            "{} references for {p} tracked outputs",
+            references.len()
+        )));
     }
-    let signals = references.into_iter().map(signal).collect::<PyResult<Vec<_>>>()?;
+    let signals = references
+        .into_iter()
+        .map(signal)
+        .collect::<PyResult<Vec<_>>>()?;
     let rows = n_steps + 1;
-    let (mut x, mut u, mut uc) = (vec![0.0; rows * n], vec![0.0; rows * m], vec![0.0; rows * m]);
+    let (mut x, mut u, mut uc) = (
+        vec![0.0; rows * n],
+        vec![0.0; rows * m],
+        vec![0.0; rows * m],
+    );
     let (summary, metrics, refs, snapped) = py.detach(|| {
         let (refs, snapped) = GridReference::sample(&signals, dt, n_steps);
         let mut acc = MetricsAccumulator::default();
-        let opts = RunOptions { x0: &x0, divergence_limit };
-        let rec = Recording { x: &mut x, u: &mut u, u_commanded: &mut uc };
+        let opts = RunOptions {
+            x0: &x0,
+            divergence_limit,
+        };
+        let rec = Recording {
+            x: &mut x,
+            u: &mut u,
+            u_commanded: &mut uc,
+        };
         let summary = run(&cl, &refs, &opts, Some(rec), &mut acc);
         let mut metrics = Metrics::default();
         acc.finish(&mut metrics);
@@ -140,7 +192,11 @@ pub fn simulate<'py>(
     let out = PyDict::new(py);
     let t: Vec<f64> = (0..s).map(|i| i as f64 * dt).collect();
     out.set_item("t", t.into_pyarray(py))?;
-    let table = |data: Vec<f64>, cols: usize| Array2::from_shape_vec((rows, cols), data).expect("sized").slice_move(numpy::ndarray::s![..s, ..]);
+    let table = |data: Vec<f64>, cols: usize| {
+        Array2::from_shape_vec((rows, cols), data)
+            .expect("sized")
+            .slice_move(numpy::ndarray::s![..s, ..])
+    };
     out.set_item("x", table(x, n).into_pyarray(py))?;
     out.set_item("u", table(u, m).into_pyarray(py))?;
     out.set_item("u_commanded", table(uc, m).into_pyarray(py))?;

@@ -1,0 +1,43 @@
+"""Tests of mares_ea.report and the command line."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+from mares_ea.cli import main
+
+
+def test_reproduce_writes_report_metrics_and_figures(tmp_path):
+    out = tmp_path / "rep"
+    assert main(["reproduce", "--out", str(out)]) == 0
+    for name in (
+        "fig3_depth_step.png",
+        "fig4_slope_states.png",
+        "fig5_slope_errors.png",
+        "eigenvalues.png",
+        "saturated_depth_step.png",
+        "saturated_slope.png",
+    ):
+        data = (out / name).read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000, name
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["runs"]["slope"]["paper"]["overshoot_z"] < 0.1
+    assert abs(metrics["runs"]["slope"]["second_integrator"]["ramp_end_error_z"]) < 1e-4
+    text = (out / "report.md").read_text()
+    assert "no overshoot in depth" in text and "second depth integrator" in text
+
+
+def test_design_command_prints_report(capsys):
+    assert main(["design"]) == 0
+    assert "tied by the 'xi_theta' row" in capsys.readouterr().out
+
+
+def test_module_entry_point_and_errors():
+    r = subprocess.run(
+        [sys.executable, "-m", "mares_ea", "--version"], capture_output=True, text=True
+    )
+    assert r.returncode == 0 and "mares-ea" in r.stdout
+    r = subprocess.run([sys.executable, "-m", "mares_ea", "nope"], capture_output=True, text=True)
+    assert r.returncode == 2 and "invalid choice" in r.stderr

@@ -1,0 +1,182 @@
+"""Tests of mares_ea.simulate: accuracy against the exact solution, metrics, saturation, errors."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+import scipy.linalg
+
+import mares_ea as ea
+from mares_ea import LinearPlant, Reference, Saturation, SimulationError, mares, simulate
+
+
+def exact_solution(plant, K, reference, t_final, dt):
+    """Exact solution for references linear inside each step (first-order-hold expm)."""
+    n, p = plant.n_states, plant.n_outputs
+    M = plant.A - plant.B @ K
+    big = np.zeros((n + 2 * p, n + 2 * p))
+    big[:n, :n] = M * dt
+    big[:n, n : n + p] = plant.G * dt
+    big[n : n + p, n + p :] = np.eye(p)
+    F = scipy.linalg.expm(big)
+    Phi, Ga, Gb = F[:n, :n], F[:n, n : n + p], F[:n, n + p :]
+    steps = round(t_final / dt)
+    t = np.arange(steps + 1) * dt
+    refs = [reference[name] for name in plant.output_names]
+    right = np.array([r(t, "right") for r in refs]).T
+    left = np.array([r(t, "left") for r in refs]).T
+    x = np.zeros((steps + 1, n))
+    for k in range(steps):
+        x[k + 1] = Phi @ x[k] + Ga @ right[k] + Gb @ (left[k + 1] - right[k])
+    return x
+
+
+@pytest.mark.parametrize("name", ["depth_step", "slope"])
+def test_rk4_matches_exact_solution_to_1e_6(name):
+    design = mares.paper_design()
+    sc = mares.scenario(name)
+    tr = simulate(design, None, sc.reference, sc.t_final, dt=0.01)
+    exact = exact_solution(design.plant, design.K, sc.reference, sc.t_final, 0.01)
+    assert np.max(np.abs(tr.x - exact)) < 1e-6
+
+
+def test_rk4_is_fourth_order():
+    design = mares.paper_design()
+    sc = mares.scenario("slope")
+    errors = []
+    for dt in (0.04, 0.02):
+        tr = simulate(design, None, sc.reference, sc.t_final, dt=dt)
+        errors.append(
+            np.max(
+                np.abs(tr.x - exact_solution(design.plant, design.K, sc.reference, sc.t_final, dt))
+            )
+        )
+    assert 12 < errors[0] / errors[1] < 20  # 2^4 = 16
+
+
+def first_order(tau):
+    # x' = (r - x) / tau, no feedback: the reference drives the state directly.
+    return LinearPlant([[-1 / tau]], [[0.0]], ["x"], E=[[1.0]], G=[[1 / tau]])
+
+
+def test_first_order_step_rise_and_settling_time():
+    tau = 0.5
+    tr = simulate(first_order(tau), [[0.0]], Reference.step(1.0, 1.0), 6.0, dt=0.001)
+    m = tr.metrics().outputs["x"]
+    assert m["rise_time"] == pytest.approx(tau * np.log(9), abs=1e-4)
+    assert m["settling_time"] == pytest.approx(tau * np.log(50), abs=1e-4)
+    assert m["overshoot"] == pytest.approx(0.0, abs=1e-9)
+    assert m["steady_state_error"] == pytest.approx(np.exp(-5 / tau), rel=1e-3)
+    assert m["max_error"] == pytest.approx(1.0)
+
+
+def test_ramp_end_error_of_first_order_lag():
+    tau = 0.5
+    ref = Reference.ramp(1.0, 2.0, end=5.0)
+    tr = simulate(first_order(tau), [[0.0]], ref, 10.0, dt=0.001)
+    # A first-order lag trails a ramp of slope s by s * tau (minus a decaying transient).
+    expected = 2.0 * tau * (1 - np.exp(-4.0 / tau))
+    assert tr.metrics().outputs["x"]["ramp_end_error"] == pytest.approx(expected, rel=1e-6)
+
+
+def test_paper_no_overshoot_claim_nominal():
+    design = mares.paper_design()
+    for name in mares.SCENARIOS:
+        sc = mares.scenario(name)
+        m = simulate(design, None, sc.reference, sc.t_final).metrics().outputs
+        assert m["z"]["overshoot"] < 0.1
+        if name == "slope":
+            assert m["theta"]["overshoot"] < 0.1
+
+
+def test_thruster_saturation_is_respected():
+    design = mares.paper_design()
+    sc = mares.scenario("depth_step")
+    sat = mares.thruster_saturation(10.0)
+    tr = simulate(design, None, sc.reference, sc.t_final, saturation=sat)
+    thrust = tr.u @ np.linalg.pinv(mares.allocation_matrix()).T
+    assert np.max(np.abs(thrust)) <= 10.0 + 1e-9
+    assert np.max(np.abs(tr.u_commanded[:, 1])) > 20.0  # the command asked for more
+    assert tr.metrics().inputs["Z"]["saturated_fraction"] > 0.5
+
+
+def test_box_saturation_and_lag():
+    design = mares.paper_design()
+    sc = mares.scenario("depth_step")
+    sat = Saturation.symmetric([20.0, 20.0, 5.0])
+    tr = simulate(design, None, sc.reference, sc.t_final, saturation=sat, lag=0.1)
+    assert np.all(np.abs(tr.u) <= np.array([20.0, 20.0, 5.0]) + 1e-12)
+    # A lag smooths the applied input: it starts at the saturated command of x0 (zero).
+    assert tr.u[0].tolist() == [0.0, 0.0, 0.0]
+
+
+def test_lagged_linear_loop_matches_four_stage_path():
+    design = mares.paper_design()
+    sc = mares.scenario("slope")
+    a = simulate(design, None, sc.reference, sc.t_final, lag=0.05)
+    b = simulate(
+        design, None, sc.reference, sc.t_final, lag=0.05, saturation=Saturation.symmetric(1e9)
+    )
+    assert np.max(np.abs(a.x - b.x)) < 1e-10
+
+
+def test_divergence_is_flagged_and_arrays_are_finite():
+    plant = mares.paper_plant()
+    K = np.zeros((3, 7))
+    K[2, 3] = -50.0  # positive pitch feedback
+    with pytest.warns(RuntimeWarning, match="diverged"):
+        tr = simulate(plant, K, [0.0, 1.0], 200.0, x0=[0, 0, 0, 0.1, 0, 0, 0], divergence_limit=1e6)
+    assert tr.diverged and tr.metrics().diverged
+    assert np.all(np.isfinite(tr.x)) and len(tr.t) == len(tr.x) < 20001
+
+
+def test_off_grid_step_is_snapped_with_warning():
+    with pytest.warns(RuntimeWarning, match="not on the time grid"):
+        tr = simulate(first_order(1.0), [[0.0]], Reference.step(1.004, 1.0), 2.0, dt=0.01)
+    assert tr.r[100, 0] == 1.0 and tr.r[99, 0] == 0.0
+
+
+def test_references_by_name_and_trajectory_accessors():
+    design = mares.paper_design()
+    tr = simulate(design, None, {"z": Reference.step(1.0, 1.0)}, 5.0)
+    assert tr.output_names == ("theta", "z")
+    assert np.array_equal(tr.state("z"), tr.y[:, 1])
+    assert tr.error.shape == (501, 2)
+    assert set(tr.metrics().flat()) >= {"overshoot_z", "settling_time_theta", "peak_X"}
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match_"),
+    [
+        ({"dt": 0.0}, "dt must be a positive"),
+        ({"dt": float("nan")}, "dt must be a positive"),
+        ({"t_final": -1.0}, "t_final must be a positive"),
+        ({"x0": [np.nan] * 7}, "x0 must be 7 finite"),
+        ({"K": np.zeros((2, 7))}, r"K must be \(3, 7\)"),
+        ({"K": np.full((3, 7), np.inf)}, "NaN or Inf"),
+        ({"t_final": 1e8, "dt": 1e-3}, "GiB"),
+        ({"reference": [0.0]}, "1 reference"),
+        ({"reference": {"depth": 1.0}}, "tracked outputs are"),
+        ({"saturation": Saturation.box([1, 1, 1], [2, 2, 2])}, "lower <= 0 <= upper"),
+        ({"lag": -1.0}, "positive finite time constants"),
+    ],
+)
+def test_bad_input(kwargs, match_):
+    design = mares.paper_design()
+    args = {"plant": design.plant, "K": design.K, "reference": [0.0, 1.0], "t_final": 1.0, **kwargs}
+    with pytest.raises(SimulationError, match=match_):
+        simulate(**args)
+
+
+def test_simulation_error_is_value_error():
+    assert issubclass(ea.SimulationError, ValueError)
+
+
+def test_no_warnings_for_clean_run():
+    design = mares.paper_design()
+    sc = mares.scenario("slope")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        simulate(design, None, sc.reference, sc.t_final)
