@@ -5,6 +5,9 @@
 use criterion::{criterion_group, criterion_main, Criterion};
 use std::hint::black_box;
 
+use mares_ea_core::metrics::MetricsAccumulator;
+use mares_ea_core::reference::{GridReference, Signal};
+use mares_ea_core::simulate::{simulate, ClosedLoop, RunOptions, Saturation};
 use mares_ea_core::{mares, Complex, Designer, Method, Problem};
 
 /// The paper's 7-state tracking plant, column-major.
@@ -78,5 +81,80 @@ fn bench_design(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, bench_design);
+/// The paper's slope scenario (40 s): pitch step to 15 deg at 5 s, depth ramp 5..20 s.
+fn slope_references(h: f64) -> GridReference {
+    let angle = 15f64.to_radians();
+    let pitch = Signal::new(vec![5.0], vec![0.0], vec![angle], 0.0).unwrap();
+    let depth_end = -angle.sin() * 15.0;
+    let depth = Signal::new(
+        vec![5.0, 20.0],
+        vec![0.0, depth_end],
+        vec![0.0, depth_end],
+        0.0,
+    )
+    .unwrap();
+    GridReference::sample(&[pitch, depth], h, (40.0 / h).round() as usize).0
+}
+
+/// The paper design's closed loop, column-major.
+fn paper_closed_loop(saturation: Saturation) -> ClosedLoop {
+    let (a, b) = paper_plant();
+    let (lams, desired) = paper_specification();
+    let design = Designer::new()
+        .design(&Problem {
+            n: 7,
+            m: 3,
+            a: &a,
+            b: &b,
+            eigenvalues: &lams,
+            desired: Some(&desired),
+            weights: None,
+            method: Method::Cls,
+            state_names: &[],
+        })
+        .unwrap();
+    let mut g = vec![0.0; 14];
+    g[5] = 1.0;
+    g[6 + 7] = 1.0;
+    let mut e = vec![0.0; 14];
+    e[3 * 2] = 1.0; // theta
+    e[1 + 4 * 2] = 1.0; // z
+    ClosedLoop {
+        n: 7,
+        m: 3,
+        p: 2,
+        a,
+        b,
+        g,
+        e,
+        k: design.k,
+        saturation,
+        lag: None,
+    }
+}
+
+fn bench_simulate(c: &mut Criterion) {
+    let refs = slope_references(0.01);
+    let mut group = c.benchmark_group("simulate_slope_40s_dt0.01");
+    let mut p = vec![0.0; 12];
+    mares::allocation(0.45, &mut p);
+    let thrusters = Saturation::allocation(3, p, vec![-10.0; 4], vec![10.0; 4]).unwrap();
+    for (name, sat) in [
+        ("linear", Saturation::None),
+        ("thruster_saturation", thrusters),
+    ] {
+        let cl = paper_closed_loop(sat);
+        let mut acc = MetricsAccumulator::default();
+        let opts = RunOptions {
+            x0: &[0.0; 7],
+            divergence_limit: 1e10,
+        };
+        group.bench_function(name, |bench| {
+            bench.iter(|| simulate(black_box(&cl), &refs, &opts, None, &mut acc).unwrap())
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, bench_design, bench_simulate);
 criterion_main!(benches);

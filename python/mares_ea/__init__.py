@@ -10,6 +10,16 @@ from . import mares
 from ._core import EigenstructureError, SimulationError, SweepError
 from ._core import __version__ as __version__
 from .eigenstructure import EigenstructureDesign, EigenstructureWarning, assign_eigenstructure
+from .montecarlo import (
+    Fixed,
+    Normal,
+    SweepResult,
+    SweepSummary,
+    TruncatedNormal,
+    Uncertainty,
+    Uniform,
+    monte_carlo,
+)
 from .plant import LinearPlant, augment_integrators
 from .reference import Reference
 from .simulate import Saturation, Trajectory, TrajectoryMetrics, simulate
@@ -18,15 +28,23 @@ __all__ = [
     "EigenstructureDesign",
     "EigenstructureError",
     "EigenstructureWarning",
+    "Fixed",
     "LinearPlant",
+    "Normal",
     "Reference",
     "Saturation",
     "SimulationError",
     "SweepError",
+    "SweepResult",
+    "SweepSummary",
     "Trajectory",
     "TrajectoryMetrics",
+    "TruncatedNormal",
+    "Uncertainty",
+    "Uniform",
     "assign_eigenstructure",
     "augment_integrators",
     "mares",
+    "monte_carlo",
     "simulate",
 ]

@@ -1,6 +1,6 @@
 """Type stubs of the Rust extension module ``mares_ea._core`` (checked by mypy stubtest)."""
 
-from typing import Any
+from typing import Any, final
 
 import numpy as np
 from numpy.typing import NDArray
@@ -11,6 +11,7 @@ __all__ = [
     "EigenstructureError",
     "SimulationError",
     "SweepError",
+    "SweepPlan",
     "__version__",
     "assign_eigenstructure",
     "mares_allocation",
@@ -61,3 +62,35 @@ def simulate(
     lag: list[float] | None = None,
     divergence_limit: float = 1e10,
 ) -> dict[str, Any]: ...
+
+@final
+class SweepPlan:
+    """A validated Monte Carlo sweep; ``run`` computes the rows of an index range."""
+
+    def __new__(
+        cls,
+        distributions: list[tuple[str, float, float, float, float]],
+        seed: int,
+        a_aug: NDArray[np.float64],
+        g: NDArray[np.float64],
+        e: NDArray[np.float64],
+        *,
+        model: str = "mares",
+        model_a: NDArray[np.float64] | None = None,
+        model_b: NDArray[np.float64] | None = None,
+        entries: list[tuple[bool, int, int]] = ...,
+        k: NDArray[np.float64] | None = None,
+        eigenvalues: NDArray[np.complex128] | None = None,
+        desired: NDArray[np.complex128] | None = None,
+        weights: NDArray[np.float64] | None = None,
+        method: str = "cls",
+        references: list[list[_Component]] | None = None,
+        dt: float = 0.01,
+        n_steps: int = 0,
+        saturation: tuple[str, float, list[float], list[float], NDArray[np.float64] | None]
+        | None = None,
+        divergence_limit: float = 1e10,
+    ) -> SweepPlan: ...
+    def layout(self) -> dict[str, int]: ...
+    def run(self, start: int, count: int, workers: int) -> NDArray[np.float64]: ...
+    def parameters(self, start: int, count: int) -> NDArray[np.float64]: ...

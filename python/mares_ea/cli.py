@@ -34,6 +34,39 @@ def _reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
+def _sweep(args: argparse.Namespace) -> int:
+    import time
+
+    from . import mares
+    from .montecarlo import monte_carlo
+
+    design = mares.paper_design()
+    start = time.perf_counter()
+    result = monte_carlo(
+        design,
+        mares.uncertainty(args.relative),
+        scenario=args.scenario,
+        n_samples=args.samples,
+        seed=args.seed,
+        mode=args.mode,
+        workers=args.workers,
+        backend=args.backend,
+        progress=not args.quiet,
+        saturation="thrusters" if args.saturation else None,
+    )
+    elapsed = time.perf_counter() - start
+    if args.out:
+        result.save(args.out)
+        print(f"wrote {args.out}", file=sys.stderr)
+    print(
+        f"{args.samples} samples, +/-{100 * args.relative:g} % on every MARES parameter, "
+        f"mode {args.mode}, scenario {args.scenario or 'none'}, seed {args.seed}: "
+        f"{elapsed:.2f} s ({args.samples / elapsed:,.0f} samples/s)"
+    )
+    print(result.summary())
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="mares-ea",
@@ -53,6 +86,22 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
     p.set_defaults(func=_reproduce)
+
+    p = sub.add_parser(
+        "sweep",
+        help="Monte Carlo robustness sweep of the paper's controller over model uncertainty",
+    )
+    p.add_argument("--samples", type=int, default=10_000, metavar="N")
+    p.add_argument("--relative", type=float, default=0.2, help="uniform +/- fraction (0.2)")
+    p.add_argument("--mode", choices=("fixed", "redesign"), default="fixed")
+    p.add_argument("--scenario", choices=("depth_step", "slope"), default=None)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--workers", type=int, default=None, help="threads (default: all cores)")
+    p.add_argument("--backend", choices=("local", "dask"), default="local")
+    p.add_argument("--saturation", action="store_true", help="apply the 10 N thruster limits")
+    p.add_argument("--out", metavar="FILE", help="write the result (.npz, SweepResult.load)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_sweep)
     return parser
 
 

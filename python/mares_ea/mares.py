@@ -16,7 +16,7 @@ Fossen's ``z' = w - u0 theta``; it is reproduced verbatim.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, fields
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -44,6 +44,7 @@ __all__ = [
     "paper_plant",
     "scenario",
     "thruster_saturation",
+    "uncertainty",
 ]
 
 STATE_NAMES = ("u", "w", "q", "theta", "z")
@@ -264,3 +265,11 @@ def scenario(name: str, params: MaresParameters | None = None) -> Scenario:
 
 
 SCENARIOS = ("depth_step", "slope")
+
+
+def uncertainty(relative: float = 0.2) -> Any:
+    """Uniform ``+/- relative`` uncertainty on each of the 11 physical parameters
+    (:data:`PARAMETER_NAMES`), for :func:`mares_ea.monte_carlo`."""
+    from .montecarlo import Uncertainty
+
+    return Uncertainty(dict.fromkeys(PARAMETER_NAMES, float(relative)))

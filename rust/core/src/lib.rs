@@ -10,6 +10,7 @@ pub mod eigenstructure;
 pub mod error;
 pub mod mares;
 pub mod metrics;
+pub mod montecarlo;
 pub mod reference;
 pub mod simulate;
 pub mod spectrum;

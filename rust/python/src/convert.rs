@@ -1,33 +1,58 @@
 //! numpy <-> column-major conversions.
 
 use numpy::ndarray::{Array1, Array2};
-use numpy::{Complex64, IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
+use numpy::{
+    Complex64, IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2,
+    PyUntypedArrayMethods,
+};
 use pyo3::prelude::*;
 
 use mares_ea_core::Complex;
 
-/// Column-major copy of a 2-D array of any memory layout.
-pub fn col_major(a: &PyReadonlyArray2<'_, f64>) -> (usize, usize, Vec<f64>) {
-    let v = a.as_array();
-    let (r, c) = v.dim();
-    (r, c, v.t().iter().copied().collect())
+/// Reading an unaligned buffer (e.g. one unpickled out-of-band) would be undefined
+/// behaviour, so such arrays are refused with a message instead.
+fn check_aligned(aligned: bool) -> PyResult<()> {
+    if aligned {
+        Ok(())
+    } else {
+        Err(pyo3::exceptions::PyValueError::new_err(
+            "array memory is not aligned; pass np.require(array, requirements='A')",
+        ))
+    }
 }
 
-pub fn col_major_complex(a: &PyReadonlyArray2<'_, Complex64>) -> (usize, usize, Vec<Complex>) {
+/// Column-major copy of a 2-D array of any memory layout.
+pub fn col_major(a: &PyReadonlyArray2<'_, f64>) -> PyResult<(usize, usize, Vec<f64>)> {
+    check_aligned(a.is_aligned())?;
     let v = a.as_array();
     let (r, c) = v.dim();
-    (
+    Ok((r, c, v.t().iter().copied().collect()))
+}
+
+pub fn col_major_complex(
+    a: &PyReadonlyArray2<'_, Complex64>,
+) -> PyResult<(usize, usize, Vec<Complex>)> {
+    check_aligned(a.is_aligned())?;
+    let v = a.as_array();
+    let (r, c) = v.dim();
+    Ok((
         r,
         c,
         v.t().iter().map(|z| Complex::new(z.re, z.im)).collect(),
-    )
+    ))
 }
 
-pub fn complex_vec(a: &PyReadonlyArray1<'_, Complex64>) -> Vec<Complex> {
-    a.as_array()
+pub fn complex_vec(a: &PyReadonlyArray1<'_, Complex64>) -> PyResult<Vec<Complex>> {
+    check_aligned(a.is_aligned())?;
+    Ok(a.as_array()
         .iter()
         .map(|z| Complex::new(z.re, z.im))
-        .collect()
+        .collect())
+}
+
+pub fn vec_f64(a: &PyReadonlyArray1<'_, f64>) -> PyResult<Vec<f64>> {
+    check_aligned(a.is_aligned())?;
+    Ok(a.as_array().to_vec())
 }
 
 /// A C-ordered numpy array from a column-major buffer.

@@ -45,16 +45,16 @@ pub fn assign_eigenstructure<'py>(
     state_names: Vec<String>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let method = parse_method(method)?;
-    let (n, na, a) = col_major(&a);
-    let (nb, m, b) = col_major(&b);
+    let (n, na, a) = col_major(&a)?;
+    let (nb, m, b) = col_major(&b)?;
     if n != na || nb != n {
         return Err(EigenstructureError::new_err(format!(
             "A must be square and B must have one row per state: got A {n}x{na}, B {nb}x{m}"
         )));
     }
-    let eigenvalues = complex_vec(&eigenvalues);
-    let desired = desired.map(|d| col_major_complex(&d));
-    let weights = weights.map(|w| col_major(&w));
+    let eigenvalues = complex_vec(&eigenvalues)?;
+    let desired = desired.map(|d| col_major_complex(&d)).transpose()?;
+    let weights = weights.map(|w| col_major(&w)).transpose()?;
     for (name, dims) in [
         ("desired", desired.as_ref().map(|d| (d.0, d.1))),
         ("weights", weights.as_ref().map(|w| (w.0, w.1))),

@@ -10,6 +10,7 @@ use pyo3::prelude::*;
 mod convert;
 mod eigenstructure;
 mod mares;
+mod montecarlo;
 mod simulate;
 
 pyo3::create_exception!(
@@ -51,6 +52,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(eigenstructure::assign_eigenstructure, m)?)?;
     mares::register(m)?;
     m.add_function(wrap_pyfunction!(simulate::simulate, m)?)?;
+    m.add_class::<montecarlo::SweepPlan>()?;
     m.add_function(wrap_pyfunction!(simulate::reference_values, m)?)?;
     Ok(())
 }

@@ -14,7 +14,7 @@ use mares_ea_core::simulate::{
     MAX_RECORDING_BYTES,
 };
 
-use crate::convert::col_major;
+use crate::convert::{col_major, vec_f64};
 use crate::{to_py_err, SimulationError};
 
 /// One component of a reference: `(times, left, right, tail_slope)`.
@@ -52,7 +52,7 @@ pub fn reference_values<'py>(
         }
     };
     let s = signal(parts)?;
-    Ok(t.as_array()
+    Ok(vec_f64(&t)?
         .iter()
         .map(|&ti| s.value(ti, side))
         .collect::<Vec<f64>>()
@@ -76,7 +76,7 @@ pub fn saturation_from(
             Saturation::boxed(lo, hi).map_err(to_py_err)
         }
         (Some((lo, hi)), Some(p)) => {
-            let (rows, _, p) = col_major(&p);
+            let (rows, _, p) = col_major(&p)?;
             if rows != m {
                 return Err(SimulationError::new_err(format!(
                     "allocation matrix has {rows} rows for {m} inputs"
@@ -121,11 +121,11 @@ pub fn simulate<'py>(
     lag: Option<Vec<f64>>,
     divergence_limit: f64,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let (n, _, a) = col_major(&a);
-    let (_, m, b) = col_major(&b);
-    let (_, p, g) = col_major(&g);
-    let (_, _, e) = col_major(&e);
-    let (_, _, k) = col_major(&k);
+    let (n, _, a) = col_major(&a)?;
+    let (_, m, b) = col_major(&b)?;
+    let (_, p, g) = col_major(&g)?;
+    let (_, _, e) = col_major(&e)?;
+    let (_, _, k) = col_major(&k)?;
     let saturation = saturation_from(m, bounds, allocation)?;
     let cl = ClosedLoop {
         n,

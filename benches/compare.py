@@ -1,0 +1,174 @@
+"""Side-by-side timings: mares-ea against what a user would otherwise write, in one run.
+
+    python benches/compare.py [--quick] [--json PATH]
+
+Every comparison first checks that both sides compute the same thing (so a fast wrong answer
+cannot win), then reports the median time of repeated calls and the ratio. Machines are
+noisy: read the ratios, not the absolute times, and rerun before trusting a small difference.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import time
+import warnings
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import scipy.linalg
+import scipy.signal
+
+import mares_ea as ea
+from mares_ea import mares
+
+
+def median_time(fn: Callable[[], object], min_time: float = 0.3, max_reps: int = 100_000) -> float:
+    """Median seconds per call over batches filling about ``min_time`` seconds."""
+    fn()
+    start = time.perf_counter()
+    fn()
+    once = max(time.perf_counter() - start, 1e-7)
+    per_batch = max(1, int(0.02 / once))
+    samples = []
+    total = 0.0
+    while total < min_time and len(samples) * per_batch < max_reps:
+        t0 = time.perf_counter()
+        for _ in range(per_batch):
+            fn()
+        dt = time.perf_counter() - t0
+        samples.append(dt / per_batch)
+        total += dt
+    return float(np.median(samples))
+
+
+def numpy_ea(A, B, eigenvalues, desired):
+    """Straightforward EA: null_space + lstsq per (real) eigenvalue, K = W V^-1."""
+    n = A.shape[0]
+    V, W = [], []
+    for lam, d in zip(eigenvalues.real, desired.T, strict=True):
+        N = scipy.linalg.null_space(np.hstack([lam * np.eye(n) - A, B]))
+        spec = ~np.isnan(d.real)
+        c = np.linalg.lstsq(N[:n][spec], d.real[spec], rcond=None)[0]
+        x = N @ c
+        V.append(x[:n])
+        W.append(x[n:])
+    V, W = np.array(V).T, np.array(W).T
+    return np.linalg.solve(V.T, W.T).T
+
+
+def numpy_rk4(M, G, r_start, r_mid, r_end, dt, n):
+    x = np.zeros(M.shape[0])
+    out = np.empty((len(r_start), M.shape[0]))
+    out[0] = x
+    for k in range(len(r_start) - 1):
+        k1 = M @ x + G @ r_start[k]
+        k2 = M @ (x + 0.5 * dt * k1) + G @ r_mid[k]
+        k3 = M @ (x + 0.5 * dt * k2) + G @ r_mid[k]
+        k4 = M @ (x + dt * k3) + G @ r_end[k]
+        x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        out[k + 1] = x
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="shorter timing windows")
+    parser.add_argument("--json", type=Path, default=Path("bench-results/compare.json"))
+    args = parser.parse_args()
+    min_time = 0.1 if args.quick else 0.5
+    warnings.simplefilter("ignore")
+    rows: list[dict[str, object]] = []
+
+    def compare(task: str, ours: Callable[[], object], theirs: dict[str, Callable[[], object]]):
+        t_ours = median_time(ours, min_time)
+        for name, fn in theirs.items():
+            t = median_time(fn, min_time)
+            rows.append(
+                {
+                    "task": task,
+                    "baseline": name,
+                    "mares_ea_s": t_ours,
+                    "baseline_s": t,
+                    "ratio": t / t_ours,
+                }
+            )
+
+    # -- EA design --------------------------------------------------------------------------
+    plant = mares.paper_plant()
+    A, B = plant.A, plant.B
+    lams, D = mares.PAPER_EIGENVALUES, mares.PAPER_EIGENVECTORS
+    ours = ea.assign_eigenstructure(plant, eigenvalues=lams, desired=D)
+    ref_K = numpy_ea(A, B, lams, D)
+    assert np.allclose(ours.K, ref_K, rtol=1e-7, atol=1e-7), "EA results disagree"
+    compare(
+        "EA design, MARES 7-state (Table 2 + Table 3)",
+        lambda: ea.assign_eigenstructure(plant, eigenvalues=lams, desired=D),
+        {"numpy/scipy EA (null_space + lstsq)": lambda: numpy_ea(A, B, lams, D)},
+    )
+    poles = lams.real
+    pp = scipy.signal.place_poles(A, B, poles)
+    assert np.allclose(np.sort(np.linalg.eigvals(A - B @ pp.gain_matrix).real), np.sort(poles))
+    theirs = {"scipy.signal.place_poles": lambda: scipy.signal.place_poles(A, B, poles)}
+    try:
+        import control
+
+        theirs["python-control place"] = lambda: control.place(A, B, poles)
+    except ImportError:
+        pass
+    compare(
+        "pole placement only, MARES 7-state",
+        lambda: ea.assign_eigenstructure(plant, eigenvalues=lams),
+        theirs,
+    )
+
+    # -- one simulation ---------------------------------------------------------------------
+    sc = mares.scenario("slope")
+    dt = 0.01
+    tr = ea.simulate(ours, None, sc.reference, sc.t_final, dt=dt)
+    t = tr.t
+    refs = [sc.reference[name] for name in plant.output_names]
+    r_start = np.array([r(t) for r in refs]).T
+    r_mid = np.array([r(t[:-1] + dt / 2) for r in refs]).T
+    r_end = np.array([r(t[1:], "left") for r in refs]).T
+    M = A - B @ ours.K
+    x_np = numpy_rk4(M, plant.G, r_start, r_mid, r_end, dt, len(t))
+    assert np.max(np.abs(x_np - tr.x)) < 1e-9, "RK4 results disagree"
+    theirs = {"numpy RK4 loop": lambda: numpy_rk4(M, plant.G, r_start, r_mid, r_end, dt, len(t))}
+    try:
+        import control
+
+        sys_cl = control.ss(M, plant.G, np.eye(7), np.zeros((7, 2)))
+        resp = control.forced_response(sys_cl, T=t, U=r_start.T)
+        diff = float(np.max(np.abs(np.asarray(resp.states).T - tr.x)))
+        # forced_response interpolates the input linearly between samples, so the pitch step
+        # becomes a one-step ramp: agreement is to O(dt), checked loosely.
+        assert diff < 0.05, f"forced_response disagrees by {diff}"
+        theirs["python-control forced_response"] = lambda: control.forced_response(
+            sys_cl, T=t, U=r_start.T
+        )
+    except ImportError:
+        pass
+    compare(
+        "one 40 s simulation, dt = 0.01 s (slope)",
+        lambda: ea.simulate(ours, None, sc.reference, sc.t_final, dt=dt),
+        theirs,
+    )
+
+    width = max(len(str(r["task"])) for r in rows)
+    bw = max(len(str(r["baseline"])) for r in rows)
+    print(f"{'task':<{width}}  {'baseline':<{bw}}  {'mares-ea':>10}  {'baseline':>10}  ratio")
+    for r in rows:
+        print(
+            f"{r['task']:<{width}}  {r['baseline']:<{bw}}  {r['mares_ea_s'] * 1e6:8.1f}us "
+            f"{r['baseline_s'] * 1e6:9.1f}us  {r['ratio']:6.1f}x"
+        )
+    args.json.parent.mkdir(parents=True, exist_ok=True)
+    args.json.write_text(json.dumps({"machine": platform.platform(), "rows": rows}, indent=2))
+    print(f"\nwrote {args.json}")
+
+
+if __name__ == "__main__":
+    main()

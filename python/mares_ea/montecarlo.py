@@ -1,0 +1,743 @@
+"""Monte Carlo robustness sweeps over model-parameter uncertainty.
+
+The Rust engine computes every sample (parameters, closed-loop spectrum, optional scenario
+simulation with metrics) in parallel with the GIL released; this module validates the
+request, splits the index range into chunks (for progress bars, Ctrl-C and Dask) and wraps
+the table in a :class:`SweepResult`.
+
+Reproducibility: sample ``i`` uses its own random stream (ChaCha8, ``seed``, stream ``i``), one
+uniform per parameter through the distribution's inverse CDF. Results are bit-identical for
+any ``workers``, ``chunk_size`` and ``backend``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from . import _core
+from ._core import SweepError
+from .eigenstructure import EigenstructureDesign
+from .plant import LinearPlant
+from .simulate import Saturation
+
+__all__ = [
+    "Fixed",
+    "Normal",
+    "SweepError",
+    "SweepResult",
+    "SweepSummary",
+    "TruncatedNormal",
+    "Uncertainty",
+    "Uniform",
+    "monte_carlo",
+]
+
+FORMAT_NAME = "mares-ea-sweep"
+FORMAT_VERSION = 1
+NO_OVERSHOOT_TOLERANCE = 0.1
+"""Overshoot below this (% of the reference change) counts as none in summaries."""
+
+
+# -- distributions --------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Fixed:
+    """A parameter held at ``value``."""
+
+    value: float
+
+    def spec(self) -> tuple[str, float, float, float, float]:
+        return ("fixed", float(self.value), 0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class Uniform:
+    """Uniform on ``[low, high]``."""
+
+    low: float
+    high: float
+
+    @classmethod
+    def relative(cls, nominal: float, fraction: float) -> Uniform:
+        """``nominal * (1 +/- fraction)``."""
+        if not fraction >= 0:
+            raise SweepError(f"relative uncertainty must be >= 0, got {fraction}")
+        a, b = nominal * (1 - fraction), nominal * (1 + fraction)
+        return cls(min(a, b), max(a, b))
+
+    @classmethod
+    def absolute(cls, nominal: float, delta: float) -> Uniform:
+        """``nominal +/- delta``."""
+        if not delta >= 0:
+            raise SweepError(f"absolute uncertainty must be >= 0, got {delta}")
+        return cls(nominal - delta, nominal + delta)
+
+    def spec(self) -> tuple[str, float, float, float, float]:
+        return ("uniform", float(self.low), float(self.high), 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class Normal:
+    """Normal with ``mean`` and standard deviation ``sigma``."""
+
+    mean: float
+    sigma: float
+
+    def spec(self) -> tuple[str, float, float, float, float]:
+        return ("normal", float(self.mean), float(self.sigma), 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class TruncatedNormal:
+    """Normal(``mean``, ``sigma``) restricted to ``[low, high]`` (sampled by inverse CDF)."""
+
+    mean: float
+    sigma: float
+    low: float
+    high: float
+
+    def spec(self) -> tuple[str, float, float, float, float]:
+        return ("truncnorm", float(self.mean), float(self.sigma), float(self.low), float(self.high))
+
+
+Distribution = Fixed | Uniform | Normal | TruncatedNormal
+
+
+def _validate(name: str, d: Distribution) -> None:
+    vals = [float(v) for v in d.spec()[1:]]
+    if not all(math.isfinite(v) for v in vals):
+        raise SweepError(f"{name}: distribution parameters must be finite, got {d}")
+    if isinstance(d, Uniform) and d.low > d.high:
+        raise SweepError(f"{name}: uniform bounds inverted (low {d.low} > high {d.high})")
+    if isinstance(d, (Normal, TruncatedNormal)) and d.sigma < 0:
+        raise SweepError(f"{name}: sigma must be >= 0, got {d.sigma}")
+    if isinstance(d, TruncatedNormal) and not d.low < d.high:
+        raise SweepError(f"{name}: truncation bounds must satisfy low < high, got {d}")
+
+
+# -- uncertainty ----------------------------------------------------------------------------
+
+
+class Uncertainty:
+    """Distributions of the uncertain parameters of a plant model.
+
+    ``Uncertainty({"m33": Uniform(50, 75), "u0": 0.1})`` (the MARES model; a number is a
+    relative uniform uncertainty, unnamed parameters stay nominal), or
+    :meth:`for_plant` for entries of any :class:`LinearPlant`.
+    """
+
+    def __init__(
+        self,
+        distributions: Mapping[str, Distribution | float] | None = None,
+        *,
+        model: Literal["mares", "entries"] = "mares",
+        plant: LinearPlant | None = None,
+        entries: tuple[tuple[bool, int, int], ...] = (),
+        names: tuple[str, ...] | None = None,
+        nominal: NDArray[np.float64] | None = None,
+    ) -> None:
+        from . import mares
+
+        if model == "mares":
+            names = mares.PARAMETER_NAMES
+            nominal = mares.MaresParameters().as_array()
+        elif plant is None or names is None or nominal is None:
+            raise SweepError("use Uncertainty.for_plant(plant, {...}) for a generic plant")
+        self.model = model
+        self.plant = plant
+        self.entries = entries
+        self.parameter_names: tuple[str, ...] = tuple(names)
+        self.nominal = np.asarray(nominal, dtype=float)
+        given = dict(distributions or {})
+        unknown = set(given) - set(self.parameter_names)
+        if unknown:
+            raise SweepError(
+                f"unknown parameter(s) {sorted(unknown)}; the parameters are "
+                f"{', '.join(self.parameter_names)}"
+            )
+        self.distributions: dict[str, Distribution] = {}
+        for name, nom in zip(self.parameter_names, self.nominal, strict=True):
+            d = given.get(name, Fixed(float(nom)))
+            if isinstance(d, (int, float)):
+                d = Uniform.relative(float(nom), float(d))
+            if not isinstance(d, (Fixed, Uniform, Normal, TruncatedNormal)):
+                raise SweepError(f"{name}: expected a distribution or a number, got {d!r}")
+            _validate(name, d)
+            self.distributions[name] = d
+
+    @classmethod
+    def for_plant(
+        cls,
+        plant: LinearPlant,
+        distributions: Mapping[str | tuple[str, int, int], Distribution | float],
+    ) -> Uncertainty:
+        """Uncertainty on entries of ``plant.A`` / ``plant.B``.
+
+        Keys are ``("A", i, j)`` or ``"A[i,j]"``; a number is a relative uniform uncertainty
+        of the nominal entry.
+        """
+        plant = LinearPlant.coerce(plant)
+        names, entries, nominal, dists = [], [], [], {}
+        for key, d in distributions.items():
+            if isinstance(key, str):
+                try:
+                    mat, rest = key.split("[")
+                    i, j = (int(v) for v in rest.rstrip("]").split(","))
+                except ValueError:
+                    raise SweepError(f"entry {key!r} must look like 'A[1,3]'") from None
+            else:
+                mat, i, j = key
+            if mat not in ("A", "B"):
+                raise SweepError(f"entry {key!r}: the matrix must be 'A' or 'B'")
+            M = plant.A if mat == "A" else plant.B
+            if not (0 <= i < M.shape[0] and 0 <= j < M.shape[1]):
+                raise SweepError(f"entry {key!r} is outside {mat} ({M.shape[0]} x {M.shape[1]})")
+            name = f"{mat}[{i},{j}]"
+            names.append(name)
+            entries.append((mat == "B", int(i), int(j)))
+            nominal.append(float(M[i, j]))
+            dists[name] = d
+        return cls(
+            dists,
+            model="entries",
+            plant=plant,
+            entries=tuple(entries),
+            names=tuple(names),
+            nominal=np.array(nominal),
+        )
+
+    def specs(self) -> list[tuple[str, float, float, float, float]]:
+        return [self.distributions[n].spec() for n in self.parameter_names]
+
+    def __repr__(self) -> str:
+        uncertain = [n for n, d in self.distributions.items() if not isinstance(d, Fixed)]
+        return f"Uncertainty(model={self.model!r}, uncertain={uncertain})"
+
+
+# -- the sweep ------------------------------------------------------------------------------
+
+
+def _plan(spec: dict[str, Any]) -> Any:
+    # Arrays unpickled on a Dask worker may be unaligned views of a message buffer.
+    aligned = {
+        k: np.require(v, requirements="A") if isinstance(v, np.ndarray) else v
+        for k, v in spec.items()
+    }
+    return _core.SweepPlan(**aligned)
+
+
+def _run_chunk(spec: dict[str, Any], start: int, count: int, workers: int) -> NDArray[np.float64]:
+    """One index range; module-level so Dask can ship it to workers."""
+    return _plan(spec).run(start, count, workers)
+
+
+def monte_carlo(
+    design: EigenstructureDesign,
+    uncertainty: Uncertainty,
+    *,
+    scenario: Any = None,
+    n_samples: int,
+    seed: int,
+    mode: Literal["fixed", "redesign"] = "fixed",
+    workers: int | None = None,
+    backend: Literal["local", "dask"] = "local",
+    client: Any = None,
+    chunk_size: int | None = None,
+    progress: bool = False,
+    saturation: Literal["thrusters"] | Saturation | None = None,
+    divergence_limit: float = 1e10,
+) -> SweepResult:
+    """Sweep ``n_samples`` perturbed plants through ``design``.
+
+    Parameters
+    ----------
+    design : EigenstructureDesign
+        The nominal design; its plant (before integrators) must match the uncertainty's model.
+    uncertainty : Uncertainty
+        e.g. ``mares.uncertainty(relative=0.2)``.
+    scenario : str or mares.Scenario, optional
+        ``"depth_step"`` or ``"slope"`` (or a Scenario): simulate each sample (RK4, dt 0.01 s)
+        and record its metrics. Without a scenario only the spectrum is computed.
+    n_samples : int
+    seed : int
+        Seed of the per-sample random streams (0 <= seed < 2**64).
+    mode : {'fixed', 'redesign'}
+        ``'fixed'``: the nominal gain on every sample (robustness of the controller).
+        ``'redesign'``: EA redone per sample with the design's specification (robustness of
+        the procedure); per-sample condition numbers and residuals are recorded.
+    workers : int, optional
+        Threads (local) or Dask workers to start; default all cores.
+    backend : {'local', 'dask'}
+        ``'dask'`` runs chunks on ``client`` (a ``dask.distributed.Client``) or on a
+        ``LocalCluster`` started for the call. Results are identical to ``'local'``.
+    chunk_size : int, optional
+        Samples per chunk (progress and Ctrl-C granularity; Dask task size).
+    progress : bool
+        Show a progress bar (tqdm, on stderr).
+    saturation : 'thrusters' or Saturation, optional
+        ``'thrusters'``: the MARES 10 N thruster limits with each sample's lever arm.
+    divergence_limit : float
+        A simulation whose ``max |x|`` exceeds this is stopped and flagged ``diverged``.
+
+    Returns
+    -------
+    SweepResult
+
+    Notes
+    -----
+    Ctrl-C stops the sweep at the end of the current chunk (about a second at the default
+    chunk size) and raises ``KeyboardInterrupt``; no worker threads are left running.
+    Samples whose parameters are not physical (a mass, inertia or lever arm <= 0, possible
+    with normal distributions) are flagged ``valid = False`` and have NaN metrics; they, and
+    samples whose redesign failed or whose simulation diverged, are excluded from the
+    statistics of :meth:`SweepResult.summary`, which reports their counts.
+    """
+    from . import mares
+
+    if not isinstance(design, EigenstructureDesign):
+        raise SweepError(f"design must be an EigenstructureDesign, got {type(design).__name__}")
+    if not isinstance(uncertainty, Uncertainty):
+        raise SweepError(f"uncertainty must be an Uncertainty, got {type(uncertainty).__name__}")
+    if not isinstance(n_samples, (int, np.integer)) or n_samples <= 0:
+        raise SweepError(f"n_samples must be a positive integer, got {n_samples!r}")
+    if not isinstance(seed, (int, np.integer)) or not 0 <= seed < 2**64:
+        raise SweepError(f"seed must be an integer in [0, 2**64), got {seed!r}")
+    if mode not in ("fixed", "redesign"):
+        raise SweepError(f"mode must be 'fixed' or 'redesign', got {mode!r}")
+    if backend not in ("local", "dask"):
+        raise SweepError(f"backend must be 'local' or 'dask', got {backend!r}")
+    workers = int(workers or os.cpu_count() or 1)
+    if workers <= 0:
+        raise SweepError(f"workers must be positive, got {workers}")
+    plant = design.plant
+    base = plant.base or plant
+    if uncertainty.model == "mares":
+        if base.state_names != mares.STATE_NAMES or base.input_names != mares.INPUT_NAMES:
+            raise SweepError(
+                "the MARES uncertainty needs a design on the MARES diving model (states "
+                f"{mares.STATE_NAMES}, inputs {mares.INPUT_NAMES}); got {base!r}"
+            )
+    else:
+        assert uncertainty.plant is not None
+        if base.A.shape != uncertainty.plant.A.shape or base.B.shape != uncertainty.plant.B.shape:
+            raise SweepError(
+                "the uncertainty was built for a plant of another size than the design's"
+            )
+    sc = None
+    if scenario is not None:
+        sc = mares.scenario(scenario) if isinstance(scenario, str) else scenario
+        if not hasattr(sc, "reference") or not hasattr(sc, "t_final"):
+            raise SweepError(
+                f"scenario must be 'depth_step', 'slope' or a mares.Scenario, got {scenario!r}"
+            )
+        missing = set(plant.output_names) - set(sc.reference)
+        if missing:
+            raise SweepError(f"scenario {sc.name!r} has no reference for {sorted(missing)}")
+    if saturation is not None and sc is None:
+        raise SweepError("saturation only matters with a scenario to simulate")
+
+    dt = 0.01
+    spec: dict[str, Any] = {
+        "distributions": uncertainty.specs(),
+        "seed": int(seed),
+        "a_aug": plant.A,
+        "g": plant.G,
+        "e": plant.E,
+        "divergence_limit": float(divergence_limit),
+    }
+    if uncertainty.model == "entries":
+        spec.update(
+            model="entries", model_a=base.A, model_b=base.B, entries=list(uncertainty.entries)
+        )
+    if mode == "fixed":
+        spec["k"] = design.K
+    else:
+        spec.update(
+            eigenvalues=design.requested_eigenvalues,
+            desired=design.desired,
+            weights=design.weights,
+            method=design.method,
+        )
+    if sc is not None:
+        spec.update(
+            references=[list(sc.reference[name].components) for name in plant.output_names],
+            dt=dt,
+            n_steps=math.ceil(sc.t_final / dt - 1e-9),
+        )
+    if saturation == "thrusters":
+        if uncertainty.model != "mares":
+            raise SweepError("saturation='thrusters' needs the MARES model")
+        spec["saturation"] = ("thrusters", mares.THRUSTER_LIMIT, [], [], None)
+    elif isinstance(saturation, Saturation):
+        kind = "box" if saturation.allocation is None else "allocation"
+        spec["saturation"] = (
+            kind,
+            0.0,
+            list(saturation.lower),
+            list(saturation.upper),
+            saturation.allocation,
+        )
+    elif saturation is not None:
+        raise SweepError(
+            f"saturation must be 'thrusters', a Saturation or None, got {saturation!r}"
+        )
+
+    plan = _plan(spec)  # validates before any work starts
+    layout = dict(plan.layout())
+    if chunk_size is None:
+        chunk_size = 1024 * workers if sc is not None else 16384 * workers
+    if chunk_size <= 0:
+        raise SweepError(f"chunk_size must be positive, got {chunk_size}")
+    table = np.empty((int(n_samples), layout["width"]))
+    chunks = [(s, min(chunk_size, n_samples - s)) for s in range(0, int(n_samples), chunk_size)]
+
+    from tqdm.auto import tqdm
+
+    bar = tqdm(total=int(n_samples), disable=not progress, unit="sample", desc="sweep")
+    try:
+        if backend == "local":
+            for start, count in chunks:
+                table[start : start + count] = plan.run(start, count, workers)
+                bar.update(count)
+        else:
+            _run_dask(spec, chunks, table, client, workers, bar)
+    finally:
+        bar.close()
+    return SweepResult._from_table(
+        table, layout, design, uncertainty, sc, mode, int(seed), saturation
+    )
+
+
+def _run_dask(spec, chunks, table, client, workers, bar) -> None:
+    try:
+        from dask.distributed import Client, LocalCluster, as_completed
+    except ImportError:
+        raise SweepError(
+            "backend='dask' needs dask.distributed: pip install 'mares-ea[dask]'"
+        ) from None
+    own = client is None
+    cluster = None
+    if own:
+        cluster = LocalCluster(
+            n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0"
+        )
+        client = Client(cluster)
+    try:
+        futures = {client.submit(_run_chunk, spec, s, c, 1, pure=False): (s, c) for s, c in chunks}
+        for fut in as_completed(futures):
+            s, c = futures[fut]
+            table[s : s + c] = fut.result()
+            bar.update(c)
+    finally:
+        if own:
+            client.close()
+            assert cluster is not None
+            cluster.close()
+
+
+# -- results --------------------------------------------------------------------------------
+
+
+def _metric_names(plant: LinearPlant) -> list[str]:
+    out_names = [
+        "overshoot",
+        "undershoot",
+        "rise_time",
+        "settling_time",
+        "steady_state_error",
+        "max_error",
+        "ramp_end_error",
+    ]
+    in_names = ["peak", "saturated_fraction"]
+    return [f"{m}_{o}" for o in plant.output_names for m in out_names] + [
+        f"{m}_{i}" for i in plant.input_names for m in in_names
+    ]
+
+
+@dataclass(frozen=True)
+class SweepSummary:
+    """Probability of stability and per-metric statistics over the usable samples."""
+
+    n_samples: int
+    n_usable: int
+    n_invalid: int
+    n_design_failed: int
+    n_unstable: int
+    n_diverged: int
+    probability_stable: float
+    probability_no_overshoot: dict[str, float]
+    statistics: dict[str, dict[str, float]]
+
+    def __str__(self) -> str:
+        lines = [
+            f"samples: {self.n_samples}  (non-physical {self.n_invalid}, design failed "
+            f"{self.n_design_failed}, unstable {self.n_unstable}, diverged {self.n_diverged})",
+            f"P(stable) = {self.probability_stable:.4f}",
+        ]
+        for name, p in self.probability_no_overshoot.items():
+            lines.append(
+                f"P(no overshoot in {name.removeprefix('overshoot_')}, < "
+                f"{NO_OVERSHOOT_TOLERANCE} %) = {p:.4f}   (among stable samples)"
+            )
+        lines.append("")
+        lines.append(
+            f"{'metric':<28} {'min':>10} {'q05':>10} {'median':>10} {'q95':>10} {'max':>10}"
+            f" {'worst i':>8}"
+        )
+        for name, s in self.statistics.items():
+            lines.append(
+                f"{name:<28} {s['min']:10.4g} {s['q05']:10.4g} {s['median']:10.4g} "
+                f"{s['q95']:10.4g} {s['max']:10.4g} {int(s['worst_index']):>8}"
+            )
+        return "\n".join(lines)
+
+
+@dataclass(frozen=True, eq=False)
+class SweepResult:
+    """Per-sample parameters and metrics of a Monte Carlo sweep.
+
+    Attributes
+    ----------
+    parameters : (n_samples, p) ndarray
+        Sampled parameter values, columns ``parameter_names``.
+    metrics : dict of str -> (n_samples,) ndarray
+        ``spectral_abscissa``, ``stable``, ``min_damping``, ``valid`` (physical parameters),
+        ``design_ok``, ``diverged``; in redesign mode ``condition_number`` and
+        ``max_residual``; with a scenario ``overshoot_<output>``, ``settling_time_<output>``,
+        ``max_error_<output>`` and the other trajectory metrics, ``peak_<input>`` and
+        ``saturated_fraction_<input>``. NaN where a sample could not be evaluated.
+    eigenvalues : (n_samples, n) ndarray of complex
+        Closed-loop eigenvalues of each sample.
+    info : dict
+        Seed, mode, scenario, model and design data (what :meth:`save` writes).
+    """
+
+    parameters: NDArray[np.float64]
+    parameter_names: tuple[str, ...]
+    metrics: dict[str, NDArray[np.float64]]
+    eigenvalues: NDArray[np.complex128]
+    info: dict[str, Any] = field(repr=False)
+
+    @classmethod
+    def _from_table(cls, table, layout, design, uncertainty, sc, mode, seed, saturation):
+        p = len(uncertainty.parameter_names)
+        n_aug = design.plant.n_states
+        col = lambda k: table[:, layout[k]]  # noqa: E731
+        metrics: dict[str, NDArray[np.float64]] = {
+            "spectral_abscissa": col("spectral_abscissa"),
+            "stable": (col("spectral_abscissa") < 0).astype(float),
+            "min_damping": col("min_damping"),
+            "valid": col("valid"),
+            "design_ok": col("design_ok"),
+            "diverged": col("diverged"),
+        }
+        if mode == "redesign":
+            metrics["condition_number"] = col("condition_number")
+            metrics["max_residual"] = col("max_residual")
+        if sc is not None:
+            names = _metric_names(design.plant)
+            block = table[:, layout["metrics"] : layout["metrics"] + layout["n_metrics"]]
+            for k, name in enumerate(names):
+                metrics[name] = block[:, k].copy()
+        e0 = layout["eigenvalues"]
+        eig = table[:, e0 : e0 + 2 * n_aug : 2] + 1j * table[:, e0 + 1 : e0 + 2 * n_aug : 2]
+        base = design.plant.base or design.plant
+        info = {
+            "format": FORMAT_NAME,
+            "version": FORMAT_VERSION,
+            "seed": seed,
+            "mode": mode,
+            "scenario": None if sc is None else sc.name,
+            "saturation": saturation
+            if isinstance(saturation, str) or saturation is None
+            else "custom",
+            "model": uncertainty.model,
+            "entries": [list(e) for e in uncertainty.entries],
+            "distributions": {n: list(d.spec()) for n, d in uncertainty.distributions.items()},
+            "base_A": base.A.tolist(),
+            "base_B": base.B.tolist(),
+            "state_names": list(base.state_names),
+            "input_names": list(base.input_names),
+            "K": design.K.tolist(),
+            "requested_eigenvalues": [[z.real, z.imag] for z in design.requested_eigenvalues],
+        }
+        return cls(table[:, :p].copy(), tuple(uncertainty.parameter_names), metrics, eig, info)
+
+    @property
+    def n_samples(self) -> int:
+        return int(self.parameters.shape[0])
+
+    def plant(self, i: int) -> LinearPlant:
+        """The perturbed plant of sample ``i``, before integrator augmentation."""
+        from . import mares
+
+        if not -self.n_samples <= i < self.n_samples:
+            raise IndexError(f"sample {i} out of range for {self.n_samples} samples")
+        row = self.parameters[i]
+        if self.info["model"] == "mares":
+            return mares.diving_model(mares.MaresParameters.from_array(row))
+        A = np.array(self.info["base_A"])
+        B = np.array(self.info["base_B"])
+        for (in_b, r, c), v in zip(self.info["entries"], row, strict=True):
+            (B if in_b else A)[r, c] = v
+        return LinearPlant(A, B, self.info["state_names"], self.info["input_names"])
+
+    def usable(self) -> NDArray[np.bool_]:
+        """Samples that are physical, designed, stable and did not diverge."""
+        m = self.metrics
+        return (m["valid"] == 1) & (m["design_ok"] == 1) & (m["stable"] == 1) & (m["diverged"] == 0)
+
+    def to_pandas(self) -> Any:
+        """A DataFrame: one row per sample, parameter columns then metric columns."""
+        import pandas as pd
+
+        data = {n: self.parameters[:, k] for k, n in enumerate(self.parameter_names)}
+        data.update(self.metrics)
+        return pd.DataFrame(data)
+
+    def summary(self) -> SweepSummary:
+        m = self.metrics
+        valid = (m["valid"] == 1) & (m["design_ok"] == 1)
+        stable = valid & (m["stable"] == 1)
+        usable = self.usable()
+        stats: dict[str, dict[str, float]] = {}
+        skip = {"stable", "valid", "design_ok", "diverged"}
+        for name, values in m.items():
+            if name in skip:
+                continue
+            v = values[usable if name not in ("spectral_abscissa", "min_damping") else valid]
+            finite = np.isfinite(v)
+            if not finite.any():
+                continue
+            idx = np.flatnonzero(
+                usable if name not in ("spectral_abscissa", "min_damping") else valid
+            )
+            worse_high = name not in ("min_damping",)
+            vf = v[finite]
+            worst = idx[finite][int(np.argmax(vf) if worse_high else np.argmin(vf))]
+            stats[name] = {
+                "min": float(vf.min()),
+                "q05": float(np.quantile(vf, 0.05)),
+                "median": float(np.median(vf)),
+                "q95": float(np.quantile(vf, 0.95)),
+                "max": float(vf.max()),
+                "worst_index": float(worst),
+            }
+        no_os = {
+            name: float(np.mean(m[name][usable] < NO_OVERSHOOT_TOLERANCE))
+            if usable.any()
+            else float("nan")
+            for name in m
+            if name.startswith("overshoot_")
+        }
+        return SweepSummary(
+            n_samples=self.n_samples,
+            n_usable=int(usable.sum()),
+            n_invalid=int((m["valid"] != 1).sum()),
+            n_design_failed=int(((m["valid"] == 1) & (m["design_ok"] != 1)).sum()),
+            n_unstable=int((valid & (m["stable"] != 1)).sum()),
+            n_diverged=int((stable & (m["diverged"] == 1)).sum()),
+            probability_stable=float(stable.sum() / max(valid.sum(), 1)),
+            probability_no_overshoot=no_os,
+            statistics=stats,
+        )
+
+    # -- persistence ---------------------------------------------------------------------------
+    def save(self, path: str | Path) -> None:
+        """Write a ``.npz`` file: arrays ``parameters``, ``eigenvalues``, ``metric/<name>`` and
+        ``info`` (JSON: ``format = "mares-ea-sweep"``, ``version``, seed, mode, scenario,
+        distributions, model and design)."""
+        arrays = {
+            "parameters": self.parameters,
+            "eigenvalues": self.eigenvalues,
+            "parameter_names": np.array(self.parameter_names),
+            "info": np.array(json.dumps(self.info)),
+        }
+        arrays.update({f"metric/{k}": v for k, v in self.metrics.items()})
+        with open(path, "wb") as fh:
+            np.savez_compressed(fh, **arrays)
+
+    @classmethod
+    def load(cls, path: str | Path) -> SweepResult:
+        """Read a file written by :meth:`save` (checks format and version)."""
+        with np.load(path, allow_pickle=False) as z:
+            try:
+                info = json.loads(str(z["info"]))
+            except KeyError:
+                raise SweepError(f"{path} is not a mares-ea sweep file (no 'info')") from None
+            if info.get("format") != FORMAT_NAME:
+                raise SweepError(f"{path} is not a mares-ea sweep file")
+            if info.get("version") != FORMAT_VERSION:
+                raise SweepError(
+                    f"{path} has format version {info.get('version')}; this mares-ea reads "
+                    f"version {FORMAT_VERSION}"
+                )
+            metrics = {k.removeprefix("metric/"): z[k] for k in z.files if k.startswith("metric/")}
+            return cls(
+                z["parameters"],
+                tuple(str(s) for s in z["parameter_names"]),
+                metrics,
+                z["eigenvalues"],
+                info,
+            )
+
+    # -- plots ---------------------------------------------------------------------------------
+    def plot_eigenvalues(self, ax: Any = None) -> Any:
+        """Cloud of closed-loop eigenvalues of all samples, nominal request marked."""
+        import matplotlib.pyplot as plt
+
+        ax = ax or plt.subplots(figsize=(7, 4))[1]
+        ok = self.metrics["design_ok"] == 1
+        e = self.eigenvalues[ok].ravel()
+        ax.plot(e.real, e.imag, ".", ms=1, alpha=0.3, label="samples")
+        req = np.array([complex(*z) for z in self.info["requested_eigenvalues"]])
+        ax.plot(req.real, req.imag, "rx", ms=8, label="requested")
+        ax.axvline(0, color="k", lw=0.8)
+        ax.set_xlabel("Re")
+        ax.set_ylabel("Im")
+        ax.legend()
+        ax.grid(True, alpha=0.3)
+        return ax
+
+    def plot_histogram(self, metric: str, ax: Any = None, bins: int = 50) -> Any:
+        """Histogram of one metric over the usable samples."""
+        import matplotlib.pyplot as plt
+
+        if metric not in self.metrics:
+            raise KeyError(f"unknown metric {metric!r}; available: {', '.join(self.metrics)}")
+        ax = ax or plt.subplots(figsize=(6, 4))[1]
+        v = self.metrics[metric][self.usable()]
+        ax.hist(v[np.isfinite(v)], bins=bins)
+        ax.set_xlabel(metric)
+        ax.set_ylabel("samples")
+        return ax
+
+    def plot_scatter(self, metric: str, parameter: str, ax: Any = None) -> Any:
+        """One metric against one sampled parameter."""
+        import matplotlib.pyplot as plt
+
+        if parameter not in self.parameter_names:
+            raise KeyError(
+                f"unknown parameter {parameter!r}; available: {', '.join(self.parameter_names)}"
+            )
+        ax = ax or plt.subplots(figsize=(6, 4))[1]
+        u = self.usable()
+        ax.plot(
+            self.parameters[u, self.parameter_names.index(parameter)],
+            self.metrics[metric][u],
+            ".",
+            ms=2,
+        )
+        ax.set_xlabel(parameter)
+        ax.set_ylabel(metric)
+        return ax

@@ -1,0 +1,628 @@
+//! Monte Carlo robustness sweeps: perturbed plants, their closed-loop spectra and time-domain
+//! metrics, in parallel and deterministically.
+//!
+//! Sample `i` draws its parameters from its own ChaCha8 stream (`seed`, stream `i`), one
+//! uniform per parameter mapped through the inverse CDF of the parameter's distribution, so
+//! its result depends only on `(seed, i)`: bit-identical whatever the number of threads, the
+//! chunking, or the machine that runs the chunk. Samples are independent; there is no
+//! cross-sample reduction in the engine.
+
+use rand_chacha::rand_core::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+
+use crate::eigenstructure::{Design, Designer, Method, Problem};
+use crate::error::{CoreError, ErrorKind};
+use crate::mares;
+use crate::metrics::{Metrics, MetricsAccumulator, INPUT_METRICS, OUTPUT_METRICS};
+use crate::reference::GridReference;
+use crate::simulate::{simulate, ClosedLoop, RunOptions, Saturation};
+use crate::spectrum::{min_damping, spectral_abscissa, Complex, Eigensolver};
+
+/// A parameter's distribution.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Distribution {
+    Fixed(f64),
+    Uniform {
+        low: f64,
+        high: f64,
+    },
+    Normal {
+        mean: f64,
+        sigma: f64,
+    },
+    TruncatedNormal {
+        mean: f64,
+        sigma: f64,
+        low: f64,
+        high: f64,
+    },
+}
+
+impl Distribution {
+    pub fn validate(&self, name: &str) -> Result<(), CoreError> {
+        let bad = |m: String| Err(CoreError::sweep(format!("parameter {name}: {m}")));
+        let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+        match *self {
+            Distribution::Fixed(v) if !v.is_finite() => bad(format!("value {v} is not finite")),
+            Distribution::Uniform { low, high } if !finite(&[low, high]) || low > high => bad(
+                format!("uniform bounds [{low}, {high}] must be finite with low <= high"),
+            ),
+            Distribution::Normal { mean, sigma }
+            | Distribution::TruncatedNormal { mean, sigma, .. }
+                if !finite(&[mean, sigma]) || sigma < 0.0 =>
+            {
+                bad(format!(
+                    "normal needs a finite mean and sigma >= 0, got mean {mean}, sigma {sigma}"
+                ))
+            }
+            Distribution::TruncatedNormal { low, high, .. }
+                if low.is_nan() || high.is_nan() || low >= high =>
+            {
+                bad(format!(
+                    "truncation bounds [{low}, {high}] must satisfy low < high"
+                ))
+            }
+            _ => Ok(()),
+        }
+    }
+
+    /// The value at probability `u` in (0, 1).
+    pub fn quantile(&self, u: f64) -> f64 {
+        match *self {
+            Distribution::Fixed(v) => v,
+            Distribution::Uniform { low, high } => low + (high - low) * u,
+            Distribution::Normal { mean, sigma } => mean + sigma * norm_ppf(u),
+            Distribution::TruncatedNormal {
+                mean,
+                sigma,
+                low,
+                high,
+            } => {
+                if sigma == 0.0 {
+                    return mean.clamp(low, high);
+                }
+                let (a, b) = ((low - mean) / sigma, (high - mean) / sigma);
+                // Work in the lower tail for accuracy: reflect when the interval is above 0.
+                let z = if a > 0.0 {
+                    let (pa, pb) = (norm_cdf(-b), norm_cdf(-a));
+                    -norm_ppf(pb - u * (pb - pa))
+                } else {
+                    let (pa, pb) = (norm_cdf(a), norm_cdf(b));
+                    norm_ppf(pa + u * (pb - pa))
+                };
+                (mean + sigma * z).clamp(low, high)
+            }
+        }
+    }
+}
+
+fn norm_cdf(x: f64) -> f64 {
+    0.5 * libm::erfc(-x / std::f64::consts::SQRT_2)
+}
+
+/// Inverse standard normal CDF: Acklam's rational approximation refined by one Halley step
+/// on `erfc`, accurate to about 1e-15 relative.
+fn norm_ppf(p: f64) -> f64 {
+    const A: [f64; 6] = [
+        -3.969683028665376e1,
+        2.209460984245205e2,
+        -2.759285104469687e2,
+        1.38357751867269e2,
+        -3.066479806614716e1,
+        2.506628277459239,
+    ];
+    const B: [f64; 5] = [
+        -5.447609879822406e1,
+        1.615858368580409e2,
+        -1.556989798598866e2,
+        6.680131188771972e1,
+        -1.328068155288572e1,
+    ];
+    const C: [f64; 6] = [
+        -7.784894002430293e-3,
+        -3.223964580411365e-1,
+        -2.400758277161838,
+        -2.549732539343734,
+        4.374664141464968,
+        2.938163982698783,
+    ];
+    const D: [f64; 4] = [
+        7.784695709041462e-3,
+        3.224671290700398e-1,
+        2.445134137142996,
+        3.754408661907416,
+    ];
+    if p <= 0.0 {
+        return f64::NEG_INFINITY;
+    }
+    if p >= 1.0 {
+        return f64::INFINITY;
+    }
+    let low = 0.02425;
+    let x = if p < low {
+        let q = (-2.0 * p.ln()).sqrt();
+        (((((C[0] * q + C[1]) * q + C[2]) * q + C[3]) * q + C[4]) * q + C[5])
+            / ((((D[0] * q + D[1]) * q + D[2]) * q + D[3]) * q + 1.0)
+    } else if p <= 1.0 - low {
+        let q = p - 0.5;
+        let r = q * q;
+        (((((A[0] * r + A[1]) * r + A[2]) * r + A[3]) * r + A[4]) * r + A[5]) * q
+            / (((((B[0] * r + B[1]) * r + B[2]) * r + B[3]) * r + B[4]) * r + 1.0)
+    } else {
+        let q = (-2.0 * (1.0 - p).ln()).sqrt();
+        -(((((C[0] * q + C[1]) * q + C[2]) * q + C[3]) * q + C[4]) * q + C[5])
+            / ((((D[0] * q + D[1]) * q + D[2]) * q + D[3]) * q + 1.0)
+    };
+    let e = norm_cdf(x) - p;
+    let u = e * (2.0 * std::f64::consts::PI).sqrt() * (0.5 * x * x).exp();
+    x - u / (1.0 + 0.5 * x * u)
+}
+
+/// Uniform in the open interval (0, 1) from 53 random bits.
+fn uniform(rng: &mut ChaCha8Rng) -> f64 {
+    ((rng.next_u64() >> 11) as f64 + 0.5) * (1.0 / (1u64 << 53) as f64)
+}
+
+/// Which entries of the plant the parameters are.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Model {
+    /// The MARES diving model in its 11 physical parameters ([`mares::PARAMETER_NAMES`]).
+    Mares,
+    /// Entries of a generic plant: `(in_b, row, col)` per parameter, nominal `A`, `B`
+    /// (column-major, `n x n` and `n x m`).
+    Entries {
+        n: usize,
+        m: usize,
+        a: Vec<f64>,
+        b: Vec<f64>,
+        entries: Vec<(bool, usize, usize)>,
+    },
+}
+
+impl Model {
+    pub fn dims(&self) -> (usize, usize) {
+        match self {
+            Model::Mares => (mares::N_STATES, mares::N_INPUTS),
+            Model::Entries { n, m, .. } => (*n, *m),
+        }
+    }
+
+    pub fn n_params(&self) -> usize {
+        match self {
+            Model::Mares => mares::PARAMETER_NAMES.len(),
+            Model::Entries { entries, .. } => entries.len(),
+        }
+    }
+
+    /// Plant `(A, B)` of a parameter vector; `false` if the parameters are not physical.
+    pub fn build(&self, params: &[f64], a: &mut [f64], b: &mut [f64]) -> bool {
+        match self {
+            Model::Mares => {
+                let p: [f64; 11] = params.try_into().expect("11 MARES parameters");
+                mares::diving_model(&p, a, b);
+                (0..p.len()).all(|i| !mares::must_be_positive(i) || p[i] > 0.0)
+            }
+            Model::Entries {
+                n,
+                a: a0,
+                b: b0,
+                entries,
+                ..
+            } => {
+                a.copy_from_slice(a0);
+                b.copy_from_slice(b0);
+                for (&(in_b, i, j), &v) in entries.iter().zip(params) {
+                    if in_b {
+                        b[i + j * n] = v;
+                    } else {
+                        a[i + j * n] = v;
+                    }
+                }
+                true
+            }
+        }
+    }
+}
+
+/// How each sample gets its gain.
+#[derive(Clone, Debug)]
+pub enum GainMode {
+    /// The nominal gain on every sample (`m x n_aug`, column-major).
+    Fixed(Vec<f64>),
+    /// Eigenstructure assignment redone per sample with this specification.
+    Redesign {
+        eigenvalues: Vec<Complex>,
+        desired: Option<Vec<Complex>>,
+        weights: Option<Vec<f64>>,
+        method: Method,
+    },
+}
+
+/// Actuator limits in a sweep.
+#[derive(Clone, Debug)]
+pub enum SweepSaturation {
+    None,
+    /// The same limits on every sample.
+    Fixed(Saturation),
+    /// MARES thrusters `|F| <= limit` with the sample's own lever arm `l_v`.
+    MaresThrusters {
+        limit: f64,
+    },
+}
+
+/// Everything a sweep needs; validated by [`Plan::new`].
+#[derive(Clone, Debug)]
+pub struct Plan {
+    pub model: Model,
+    pub distributions: Vec<Distribution>,
+    pub seed: u64,
+    /// Augmented (integrator) structure: `n_aug x n_aug` nominal `A_aug` whose top-left
+    /// `n x n` block and `B_aug` top rows are replaced per sample; `G`, `E` as in a
+    /// [`ClosedLoop`].
+    pub n_aug: usize,
+    pub a_aug: Vec<f64>,
+    pub g: Vec<f64>,
+    pub e: Vec<f64>,
+    pub p: usize,
+    pub gain: GainMode,
+    pub scenario: Option<GridReference>,
+    pub saturation: SweepSaturation,
+    pub divergence_limit: f64,
+}
+
+/// Column offsets of one sample's row in the output table.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Layout {
+    pub params: usize,
+    pub spectral_abscissa: usize,
+    pub min_damping: usize,
+    pub valid: usize,
+    pub design_ok: usize,
+    pub diverged: usize,
+    pub condition_number: usize,
+    pub max_residual: usize,
+    pub metrics: usize,
+    pub n_metrics: usize,
+    pub eigenvalues: usize,
+    pub width: usize,
+}
+
+impl Plan {
+    pub fn new(plan: Plan) -> Result<Plan, CoreError> {
+        let (n, m) = plan.model.dims();
+        let na = plan.n_aug;
+        if plan.distributions.len() != plan.model.n_params() {
+            return Err(CoreError::sweep(format!(
+                "{} distributions for a model with {} parameters",
+                plan.distributions.len(),
+                plan.model.n_params()
+            )));
+        }
+        for (i, d) in plan.distributions.iter().enumerate() {
+            d.validate(&format!("#{i}"))?;
+        }
+        if na < n
+            || plan.a_aug.len() != na * na
+            || plan.g.len() != na * plan.p
+            || plan.e.len() != plan.p * na
+        {
+            return Err(CoreError::sweep(
+                "augmented structure (A_aug, G, E) has inconsistent shapes",
+            ));
+        }
+        match &plan.gain {
+            GainMode::Fixed(k) if k.len() != m * na => {
+                return Err(CoreError::sweep(format!("the gain must be {m} x {na}")))
+            }
+            GainMode::Redesign { eigenvalues, .. } if eigenvalues.len() != na => {
+                return Err(CoreError::sweep(format!("redesign needs {na} eigenvalues")))
+            }
+            _ => {}
+        }
+        if let Some(s) = &plan.scenario {
+            if s.p != plan.p {
+                return Err(CoreError::sweep(
+                    "scenario references do not match the tracked outputs",
+                ));
+            }
+        }
+        if matches!(plan.saturation, SweepSaturation::MaresThrusters { .. })
+            && plan.model != Model::Mares
+        {
+            return Err(CoreError::sweep(
+                "thruster saturation needs the MARES model",
+            ));
+        }
+        Ok(plan)
+    }
+
+    pub fn layout(&self) -> Layout {
+        let np = self.model.n_params();
+        let (_, m) = self.model.dims();
+        let n_metrics = if self.scenario.is_some() {
+            self.p * OUTPUT_METRICS + m * INPUT_METRICS
+        } else {
+            0
+        };
+        let metrics = np + 7;
+        let eigenvalues = metrics + n_metrics;
+        Layout {
+            params: 0,
+            spectral_abscissa: np,
+            min_damping: np + 1,
+            valid: np + 2,
+            design_ok: np + 3,
+            diverged: np + 4,
+            condition_number: np + 5,
+            max_residual: np + 6,
+            metrics,
+            n_metrics,
+            eigenvalues,
+            width: eigenvalues + 2 * self.n_aug,
+        }
+    }
+
+    /// The parameters of sample `index` (the same numbers the sweep uses).
+    pub fn sample_parameters(&self, index: u64, out: &mut [f64]) {
+        let mut rng = ChaCha8Rng::seed_from_u64(self.seed);
+        rng.set_stream(index);
+        for (slot, d) in out.iter_mut().zip(&self.distributions) {
+            *slot = d.quantile(uniform(&mut rng));
+        }
+    }
+
+    /// Run samples `start..start + rows` into `out` (`rows x width`, row-major) on `pool`.
+    pub fn run(&self, start: u64, out: &mut [f64], pool: &rayon::ThreadPool) {
+        let width = self.layout().width;
+        pool.install(|| {
+            out.par_chunks_mut(width).enumerate().for_each_init(
+                || Worker::new(self),
+                |w, (i, row)| w.sample(self, start + i as u64, row),
+            )
+        });
+    }
+}
+
+/// Per-thread buffers, reused across samples.
+struct Worker {
+    a: Vec<f64>,
+    b: Vec<f64>,
+    b_aug: Vec<f64>,
+    acl: Vec<f64>,
+    cl: ClosedLoop,
+    designer: Designer,
+    design: Design,
+    eig: Eigensolver,
+    eigs: Vec<Complex>,
+    acc: MetricsAccumulator,
+    metrics: Metrics,
+    x0: Vec<f64>,
+}
+
+impl Worker {
+    fn new(plan: &Plan) -> Self {
+        let (n, m) = plan.model.dims();
+        let na = plan.n_aug;
+        Worker {
+            a: vec![0.0; n * n],
+            b: vec![0.0; n * m],
+            b_aug: vec![0.0; na * m],
+            acl: vec![0.0; na * na],
+            cl: ClosedLoop {
+                n: na,
+                m,
+                p: plan.p,
+                a: plan.a_aug.clone(),
+                b: vec![0.0; na * m],
+                g: plan.g.clone(),
+                e: plan.e.clone(),
+                k: vec![0.0; m * na],
+                saturation: Saturation::None,
+                lag: None,
+            },
+            designer: Designer::new(),
+            design: Design::default(),
+            eig: Eigensolver::new(na),
+            eigs: vec![Complex::default(); na],
+            acc: MetricsAccumulator::default(),
+            metrics: Metrics::default(),
+            x0: vec![0.0; na],
+        }
+    }
+
+    fn sample(&mut self, plan: &Plan, index: u64, row: &mut [f64]) {
+        let lay = plan.layout();
+        let (n, m) = plan.model.dims();
+        let na = plan.n_aug;
+        row.iter_mut().for_each(|v| *v = f64::NAN);
+        let np = plan.model.n_params();
+        plan.sample_parameters(index, &mut row[..np]);
+        let physical = plan.model.build(&row[..np], &mut self.a, &mut self.b);
+        row[lay.valid] = physical as u8 as f64;
+        row[lay.design_ok] = 0.0;
+        row[lay.diverged] = 0.0;
+        if !physical {
+            return;
+        }
+        // Embed the perturbed plant in the augmented structure.
+        for j in 0..n {
+            for i in 0..n {
+                self.cl.a[i + j * na] = self.a[i + j * n];
+            }
+        }
+        for j in 0..m {
+            for i in 0..n {
+                self.b_aug[i + j * na] = self.b[i + j * n];
+            }
+        }
+        self.cl.b.copy_from_slice(&self.b_aug);
+        match &plan.gain {
+            GainMode::Fixed(k) => self.cl.k.copy_from_slice(k),
+            GainMode::Redesign {
+                eigenvalues,
+                desired,
+                weights,
+                method,
+            } => {
+                let problem = Problem {
+                    n: na,
+                    m,
+                    a: &self.cl.a,
+                    b: &self.cl.b,
+                    eigenvalues,
+                    desired: desired.as_deref(),
+                    weights: weights.as_deref(),
+                    method: *method,
+                    state_names: &[],
+                };
+                if self
+                    .designer
+                    .design_into(&problem, &mut self.design)
+                    .is_err()
+                {
+                    return;
+                }
+                self.cl.k.copy_from_slice(&self.design.k);
+                row[lay.condition_number] = self.design.condition_number;
+                row[lay.max_residual] = self.design.residuals.iter().fold(0.0, |s, &r| s.max(r));
+            }
+        }
+        row[lay.design_ok] = 1.0;
+
+        // Closed-loop spectrum.
+        self.acl.copy_from_slice(&self.cl.a);
+        for j in 0..na {
+            for i in 0..na {
+                self.acl[i + j * na] -= (0..m)
+                    .map(|r| self.cl.b[i + r * na] * self.cl.k[r + j * m])
+                    .sum::<f64>();
+            }
+        }
+        if self
+            .eig
+            .eigenvalues(&self.acl, &mut self.eigs, ErrorKind::Sweep)
+            .is_err()
+        {
+            return;
+        }
+        row[lay.spectral_abscissa] = spectral_abscissa(&self.eigs);
+        row[lay.min_damping] = min_damping(&self.eigs);
+        for (k, e) in self.eigs.iter().enumerate() {
+            row[lay.eigenvalues + 2 * k] = e.re;
+            row[lay.eigenvalues + 2 * k + 1] = e.im;
+        }
+
+        if let Some(refs) = &plan.scenario {
+            self.cl.saturation = match &plan.saturation {
+                SweepSaturation::None => Saturation::None,
+                SweepSaturation::Fixed(s) => s.clone(),
+                SweepSaturation::MaresThrusters { limit } => {
+                    let mut p = [0.0; mares::N_INPUTS * mares::N_THRUSTERS];
+                    mares::allocation(row[10], &mut p);
+                    match Saturation::allocation(m, p.to_vec(), vec![-limit; 4], vec![*limit; 4]) {
+                        Ok(s) => s,
+                        Err(_) => return,
+                    }
+                }
+            };
+            let opts = RunOptions {
+                x0: &self.x0,
+                divergence_limit: plan.divergence_limit,
+            };
+            match simulate(&self.cl, refs, &opts, None, &mut self.acc) {
+                Ok(summary) if !summary.diverged => {
+                    self.acc.finish(&mut self.metrics);
+                    self.metrics
+                        .flatten(&mut row[lay.metrics..lay.metrics + lay.n_metrics]);
+                }
+                Ok(_) => row[lay.diverged] = 1.0,
+                Err(_) => {}
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn normal_quantile_is_accurate() {
+        for (p, z) in [
+            (0.5, 0.0),
+            (0.975, 1.959963984540054),
+            (0.001, -3.090232306167813),
+        ] {
+            assert!((norm_ppf(p) - z).abs() < 1e-12, "{p}");
+        }
+    }
+
+    #[test]
+    fn truncated_normal_stays_in_bounds_even_in_far_tails() {
+        let d = Distribution::TruncatedNormal {
+            mean: 0.0,
+            sigma: 1.0,
+            low: 8.0,
+            high: 9.0,
+        };
+        for u in [1e-9, 0.5, 1.0 - 1e-9] {
+            let v = d.quantile(u);
+            assert!((8.0..=9.0).contains(&v), "{v}");
+        }
+    }
+
+    #[test]
+    fn invalid_distributions_are_rejected() {
+        assert!(Distribution::Normal {
+            mean: 0.0,
+            sigma: -1.0
+        }
+        .validate("x")
+        .is_err());
+        assert!(Distribution::Uniform {
+            low: 1.0,
+            high: 0.0
+        }
+        .validate("x")
+        .is_err());
+        assert!(Distribution::TruncatedNormal {
+            mean: 0.0,
+            sigma: 1.0,
+            low: 1.0,
+            high: 1.0
+        }
+        .validate("x")
+        .is_err());
+    }
+
+    #[test]
+    fn parameters_depend_only_on_seed_and_index() {
+        let plan = Plan {
+            model: Model::Mares,
+            distributions: mares::nominal()
+                .iter()
+                .map(|&v| Distribution::Uniform {
+                    low: 0.8 * v,
+                    high: 1.2 * v,
+                })
+                .collect(),
+            seed: 7,
+            n_aug: 5,
+            a_aug: vec![0.0; 25],
+            g: vec![],
+            e: vec![],
+            p: 0,
+            gain: GainMode::Fixed(vec![0.0; 15]),
+            scenario: None,
+            saturation: SweepSaturation::None,
+            divergence_limit: 1e10,
+        };
+        let (mut a, mut b) = ([0.0; 11], [0.0; 11]);
+        plan.sample_parameters(42, &mut a);
+        plan.sample_parameters(42, &mut b);
+        assert_eq!(a, b);
+        plan.sample_parameters(43, &mut b);
+        assert_ne!(a, b);
+    }
+}

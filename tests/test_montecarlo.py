@@ -1,0 +1,216 @@
+"""Tests of mares_ea.montecarlo: determinism, agreement with independent computations, errors."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import mares_ea as ea
+from mares_ea import (
+    Fixed,
+    Normal,
+    SweepError,
+    SweepResult,
+    TruncatedNormal,
+    Uncertainty,
+    Uniform,
+    mares,
+    monte_carlo,
+)
+
+
+@pytest.fixture(scope="module")
+def design():
+    return mares.paper_design()
+
+
+def same(a: ea.SweepResult, b: ea.SweepResult) -> bool:
+    return (
+        np.array_equal(a.parameters, b.parameters)
+        and np.array_equal(a.eigenvalues, b.eigenvalues, equal_nan=True)
+        and a.metrics.keys() == b.metrics.keys()
+        and all(np.array_equal(a.metrics[k], b.metrics[k], equal_nan=True) for k in a.metrics)
+    )
+
+
+def test_bit_identical_across_workers_and_chunks(design):
+    unc = mares.uncertainty(0.2)
+    kw = dict(scenario="slope", n_samples=300, seed=11)
+    a = monte_carlo(design, unc, workers=1, **kw)
+    b = monte_carlo(design, unc, workers=2, chunk_size=37, **kw)
+    c = monte_carlo(design, unc, workers=2, chunk_size=1000, **kw)
+    assert same(a, b) and same(a, c)
+    d = monte_carlo(design, unc, workers=2, scenario="slope", n_samples=300, seed=12)
+    assert not np.array_equal(a.parameters, d.parameters)
+
+
+def test_dask_backend_is_identical(design):
+    pytest.importorskip("dask.distributed")
+    unc = mares.uncertainty(0.2)
+    kw = dict(scenario="depth_step", n_samples=120, seed=3, chunk_size=50)
+    local = monte_carlo(design, unc, **kw)
+    dask = monte_carlo(design, unc, backend="dask", workers=2, **kw)
+    assert same(local, dask)
+
+
+def test_zero_uncertainty_reproduces_nominal_metrics(design):
+    result = monte_carlo(design, Uncertainty({}), scenario="slope", n_samples=5, seed=0)
+    sc = mares.scenario("slope")
+    nominal = ea.simulate(design, None, sc.reference, sc.t_final).metrics().flat()
+    for name, value in nominal.items():
+        assert np.allclose(result.metrics[name], value, rtol=1e-12, atol=1e-15, equal_nan=True), (
+            name
+        )
+    assert np.allclose(result.parameters, mares.MaresParameters().as_array())
+
+
+def test_spectral_abscissa_matches_numpy_on_reported_plants(design):
+    result = monte_carlo(design, mares.uncertainty(0.3), n_samples=300, seed=5)
+    for i in range(result.n_samples):
+        aug = ea.augment_integrators(result.plant(i), ["theta", "z"])
+        eig = np.linalg.eigvals(aug.A - aug.B @ design.K)
+        assert result.metrics["spectral_abscissa"][i] == pytest.approx(eig.real.max(), abs=1e-9)
+    assert result.metrics["stable"].all()
+
+
+def test_redesign_mode_assigns_requested_eigenvalues(design):
+    result = monte_carlo(design, mares.uncertainty(0.2), n_samples=50, seed=1, mode="redesign")
+    assert (result.metrics["design_ok"] == 1).all()
+    assert np.allclose(result.metrics["spectral_abscissa"], -1.5, atol=1e-8)
+    assert np.all(result.metrics["condition_number"] > 1)
+    # Table 3's tied entries miss by |lambda| / sqrt(1 + lambda^2) whatever the masses.
+    assert np.allclose(result.metrics["max_residual"], 5 / np.sqrt(26), rtol=1e-9)
+
+
+def test_saturated_sweep_flags_saturation(design):
+    result = monte_carlo(
+        design,
+        mares.uncertainty(0.1),
+        scenario="depth_step",
+        n_samples=20,
+        seed=0,
+        saturation="thrusters",
+    )
+    assert np.all(result.metrics["saturated_fraction_Z"] > 0.5)
+    assert np.all(result.metrics["peak_Z"] <= 20.0 + 1e-9)
+
+
+def test_non_physical_samples_are_flagged_not_counted(design):
+    unc = Uncertainty({"m33": Normal(62.25, 60.0)})
+    result = monte_carlo(design, unc, n_samples=400, seed=2)
+    invalid = result.metrics["valid"] == 0
+    assert invalid.any() and (result.parameters[invalid, 1] <= 0).all()
+    assert np.isnan(result.metrics["spectral_abscissa"][invalid]).all()
+    s = result.summary()
+    assert s.n_invalid == int(invalid.sum()) and s.n_usable == 400 - s.n_invalid
+
+
+def test_distributions_are_sampled_as_specified(design):
+    unc = Uncertainty(
+        {
+            "m11": Uniform(30.0, 36.0),
+            "m33": TruncatedNormal(62.0, 5.0, 60.0, 64.0),
+            "u0": Fixed(1.5),
+            "l_v": Normal(0.45, 0.01),
+        }
+    )
+    p = monte_carlo(design, unc, n_samples=4000, seed=9).parameters
+    names = mares.PARAMETER_NAMES
+    col = lambda n: p[:, names.index(n)]  # noqa: E731
+    assert 30 <= col("m11").min() and col("m11").max() <= 36
+    assert abs(col("m11").mean() - 33) < 0.1
+    assert 60 <= col("m33").min() and col("m33").max() <= 64
+    assert (col("u0") == 1.5).all()
+    assert abs(col("l_v").std() - 0.01) < 0.001
+
+
+def test_generic_plant_entries():
+    A = np.array([[0.0, 1.0], [0.0, -0.5]])
+    B = np.array([[0.0], [1.0]])
+    d = ea.assign_eigenstructure(A, B, eigenvalues=[-1, -2])
+    unc = Uncertainty.for_plant(d.plant, {"A[1,1]": 0.5, ("B", 1, 0): Uniform(0.5, 1.5)})
+    r = monte_carlo(d, unc, n_samples=100, seed=0)
+    assert r.parameter_names == ("A[1,1]", "B[1,0]")
+    for i in (0, 50, 99):
+        pl = r.plant(i)
+        eig = np.linalg.eigvals(pl.A - pl.B @ d.K)
+        assert r.metrics["spectral_abscissa"][i] == pytest.approx(eig.real.max(), abs=1e-12)
+
+
+def test_save_load_roundtrip_pandas_summary_and_plots(design, tmp_path):
+    r = monte_carlo(design, mares.uncertainty(0.2), scenario="slope", n_samples=64, seed=4)
+    path = tmp_path / "sweep.npz"
+    r.save(path)
+    back = SweepResult.load(path)
+    assert same(r, back) and back.info["seed"] == 4
+    df = r.to_pandas()
+    assert len(df) == 64 and {"m11", "overshoot_z", "stable"} <= set(df.columns)
+    text = str(r.summary())
+    assert "P(stable) = 1.0000" in text and "overshoot_z" in text
+    import matplotlib
+
+    matplotlib.use("Agg")
+    r.plot_eigenvalues()
+    r.plot_histogram("max_error_z")
+    r.plot_scatter("peak_Z", "m33")
+    with pytest.raises(KeyError):
+        r.plot_histogram("nope")
+
+
+def test_load_rejects_other_files(tmp_path):
+    path = tmp_path / "x.npz"
+    np.savez(path, info=np.array('{"format": "other"}'))
+    with pytest.raises(SweepError, match="not a mares-ea sweep"):
+        SweepResult.load(path)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match_"),
+    [
+        ({"n_samples": 0}, "n_samples must be a positive"),
+        ({"seed": -1}, "seed must be"),
+        ({"mode": "both"}, "mode must be"),
+        ({"scenario": "cliff"}, "unknown scenario"),
+        ({"backend": "mpi"}, "backend must be"),
+        ({"saturation": "thrusters"}, "only matters with a scenario"),
+        ({"workers": -2}, "workers must be positive"),
+    ],
+)
+def test_bad_sweep_arguments(design, kwargs, match_):
+    args = {"n_samples": 10, "seed": 0, **kwargs}
+    with pytest.raises((SweepError, ValueError), match=match_):
+        monte_carlo(design, mares.uncertainty(0.2), **args)
+
+
+@pytest.mark.parametrize(
+    ("spec", "match_"),
+    [
+        ({"m11": Normal(33.0, -1.0)}, "sigma must be >= 0"),
+        ({"m11": Uniform(40.0, 30.0)}, "bounds inverted"),
+        ({"m11": TruncatedNormal(33.0, 1.0, 34.0, 34.0)}, "low < high"),
+        ({"mass": 0.2}, "unknown parameter"),
+        ({"m11": Uniform(0.0, np.inf)}, "finite"),
+    ],
+)
+def test_bad_distributions(spec, match_):
+    with pytest.raises(SweepError, match=match_):
+        Uncertainty(spec)
+
+
+def test_uncertainty_must_match_design():
+    A = np.array([[0.0, 1.0], [0.0, 0.0]])
+    d = ea.assign_eigenstructure(A, [[0.0], [1.0]], eigenvalues=[-1, -2])
+    with pytest.raises(SweepError, match="MARES diving model"):
+        monte_carlo(d, mares.uncertainty(0.2), n_samples=10, seed=0)
+
+
+def test_cli_sweep(tmp_path, capsys):
+    from mares_ea.cli import main
+
+    out = tmp_path / "s.npz"
+    assert (
+        main(["sweep", "--samples", "200", "--scenario", "slope", "--out", str(out), "--quiet"])
+        == 0
+    )
+    assert "P(stable)" in capsys.readouterr().out
+    assert SweepResult.load(out).n_samples == 200
