@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import time
 import warnings
@@ -71,6 +72,40 @@ def numpy_rk4(M, G, r_start, r_mid, r_end, dt, n):
         x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         out[k + 1] = x
     return out
+
+
+def numpy_batch_sweep(params, K, r_start, r_mid, r_end, dt):
+    """Vectorised numpy over samples: closed-loop matrices, eigvals, four-stage RK4 and the
+    max depth error, for the MARES parameters ``params`` (n_samples x 11)."""
+    m11, m33, m55, X_u, X_q, Z_w, Z_th, M_u, M_q, u0, _ = params.T
+    n = len(params)
+    A = np.zeros((n, 7, 7))
+    A[:, 0, 0], A[:, 0, 2] = X_u / m11, X_q / m11
+    A[:, 1, 1], A[:, 1, 3] = Z_w / m33, Z_th / m33
+    A[:, 2, 0], A[:, 2, 2] = M_u / m55, M_q / m55
+    A[:, 3, 2], A[:, 4, 1], A[:, 4, 3] = 1.0, 1.0, u0
+    A[:, 5, 3], A[:, 6, 4] = -1.0, -1.0
+    B = np.zeros((n, 7, 3))
+    B[:, 0, 0], B[:, 1, 1], B[:, 2, 2] = 1 / m11, 1 / m33, 1 / m55
+    M = A - B @ K
+    np.linalg.eigvals(M)
+    x = np.zeros((n, 7))
+    max_err = np.zeros(n)
+    Mt = np.transpose(M, (0, 2, 1))
+
+    def f(x, r):
+        out = np.matmul(x[:, None, :], Mt)[:, 0, :]
+        out[:, 5:] += r
+        return out
+
+    for k in range(len(r_start) - 1):
+        max_err = np.maximum(max_err, np.abs(r_start[k, 1] - x[:, 4]))
+        k1 = f(x, r_start[k])
+        k2 = f(x + 0.5 * dt * k1, r_mid[k])
+        k3 = f(x + 0.5 * dt * k2, r_mid[k])
+        k4 = f(x + dt * k3, r_end[k])
+        x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return np.maximum(max_err, np.abs(r_start[-1, 1] - x[:, 4]))
 
 
 def main() -> None:
@@ -157,6 +192,71 @@ def main() -> None:
         theirs,
     )
 
+    # -- Monte Carlo, fixed mode, slope scenario --------------------------------------------
+    n_mc = 2000 if args.quick else 10_000
+    unc = mares.uncertainty(0.2)
+    one = ea.monte_carlo(ours, unc, scenario="slope", n_samples=n_mc, seed=0, workers=1)
+    params = one.parameters
+    n_steps = len(t) - 1
+    numpy_max_z = numpy_batch_sweep(params, ours.K, r_start, r_mid, r_end, dt)
+    assert np.allclose(numpy_max_z, one.metrics["max_error_z"], rtol=1e-9, atol=1e-12), (
+        "batch RK4 disagrees with the sweep"
+    )
+    cores = os.cpu_count() or 1
+    timings = {}
+    for w in sorted({1, cores}):
+        t0 = time.perf_counter()
+        ea.monte_carlo(ours, unc, scenario="slope", n_samples=n_mc, seed=0, workers=w)
+        timings[w] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    numpy_batch_sweep(params, ours.K, r_start, r_mid, r_end, dt)
+    t_numpy = time.perf_counter() - t0
+    rows.append(
+        {
+            "task": f"Monte Carlo slope, fixed gain ({n_mc} samples), samples/s",
+            "baseline": "vectorised numpy batch RK4 (+ eigvals)",
+            "mares_ea_s": timings[cores] / n_mc,
+            "baseline_s": t_numpy / n_mc,
+            "ratio": t_numpy / timings[cores],
+        }
+    )
+    try:
+        import control
+
+        n_ctrl = 20
+        t0 = time.perf_counter()
+        for i in range(n_ctrl):
+            aug = ea.augment_integrators(one.plant(i), ["theta", "z"])
+            Mi = aug.A - aug.B @ ours.K
+            np.linalg.eigvals(Mi)
+            control.forced_response(
+                control.ss(Mi, aug.G, np.eye(7), np.zeros((7, 2))), T=t, U=r_start.T
+            )
+        t_ctrl = (time.perf_counter() - t0) / n_ctrl
+        rows.append(
+            {
+                "task": f"Monte Carlo slope, fixed gain ({n_mc} samples), samples/s",
+                "baseline": "per-sample python-control loop",
+                "mares_ea_s": timings[cores] / n_mc,
+                "baseline_s": t_ctrl,
+                "ratio": t_ctrl / (timings[cores] / n_mc),
+            }
+        )
+    except ImportError:
+        pass
+    speedup = timings[1] / timings[cores]
+    print(
+        f"Monte Carlo: {n_mc / timings[1]:,.0f} samples/s on 1 thread, "
+        f"{n_mc / timings[cores]:,.0f} on {cores}: speed-up {speedup:.2f}x, "
+        f"parallel efficiency {100 * speedup / cores:.0f} %  (n_steps = {n_steps})\n"
+    )
+    parallel = {
+        "threads": cores,
+        "samples_per_s_1": n_mc / timings[1],
+        "samples_per_s_all": n_mc / timings[cores],
+        "speedup": speedup,
+    }
+
     width = max(len(str(r["task"])) for r in rows)
     bw = max(len(str(r["baseline"])) for r in rows)
     print(f"{'task':<{width}}  {'baseline':<{bw}}  {'mares-ea':>10}  {'baseline':>10}  ratio")
@@ -166,7 +266,12 @@ def main() -> None:
             f"{r['baseline_s'] * 1e6:9.1f}us  {r['ratio']:6.1f}x"
         )
     args.json.parent.mkdir(parents=True, exist_ok=True)
-    args.json.write_text(json.dumps({"machine": platform.platform(), "rows": rows}, indent=2))
+    args.json.write_text(
+        json.dumps(
+            {"machine": platform.platform(), "rows": rows, "monte_carlo_parallel": parallel},
+            indent=2,
+        )
+    )
     print(f"\nwrote {args.json}")
 
 

@@ -6,6 +6,7 @@ use criterion::{criterion_group, criterion_main, Criterion};
 use std::hint::black_box;
 
 use mares_ea_core::metrics::MetricsAccumulator;
+use mares_ea_core::montecarlo::{Distribution, GainMode, Model, Plan, SweepSaturation};
 use mares_ea_core::reference::{GridReference, Signal};
 use mares_ea_core::simulate::{simulate, ClosedLoop, RunOptions, Saturation};
 use mares_ea_core::{mares, Complex, Designer, Method, Problem};
@@ -156,5 +157,64 @@ fn bench_simulate(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, bench_design, bench_simulate);
+fn bench_montecarlo(c: &mut Criterion) {
+    let cl = paper_closed_loop(Saturation::None);
+    let (lams, desired) = paper_specification();
+    let samples = 1000;
+    let mut group = c.benchmark_group("montecarlo_slope_1000_samples");
+    group.sample_size(10);
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let modes = [
+        ("fixed", GainMode::Fixed(cl.k.clone())),
+        (
+            "redesign",
+            GainMode::Redesign {
+                eigenvalues: lams,
+                desired: Some(desired),
+                weights: None,
+                method: Method::Cls,
+            },
+        ),
+    ];
+    for (name, gain) in modes {
+        let plan = Plan::new(Plan {
+            model: Model::Mares,
+            distributions: mares::nominal()
+                .iter()
+                .map(|&v| Distribution::Uniform {
+                    low: (0.8 * v).min(1.2 * v),
+                    high: (0.8 * v).max(1.2 * v),
+                })
+                .collect(),
+            seed: 0,
+            n_aug: 7,
+            a_aug: cl.a.clone(),
+            g: cl.g.clone(),
+            e: cl.e.clone(),
+            p: 2,
+            gain,
+            scenario: Some(slope_references(0.01)),
+            saturation: SweepSaturation::None,
+            divergence_limit: 1e10,
+        })
+        .unwrap();
+        let width = plan.layout().width;
+        let mut out = vec![0.0; samples * width];
+        for threads in [1, cores] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            group.bench_function(format!("{name}/{threads}_threads"), |bench| {
+                bench.iter(|| plan.run(0, black_box(&mut out), &pool))
+            });
+            if cores == 1 {
+                break;
+            }
+        }
+    }
+    group.finish();
+}
+
+criterion_group!(benches, bench_design, bench_simulate, bench_montecarlo);
 criterion_main!(benches);
