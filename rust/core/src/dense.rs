@@ -73,7 +73,11 @@ pub fn dot(a: &[f64], b: &[f64]) -> f64 {
 
 #[inline]
 pub fn norm(a: &[f64]) -> f64 {
-    // Scaled to avoid overflow for the large-magnitude columns of badly scaled plants.
+    let sum: f64 = a.iter().map(|v| v * v).sum();
+    // Plain sum of squares unless it over- or underflowed; then rescale (rare, slower).
+    if sum.is_finite() && sum > 1e-280 {
+        return sum.sqrt();
+    }
     let scale = a.iter().fold(0.0f64, |m, v| m.max(v.abs()));
     if scale == 0.0 || !scale.is_finite() {
         return scale;
@@ -110,10 +114,23 @@ impl PivotedQr {
         let mut r00 = 0.0;
         self.rank = 0;
         for step in 0..k {
-            // Pivot: the remaining column of largest norm (recomputed, not downdated: the
-            // matrices are tiny and recomputation keeps the rank decision reliable).
-            for j in step..n {
-                self.col_norms[j] = norm(&self.a.col(j)[step..]);
+            // Pivot: the remaining column of largest trailing norm. Norms are downdated after
+            // each reflection (LAPACK xLAQP2) and recomputed when cancellation makes the
+            // downdate inaccurate, which keeps the rank decision reliable.
+            if step > 0 {
+                for j in step..n {
+                    let nj = self.col_norms[j];
+                    if nj == 0.0 {
+                        continue;
+                    }
+                    let ratio = self.a.get(step - 1, j).abs() / nj;
+                    let rest = (1.0 - ratio * ratio).max(0.0);
+                    if rest <= 1e-8 {
+                        self.col_norms[j] = norm(&self.a.col(j)[step..]);
+                    } else {
+                        self.col_norms[j] = nj * rest.sqrt();
+                    }
+                }
             }
             let p = (step..n)
                 .max_by(|&x, &y| self.col_norms[x].total_cmp(&self.col_norms[y]))
@@ -439,6 +456,14 @@ mod tests {
         let v = n.col(0);
         assert!((norm(v) - 1.0).abs() < 1e-14);
         assert!((v[0] + v[1]).abs() < 1e-14 && (v[1] + v[2]).abs() < 1e-14);
+    }
+
+    #[test]
+    fn norm_survives_overflow_and_underflow() {
+        assert!((norm(&[3e200, 4e200]) / 5e200 - 1.0).abs() < 1e-15);
+        assert!((norm(&[3e-200, 4e-200]) - 5e-200).abs() < 1e-214);
+        assert_eq!(norm(&[0.0, 0.0]), 0.0);
+        assert_eq!(norm(&[3.0, 4.0]), 5.0);
     }
 
     #[test]

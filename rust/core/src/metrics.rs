@@ -82,19 +82,23 @@ impl Metrics {
 
 #[derive(Clone, Debug, Default)]
 struct OutputState {
-    shape: Option<ReferenceShape>,
+    shape: ReferenceShape,
     delta: f64,
+    sign: f64,
+    inv_delta: f64,
+    band: f64,
+    ramp_end: usize,
     max_beyond: f64,
     max_wrong_way: f64,
     t10: Option<f64>,
     t90: Option<f64>,
-    /// Time at which `y` last entered the settling band after being outside it (and whether it
-    /// is outside now).
+    /// Time at which `y` last entered the settling band, and whether it is outside now.
     settle_at: f64,
     outside: bool,
     max_error: f64,
     ramp_end_error: f64,
     last_error: f64,
+    /// Previous sample `(t, progress)`, for interpolated crossings.
     prev: Option<(f64, f64)>,
 }
 
@@ -112,9 +116,14 @@ impl MetricsAccumulator {
     pub fn reset(&mut self, shapes: &[ReferenceShape], n_inputs: usize, h: f64) {
         self.outputs.clear();
         for s in shapes {
+            let delta = s.last - s.initial;
             self.outputs.push(OutputState {
-                shape: Some(*s),
-                delta: s.last - s.initial,
+                shape: *s,
+                delta,
+                sign: delta.signum(),
+                inv_delta: if delta == 0.0 { 0.0 } else { 1.0 / delta },
+                band: 0.02 * delta.abs(),
+                ramp_end: s.ramp_end.unwrap_or(usize::MAX),
                 settle_at: s.settled_from as f64 * h,
                 ramp_end_error: f64::NAN,
                 ..Default::default()
@@ -132,47 +141,54 @@ impl MetricsAccumulator {
     /// the commands were saturated.
     pub fn push(&mut self, k: usize, y: &[f64], r: &[f64], u: &[f64], saturated: &[bool]) {
         let t = k as f64 * self.h;
-        for (o, st) in self.outputs.iter_mut().enumerate() {
-            let shape = st.shape.expect("reset");
-            let (yo, ro) = (y[o], r[o]);
+        for (st, (&yo, &ro)) in self.outputs.iter_mut().zip(y.iter().zip(r)) {
             let err = ro - yo;
             st.max_error = st.max_error.max(err.abs());
             st.last_error = err;
-            if shape.ramp_end == Some(k) {
+            if st.ramp_end == k {
                 st.ramp_end_error = err;
             }
-            if st.delta != 0.0 {
-                let sgn = st.delta.signum();
-                st.max_beyond = st.max_beyond.max(sgn * (yo - shape.last));
-                st.max_wrong_way = st.max_wrong_way.max(-sgn * (yo - shape.initial));
-                // Progress through the change, 0 at r_initial and 1 at r_final.
-                let frac = (yo - shape.initial) / st.delta;
-                if let Some((tp, fp)) = st.prev {
-                    for (level, slot) in [(0.1, &mut st.t10), (0.9, &mut st.t90)] {
-                        if slot.is_none() && fp < level && frac >= level {
-                            *slot = Some(tp + (t - tp) * (level - fp) / (frac - fp));
+            if st.delta == 0.0 {
+                continue;
+            }
+            let shape = st.shape;
+            st.max_beyond = st.max_beyond.max(st.sign * (yo - shape.last));
+            st.max_wrong_way = st.max_wrong_way.max(-st.sign * (yo - shape.initial));
+            // Progress through the change, 0 at r_initial and 1 at r_final.
+            let frac = (yo - shape.initial) * st.inv_delta;
+            if st.t90.is_none() {
+                match st.prev {
+                    None => {
+                        if frac >= 0.1 {
+                            st.t10 = Some(t);
+                        }
+                        if frac >= 0.9 {
+                            st.t90 = Some(t);
                         }
                     }
-                } else if frac >= 0.1 {
-                    st.t10 = Some(t);
-                    if frac >= 0.9 {
-                        st.t90 = Some(t);
+                    Some((tp, fp)) => {
+                        let cross = |level: f64| tp + (t - tp) * (level - fp) / (frac - fp);
+                        if st.t10.is_none() && fp < 0.1 && frac >= 0.1 {
+                            st.t10 = Some(cross(0.1));
+                        }
+                        if fp < 0.9 && frac >= 0.9 {
+                            st.t90 = Some(cross(0.9));
+                        }
                     }
                 }
-                if k >= shape.settled_from {
-                    let band = 0.02 * st.delta.abs();
-                    let dev = (yo - shape.last).abs();
-                    let was_outside = st.outside;
-                    st.outside = dev > band;
-                    if was_outside && !st.outside {
-                        // Entered the band between the previous sample and this one.
-                        let (tp, fp) = st.prev.expect("a previous sample");
-                        let dev_prev = ((shape.initial + fp * st.delta) - shape.last).abs();
-                        st.settle_at = tp + (t - tp) * (dev_prev - band) / (dev_prev - dev);
-                    }
-                }
-                st.prev = Some((t, frac));
             }
+            if k >= shape.settled_from {
+                let dev = (yo - shape.last).abs();
+                let was_outside = st.outside;
+                st.outside = dev > st.band;
+                if was_outside && !st.outside {
+                    // Entered the band between the previous sample and this one.
+                    let (tp, fp) = st.prev.expect("a previous sample");
+                    let dev_prev = ((shape.initial + fp * st.delta) - shape.last).abs();
+                    st.settle_at = tp + (t - tp) * (dev_prev - st.band) / (dev_prev - dev);
+                }
+            }
+            st.prev = Some((t, frac));
         }
         for (j, (&uj, &sat)) in u.iter().zip(saturated).enumerate() {
             self.peaks[j] = self.peaks[j].max(uj.abs());
@@ -184,7 +200,7 @@ impl MetricsAccumulator {
     pub fn finish(&self, out: &mut Metrics) {
         out.outputs.clear();
         for st in &self.outputs {
-            let shape = st.shape.expect("reset");
+            let shape = st.shape;
             let rel = |v: f64| {
                 if st.delta == 0.0 {
                     f64::NAN

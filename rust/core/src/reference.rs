@@ -153,7 +153,7 @@ pub enum Side {
 }
 
 /// Per tracked output, what the metrics need to know about its reference in advance.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct ReferenceShape {
     pub initial: f64,
     pub last: f64,

@@ -299,7 +299,36 @@ pub fn simulate(
     Ok(dispatch!(1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16))
 }
 
-type Collapsed<D> = (OMatrix<f64, D, D>, OMatrix<f64, D, Dyn>);
+type Collapsed<D> = (OMatrix<f64, D, D>, Vec<OVector<f64, D>>);
+
+fn columns<D: Dim>(m: &OMatrix<f64, D, Dyn>) -> Vec<OVector<f64, D>>
+where
+    DefaultAllocator: nalgebra::allocator::Allocator<D, Dyn> + nalgebra::allocator::Allocator<D>,
+{
+    m.column_iter().map(|c| c.into_owned()).collect()
+}
+
+/// `out[j] = scale * rows[j] . z`
+#[inline]
+fn mul_rows<D: Dim>(rows: &[OVector<f64, D>], z: &OVector<f64, D>, scale: f64, out: &mut [f64])
+where
+    DefaultAllocator: nalgebra::allocator::Allocator<D>,
+{
+    for (o, r) in out.iter_mut().zip(rows) {
+        *o = scale * r.dot(z);
+    }
+}
+
+/// `out += sum_c coef[c] * cols[c]`
+#[inline]
+fn add_cols<D: Dim>(cols: &[OVector<f64, D>], coef: &[f64], out: &mut OVector<f64, D>)
+where
+    DefaultAllocator: nalgebra::allocator::Allocator<D>,
+{
+    for (c, &a) in cols.iter().zip(coef) {
+        out.axpy(a, c, 1.0);
+    }
+}
 
 /// The loop in integrated coordinates `z = [x; u_lag]`: `z' = Az z + Bz sat(-Kz z) + Gz r`.
 struct Kernel<D: Dim>
@@ -311,10 +340,12 @@ where
         + nalgebra::allocator::Allocator<Dyn>,
 {
     az: OMatrix<f64, D, D>,
-    bz: OMatrix<f64, D, Dyn>,
-    kz: OMatrix<f64, Dyn, D>,
-    gz: OMatrix<f64, D, Dyn>,
-    ez: OMatrix<f64, Dyn, D>,
+    // The thin matrices (m or p columns/rows) are kept as lists of D-vectors: their products
+    // are then unrolled fixed-size dots and axpys instead of dynamic-dimension gemvs.
+    b_cols: Vec<OVector<f64, D>>,
+    k_rows: Vec<OVector<f64, D>>,
+    g_cols: Vec<OVector<f64, D>>,
+    e_rows: Vec<OVector<f64, D>>,
     /// Collapsed LTI form `(P, [G0 G1 G2])`, when there is no saturation.
     lti: Option<Collapsed<D>>,
     dim: D,
@@ -382,18 +413,15 @@ where
             let g0 = (&eye + &hm + &h2 * 0.5 + &h3 * 0.25) * &gz * c;
             let g1 = (&eye * 4.0 + &hm * 2.0 + &h2 * 0.5) * &gz * c;
             let g2 = &gz * c;
-            let mut gall = OMatrix::<f64, D, Dyn>::zeros_generic(dim, Dyn(3 * p));
-            gall.columns_mut(0, p).copy_from(&g0);
-            gall.columns_mut(p, p).copy_from(&g1);
-            gall.columns_mut(2 * p, p).copy_from(&g2);
+            let gall = [g0, g1, g2].iter().flat_map(columns).collect();
             (pm, gall)
         });
         Self {
             az,
-            bz,
-            kz,
-            gz,
-            ez,
+            b_cols: columns(&bz),
+            k_rows: columns(&kz.transpose()),
+            g_cols: columns(&gz),
+            e_rows: columns(&ez.transpose()),
             lti,
             dim,
         }
@@ -417,14 +445,13 @@ where
         let mut u_sat = DVector::<f64>::zeros(m);
         let mut saturated = vec![false; m];
         let mut y = DVector::<f64>::zeros(p);
-        let mut rvec = DVector::<f64>::zeros(3 * p);
         let mut r = DVector::<f64>::zeros(p);
         let mut scratch = vec![0.0; cl.saturation.actuators()];
         for i in 0..n {
             z[i] = opts.x0[i];
         }
         if cl.lag.is_some() {
-            u_cmd.gemv(-1.0, &self.kz, &z, 0.0);
+            mul_rows(&self.k_rows, &z, -1.0, u_cmd.as_mut_slice());
             cl.saturation.apply(
                 u_cmd.as_slice(),
                 u_sat.as_mut_slice(),
@@ -439,7 +466,7 @@ where
         let mut samples = 0;
         for k in 0..=refs.n_steps {
             // Outputs at grid point k.
-            u_cmd.gemv(-1.0, &self.kz, &z, 0.0);
+            mul_rows(&self.k_rows, &z, -1.0, u_cmd.as_mut_slice());
             cl.saturation.apply(
                 u_cmd.as_slice(),
                 u_sat.as_mut_slice(),
@@ -451,7 +478,7 @@ where
             } else {
                 u_sat.as_slice()
             };
-            y.gemv(1.0, &self.ez, &z, 0.0);
+            mul_rows(&self.e_rows, &z, 1.0, y.as_mut_slice());
             let r_k = &refs.start[k * p..(k + 1) * p];
             metrics.push(k, y.as_slice(), r_k, applied, &saturated);
             if let Some(rec) = rec.as_mut() {
@@ -470,11 +497,10 @@ where
             );
             match &self.lti {
                 Some((pm, gall)) => {
-                    rvec.as_mut_slice()[..p].copy_from_slice(r0);
-                    rvec.as_mut_slice()[p..2 * p].copy_from_slice(rh);
-                    rvec.as_mut_slice()[2 * p..].copy_from_slice(r1);
                     z_next.gemv(1.0, pm, &z, 0.0);
-                    z_next.gemv(1.0, gall, &rvec, 1.0);
+                    add_cols(&gall[..p], r0, &mut z_next);
+                    add_cols(&gall[p..2 * p], rh, &mut z_next);
+                    add_cols(&gall[2 * p..], r1, &mut z_next);
                 }
                 None => {
                     let h = refs.h;
@@ -563,12 +589,12 @@ where
         saturated: &mut [bool],
         scratch: &mut [f64],
     ) {
-        u_cmd.gemv(-1.0, &self.kz, z, 0.0);
+        mul_rows(&self.k_rows, z, -1.0, u_cmd.as_mut_slice());
         cl.saturation
             .apply(u_cmd.as_slice(), u_sat.as_mut_slice(), saturated, scratch);
         out.gemv(1.0, &self.az, z, 0.0);
-        out.gemv(1.0, &self.bz, u_sat, 1.0);
-        out.gemv(1.0, &self.gz, r, 1.0);
+        add_cols(&self.b_cols, u_sat.as_slice(), out);
+        add_cols(&self.g_cols, r.as_slice(), out);
     }
 }
 
