@@ -96,6 +96,7 @@ pub struct PivotedQr {
     tau: Vec<f64>,
     perm: Vec<usize>,
     col_norms: Vec<f64>,
+    exact_norms: Vec<f64>,
     rank: usize,
 }
 
@@ -111,12 +112,14 @@ impl PivotedQr {
         self.perm.extend(0..n);
         self.col_norms.clear();
         self.col_norms.extend((0..n).map(|j| norm(self.a.col(j))));
+        self.exact_norms.clear();
+        self.exact_norms.extend_from_slice(&self.col_norms);
         let mut r00 = 0.0;
         self.rank = 0;
         for step in 0..k {
             // Pivot: the remaining column of largest trailing norm. Norms are downdated after
-            // each reflection (LAPACK xLAQP2) and recomputed when cancellation makes the
-            // downdate inaccurate, which keeps the rank decision reliable.
+            // each reflection and recomputed when the downdate has lost accuracy (the test of
+            // LAPACK's xLAQP2, against the norm at its last exact computation).
             if step > 0 {
                 for j in step..n {
                     let nj = self.col_norms[j];
@@ -125,8 +128,10 @@ impl PivotedQr {
                     }
                     let ratio = self.a.get(step - 1, j).abs() / nj;
                     let rest = (1.0 - ratio * ratio).max(0.0);
-                    if rest <= 1e-8 {
+                    let drift = rest * (nj / self.exact_norms[j]).powi(2);
+                    if drift <= f64::EPSILON.sqrt() {
                         self.col_norms[j] = norm(&self.a.col(j)[step..]);
+                        self.exact_norms[j] = self.col_norms[j];
                     } else {
                         self.col_norms[j] = nj * rest.sqrt();
                     }
@@ -138,6 +143,7 @@ impl PivotedQr {
             self.a.swap_cols(step, p);
             self.perm.swap(step, p);
             self.col_norms.swap(step, p);
+            self.exact_norms.swap(step, p);
 
             let alpha_norm = self.col_norms[step];
             if step == 0 {
