@@ -174,6 +174,7 @@ def test_load_rejects_other_files(tmp_path):
         ({"backend": "mpi"}, "backend must be"),
         ({"saturation": "thrusters"}, "only matters with a scenario"),
         ({"workers": -2}, "workers must be positive"),
+        ({"n_samples": 10**9}, "GiB of results"),
     ],
 )
 def test_bad_sweep_arguments(design, kwargs, match_):
@@ -214,3 +215,62 @@ def test_cli_sweep(tmp_path, capsys):
     )
     assert "P(stable)" in capsys.readouterr().out
     assert SweepResult.load(out).n_samples == 200
+
+
+def test_kept_trajectories_match_sweep_metrics(design):
+    for mode in ("fixed", "redesign"):
+        r = monte_carlo(
+            design,
+            mares.uncertainty(0.2),
+            scenario="slope",
+            n_samples=30,
+            seed=8,
+            mode=mode,
+            saturation="thrusters",
+            keep_trajectories=[3, 17],
+        )
+        assert set(r.trajectories) == {3, 17}
+        for i, tr in r.trajectories.items():
+            for name, value in tr.metrics().flat().items():
+                assert np.allclose(
+                    r.metrics[name][i], value, rtol=1e-12, atol=1e-14, equal_nan=True
+                ), (mode, name)
+
+
+def test_redesign_records_every_residual(design):
+    r = monte_carlo(design, mares.uncertainty(0.2), n_samples=5, seed=0, mode="redesign")
+    assert np.allclose(r.metrics["residual_v1"], 2 / np.sqrt(5), rtol=1e-9)
+    assert np.allclose(r.metrics["residual_v3"], 0, atol=1e-9)
+
+
+def test_ctrl_c_stops_a_long_sweep_promptly():
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "mares_ea",
+            "sweep",
+            "--samples",
+            "2000000",
+            "--scenario",
+            "slope",
+            "--quiet",
+            "--workers",
+            "2",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    time.sleep(3.0)
+    assert proc.poll() is None, proc.communicate()
+    sent = time.monotonic()
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 130 and "interrupted" in err
+    assert time.monotonic() - sent < 10.0

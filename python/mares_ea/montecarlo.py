@@ -15,7 +15,7 @@ from __future__ import annotations
 import json
 import math
 import os
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
@@ -43,6 +43,8 @@ __all__ = [
 
 FORMAT_NAME = "mares-ea-sweep"
 FORMAT_VERSION = 1
+MAX_TABLE_BYTES = 8 * 2**30
+"""Largest result table a sweep allocates (about 17 million samples with a scenario)."""
 NO_OVERSHOOT_TOLERANCE = 0.1
 """Overshoot below this (% of the reference change) counts as none in summaries."""
 
@@ -256,6 +258,7 @@ def monte_carlo(
     progress: bool = False,
     saturation: Literal["thrusters"] | Saturation | None = None,
     divergence_limit: float = 1e10,
+    keep_trajectories: Sequence[int] = (),
 ) -> SweepResult:
     """Sweep ``n_samples`` perturbed plants through ``design``.
 
@@ -288,6 +291,10 @@ def monte_carlo(
         ``'thrusters'``: the MARES 10 N thruster limits with each sample's lever arm.
     divergence_limit : float
         A simulation whose ``max |x|`` exceeds this is stopped and flagged ``diverged``.
+    keep_trajectories : sequence of int
+        Sample indices whose full time series to keep (in ``result.trajectories``); they are
+        re-simulated after the sweep through the same engine, so they match the sweep's
+        metrics exactly. Memory otherwise stays O(n_samples x metrics).
 
     Returns
     -------
@@ -398,6 +405,13 @@ def monte_carlo(
         chunk_size = 1024 * workers if sc is not None else 16384 * workers
     if chunk_size <= 0:
         raise SweepError(f"chunk_size must be positive, got {chunk_size}")
+    table_bytes = int(n_samples) * layout["width"] * 8
+    if table_bytes > MAX_TABLE_BYTES:
+        raise SweepError(
+            f"{n_samples} samples need {table_bytes / 2**30:.1f} GiB of results "
+            f"(limit {MAX_TABLE_BYTES / 2**30:.0f} GiB); split the sweep into runs with "
+            "different seeds, or fewer samples"
+        )
     table = np.empty((int(n_samples), layout["width"]))
     chunks = [(s, min(chunk_size, n_samples - s)) for s in range(0, int(n_samples), chunk_size)]
 
@@ -413,8 +427,31 @@ def monte_carlo(
             _run_dask(spec, chunks, table, client, workers, bar)
     finally:
         bar.close()
-    return SweepResult._from_table(
+    result = SweepResult._from_table(
         table, layout, design, uncertainty, sc, mode, int(seed), saturation
+    )
+    for i in keep_trajectories:
+        if sc is None:
+            raise SweepError("keep_trajectories needs a scenario to simulate")
+        result.trajectories[int(i)] = _resimulate(
+            result, int(i), design, mode, sc, saturation, divergence_limit
+        )
+    return result
+
+
+def _resimulate(result, i, design, mode, sc, saturation, divergence_limit):
+    from . import mares
+    from .simulate import simulate
+
+    base = result.plant(i)
+    plant = design.plant.with_matrices(base.A, base.B)
+    K = design.K if mode == "fixed" else design.redesign(plant).K
+    sat = saturation
+    if saturation == "thrusters":
+        params = mares.MaresParameters.from_array(result.parameters[i])
+        sat = mares.thruster_saturation(params=params)
+    return simulate(
+        plant, K, sc.reference, sc.t_final, saturation=sat, divergence_limit=divergence_limit
     )
 
 
@@ -512,14 +549,16 @@ class SweepResult:
         Sampled parameter values, columns ``parameter_names``.
     metrics : dict of str -> (n_samples,) ndarray
         ``spectral_abscissa``, ``stable``, ``min_damping``, ``valid`` (physical parameters),
-        ``design_ok``, ``diverged``; in redesign mode ``condition_number`` and
-        ``max_residual``; with a scenario ``overshoot_<output>``, ``settling_time_<output>``,
+        ``design_ok``, ``diverged``; in redesign mode ``condition_number``, the residual of
+        each eigenvector ``residual_v1..`` and their ``max_residual``; with a scenario ``overshoot_<output>``, ``settling_time_<output>``,
         ``max_error_<output>`` and the other trajectory metrics, ``peak_<input>`` and
         ``saturated_fraction_<input>``. NaN where a sample could not be evaluated.
     eigenvalues : (n_samples, n) ndarray of complex
         Closed-loop eigenvalues of each sample.
     info : dict
         Seed, mode, scenario, model and design data (what :meth:`save` writes).
+    trajectories : dict of int -> Trajectory
+        Time series of the samples asked for with ``keep_trajectories`` (not saved).
     """
 
     parameters: NDArray[np.float64]
@@ -527,6 +566,7 @@ class SweepResult:
     metrics: dict[str, NDArray[np.float64]]
     eigenvalues: NDArray[np.complex128]
     info: dict[str, Any] = field(repr=False)
+    trajectories: dict[int, Any] = field(default_factory=dict, repr=False)
 
     @classmethod
     def _from_table(cls, table, layout, design, uncertainty, sc, mode, seed, saturation):
@@ -543,7 +583,10 @@ class SweepResult:
         }
         if mode == "redesign":
             metrics["condition_number"] = col("condition_number")
-            metrics["max_residual"] = col("max_residual")
+            res = table[:, layout["residuals"] : layout["residuals"] + n_aug]
+            metrics["max_residual"] = res.max(axis=1)
+            for j in range(n_aug):
+                metrics[f"residual_v{j + 1}"] = res[:, j].copy()
         if sc is not None:
             names = _metric_names(design.plant)
             block = table[:, layout["metrics"] : layout["metrics"] + layout["n_metrics"]]

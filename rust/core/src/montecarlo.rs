@@ -281,7 +281,8 @@ pub struct Layout {
     pub design_ok: usize,
     pub diverged: usize,
     pub condition_number: usize,
-    pub max_residual: usize,
+    /// Per-eigenvector residuals of the redesign (`n_aug` columns).
+    pub residuals: usize,
     pub metrics: usize,
     pub n_metrics: usize,
     pub eigenvalues: usize,
@@ -345,7 +346,7 @@ impl Plan {
         } else {
             0
         };
-        let metrics = np + 7;
+        let metrics = np + 6 + self.n_aug;
         let eigenvalues = metrics + n_metrics;
         Layout {
             params: 0,
@@ -355,7 +356,7 @@ impl Plan {
             design_ok: np + 3,
             diverged: np + 4,
             condition_number: np + 5,
-            max_residual: np + 6,
+            residuals: np + 6,
             metrics,
             n_metrics,
             eigenvalues,
@@ -485,7 +486,7 @@ impl Worker {
                 }
                 self.cl.k.copy_from_slice(&self.design.k);
                 row[lay.condition_number] = self.design.condition_number;
-                row[lay.max_residual] = self.design.residuals.iter().fold(0.0, |s, &r| s.max(r));
+                row[lay.residuals..lay.residuals + na].copy_from_slice(&self.design.residuals);
             }
         }
         row[lay.design_ok] = 1.0;

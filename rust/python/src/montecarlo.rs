@@ -188,7 +188,7 @@ impl SweepPlan {
             ("design_ok", l.design_ok),
             ("diverged", l.diverged),
             ("condition_number", l.condition_number),
-            ("max_residual", l.max_residual),
+            ("residuals", l.residuals),
             ("metrics", l.metrics),
             ("n_metrics", l.n_metrics),
             ("eigenvalues", l.eigenvalues),
