@@ -552,7 +552,8 @@ class SweepResult:
         ``design_ok``, ``diverged``; in redesign mode ``condition_number``, the residual of
         each eigenvector ``residual_v1..`` and their ``max_residual``; with a scenario
         ``overshoot_<output>``, ``settling_time_<output>``, ``max_error_<output>`` and the
-        other trajectory metrics, ``peak_<input>`` and ``saturated_fraction_<input>``. NaN where a sample could not be evaluated.
+        other trajectory metrics, ``peak_<input>`` and ``saturated_fraction_<input>``. NaN
+        where a sample could not be evaluated.
     eigenvalues : (n_samples, n) ndarray of complex
         Closed-loop eigenvalues of each sample.
     info : dict
