@@ -6,8 +6,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 __all__ = [
+    "INPUT_METRIC_NAMES",
     "MARES_NOMINAL",
     "MARES_PARAMETER_NAMES",
+    "OUTPUT_METRIC_NAMES",
     "EigenstructureError",
     "SimulationError",
     "SweepError",
@@ -23,6 +25,8 @@ __all__ = [
 __version__: str
 MARES_PARAMETER_NAMES: list[str]
 MARES_NOMINAL: list[float]
+OUTPUT_METRIC_NAMES: list[str]
+INPUT_METRIC_NAMES: list[str]
 
 class EigenstructureError(ValueError): ...
 class SimulationError(ValueError): ...

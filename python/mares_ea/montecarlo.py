@@ -486,18 +486,9 @@ def _run_dask(spec, chunks, table, client, workers, bar) -> None:
 
 
 def _metric_names(plant: LinearPlant) -> list[str]:
-    out_names = [
-        "overshoot",
-        "undershoot",
-        "rise_time",
-        "settling_time",
-        "steady_state_error",
-        "max_error",
-        "ramp_end_error",
-    ]
-    in_names = ["peak", "saturated_fraction"]
-    return [f"{m}_{o}" for o in plant.output_names for m in out_names] + [
-        f"{m}_{i}" for i in plant.input_names for m in in_names
+    """Names of the scenario metric columns, in the engine's order."""
+    return [f"{m}_{o}" for o in plant.output_names for m in _core.OUTPUT_METRIC_NAMES] + [
+        f"{m}_{i}" for i in plant.input_names for m in _core.INPUT_METRIC_NAMES
     ]
 
 

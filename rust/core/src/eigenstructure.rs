@@ -1067,30 +1067,6 @@ fn validate(p: &Problem) -> Result<(), CoreError> {
 mod tests {
     use super::*;
 
-    fn mares_augmented() -> (Vec<f64>, Vec<f64>) {
-        // Row-major for readability, converted below.
-        let a_rows = [
-            [-0.12, 0.0, 0.0006, 0.0, 0.0, 0.0, 0.0],
-            [0.0, -1.5483, 0.0, -0.9782, 0.0, 0.0, 0.0],
-            [0.0032, 0.0, -1.5858, 0.0, 0.0, 0.0, 0.0],
-            [0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0],
-            [0.0, 1.0, 0.0, 1.0, 0.0, 0.0, 0.0],
-            [0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0],
-            [0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0],
-        ];
-        let mut a = vec![0.0; 49];
-        for i in 0..7 {
-            for j in 0..7 {
-                a[i + j * 7] = a_rows[i][j];
-            }
-        }
-        let mut b = vec![0.0; 21];
-        b[0] = 1.0 / 33.04;
-        b[1 + 7] = 1.0 / 62.25;
-        b[2 + 14] = 1.0 / 6.68;
-        (a, b)
-    }
-
     fn closed_loop_residual(a: &[f64], b: &[f64], n: usize, m: usize, d: &Design) -> f64 {
         // max |(A - BK) v - lambda v| over columns, complex arithmetic by hand.
         let mut worst = 0.0f64;
@@ -1115,27 +1091,12 @@ mod tests {
 
     #[test]
     fn mares_paper_design_assigns_table_2() {
-        let (a, b) = mares_augmented();
-        let lams: Vec<Complex> = [-2.0, -5.0, -3.0, -2.5, -3.5, -1.5, -1.7]
+        let (a, b, _, _) = crate::mares::paper_plant();
+        let lams: Vec<Complex> = crate::mares::PAPER_EIGENVALUES
             .iter()
             .map(|&r| Complex::new(r, 0.0))
             .collect();
-        let x = f64::NAN;
-        let table3 = [
-            [x, 1.0, 0.0, x, 1.0, 0.0, 0.0],
-            [x, x, x, 0.0, x, x, x],
-            [x, x, x, x, x, x, x],
-            [0.0, x, x, 1.0, x, 0.0, x],
-            [x, 0.0, x, x, x, x, 0.0],
-            [1.0, x, 1.0, x, x, 1.0, x],
-            [x, 1.0, 1.0, x, x, 0.0, 1.0],
-        ];
-        let mut desired = vec![Complex::default(); 49];
-        for i in 0..7 {
-            for j in 0..7 {
-                desired[i + j * 7] = Complex::new(table3[i][j], 0.0);
-            }
-        }
+        let desired = crate::mares::paper_eigenvectors();
         for method in [Method::Cls, Method::Projection] {
             let d = Designer::new()
                 .design(&Problem {

@@ -73,6 +73,53 @@ pub fn allocation(l_v: f64, p: &mut [f64]) {
     p[2 + 3 * r] = -l_v; // M <- F4 (front)
 }
 
+/// The paper's Table 2 "Desired" eigenvalues of the 7-state tracking loop.
+pub const PAPER_EIGENVALUES: [f64; 7] = [-2.0, -5.0, -3.0, -2.5, -3.5, -1.5, -1.7];
+
+/// The paper's Table 3 desired eigenvectors, column-major 7 x 7 (rows `u, w, q, theta, z,
+/// xi_theta, xi_z`), NaN = free.
+pub fn paper_eigenvectors() -> Vec<crate::Complex> {
+    let x = f64::NAN;
+    let rows = [
+        [x, 1.0, 0.0, x, 1.0, 0.0, 0.0],
+        [x, x, x, 0.0, x, x, x],
+        [x, x, x, x, x, x, x],
+        [0.0, x, x, 1.0, x, 0.0, x],
+        [x, 0.0, x, x, x, x, 0.0],
+        [1.0, x, 1.0, x, x, 1.0, x],
+        [x, 1.0, 1.0, x, x, 0.0, 1.0],
+    ];
+    (0..49)
+        .map(|k| crate::Complex::new(rows[k % 7][k / 7], 0.0))
+        .collect()
+}
+
+/// The paper's 7-state tracking plant at nominal parameters: the diving model with
+/// `xi_theta' = r_theta - theta` and `xi_z' = r_z - z`. Returns column-major `(A, B, G, E)`.
+pub fn paper_plant() -> (Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>) {
+    let (n, np, m) = (7, N_STATES, N_INPUTS);
+    let mut a5 = [0.0; N_STATES * N_STATES];
+    let mut b5 = [0.0; N_STATES * N_INPUTS];
+    diving_model(&nominal(), &mut a5, &mut b5);
+    let mut a = vec![0.0; n * n];
+    let mut b = vec![0.0; n * m];
+    for j in 0..np {
+        a[j * n..j * n + np].copy_from_slice(&a5[j * np..(j + 1) * np]);
+    }
+    for j in 0..m {
+        b[j * n..j * n + np].copy_from_slice(&b5[j * np..(j + 1) * np]);
+    }
+    a[5 + 3 * n] = -1.0;
+    a[6 + 4 * n] = -1.0;
+    let mut g = vec![0.0; n * 2];
+    g[5] = 1.0;
+    g[6 + n] = 1.0;
+    let mut e = vec![0.0; 2 * n];
+    e[3 * 2] = 1.0;
+    e[1 + 4 * 2] = 1.0;
+    (a, b, g, e)
+}
+
 /// Parameters that must be positive for the model to be physical (masses, inertia, lever).
 pub fn must_be_positive(index: usize) -> bool {
     matches!(index, 0 | 1 | 2 | 10)

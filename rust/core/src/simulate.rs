@@ -503,62 +503,35 @@ where
                     add_cols(&gall[2 * p..], r1, &mut z_next);
                 }
                 None => {
+                    // Classic RK4: stage s evaluates f at z + c_s h k_{s-1} and adds b_s k_s.
                     let h = refs.h;
-                    // k1..k4 accumulated into acc with weights 1, 2, 2, 1.
-                    r.as_mut_slice().copy_from_slice(r0);
-                    self.deriv(
-                        cl,
-                        &z,
-                        &r,
-                        &mut acc,
-                        &mut u_cmd,
-                        &mut u_sat,
-                        &mut saturated,
-                        &mut scratch,
-                    );
-                    stage.copy_from(&z);
-                    stage.axpy(0.5 * h, &acc, 1.0);
-                    z_next.copy_from(&acc);
-                    r.as_mut_slice().copy_from_slice(rh);
-                    self.deriv(
-                        cl,
-                        &stage,
-                        &r,
-                        &mut acc,
-                        &mut u_cmd,
-                        &mut u_sat,
-                        &mut saturated,
-                        &mut scratch,
-                    );
-                    z_next.axpy(2.0, &acc, 1.0);
-                    stage.copy_from(&z);
-                    stage.axpy(0.5 * h, &acc, 1.0);
-                    self.deriv(
-                        cl,
-                        &stage,
-                        &r,
-                        &mut acc,
-                        &mut u_cmd,
-                        &mut u_sat,
-                        &mut saturated,
-                        &mut scratch,
-                    );
-                    z_next.axpy(2.0, &acc, 1.0);
-                    stage.copy_from(&z);
-                    stage.axpy(h, &acc, 1.0);
-                    r.as_mut_slice().copy_from_slice(r1);
-                    self.deriv(
-                        cl,
-                        &stage,
-                        &r,
-                        &mut acc,
-                        &mut u_cmd,
-                        &mut u_sat,
-                        &mut saturated,
-                        &mut scratch,
-                    );
-                    z_next.axpy(1.0, &acc, 1.0);
-                    // z_next = z + h/6 * sum
+                    z_next.fill(0.0);
+                    for (s, (c, b, rs)) in [
+                        (0.0, 1.0, r0),
+                        (0.5, 2.0, rh),
+                        (0.5, 2.0, rh),
+                        (1.0, 1.0, r1),
+                    ]
+                    .into_iter()
+                    .enumerate()
+                    {
+                        stage.copy_from(&z);
+                        if s > 0 {
+                            stage.axpy(c * h, &acc, 1.0);
+                        }
+                        r.as_mut_slice().copy_from_slice(rs);
+                        self.deriv(
+                            cl,
+                            &stage,
+                            &r,
+                            &mut acc,
+                            &mut u_cmd,
+                            &mut u_sat,
+                            &mut saturated,
+                            &mut scratch,
+                        );
+                        z_next.axpy(b, &acc, 1.0);
+                    }
                     z_next.axpy(1.0, &z, h / 6.0);
                 }
             }

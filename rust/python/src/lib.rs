@@ -52,6 +52,14 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(eigenstructure::assign_eigenstructure, m)?)?;
     mares::register(m)?;
     m.add_function(wrap_pyfunction!(simulate::simulate, m)?)?;
+    m.add(
+        "OUTPUT_METRIC_NAMES",
+        mares_ea_core::metrics::OUTPUT_METRIC_NAMES.to_vec(),
+    )?;
+    m.add(
+        "INPUT_METRIC_NAMES",
+        mares_ea_core::metrics::INPUT_METRIC_NAMES.to_vec(),
+    )?;
     m.add_class::<montecarlo::SweepPlan>()?;
     m.add_function(wrap_pyfunction!(simulate::reference_values, m)?)?;
     Ok(())
