@@ -41,3 +41,15 @@ def test_module_entry_point_and_errors():
     assert r.returncode == 0 and "mares-ea" in r.stdout
     r = subprocess.run([sys.executable, "-m", "mares_ea", "nope"], capture_output=True, text=True)
     assert r.returncode == 2 and "invalid choice" in r.stderr
+
+
+def test_cli_quiet_on_closed_pipe():
+    # The reader closes its end before the command writes (it is still importing), so the
+    # first write meets a broken pipe, as with `mares-ea design | head -0`.
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "mares_ea", "design"], stdout=subprocess.PIPE, stderr=subprocess.PIPE
+    )
+    proc.stdout.close()
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=60) == 141
+    assert "Broken pipe" not in err and "Traceback" not in err
