@@ -85,7 +85,7 @@ class LinearPlant:
     ) -> None:
         a = _frozen(A, "A")
         b = _frozen(B, "B")
-        if b.ndim == 2 and a.shape[0] != a.shape[1]:
+        if a.shape[0] != a.shape[1]:
             raise ValueError(f"A must be square, got shape {a.shape}")
         if b.shape[0] != a.shape[0]:
             raise ValueError(f"B must have one row per state ({a.shape[0]}), got shape {b.shape}")
