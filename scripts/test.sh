@@ -5,8 +5,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-# A dev-profile extension (dependencies optimised, see Cargo.toml) shares its compiled
-# dependencies with `cargo test`, which keeps this script to one build of faer and nalgebra.
+# A dev-profile extension (dependencies optimised, see Cargo.toml) builds much faster than
+# the release/LTO wheel; tests never time anything, so its speed does not matter here.
 MATURIN_PEP517_ARGS="--profile dev" python3 -m pip install --quiet --editable ".[test]"
 
 cargo fmt --all --check

@@ -274,3 +274,45 @@ def test_ctrl_c_stops_a_long_sweep_promptly():
     _, err = proc.communicate(timeout=30)
     assert proc.returncode == 130 and "interrupted" in err
     assert time.monotonic() - sent < 10.0
+
+
+def test_scalar_box_saturation_applies_to_every_input(design):
+    sat = ea.Saturation.symmetric(100.0)
+    r = monte_carlo(
+        design, mares.uncertainty(0.1), scenario="slope", n_samples=5, seed=0, saturation=sat
+    )
+    assert np.isfinite(r.metrics["overshoot_z"]).all()
+
+
+def test_summary_skips_undefined_overshoot(design):
+    r = monte_carlo(design, mares.uncertainty(0.1), scenario="depth_step", n_samples=20, seed=0)
+    s = r.summary()
+    assert set(s.probability_no_overshoot) == {"overshoot_z"}  # theta's reference is constant
+    assert s.probability_settled["settling_time_z"] == 1.0
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match_"),
+    [
+        ({"workers": 0}, "workers must be positive"),
+        ({"divergence_limit": float("nan")}, "divergence_limit"),
+        ({"keep_trajectories": [3]}, "needs a scenario"),
+        ({"scenario": "slope", "keep_trajectories": [10]}, r"in \[0, 10\)"),
+    ],
+)
+def test_more_bad_sweep_arguments(design, kwargs, match_):
+    with pytest.raises(SweepError, match=match_):
+        monte_carlo(design, mares.uncertainty(0.2), n_samples=10, seed=0, **kwargs)
+
+
+def test_huge_scenario_grid_is_refused(design):
+    sc = mares.scenario("slope")
+    big = mares.Scenario("big", sc.reference, 1e17, "too long")
+    with pytest.raises(SweepError, match="too large"):
+        monte_carlo(design, mares.uncertainty(0.2), scenario=big, n_samples=1, seed=0)
+
+
+def test_half_open_truncated_normal(design):
+    unc = Uncertainty({"m33": TruncatedNormal(62.25, 30.0, 40.0, np.inf)})
+    p = monte_carlo(design, unc, n_samples=500, seed=0).parameters[:, 1]
+    assert p.min() >= 40.0 and p.max() > 62.25

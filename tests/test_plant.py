@@ -75,3 +75,9 @@ def test_augment_errors():
         augment_integrators(mares.paper_plant(), ["z"])
     with pytest.raises(ValueError, match="order"):
         augment_integrators(mares.diving_model(), ["z"], order=3)
+
+
+def test_with_matrices_keeps_tracked_outputs():
+    p = LinearPlant([[-1.0]], [[1.0]], ["x"], E=[[1.0]], G=[[1.0]])
+    q = p.with_matrices([[-2.0]], [[1.0]])
+    assert q.n_outputs == 1 and q.output_names == ("x",) and q.A[0, 0] == -2.0

@@ -180,3 +180,10 @@ def test_no_warnings_for_clean_run():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         simulate(design, None, sc.reference, sc.t_final)
+
+
+def test_step_at_time_zero_is_a_change():
+    tr = simulate(first_order(0.5), [[0.0]], Reference.step(0.0, 1.0), 6.0, dt=0.001)
+    m = tr.metrics().outputs["x"]
+    assert m["rise_time"] == pytest.approx(0.5 * np.log(9), abs=1e-3)
+    assert m["overshoot"] == pytest.approx(0.0, abs=1e-9)

@@ -206,7 +206,8 @@ def assign_eigenstructure(
         eigenvalue equals an open-loop one. ``'projection'``: ``(lambda I - A)^-1 B`` (Andry
         et al. 1983, the paper's eqs. 14-16); fails where ``lambda I - A`` is singular.
     weights : (n, n) array_like, optional
-        Non-negative weight of each desired entry in the fit (0 frees it).
+        Non-negative weight of each desired entry in the fit (0 frees it): the fit minimises
+        ``sum w_ij^2 (v_ij - d_ij)^2``, so a weight of 10 makes an entry 100 times as costly.
 
     Returns
     -------

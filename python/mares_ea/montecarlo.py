@@ -6,8 +6,9 @@ request, splits the index range into chunks (for progress bars, Ctrl-C and Dask)
 the table in a :class:`SweepResult`.
 
 Reproducibility: sample ``i`` uses its own random stream (ChaCha8, ``seed``, stream ``i``), one
-uniform per parameter through the distribution's inverse CDF. Results are bit-identical for
-any ``workers``, ``chunk_size`` and ``backend``.
+uniform per parameter through the distribution's inverse CDF. With the same build on the same
+kind of machine, results are bit-identical for any ``workers``, ``chunk_size`` and ``backend``
+(across different CPUs or platforms, SIMD kernels and libm may differ in the last bits).
 """
 
 from __future__ import annotations
@@ -117,7 +118,9 @@ Distribution = Fixed | Uniform | Normal | TruncatedNormal
 
 def _validate(name: str, d: Distribution) -> None:
     vals = [float(v) for v in d.spec()[1:]]
-    if not all(math.isfinite(v) for v in vals):
+    # A truncated normal may be open on one side (low=-inf or high=inf).
+    finite_needed = vals[:2] if isinstance(d, TruncatedNormal) else vals
+    if not all(math.isfinite(v) for v in finite_needed) or any(math.isnan(v) for v in vals):
         raise SweepError(f"{name}: distribution parameters must be finite, got {d}")
     if isinstance(d, Uniform) and d.low > d.high:
         raise SweepError(f"{name}: uniform bounds inverted (low {d.low} > high {d.high})")
@@ -323,9 +326,22 @@ def monte_carlo(
         raise SweepError(f"mode must be 'fixed' or 'redesign', got {mode!r}")
     if backend not in ("local", "dask"):
         raise SweepError(f"backend must be 'local' or 'dask', got {backend!r}")
-    workers = int(workers or os.cpu_count() or 1)
+    workers = (os.cpu_count() or 1) if workers is None else int(workers)
     if workers <= 0:
         raise SweepError(f"workers must be positive, got {workers}")
+    if not (
+        isinstance(divergence_limit, (int, float))
+        and math.isfinite(divergence_limit)
+        and divergence_limit > 0
+    ):
+        raise SweepError(
+            f"divergence_limit must be a positive finite number, got {divergence_limit!r}"
+        )
+    keep = [int(i) for i in keep_trajectories]
+    if keep and scenario is None:
+        raise SweepError("keep_trajectories needs a scenario to simulate")
+    if any(not 0 <= i < n_samples for i in keep):
+        raise SweepError(f"keep_trajectories indices must be in [0, {n_samples}), got {keep}")
     plant = design.plant
     base = plant.base or plant
     if uncertainty.model == "mares":
@@ -387,13 +403,10 @@ def monte_carlo(
         spec["saturation"] = ("thrusters", mares.THRUSTER_LIMIT, [], [], None)
     elif isinstance(saturation, Saturation):
         kind = "box" if saturation.allocation is None else "allocation"
-        spec["saturation"] = (
-            kind,
-            0.0,
-            list(saturation.lower),
-            list(saturation.upper),
-            saturation.allocation,
-        )
+        lo, hi = np.asarray(saturation.lower), np.asarray(saturation.upper)
+        if kind == "box" and lo.size == 1:  # a scalar bound applies to every input, as in simulate
+            lo, hi = np.repeat(lo, base.n_inputs), np.repeat(hi, base.n_inputs)
+        spec["saturation"] = (kind, 0.0, lo.tolist(), hi.tolist(), saturation.allocation)
     elif saturation is not None:
         raise SweepError(
             f"saturation must be 'thrusters', a Saturation or None, got {saturation!r}"
@@ -430,11 +443,9 @@ def monte_carlo(
     result = SweepResult._from_table(
         table, layout, design, uncertainty, sc, mode, int(seed), saturation
     )
-    for i in keep_trajectories:
-        if sc is None:
-            raise SweepError("keep_trajectories needs a scenario to simulate")
-        result.trajectories[int(i)] = _resimulate(
-            result, int(i), design, mode, sc, saturation, divergence_limit
+    for i in keep:
+        result.trajectories[i] = _resimulate(
+            result, i, design, mode, sc, saturation, divergence_limit
         )
     return result
 
@@ -494,7 +505,14 @@ def _metric_names(plant: LinearPlant) -> list[str]:
 
 @dataclass(frozen=True)
 class SweepSummary:
-    """Probability of stability and per-metric statistics over the usable samples."""
+    """Probability of stability and per-metric statistics over the usable samples.
+
+    ``probability_stable`` is over physical, designed samples and refers to the eigenvalues of
+    the *linear* closed loop; with saturation the loop is nonlinear, and
+    ``probability_settled`` (the fraction of usable samples whose output ends within the 2 %
+    band of its final reference) is the meaningful check. Overshoot probabilities skip outputs
+    whose reference does not change (overshoot undefined).
+    """
 
     n_samples: int
     n_usable: int
@@ -504,13 +522,15 @@ class SweepSummary:
     n_diverged: int
     probability_stable: float
     probability_no_overshoot: dict[str, float]
+    probability_settled: dict[str, float]
     statistics: dict[str, dict[str, float]]
 
     def __str__(self) -> str:
         lines = [
             f"samples: {self.n_samples}  (non-physical {self.n_invalid}, design failed "
             f"{self.n_design_failed}, unstable {self.n_unstable}, diverged {self.n_diverged})",
-            f"P(stable) = {self.probability_stable:.4f}",
+            f"P(stable) = {self.probability_stable:.4f}   (eigenvalues of the linear closed loop;"
+            " with saturation see P(settled))",
         ]
         for name, p in self.probability_no_overshoot.items():
             lines.append(
@@ -657,9 +677,16 @@ class SweepResult:
             idx = np.flatnonzero(
                 usable if name not in ("spectral_abscissa", "min_damping") else valid
             )
-            worse_high = name not in ("min_damping",)
             vf = v[finite]
-            worst = idx[finite][int(np.argmax(vf) if worse_high else np.argmin(vf))]
+            # Worst: the largest abscissa, the smallest damping, the largest |value| otherwise
+            # (errors are signed).
+            if name == "spectral_abscissa":
+                k = int(np.argmax(vf))
+            elif name == "min_damping":
+                k = int(np.argmin(vf))
+            else:
+                k = int(np.argmax(np.abs(vf)))
+            worst = idx[finite][k]
             stats[name] = {
                 "min": float(vf.min()),
                 "q05": float(np.quantile(vf, 0.05)),
@@ -668,13 +695,18 @@ class SweepResult:
                 "max": float(vf.max()),
                 "worst_index": float(worst),
             }
-        no_os = {
-            name: float(np.mean(m[name][usable] < NO_OVERSHOOT_TOLERANCE))
-            if usable.any()
-            else float("nan")
-            for name in m
-            if name.startswith("overshoot_")
-        }
+        no_os: dict[str, float] = {}
+        settled: dict[str, float] = {}
+        for name in m:
+            # Overshoot is undefined (NaN) for an output whose reference does not change.
+            if name.startswith("overshoot_"):
+                v = m[name][usable]
+                if np.isfinite(v).any():
+                    no_os[name] = float(np.mean(v[np.isfinite(v)] < NO_OVERSHOOT_TOLERANCE))
+            if name.startswith("settling_time_"):
+                v = m[name][usable]
+                if (~np.isnan(v)).any():
+                    settled[name] = float(np.mean(np.isfinite(v[~np.isnan(v)])))
         return SweepSummary(
             n_samples=self.n_samples,
             n_usable=int(usable.sum()),
@@ -684,6 +716,7 @@ class SweepResult:
             n_diverged=int((stable & (m["diverged"] == 1)).sum()),
             probability_stable=float(stable.sum() / max(valid.sum(), 1)),
             probability_no_overshoot=no_os,
+            probability_settled=settled,
             statistics=stats,
         )
 

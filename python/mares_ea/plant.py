@@ -227,6 +227,16 @@ class LinearPlant:
         if self._base is not None:
             base = self._base.with_matrices(A, B)
             return augment_integrators(base, dict(self._integrators_by_output()))
+        if self.n_outputs:
+            return LinearPlant(
+                A,
+                B,
+                self._state_names,
+                self._input_names,
+                E=self._E,
+                G=self._G,
+                output_names=self._output_names,
+            )
         return LinearPlant(A, B, self._state_names, self._input_names)
 
     def _integrators_by_output(self) -> list[tuple[str, int]]:

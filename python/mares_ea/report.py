@@ -106,18 +106,19 @@ def _plot_errors(trajectories: dict[str, Trajectory], path: Path, title: str) ->
 def _plot_eigenvalues(design: EigenstructureDesign, path: Path) -> None:
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(7, 3))
-    desired = mares.PAPER_EIGENVALUES.real
-    ax.plot(desired, np.zeros_like(desired), "o", mfc="none", ms=12, label="Table 2 desired")
-    obtained = mares.PAPER_OBTAINED_EIGENVALUES
-    ax.plot(obtained, 0.3 * np.ones_like(obtained), "s", label="Table 2 'obtained' (paper)")
-    eig = np.linalg.eigvals(design.closed_loop)
-    ax.plot(eig.real, eig.imag, "x", ms=9, label="eig(A - BK), this design")
-    ax.set_xlabel("Re")
-    ax.set_ylabel("Im")
-    ax.set_ylim(-0.5, 0.8)
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8)
+    # All three sets are real: one row each, real parts on the x axis.
+    rows = [
+        ("eig(A - BK), this design", np.linalg.eigvals(design.closed_loop).real, "x"),
+        ("Table 2 'obtained' (paper)", mares.PAPER_OBTAINED_EIGENVALUES, "s"),
+        ("Table 2 desired", mares.PAPER_EIGENVALUES.real, "o"),
+    ]
+    fig, ax = plt.subplots(figsize=(7, 2.8))
+    for k, (label, values, marker) in enumerate(rows):
+        ax.plot(values, np.full(len(values), k), marker, ms=9, mfc="none", label=label)
+    ax.set_yticks(range(len(rows)), [r[0] for r in rows])
+    ax.set_ylim(-0.6, len(rows) - 0.4)
+    ax.set_xlabel("Re(lambda) [1/s]  (all eigenvalues are real)")
+    ax.grid(True, axis="x", alpha=0.3)
     ax.set_title("Closed-loop eigenvalues")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -130,6 +131,10 @@ def _fmt(v: float, digits: int = 3) -> str:
     if isinstance(v, float) and math.isinf(v):
         return "not settled"
     return f"{v:.{digits}g}"
+
+
+def _pct(v: float) -> str:
+    return "n/a (reference constant)" if math.isnan(v) else f"{_fmt(v)} %"
 
 
 def reproduce(out: str | Path) -> dict[str, Any]:
@@ -254,11 +259,11 @@ def _report_text(
         "",
         "| claim | measured | verdict |",
         "|---|---|---|",
-        f"| no overshoot in depth, depth step (Fig. 3) | {_fmt(step.outputs['z']['overshoot'])} % | "
+        f"| no overshoot in depth, depth step (Fig. 3) | {_pct(step.outputs['z']['overshoot'])} | "
         f"{ok(step.outputs['z']['overshoot'] < tol)} |",
-        f"| no overshoot in depth, slope (Fig. 4) | {_fmt(slope.outputs['z']['overshoot'])} % | "
+        f"| no overshoot in depth, slope (Fig. 4) | {_pct(slope.outputs['z']['overshoot'])} | "
         f"{ok(slope.outputs['z']['overshoot'] < tol)} |",
-        f"| no overshoot in pitch, slope (Fig. 4) | {_fmt(slope.outputs['theta']['overshoot'])} % | "
+        f"| no overshoot in pitch, slope (Fig. 4) | {_pct(slope.outputs['theta']['overshoot'])} | "
         f"{ok(slope.outputs['theta']['overshoot'] < tol)} |",
         f"| zero steady pitch error, slope (Fig. 5) | {_fmt(abs(slope.outputs['theta']['steady_state_error']))} rad "
         f"at 40 s | {ok(abs(slope.outputs['theta']['steady_state_error']) < 1e-3)} |",
@@ -312,14 +317,16 @@ def _report_text(
         "`M = l_v (F3 - F4)`); the commanded generalised force is allocated with minimum norm, "
         "each thruster clipped.",
         "",
-        "| scenario | depth overshoot | pitch overshoot | steady depth error | time saturated (Z) |",
-        "|---|---|---|---|---|",
+        "| scenario | depth overshoot | pitch overshoot | depth error at the end | depth settled? | time saturated (Z) |",
+        "|---|---|---|---|---|---|",
     ]
     for sc in mares.SCENARIOS:
         ms = m[sc]["saturated"]
         lines.append(
-            f"| {sc} | {_fmt(ms.outputs['z']['overshoot'])} % | {_fmt(ms.outputs['theta']['overshoot'])} % | "
-            f"{_fmt(ms.outputs['z']['steady_state_error'])} m | {100 * ms.inputs['Z']['saturated_fraction']:.0f} % |"
+            f"| {sc} | {_pct(ms.outputs['z']['overshoot'])} | {_pct(ms.outputs['theta']['overshoot'])} | "
+            f"{_fmt(ms.outputs['z']['steady_state_error'])} m | "
+            f"{'no' if math.isinf(ms.outputs['z']['settling_time']) else 'yes'} | "
+            f"{100 * ms.inputs['Z']['saturated_fraction']:.0f} % |"
         )
     peak_step = m["depth_step"]["paper"].inputs["Z"]["peak"]
     sat_step = m["depth_step"]["saturated"].outputs["z"]["overshoot"]

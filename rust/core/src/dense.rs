@@ -145,7 +145,9 @@ impl PivotedQr {
             self.col_norms.swap(step, p);
             self.exact_norms.swap(step, p);
 
-            let alpha_norm = self.col_norms[step];
+            // The reflector needs the exact norm of the pivot column: the downdated one is
+            // only good enough to choose the pivot (it can be off by ~sqrt(eps)).
+            let alpha_norm = norm(&self.a.col(step)[step..]);
             if step == 0 {
                 r00 = alpha_norm;
             }
@@ -462,6 +464,25 @@ mod tests {
         let v = n.col(0);
         assert!((norm(v) - 1.0).abs() < 1e-14);
         assert!((v[0] + v[1]).abs() < 1e-14 && (v[1] + v[2]).abs() < 1e-14);
+    }
+
+    #[test]
+    fn qr_of_nearly_dependent_columns_stays_orthogonal() {
+        // Columns equal to 1e-4 relative: the downdated norms lose ~8 digits here.
+        let mut ls = LeastSquares::default();
+        fill(
+            &mut ls.qr.a,
+            3,
+            3,
+            &[1.0, 1.0, 1.0, 1.0, 1.0, 1.0 + 2e-4, 1.0, 1.0 + 1e-4, 1.0],
+        );
+        assert_eq!(ls.factor(0.0), 3);
+        let b = [3.0, 3.0 + 2e-4, 3.0 + 1e-4];
+        let mut x = [0.0; 3];
+        ls.solve(&b, &mut x);
+        for v in x {
+            assert!((v - 1.0).abs() < 1e-10, "{x:?}");
+        }
     }
 
     #[test]

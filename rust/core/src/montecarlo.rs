@@ -3,8 +3,9 @@
 //!
 //! Sample `i` draws its parameters from its own ChaCha8 stream (`seed`, stream `i`), one
 //! uniform per parameter mapped through the inverse CDF of the parameter's distribution, so
-//! its result depends only on `(seed, i)`: bit-identical whatever the number of threads, the
-//! chunking, or the machine that runs the chunk. Samples are independent; there is no
+//! its result depends only on `(seed, i)`: bit-identical whatever the number of threads or the
+//! chunking, for the same build on the same kind of machine (SIMD kernels and libm may differ
+//! in the last bits across CPUs and platforms). Samples are independent; there is no
 //! cross-sample reduction in the engine.
 
 use rand_chacha::rand_core::{Rng, SeedableRng};
@@ -83,6 +84,11 @@ impl Distribution {
                     return mean.clamp(low, high);
                 }
                 let (a, b) = ((low - mean) / sigma, (high - mean) / sigma);
+                if a.signum() == b.signum() && norm_cdf(-a.abs().min(b.abs())) == 0.0 {
+                    // A window beyond ~38 sigma: the CDF underflows at both bounds and all
+                    // the mass sits at the bound nearer the mean.
+                    return if a > 0.0 { low } else { high };
+                }
                 // Work in the lower tail for accuracy: reflect when the interval is above 0.
                 let z = if a > 0.0 {
                     let (pa, pb) = (norm_cdf(-b), norm_cdf(-a));
@@ -303,6 +309,13 @@ impl Plan {
         for (i, d) in plan.distributions.iter().enumerate() {
             d.validate(&format!("#{i}"))?;
         }
+        if let Model::Entries { n, m, a, b, .. } = &plan.model {
+            if a.len() != n * n || b.len() != n * m {
+                return Err(CoreError::sweep(format!(
+                    "the model needs A {n} x {n} and B {n} x {m}"
+                )));
+            }
+        }
         if na < n
             || plan.a_aug.len() != na * na
             || plan.g.len() != na * plan.p
@@ -316,8 +329,18 @@ impl Plan {
             GainMode::Fixed(k) if k.len() != m * na => {
                 return Err(CoreError::sweep(format!("the gain must be {m} x {na}")))
             }
-            GainMode::Redesign { eigenvalues, .. } if eigenvalues.len() != na => {
-                return Err(CoreError::sweep(format!("redesign needs {na} eigenvalues")))
+            GainMode::Redesign {
+                eigenvalues,
+                desired,
+                weights,
+                ..
+            } if eigenvalues.len() != na
+                || desired.as_ref().is_some_and(|d| d.len() != na * na)
+                || weights.as_ref().is_some_and(|w| w.len() != na * na) =>
+            {
+                return Err(CoreError::sweep(format!(
+                    "redesign needs {na} eigenvalues and {na} x {na} desired eigenvectors/weights"
+                )))
             }
             _ => {}
         }
@@ -328,12 +351,27 @@ impl Plan {
                 ));
             }
         }
-        if matches!(plan.saturation, SweepSaturation::MaresThrusters { .. })
-            && plan.model != Model::Mares
-        {
-            return Err(CoreError::sweep(
-                "thruster saturation needs the MARES model",
-            ));
+        match &plan.saturation {
+            SweepSaturation::MaresThrusters { .. } if plan.model != Model::Mares => {
+                return Err(CoreError::sweep(
+                    "thruster saturation needs the MARES model",
+                ));
+            }
+            SweepSaturation::MaresThrusters { limit } if !(limit.is_finite() && *limit > 0.0) => {
+                return Err(CoreError::sweep(format!(
+                    "thruster limit must be positive, got {limit}"
+                )));
+            }
+            SweepSaturation::Fixed(Saturation::Box { lo, .. }) if lo.len() != m => {
+                return Err(CoreError::sweep(format!(
+                    "{} input bounds for {m} inputs",
+                    lo.len()
+                )));
+            }
+            _ => {}
+        }
+        if plan.divergence_limit.is_nan() || plan.divergence_limit <= 0.0 {
+            return Err(CoreError::sweep("divergence_limit must be positive"));
         }
         Ok(plan)
     }

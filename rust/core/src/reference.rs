@@ -228,8 +228,14 @@ impl GridReference {
                 .rev()
                 .find(|&k| g.end[k * p + o] != g.start[k * p + o])
                 .map(|k| k + 1);
+            // The value *before* the run: a step at t = 0 is a change, not the initial value.
+            let initial = if index.first() == Some(&0) {
+                s.left[0]
+            } else {
+                at(0)
+            };
             g.shapes.push(ReferenceShape {
-                initial: at(0),
+                initial,
                 last,
                 settled_from,
                 ramp_end,
@@ -257,6 +263,14 @@ mod tests {
         assert_eq!(g.end, vec![0.0, 0.0, 1.0, 1.0]);
         assert_eq!(g.shapes[0].settled_from, 2);
         assert_eq!(g.shapes[0].ramp_end, None);
+    }
+
+    #[test]
+    fn step_at_zero_counts_as_a_change() {
+        let (g, _) = GridReference::sample(&[step(0.0, 1.0)], 0.5, 2);
+        assert_eq!(g.shapes[0].initial, 0.0);
+        assert_eq!(g.shapes[0].last, 1.0);
+        assert_eq!(g.start[0], 1.0);
     }
 
     #[test]

@@ -14,6 +14,19 @@ use crate::eigenstructure::parse_method;
 use crate::simulate::{signal, Component};
 use crate::{to_py_err, SweepError};
 
+/// Largest buffer one call allocates.
+const MAX_BYTES: u64 = 8 << 30;
+
+fn checked_size(rows: usize, cols: usize) -> PyResult<()> {
+    match rows.checked_mul(cols).and_then(|c| c.checked_mul(8)) {
+        Some(bytes) if bytes as u64 <= MAX_BYTES => Ok(()),
+        _ => Err(SweepError::new_err(format!(
+            "{rows} rows of {cols} values exceed the {} GiB limit of one call; run fewer samples per call",
+            MAX_BYTES >> 30
+        ))),
+    }
+}
+
 /// `(kind, a, b, c, d)`: ("fixed", v), ("uniform", low, high), ("normal", mean, sigma),
 /// ("truncnorm", mean, sigma, low, high).
 type DistSpec = (String, f64, f64, f64, f64);
@@ -133,6 +146,19 @@ impl SweepPlan {
         let scenario = match references {
             None => None,
             Some(refs) => {
+                if !(dt > 0.0 && dt.is_finite()) {
+                    return Err(SweepError::new_err(format!(
+                        "dt must be positive and finite, got {dt}"
+                    )));
+                }
+                let bytes = (n_steps as u128 + 1) * 3 * refs.len() as u128 * 8;
+                if n_steps == 0 || bytes > MAX_BYTES as u128 {
+                    return Err(SweepError::new_err(format!(
+                        "a scenario grid of {n_steps} steps is empty or too large (its references \
+                         would need {:.1} GiB); shorten the scenario or increase dt",
+                        bytes as f64 / (1u64 << 30) as f64
+                    )));
+                }
                 let signals = refs.into_iter().map(signal).collect::<PyResult<Vec<_>>>()?;
                 Some(GridReference::sample(&signals, dt, n_steps).0)
             }
@@ -208,6 +234,7 @@ impl SweepPlan {
         workers: usize,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let width = self.plan.layout().width;
+        checked_size(count, width)?;
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(workers.max(1))
             .build()
@@ -230,14 +257,15 @@ impl SweepPlan {
         py: Python<'py>,
         start: u64,
         count: usize,
-    ) -> Bound<'py, PyArray2<f64>> {
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let np = self.plan.model.n_params();
+        checked_size(count, np)?;
         let mut out = vec![0.0; count * np];
         for (i, row) in out.chunks_mut(np.max(1)).enumerate().take(count) {
             self.plan.sample_parameters(start + i as u64, row);
         }
-        Array2::from_shape_vec((count, np), out)
+        Ok(Array2::from_shape_vec((count, np), out)
             .expect("sized")
-            .into_pyarray(py)
+            .into_pyarray(py))
     }
 }
