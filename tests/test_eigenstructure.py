@@ -91,6 +91,7 @@ def test_cls_and_projection_agree_on_paper_design():
     assert np.allclose(a.eigenvectors[spec], b.eigenvectors[spec], atol=1e-9)
 
 
+@pytest.mark.filterwarnings("ignore::mares_ea.EigenstructureWarning")
 def test_design_warns_through_python_warnings():
     with pytest.warns(EigenstructureWarning, match="tied by the 'xi_theta' row"):
         d = assign_eigenstructure(
@@ -195,6 +196,7 @@ def test_accepts_python_control_statespace():
     assert LinearPlant.from_statespace(sys).n_states == 2
 
 
+@pytest.mark.filterwarnings("ignore::mares_ea.EigenstructureWarning")
 def test_redesign_reuses_specification():
     d = mares.paper_design()
     p = mares.MaresParameters(m33=70.0)

@@ -91,14 +91,37 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser(
         "sweep",
         help="Monte Carlo robustness sweep of the paper's controller over model uncertainty",
+        description="Sweep the paper's controller over uniform +/- RELATIVE uncertainty on each "
+        "of the 11 MARES physical parameters. Without --scenario only the closed-loop "
+        "spectrum is computed (stability, damping); with one, every sample is also simulated "
+        "and its time-domain metrics recorded. Prints the summary; --out writes the result.",
     )
-    p.add_argument("--samples", type=int, default=10_000, metavar="N")
-    p.add_argument("--relative", type=float, default=0.2, help="uniform +/- fraction (0.2)")
-    p.add_argument("--mode", choices=("fixed", "redesign"), default="fixed")
-    p.add_argument("--scenario", choices=("depth_step", "slope"), default=None)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--samples", type=int, default=10_000, metavar="N", help="number of samples (10000)"
+    )
+    p.add_argument("--relative", type=float, default=0.2, help="uniform +/- fraction (default 0.2)")
+    p.add_argument(
+        "--mode",
+        choices=("fixed", "redesign"),
+        default="fixed",
+        help="fixed (default): the nominal gain on every sample; redesign: EA redone per sample",
+    )
+    p.add_argument(
+        "--scenario",
+        choices=("depth_step", "slope"),
+        default=None,
+        help="simulate each sample in this scenario (default: spectrum only)",
+    )
+    p.add_argument(
+        "--seed", type=int, default=0, help="seed of the per-sample random streams (default 0)"
+    )
     p.add_argument("--workers", type=int, default=None, help="threads (default: all cores)")
-    p.add_argument("--backend", choices=("local", "dask"), default="local")
+    p.add_argument(
+        "--backend",
+        choices=("local", "dask"),
+        default="local",
+        help="local threads (default) or a Dask LocalCluster",
+    )
     p.add_argument("--saturation", action="store_true", help="apply the 10 N thruster limits")
     p.add_argument("--out", metavar="FILE", help="write the result (.npz, SweepResult.load)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -328,13 +328,20 @@ def _report_text(
             f"{'no' if math.isinf(ms.outputs['z']['settling_time']) else 'yes'} | "
             f"{100 * ms.inputs['Z']['saturated_fraction']:.0f} % |"
         )
+    unsettled = [
+        sc for sc in mares.SCENARIOS if math.isinf(m[sc]["saturated"].outputs["z"]["settling_time"])
+    ]
+    unsettled_text = (
+        f", and depth has not settled by the end of {' or '.join(unsettled)}" if unsettled else ""
+    )
     peak_step = m["depth_step"]["paper"].inputs["Z"]["peak"]
     sat_step = m["depth_step"]["saturated"].outputs["z"]["overshoot"]
     lines += [
         "",
         f"No: the property does not survive saturation. Unsaturated, the depth step asks for "
         f"a heave force of {_fmt(peak_step)} N, far above the 20 N the two vertical thrusters "
-        f"give; saturated, the integrators wind up and depth overshoots by {_fmt(sat_step)} %. "
+        f"give; saturated, the integrators wind up and depth overshoots by {_fmt(sat_step)} %"
+        f"{unsettled_text}. "
         "(The estimate of `B` matters here: a heavier vehicle asks for more force.) Figures "
         "`saturated_depth_step.png`, `saturated_slope.png`. Anti-windup or slower "
         "eigenvalues are needed before this controller meets the real thrusters.",

@@ -136,6 +136,13 @@ class Trajectory:
     diverged: bool
     _metrics: TrajectoryMetrics = field(repr=False)
 
+    def __repr__(self) -> str:
+        return (
+            f"Trajectory({len(self.t)} samples, t = 0..{self.t[-1]:g} s, "
+            f"states={list(self.state_names)}, outputs={list(self.output_names)}, "
+            f"diverged={self.diverged})"
+        )
+
     def metrics(self) -> TrajectoryMetrics:
         """Overshoot, rise and settling time, errors per output; peak and saturation per input."""
         return self._metrics
