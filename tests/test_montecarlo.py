@@ -289,6 +289,7 @@ def test_summary_skips_undefined_overshoot(design):
     s = r.summary()
     assert set(s.probability_no_overshoot) == {"overshoot_z"}  # theta's reference is constant
     assert s.probability_settled["settling_time_z"] == 1.0
+    assert "P(z settled within 2 % by the end) = 1.0000" in str(s)
 
 
 @pytest.mark.parametrize(

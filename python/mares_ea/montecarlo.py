@@ -537,6 +537,10 @@ class SweepSummary:
                 f"P(no overshoot in {name.removeprefix('overshoot_')}, < "
                 f"{NO_OVERSHOOT_TOLERANCE} %) = {p:.4f}   (among stable samples)"
             )
+        for name, p in self.probability_settled.items():
+            lines.append(
+                f"P({name.removeprefix('settling_time_')} settled within 2 % by the end) = {p:.4f}"
+            )
         lines.append("")
         lines.append(
             f"{'metric':<28} {'min':>10} {'q05':>10} {'median':>10} {'q95':>10} {'max':>10}"
