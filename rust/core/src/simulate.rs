@@ -301,6 +301,27 @@ pub fn simulate(
 
 type Collapsed<D> = (OMatrix<f64, D, D>, Vec<OVector<f64, D>>);
 
+/// A `rows x cols` matrix holding the column-major `src_rows x src_cols` block `src` in its
+/// top-left corner (the lag states, if any, are the extra rows/columns).
+fn embed<R: Dim, C: Dim>(
+    rows: R,
+    cols: C,
+    src: &[f64],
+    src_rows: usize,
+    src_cols: usize,
+) -> OMatrix<f64, R, C>
+where
+    DefaultAllocator: nalgebra::allocator::Allocator<R, C>,
+{
+    OMatrix::from_fn_generic(rows, cols, |i, j| {
+        if i < src_rows && j < src_cols {
+            src[i + j * src_rows]
+        } else {
+            0.0
+        }
+    })
+}
+
 fn columns<D: Dim>(m: &OMatrix<f64, D, Dyn>) -> Vec<OVector<f64, D>>
 where
     DefaultAllocator: nalgebra::allocator::Allocator<D, Dyn> + nalgebra::allocator::Allocator<D>,
@@ -381,27 +402,9 @@ where
                 }
             }
         });
-        let kz = OMatrix::<f64, Dyn, D>::from_fn_generic(Dyn(m), dim, |i, j| {
-            if j < n {
-                cl.k[i + j * m]
-            } else {
-                0.0
-            }
-        });
-        let gz = OMatrix::<f64, D, Dyn>::from_fn_generic(dim, Dyn(p), |i, j| {
-            if i < n {
-                cl.g[i + j * n]
-            } else {
-                0.0
-            }
-        });
-        let ez = OMatrix::<f64, Dyn, D>::from_fn_generic(Dyn(p), dim, |i, j| {
-            if j < n {
-                cl.e[i + j * p]
-            } else {
-                0.0
-            }
-        });
+        let kz = embed(Dyn(m), dim, &cl.k, m, n);
+        let gz = embed(dim, Dyn(p), &cl.g, n, p);
+        let ez = embed(Dyn(p), dim, &cl.e, p, n);
         let lti = matches!(cl.saturation, Saturation::None).then(|| {
             let hm = (&az - &bz * &kz) * h;
             let h2 = &hm * &hm;
