@@ -239,7 +239,9 @@ def random_problems(draw):
     return A, B, lams_arr, D
 
 
-@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(
+    max_examples=150, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow]
+)
 @given(random_problems())
 def test_random_systems_eigenvalues_and_residuals(problem):
     A, B, lams, D = problem
