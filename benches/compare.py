@@ -13,6 +13,8 @@ import argparse
 import json
 import os
 import platform
+import subprocess
+import sys
 import time
 import warnings
 from collections.abc import Callable
@@ -72,6 +74,28 @@ def numpy_rk4(M, G, r_start, r_mid, r_end, dt, n):
         x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         out[k + 1] = x
     return out
+
+
+def single_core_peak_gmacs() -> float:
+    """Multiply-adds per second of a large single-threaded BLAS dgemm: the machine's practical
+    single-core peak for dense floating-point code (a fresh interpreter, so the thread limit
+    takes effect)."""
+    code = (
+        "import numpy as np, time\n"
+        "a = np.random.rand(1500, 1500); a @ a\n"
+        "t = time.perf_counter(); [a @ a for _ in range(3)]\n"
+        "print(3 * 1500**3 / (time.perf_counter() - t) / 1e9)"
+    )
+    env = {
+        **os.environ,
+        "OPENBLAS_NUM_THREADS": "1",
+        "OMP_NUM_THREADS": "1",
+        "MKL_NUM_THREADS": "1",
+    }
+    out = subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True
+    )
+    return float(out.stdout.strip())
 
 
 def numpy_batch_sweep(params, K, r_start, r_mid, r_end, dt):
@@ -256,6 +280,26 @@ def main() -> None:
         "samples_per_s_all": n_mc / timings[cores],
         "speedup": speedup,
     }
+
+    # -- cost model ----------------------------------------------------------------------------
+    n, m, p = plant.n_states, plant.n_inputs, plant.n_outputs
+    macs_step = n * n + 3 * p * n + m * n + p * n  # P x, [G0 G1 G2] r, K x, E x
+    macs_sample = macs_step * n_steps
+    achieved = macs_sample * parallel["samples_per_s_1"] / 1e9
+    peak = single_core_peak_gmacs()
+    cost = {
+        "macs_per_step": macs_step,
+        "macs_per_sample": macs_sample,
+        "achieved_gmacs_1_thread": achieved,
+        "dgemm_peak_gmacs_1_core": peak,
+        "peak_over_achieved": peak / achieved,
+    }
+    print(
+        f"cost model: {macs_step} multiply-adds per RK4 step, {macs_sample / 1e6:.2f} M per "
+        f"sample; achieved {achieved:.2f} G/s on one thread; single-core dgemm peak "
+        f"{peak:.1f} G/s ({peak / achieved:.1f}x the achieved rate)\n"
+    )
+    parallel["cost_model"] = cost
 
     width = max(len(str(r["task"])) for r in rows)
     bw = max(len(str(r["baseline"])) for r in rows)

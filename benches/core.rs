@@ -173,5 +173,84 @@ fn bench_montecarlo(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, bench_design, bench_simulate, bench_montecarlo);
+/// A controllable test plant of `n` states and 3 inputs: a chain of integrators with light
+/// damping, every third state driven (deterministic, so runs compare).
+fn chain_plant(n: usize) -> (Vec<f64>, Vec<f64>) {
+    let m = 3;
+    let mut a = vec![0.0; n * n];
+    let mut b = vec![0.0; n * m];
+    for i in 0..n {
+        a[i + i * n] = -0.1 * (i as f64 + 1.0);
+        if i + 1 < n {
+            a[i + (i + 1) * n] = 1.0;
+        }
+    }
+    for j in 0..m {
+        b[(n - 1 - j * (n / m)) + j * n] = 1.0;
+    }
+    (a, b)
+}
+
+fn bench_scaling(c: &mut Criterion) {
+    let mut group = c.benchmark_group("scaling_with_n");
+    for n in [5, 7, 10] {
+        let (a, b) = chain_plant(n);
+        let lams: Vec<Complex> = (0..n)
+            .map(|i| Complex::new(-1.0 - 0.5 * i as f64, 0.0))
+            .collect();
+        let problem = Problem {
+            n,
+            m: 3,
+            a: &a,
+            b: &b,
+            eigenvalues: &lams,
+            desired: None,
+            weights: None,
+            method: Method::Cls,
+            state_names: &[],
+        };
+        let mut designer = Designer::new();
+        let mut out = Default::default();
+        group.bench_function(format!("ea_cls/n{n}"), |bench| {
+            bench.iter(|| designer.design_into(black_box(&problem), &mut out).unwrap())
+        });
+        let design = Designer::new().design(&problem).unwrap();
+        let mut e = vec![0.0; n];
+        e[0] = 1.0;
+        let mut g = vec![0.0; n];
+        g[n - 1] = 1.0;
+        let cl = ClosedLoop {
+            n,
+            m: 3,
+            p: 1,
+            a: a.clone(),
+            b: b.clone(),
+            g,
+            e,
+            k: design.k,
+            saturation: Saturation::None,
+            lag: None,
+        };
+        let step = Signal::new(vec![1.0], vec![0.0], vec![1.0], 0.0).unwrap();
+        let refs = GridReference::sample(&[step], 0.01, 4000).0;
+        let mut acc = MetricsAccumulator::default();
+        let x0 = vec![0.0; n];
+        let opts = RunOptions {
+            x0: &x0,
+            divergence_limit: 1e10,
+        };
+        group.bench_function(format!("simulate_40s/n{n}"), |bench| {
+            bench.iter(|| simulate(black_box(&cl), &refs, &opts, None, &mut acc).unwrap())
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(
+    benches,
+    bench_design,
+    bench_simulate,
+    bench_montecarlo,
+    bench_scaling
+);
 criterion_main!(benches);
