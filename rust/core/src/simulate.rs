@@ -367,6 +367,8 @@ where
     k_rows: Vec<OVector<f64, D>>,
     g_cols: Vec<OVector<f64, D>>,
     e_rows: Vec<OVector<f64, D>>,
+    /// When every output is a single state (the usual `E`), its index: a copy, not a dot.
+    e_select: Option<Vec<usize>>,
     /// Collapsed LTI form `(P, [G0 G1 G2])`, when there is no saturation.
     lti: Option<Collapsed<D>>,
     dim: D,
@@ -425,6 +427,14 @@ where
             k_rows: columns(&kz.transpose()),
             g_cols: columns(&gz),
             e_rows: columns(&ez.transpose()),
+            e_select: (0..p)
+                .map(|i| {
+                    let row: Vec<f64> = (0..n).map(|j| cl.e[i + j * p]).collect();
+                    let ones: Vec<usize> = (0..n).filter(|&j| row[j] == 1.0).collect();
+                    let zeros = row.iter().filter(|&&v| v == 0.0).count();
+                    (ones.len() == 1 && zeros == n - 1).then(|| ones[0])
+                })
+                .collect(),
             lti,
             dim,
         }
@@ -470,18 +480,26 @@ where
         for k in 0..=refs.n_steps {
             // Outputs at grid point k.
             mul_rows(&self.k_rows, &z, -1.0, u_cmd.as_mut_slice());
-            cl.saturation.apply(
-                u_cmd.as_slice(),
-                u_sat.as_mut_slice(),
-                &mut saturated,
-                &mut scratch,
-            );
+            if self.lti.is_none() {
+                cl.saturation.apply(
+                    u_cmd.as_slice(),
+                    u_sat.as_mut_slice(),
+                    &mut saturated,
+                    &mut scratch,
+                );
+            }
+            // Without saturation nothing is ever clipped (`saturated` stays false).
             let applied: &[f64] = if cl.lag.is_some() {
                 &z.as_slice()[n..n + m]
-            } else {
+            } else if self.lti.is_none() {
                 u_sat.as_slice()
+            } else {
+                u_cmd.as_slice()
             };
-            mul_rows(&self.e_rows, &z, 1.0, y.as_mut_slice());
+            match &self.e_select {
+                Some(idx) => y.iter_mut().zip(idx).for_each(|(yj, &i)| *yj = z[i]),
+                None => mul_rows(&self.e_rows, &z, 1.0, y.as_mut_slice()),
+            }
             let r_k = &refs.start[k * p..(k + 1) * p];
             metrics.push(k, y.as_slice(), r_k, applied, &saturated);
             if let Some(rec) = rec.as_mut() {
