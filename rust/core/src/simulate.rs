@@ -16,6 +16,7 @@
 //! nalgebra's stack-allocated const-generic matrices (unrolled products, no heap), beyond that
 //! on dynamic ones. Nothing is allocated inside the step loop.
 
+use nalgebra::allocator::Allocator;
 use nalgebra::{Const, DMatrix, DVector, DefaultAllocator, Dim, Dyn, OMatrix, OVector};
 
 use crate::error::CoreError;
@@ -311,7 +312,7 @@ fn embed<R: Dim, C: Dim>(
     src_cols: usize,
 ) -> OMatrix<f64, R, C>
 where
-    DefaultAllocator: nalgebra::allocator::Allocator<R, C>,
+    DefaultAllocator: Allocator<R, C>,
 {
     OMatrix::from_fn_generic(rows, cols, |i, j| {
         if i < src_rows && j < src_cols {
@@ -324,7 +325,7 @@ where
 
 fn columns<D: Dim>(m: &OMatrix<f64, D, Dyn>) -> Vec<OVector<f64, D>>
 where
-    DefaultAllocator: nalgebra::allocator::Allocator<D, Dyn> + nalgebra::allocator::Allocator<D>,
+    DefaultAllocator: Allocator<D, Dyn> + Allocator<D>,
 {
     m.column_iter().map(|c| c.into_owned()).collect()
 }
@@ -333,7 +334,7 @@ where
 #[inline]
 fn mul_rows<D: Dim>(rows: &[OVector<f64, D>], z: &OVector<f64, D>, scale: f64, out: &mut [f64])
 where
-    DefaultAllocator: nalgebra::allocator::Allocator<D>,
+    DefaultAllocator: Allocator<D>,
 {
     for (o, r) in out.iter_mut().zip(rows) {
         *o = scale * r.dot(z);
@@ -344,21 +345,28 @@ where
 #[inline]
 fn add_cols<D: Dim>(cols: &[OVector<f64, D>], coef: &[f64], out: &mut OVector<f64, D>)
 where
-    DefaultAllocator: nalgebra::allocator::Allocator<D>,
+    DefaultAllocator: Allocator<D>,
 {
     for (c, &a) in cols.iter().zip(coef) {
         out.axpy(a, c, 1.0);
     }
 }
 
+/// The storage the kernel needs for state dimension `D` (stack for `Const`, heap for `Dyn`).
+trait KernelAlloc<D: Dim>:
+    Allocator<D, D> + Allocator<D, Dyn> + Allocator<Dyn, D> + Allocator<D> + Allocator<Dyn>
+{
+}
+
+impl<D: Dim, T> KernelAlloc<D> for T where
+    T: Allocator<D, D> + Allocator<D, Dyn> + Allocator<Dyn, D> + Allocator<D> + Allocator<Dyn>
+{
+}
+
 /// The loop in integrated coordinates `z = [x; u_lag]`: `z' = Az z + Bz sat(-Kz z) + Gz r`.
 struct Kernel<D: Dim>
 where
-    DefaultAllocator: nalgebra::allocator::Allocator<D, D>
-        + nalgebra::allocator::Allocator<D, Dyn>
-        + nalgebra::allocator::Allocator<Dyn, D>
-        + nalgebra::allocator::Allocator<D>
-        + nalgebra::allocator::Allocator<Dyn>,
+    DefaultAllocator: KernelAlloc<D>,
 {
     az: OMatrix<f64, D, D>,
     // The thin matrices (m or p columns/rows) are kept as lists of D-vectors: their products
@@ -376,11 +384,7 @@ where
 
 impl<D: Dim> Kernel<D>
 where
-    DefaultAllocator: nalgebra::allocator::Allocator<D, D>
-        + nalgebra::allocator::Allocator<D, Dyn>
-        + nalgebra::allocator::Allocator<Dyn, D>
-        + nalgebra::allocator::Allocator<D>
-        + nalgebra::allocator::Allocator<Dyn>,
+    DefaultAllocator: KernelAlloc<D>,
 {
     fn new(cl: &ClosedLoop, h: f64, dim: D) -> Self {
         let (n, m, p) = (cl.n, cl.m, cl.p);
