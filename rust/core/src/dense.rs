@@ -59,11 +59,6 @@ impl Dense {
             }
         }
     }
-
-    /// Largest absolute entry (0 for an empty matrix).
-    pub fn max_abs(&self) -> f64 {
-        self.data.iter().fold(0.0, |m, v| m.max(v.abs()))
-    }
 }
 
 #[inline]
@@ -187,15 +182,6 @@ impl PivotedQr {
             }
         }
         self.rank
-    }
-
-    pub fn rank(&self) -> usize {
-        self.rank
-    }
-
-    /// `|R[i, i]|` for the first `rank` pivots (used as a rank-revealing measure).
-    pub fn r_diag(&self, i: usize) -> f64 {
-        self.a.get(i, i).abs()
     }
 
     /// Apply `Q^T` to a vector of length `rows` in place.

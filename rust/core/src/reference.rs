@@ -67,10 +67,6 @@ impl Signal {
         }
     }
 
-    pub fn times(&self) -> &[f64] {
-        &self.times
-    }
-
     /// The sum of several signals (breakpoints merged).
     pub fn sum(parts: &[Signal]) -> Signal {
         let mut times: Vec<f64> = parts.iter().flat_map(|s| s.times.iter().copied()).collect();

@@ -250,22 +250,4 @@ impl SweepPlan {
             .expect("sized")
             .into_pyarray(py))
     }
-
-    /// The sampled parameters of samples `start .. start + count` (no simulation).
-    fn parameters<'py>(
-        &self,
-        py: Python<'py>,
-        start: u64,
-        count: usize,
-    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let np = self.plan.model.n_params();
-        checked_size(count, np)?;
-        let mut out = vec![0.0; count * np];
-        for (i, row) in out.chunks_mut(np.max(1)).enumerate().take(count) {
-            self.plan.sample_parameters(start + i as u64, row);
-        }
-        Ok(Array2::from_shape_vec((count, np), out)
-            .expect("sized")
-            .into_pyarray(py))
-    }
 }
