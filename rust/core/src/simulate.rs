@@ -289,15 +289,13 @@ pub fn simulate(
         }
     }
     metrics.reset(&refs.shapes, cl.m, refs.h);
-    macro_rules! dispatch {
-        ($($d:literal)*) => {
-            match cl.dim() {
-                $($d => Kernel::<Const<$d>>::new(cl, refs.h, Const::<$d>).run(cl, refs, opts, rec, metrics),)*
-                d => Kernel::<Dyn>::new(cl, refs.h, Dyn(d)).run(cl, refs, opts, rec, metrics),
-            }
-        };
-    }
-    Ok(dispatch!(1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16))
+    let job = GridRun {
+        refs,
+        limit: opts.divergence_limit,
+        rec,
+        metrics,
+    };
+    Ok(integrate(cl, refs.h, opts.x0, job))
 }
 
 type Collapsed<D> = (OMatrix<f64, D, D>, Vec<OVector<f64, D>>);
@@ -353,7 +351,7 @@ where
 }
 
 /// The storage the kernel needs for state dimension `D` (stack for `Const`, heap for `Dyn`).
-trait KernelAlloc<D: Dim>:
+pub(crate) trait KernelAlloc<D: Dim>:
     Allocator<D, D> + Allocator<D, Dyn> + Allocator<Dyn, D> + Allocator<D> + Allocator<Dyn>
 {
 }
@@ -364,7 +362,7 @@ impl<D: Dim, T> KernelAlloc<D> for T where
 }
 
 /// The loop in integrated coordinates `z = [x; u_lag]`: `z' = Az z + Bz sat(-Kz z) + Gz r`.
-struct Kernel<D: Dim>
+pub(crate) struct Kernel<D: Dim>
 where
     DefaultAllocator: KernelAlloc<D>,
 {
@@ -443,156 +441,260 @@ where
             dim,
         }
     }
+}
 
-    fn run(
-        &self,
-        cl: &ClosedLoop,
-        refs: &GridReference,
-        opts: &RunOptions,
-        mut rec: Option<Recording>,
-        metrics: &mut MetricsAccumulator,
-    ) -> RunSummary {
+/// A closed loop being integrated: the kernel's matrices and the run's working vectors.
+/// Callers drive it step by step, so the grid simulation and the bottom-following loop
+/// (whose references are computed online) share one integrator.
+pub(crate) struct Stepper<'a, D: Dim>
+where
+    DefaultAllocator: KernelAlloc<D>,
+{
+    kernel: &'a Kernel<D>,
+    cl: &'a ClosedLoop,
+    z: OVector<f64, D>,
+    z_next: OVector<f64, D>,
+    stage: OVector<f64, D>,
+    acc: OVector<f64, D>,
+    u_cmd: DVector<f64>,
+    u_sat: DVector<f64>,
+    saturated: Vec<bool>,
+    y: DVector<f64>,
+    r: DVector<f64>,
+    scratch: Vec<f64>,
+}
+
+impl<'a, D: Dim> Stepper<'a, D>
+where
+    DefaultAllocator: KernelAlloc<D>,
+{
+    /// Start at plant state `x0` (length `n`); lag states start at the applied input.
+    fn new(kernel: &'a Kernel<D>, cl: &'a ClosedLoop, x0: &[f64]) -> Self {
         let (n, m, p) = (cl.n, cl.m, cl.p);
-        let dim = self.dim;
-        let mut z = OVector::<f64, D>::zeros_generic(dim, Const::<1>);
-        let mut z_next = z.clone();
-        let mut stage = z.clone();
-        let mut acc = z.clone();
-        let mut u_cmd = DVector::<f64>::zeros(m);
-        let mut u_sat = DVector::<f64>::zeros(m);
-        let mut saturated = vec![false; m];
-        let mut y = DVector::<f64>::zeros(p);
-        let mut r = DVector::<f64>::zeros(p);
-        let mut scratch = vec![0.0; cl.saturation.actuators()];
+        let z = OVector::<f64, D>::zeros_generic(kernel.dim, Const::<1>);
+        let mut s = Stepper {
+            kernel,
+            cl,
+            z_next: z.clone(),
+            stage: z.clone(),
+            acc: z.clone(),
+            z,
+            u_cmd: DVector::zeros(m),
+            u_sat: DVector::zeros(m),
+            saturated: vec![false; m],
+            y: DVector::zeros(p),
+            r: DVector::zeros(p),
+            scratch: vec![0.0; cl.saturation.actuators()],
+        };
         for i in 0..n {
-            z[i] = opts.x0[i];
+            s.z[i] = x0[i];
         }
         if cl.lag.is_some() {
-            mul_rows(&self.k_rows, &z, -1.0, u_cmd.as_mut_slice());
+            mul_rows(&kernel.k_rows, &s.z, -1.0, s.u_cmd.as_mut_slice());
             cl.saturation.apply(
-                u_cmd.as_slice(),
-                u_sat.as_mut_slice(),
-                &mut saturated,
-                &mut scratch,
+                s.u_cmd.as_slice(),
+                s.u_sat.as_mut_slice(),
+                &mut s.saturated,
+                &mut s.scratch,
             );
             for j in 0..m {
-                z[n + j] = u_sat[j];
+                s.z[n + j] = s.u_sat[j];
             }
         }
-        let limit = opts.divergence_limit;
-        let mut samples = 0;
-        for k in 0..=refs.n_steps {
-            // Outputs at grid point k.
-            mul_rows(&self.k_rows, &z, -1.0, u_cmd.as_mut_slice());
-            if self.lti.is_none() {
-                cl.saturation.apply(
-                    u_cmd.as_slice(),
-                    u_sat.as_mut_slice(),
-                    &mut saturated,
-                    &mut scratch,
-                );
-            }
+        s
+    }
+
+    /// Evaluate the commanded and applied inputs and the tracked outputs at the current state.
+    #[inline]
+    pub(crate) fn observe(&mut self) {
+        let k = self.kernel;
+        mul_rows(&k.k_rows, &self.z, -1.0, self.u_cmd.as_mut_slice());
+        if k.lti.is_none() {
+            self.cl.saturation.apply(
+                self.u_cmd.as_slice(),
+                self.u_sat.as_mut_slice(),
+                &mut self.saturated,
+                &mut self.scratch,
+            );
+        }
+        match &k.e_select {
+            Some(idx) => self
+                .y
+                .iter_mut()
+                .zip(idx)
+                .for_each(|(yj, &i)| *yj = self.z[i]),
+            None => mul_rows(&k.e_rows, &self.z, 1.0, self.y.as_mut_slice()),
+        }
+    }
+
+    /// Plant state (without lag states).
+    #[inline]
+    pub(crate) fn state(&self) -> &[f64] {
+        &self.z.as_slice()[..self.cl.n]
+    }
+
+    /// Applied input at the last [`observe`](Self::observe).
+    #[inline]
+    pub(crate) fn applied(&self) -> &[f64] {
+        let (n, m) = (self.cl.n, self.cl.m);
+        if self.cl.lag.is_some() {
+            &self.z.as_slice()[n..n + m]
+        } else if self.kernel.lti.is_none() {
+            self.u_sat.as_slice()
+        } else {
             // Without saturation nothing is ever clipped (`saturated` stays false).
-            let applied: &[f64] = if cl.lag.is_some() {
-                &z.as_slice()[n..n + m]
-            } else if self.lti.is_none() {
-                u_sat.as_slice()
-            } else {
-                u_cmd.as_slice()
-            };
-            match &self.e_select {
-                Some(idx) => y.iter_mut().zip(idx).for_each(|(yj, &i)| *yj = z[i]),
-                None => mul_rows(&self.e_rows, &z, 1.0, y.as_mut_slice()),
+            self.u_cmd.as_slice()
+        }
+    }
+
+    #[inline]
+    pub(crate) fn commanded(&self) -> &[f64] {
+        self.u_cmd.as_slice()
+    }
+
+    #[inline]
+    pub(crate) fn saturated(&self) -> &[bool] {
+        &self.saturated
+    }
+
+    #[inline]
+    pub(crate) fn outputs(&self) -> &[f64] {
+        self.y.as_slice()
+    }
+
+    /// One RK4 step of length `h` with references `r0`, `rh`, `r1` at its start, middle and
+    /// end; returns `false` if the new state is NaN or beyond `limit`.
+    #[inline]
+    pub(crate) fn step(&mut self, h: f64, r0: &[f64], rh: &[f64], r1: &[f64], limit: f64) -> bool {
+        let k = self.kernel;
+        let p = self.cl.p;
+        match &k.lti {
+            Some((pm, gall)) => {
+                self.z_next.gemv(1.0, pm, &self.z, 0.0);
+                add_cols(&gall[..p], r0, &mut self.z_next);
+                add_cols(&gall[p..2 * p], rh, &mut self.z_next);
+                add_cols(&gall[2 * p..], r1, &mut self.z_next);
             }
+            None => {
+                // Classic RK4: stage s evaluates f at z + c_s h k_{s-1} and adds b_s k_s.
+                self.z_next.fill(0.0);
+                for (s, (c, b, rs)) in [
+                    (0.0, 1.0, r0),
+                    (0.5, 2.0, rh),
+                    (0.5, 2.0, rh),
+                    (1.0, 1.0, r1),
+                ]
+                .into_iter()
+                .enumerate()
+                {
+                    self.stage.copy_from(&self.z);
+                    if s > 0 {
+                        self.stage.axpy(c * h, &self.acc, 1.0);
+                    }
+                    self.r.as_mut_slice().copy_from_slice(rs);
+                    self.deriv();
+                    self.z_next.axpy(b, &self.acc, 1.0);
+                }
+                self.z_next.axpy(1.0, &self.z, h / 6.0);
+            }
+        }
+        std::mem::swap(&mut self.z, &mut self.z_next);
+        !self.z.iter().any(|v| v.is_nan() || v.abs() > limit)
+    }
+
+    /// `acc = Az stage + Bz sat(-Kz stage) + Gz r`.
+    fn deriv(&mut self) {
+        let k = self.kernel;
+        mul_rows(&k.k_rows, &self.stage, -1.0, self.u_cmd.as_mut_slice());
+        self.cl.saturation.apply(
+            self.u_cmd.as_slice(),
+            self.u_sat.as_mut_slice(),
+            &mut self.saturated,
+            &mut self.scratch,
+        );
+        self.acc.gemv(1.0, &k.az, &self.stage, 0.0);
+        add_cols(&k.b_cols, self.u_sat.as_slice(), &mut self.acc);
+        add_cols(&k.g_cols, self.r.as_slice(), &mut self.acc);
+    }
+}
+
+/// Work run on a [`Stepper`] of whatever state dimension the loop has: the state dimension
+/// is a type parameter, so the dispatch to const-generic kernels goes through this trait.
+pub(crate) trait Integration {
+    type Output;
+    fn integrate<D: Dim>(self, stepper: Stepper<'_, D>) -> Self::Output
+    where
+        DefaultAllocator: KernelAlloc<D>;
+}
+
+/// Build the kernel of `cl` for step `h` (stack-allocated for up to 16 integrated states)
+/// and hand a stepper starting at `x0` to `job`. `cl` must be validated.
+pub(crate) fn integrate<I: Integration>(cl: &ClosedLoop, h: f64, x0: &[f64], job: I) -> I::Output {
+    macro_rules! dispatch {
+        ($($d:literal)*) => {
+            match cl.dim() {
+                $($d => {
+                    let kernel = Kernel::<Const<$d>>::new(cl, h, Const::<$d>);
+                    job.integrate(Stepper::new(&kernel, cl, x0))
+                })*
+                d => {
+                    let kernel = Kernel::<Dyn>::new(cl, h, Dyn(d));
+                    job.integrate(Stepper::new(&kernel, cl, x0))
+                }
+            }
+        };
+    }
+    dispatch!(1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16)
+}
+
+/// The grid simulation: references sampled in advance, metrics streamed, optional recording.
+struct GridRun<'a, 'r> {
+    refs: &'a GridReference,
+    limit: f64,
+    rec: Option<Recording<'r>>,
+    metrics: &'a mut MetricsAccumulator,
+}
+
+impl Integration for GridRun<'_, '_> {
+    type Output = RunSummary;
+
+    fn integrate<D: Dim>(mut self, mut s: Stepper<'_, D>) -> RunSummary
+    where
+        DefaultAllocator: KernelAlloc<D>,
+    {
+        let refs = self.refs;
+        let (n, m, p) = (s.cl.n, s.cl.m, s.cl.p);
+        for k in 0..=refs.n_steps {
+            s.observe();
             let r_k = &refs.start[k * p..(k + 1) * p];
-            metrics.push(k, y.as_slice(), r_k, applied, &saturated);
-            if let Some(rec) = rec.as_mut() {
-                rec.x[k * n..(k + 1) * n].copy_from_slice(&z.as_slice()[..n]);
-                rec.u[k * m..(k + 1) * m].copy_from_slice(applied);
-                rec.u_commanded[k * m..(k + 1) * m].copy_from_slice(u_cmd.as_slice());
+            self.metrics
+                .push(k, s.outputs(), r_k, s.applied(), s.saturated());
+            if let Some(rec) = self.rec.as_mut() {
+                rec.x[k * n..(k + 1) * n].copy_from_slice(s.state());
+                rec.u[k * m..(k + 1) * m].copy_from_slice(s.applied());
+                rec.u_commanded[k * m..(k + 1) * m].copy_from_slice(s.commanded());
             }
-            samples = k + 1;
             if k == refs.n_steps {
                 break;
             }
-            let (r0, rh, r1) = (
-                &refs.start[k * p..(k + 1) * p],
+            let ok = s.step(
+                refs.h,
+                r_k,
                 &refs.mid[k * p..(k + 1) * p],
                 &refs.end[k * p..(k + 1) * p],
+                self.limit,
             );
-            match &self.lti {
-                Some((pm, gall)) => {
-                    z_next.gemv(1.0, pm, &z, 0.0);
-                    add_cols(&gall[..p], r0, &mut z_next);
-                    add_cols(&gall[p..2 * p], rh, &mut z_next);
-                    add_cols(&gall[2 * p..], r1, &mut z_next);
-                }
-                None => {
-                    // Classic RK4: stage s evaluates f at z + c_s h k_{s-1} and adds b_s k_s.
-                    let h = refs.h;
-                    z_next.fill(0.0);
-                    for (s, (c, b, rs)) in [
-                        (0.0, 1.0, r0),
-                        (0.5, 2.0, rh),
-                        (0.5, 2.0, rh),
-                        (1.0, 1.0, r1),
-                    ]
-                    .into_iter()
-                    .enumerate()
-                    {
-                        stage.copy_from(&z);
-                        if s > 0 {
-                            stage.axpy(c * h, &acc, 1.0);
-                        }
-                        r.as_mut_slice().copy_from_slice(rs);
-                        self.deriv(
-                            cl,
-                            &stage,
-                            &r,
-                            &mut acc,
-                            &mut u_cmd,
-                            &mut u_sat,
-                            &mut saturated,
-                            &mut scratch,
-                        );
-                        z_next.axpy(b, &acc, 1.0);
-                    }
-                    z_next.axpy(1.0, &z, h / 6.0);
-                }
-            }
-            std::mem::swap(&mut z, &mut z_next);
-            if z.iter().any(|v| v.is_nan() || v.abs() > limit) {
+            if !ok {
                 return RunSummary {
-                    samples,
+                    samples: k + 1,
                     diverged: true,
                 };
             }
         }
         RunSummary {
-            samples,
+            samples: refs.n_steps + 1,
             diverged: false,
         }
-    }
-
-    /// `out = Az z + Bz sat(-Kz z) + Gz r`.
-    #[allow(clippy::too_many_arguments)]
-    fn deriv(
-        &self,
-        cl: &ClosedLoop,
-        z: &OVector<f64, D>,
-        r: &DVector<f64>,
-        out: &mut OVector<f64, D>,
-        u_cmd: &mut DVector<f64>,
-        u_sat: &mut DVector<f64>,
-        saturated: &mut [bool],
-        scratch: &mut [f64],
-    ) {
-        mul_rows(&self.k_rows, z, -1.0, u_cmd.as_mut_slice());
-        cl.saturation
-            .apply(u_cmd.as_slice(), u_sat.as_mut_slice(), saturated, scratch);
-        out.gemv(1.0, &self.az, z, 0.0);
-        add_cols(&self.b_cols, u_sat.as_slice(), out);
-        add_cols(&self.g_cols, r.as_slice(), out);
     }
 }
 
