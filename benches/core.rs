@@ -70,27 +70,6 @@ fn slope_references(h: f64) -> GridReference {
     GridReference::sample(&[pitch, depth], h, (40.0 / h).round() as usize).0
 }
 
-/// The paper design's closed loop, column-major.
-fn paper_closed_loop(saturation: Saturation) -> ClosedLoop {
-    let (a, b, g, e) = mares::paper_plant();
-    let (lams, desired) = paper_specification();
-    let design = Designer::new()
-        .design(&paper_problem(&a, &b, &lams, &desired, Method::Cls))
-        .unwrap();
-    ClosedLoop {
-        n: 7,
-        m: 3,
-        p: 2,
-        a,
-        b,
-        g,
-        e,
-        k: design.k,
-        saturation,
-        lag: None,
-    }
-}
-
 fn bench_simulate(c: &mut Criterion) {
     let refs = slope_references(0.01);
     let mut group = c.benchmark_group("simulate_slope_40s_dt0.01");
@@ -101,7 +80,7 @@ fn bench_simulate(c: &mut Criterion) {
         ("linear", Saturation::None),
         ("thruster_saturation", thrusters),
     ] {
-        let cl = paper_closed_loop(sat);
+        let cl = mares::paper_closed_loop(sat);
         let mut acc = MetricsAccumulator::default();
         let opts = RunOptions {
             x0: &[0.0; 7],
@@ -115,7 +94,7 @@ fn bench_simulate(c: &mut Criterion) {
 }
 
 fn bench_montecarlo(c: &mut Criterion) {
-    let cl = paper_closed_loop(Saturation::None);
+    let cl = mares::paper_closed_loop(Saturation::None);
     let (lams, desired) = paper_specification();
     let samples = 1000;
     let mut group = c.benchmark_group("montecarlo_slope_1000_samples");

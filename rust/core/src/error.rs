@@ -12,6 +12,8 @@ pub enum ErrorKind {
     Simulation,
     /// A Monte Carlo sweep was misconfigured.
     Sweep,
+    /// A bottom-following configuration (seabed, sensor, estimator, guidance) is invalid.
+    Bottom,
 }
 
 #[derive(Clone, Debug, PartialEq)]
@@ -38,6 +40,13 @@ impl CoreError {
     pub fn sweep(message: impl Into<String>) -> Self {
         Self {
             kind: ErrorKind::Sweep,
+            message: message.into(),
+        }
+    }
+
+    pub fn bottom(message: impl Into<String>) -> Self {
+        Self {
+            kind: ErrorKind::Bottom,
             message: message.into(),
         }
     }

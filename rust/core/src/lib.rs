@@ -5,12 +5,14 @@
 //! Conventions: matrices are column-major slices, feedback is `u = -K x` (closed loop
 //! `A - B K`), angles are radians.
 
+pub mod bottom;
 pub mod dense;
 pub mod eigenstructure;
 pub mod error;
 pub mod mares;
 pub mod metrics;
 pub mod montecarlo;
+mod random;
 pub mod reference;
 pub mod simulate;
 pub mod spectrum;

@@ -120,6 +120,38 @@ pub fn paper_plant() -> (Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>) {
     (a, b, g, e)
 }
 
+/// The paper's Table 2/3 design (CLS) on the nominal 7-state plant as a closed loop, `u = -K x`.
+pub fn paper_closed_loop(saturation: crate::simulate::Saturation) -> crate::simulate::ClosedLoop {
+    let (a, b, g, e) = paper_plant();
+    let eigenvalues = PAPER_EIGENVALUES.map(|r| crate::Complex::new(r, 0.0));
+    let desired = paper_eigenvectors();
+    let design = crate::Designer::new()
+        .design(&crate::Problem {
+            n: 7,
+            m: N_INPUTS,
+            a: &a,
+            b: &b,
+            eigenvalues: &eigenvalues,
+            desired: Some(&desired),
+            weights: None,
+            method: crate::Method::Cls,
+            state_names: &[],
+        })
+        .expect("the paper's design is achievable");
+    crate::simulate::ClosedLoop {
+        n: 7,
+        m: N_INPUTS,
+        p: 2,
+        a,
+        b,
+        g,
+        e,
+        k: design.k,
+        saturation,
+        lag: None,
+    }
+}
+
 /// Parameters that must be positive for the model to be physical (masses, inertia, lever).
 pub fn must_be_positive(index: usize) -> bool {
     matches!(index, 0 | 1 | 2 | 10)

@@ -547,6 +547,14 @@ where
         }
     }
 
+    pub(crate) fn inputs(&self) -> usize {
+        self.cl.m
+    }
+
+    pub(crate) fn references(&self) -> usize {
+        self.cl.p
+    }
+
     #[inline]
     pub(crate) fn commanded(&self) -> &[f64] {
         self.u_cmd.as_slice()

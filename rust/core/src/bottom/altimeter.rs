@@ -1,0 +1,148 @@
+//! The altimeter: one or more narrow acoustic beams fixed to the body, each returning the
+//! range of the first echo inside its cone, with range limits, noise, dropouts and multipath
+//! outliers drawn from a seeded stream.
+//!
+//! Beam tilts are measured from the body's downward axis, positive forward. The body pitch
+//! follows the paper's convention (positive = nose up, aligned with a rising bottom), so a
+//! beam's axis in the world is `tilt - theta` from the vertical: with the pitch matched to the
+//! bottom slope, a zero-tilt beam looks straight into the bottom.
+
+use rand_chacha::ChaCha8Rng;
+
+use super::seabed::Seabed;
+use crate::error::CoreError;
+use crate::random::{normal, uniform};
+
+/// Tilts and half-widths are limited so that every beam looks downward.
+const MAX_LOOK_ANGLE: f64 = 80.0 * std::f64::consts::PI / 180.0;
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct Altimeter {
+    /// Beam tilts from the body's downward axis (rad, > 0 forward).
+    pub tilts: Vec<f64>,
+    /// Full beam width (rad).
+    pub beam_width: f64,
+    pub range_min: f64,
+    pub range_max: f64,
+    /// Standard deviation of the range noise (m).
+    pub noise_std: f64,
+    /// Ping rate (Hz); every beam pings each time.
+    pub rate: f64,
+    /// Probability that a ping returns nothing.
+    pub dropout: f64,
+    /// Probability that a ping returns a multipath outlier, uniform in the range window.
+    pub outlier: f64,
+}
+
+/// One beam's answer to one ping.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Echo {
+    /// World angle of the beam axis from the vertical (rad, > 0 forward).
+    pub axis: f64,
+    /// Measured range, `None` when nothing came back.
+    pub range: Option<f64>,
+    /// The true first-return range (`None` out of the range window).
+    pub true_range: Option<f64>,
+    /// Whether the range was replaced by an outlier.
+    pub outlier: bool,
+}
+
+impl Default for Altimeter {
+    /// A single down-looking 6 degree beam, 0.3..30 m, 3 cm noise, 10 Hz, no faults.
+    fn default() -> Self {
+        Self {
+            tilts: vec![0.0],
+            beam_width: 6f64.to_radians(),
+            range_min: 0.3,
+            range_max: 30.0,
+            noise_std: 0.03,
+            rate: 10.0,
+            dropout: 0.0,
+            outlier: 0.0,
+        }
+    }
+}
+
+impl Altimeter {
+    pub fn validate(&self) -> Result<(), CoreError> {
+        let bad = |m: String| Err(CoreError::bottom(m));
+        if self.tilts.is_empty() {
+            return bad("the altimeter needs at least one beam".into());
+        }
+        let half = 0.5 * self.beam_width;
+        if !(self.beam_width > 0.0 && half < MAX_LOOK_ANGLE) {
+            return bad(format!(
+                "beam width must be in (0, 160) degrees, got {} degrees",
+                self.beam_width.to_degrees()
+            ));
+        }
+        for (i, t) in self.tilts.iter().enumerate() {
+            if t.is_nan() || t.abs() + half > MAX_LOOK_ANGLE {
+                return bad(format!(
+                    "beam {i}: tilt {} degrees plus half the beam width must stay within 80 degrees of the vertical",
+                    t.to_degrees()
+                ));
+            }
+        }
+        if !(self.range_min >= 0.0 && self.range_max > self.range_min && self.range_max.is_finite())
+        {
+            return bad(format!(
+                "altimeter range window [{}, {}] m must satisfy 0 <= range_min < range_max < inf",
+                self.range_min, self.range_max
+            ));
+        }
+        if !(self.noise_std >= 0.0 && self.noise_std.is_finite()) {
+            return bad(format!(
+                "range noise must be >= 0 m, got {}",
+                self.noise_std
+            ));
+        }
+        if !(self.rate > 0.0 && self.rate.is_finite()) {
+            return bad(format!("ping rate must be positive, got {} Hz", self.rate));
+        }
+        for (name, p) in [("dropout", self.dropout), ("outlier", self.outlier)] {
+            if !(0.0..1.0).contains(&p) {
+                return bad(format!("{name} probability must be in [0, 1), got {p}"));
+            }
+        }
+        if self.dropout + self.outlier >= 1.0 {
+            return bad("dropout + outlier probabilities must be below 1".into());
+        }
+        Ok(())
+    }
+
+    /// Ping every beam from depth `depth` at along-track `x` with pitch `pitch`; one echo per
+    /// beam in `out`. Each beam always draws three numbers, so the stream stays aligned.
+    pub fn ping(
+        &self,
+        seabed: &Seabed,
+        x: f64,
+        depth: f64,
+        pitch: f64,
+        rng: &mut ChaCha8Rng,
+        out: &mut [Echo],
+    ) {
+        let half = 0.5 * self.beam_width;
+        for (echo, tilt) in out.iter_mut().zip(&self.tilts) {
+            let axis = tilt - pitch;
+            let true_range = seabed
+                .first_return(x, depth, axis, half, self.range_max)
+                .filter(|r| *r >= self.range_min);
+            let (event, noise, spurious) = (uniform(rng), normal(rng), uniform(rng));
+            let outlier = event < self.outlier;
+            let range = if outlier {
+                Some(self.range_min + (self.range_max - self.range_min) * spurious)
+            } else if event < self.outlier + self.dropout {
+                None
+            } else {
+                true_range.map(|r| r + self.noise_std * noise)
+            };
+            *echo = Echo {
+                axis,
+                range,
+                true_range,
+                outlier,
+            };
+        }
+    }
+}

@@ -1,0 +1,287 @@
+//! Bottom estimator: a Kalman filter on the seabed depth `h` below the vehicle and the local
+//! slope `s = dh/dx`, updated from altimeter ranges.
+//!
+//! The bottom is locally a plane. Moving `dx` along track propagates `h <- h + s dx`, with a
+//! random walk on both (so the covariance grows while no echo is accepted). An echo is the
+//! nearest point of that plane inside the beam cone: along the plane's normal when the normal
+//! is inside the cone, else along the cone edge nearest to it. The measurement function is
+//! therefore exact for a planar bottom whatever the pitch and tilt (an extended Kalman filter
+//! with its analytic Jacobian), so a constant slope is estimated without bias.
+//!
+//! Innovations beyond `gate` standard deviations are rejected; after `reset_after`
+//! consecutive rejections the filter trusts the new echoes (a cliff, not an outlier) and
+//! restarts from the latest one. With no accepted echo for `lost_after` seconds the bottom is
+//! reported lost.
+
+use crate::error::CoreError;
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct EstimatorConfig {
+    /// Range noise standard deviation assumed by the filter (m).
+    pub range_std: f64,
+    /// Random walk of the depth, per square-root metre travelled (m / sqrt(m)).
+    pub depth_walk: f64,
+    /// Random walk of the slope, per square-root metre travelled (1 / sqrt(m)).
+    pub slope_walk: f64,
+    /// Standard deviation of the slope when the filter (re)starts.
+    pub initial_slope_std: f64,
+    /// Innovation gate in standard deviations.
+    pub gate: f64,
+    /// Consecutive rejections after which the filter restarts from the latest echo.
+    pub reset_after: u32,
+    /// Seconds without an accepted echo after which the bottom is lost.
+    pub lost_after: f64,
+}
+
+impl Default for EstimatorConfig {
+    fn default() -> Self {
+        Self {
+            range_std: 0.03,
+            depth_walk: 0.02,
+            slope_walk: 0.05,
+            initial_slope_std: 0.5,
+            gate: 3.0,
+            reset_after: 10,
+            lost_after: 1.0,
+        }
+    }
+}
+
+impl EstimatorConfig {
+    pub fn validate(&self) -> Result<(), CoreError> {
+        for (name, v) in [
+            ("range_std", self.range_std),
+            ("gate", self.gate),
+            ("lost_after", self.lost_after),
+            ("initial_slope_std", self.initial_slope_std),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(CoreError::bottom(format!(
+                    "estimator {name} must be positive, got {v}"
+                )));
+            }
+        }
+        for (name, v) in [
+            ("depth_walk", self.depth_walk),
+            ("slope_walk", self.slope_walk),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(CoreError::bottom(format!(
+                    "estimator {name} must be >= 0, got {v}"
+                )));
+            }
+        }
+        if self.reset_after == 0 {
+            return Err(CoreError::bottom(
+                "estimator reset_after must be at least 1 rejection",
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// What the filter did with an echo.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Verdict {
+    Accepted,
+    Rejected,
+    /// Started (first echo) or restarted (after `reset_after` rejections) from this echo.
+    Restarted,
+}
+
+#[derive(Clone, Debug)]
+pub struct BottomEstimator {
+    cfg: EstimatorConfig,
+    /// `[h, s]` at along-track position `x`.
+    state: [f64; 2],
+    cov: [[f64; 2]; 2],
+    x: f64,
+    started: bool,
+    rejections: u32,
+    last_accepted: f64,
+}
+
+/// The nearest point of the plane `z = h + s (x' - x)` seen within `[lo, hi]` (angles from the
+/// vertical): the range and its gradient with respect to `(h, s)`, from vertical distance `d`.
+fn plane_range(d: f64, s: f64, lo: f64, hi: f64) -> (f64, [f64; 2]) {
+    let normal = (-s).atan();
+    let phi = normal.clamp(lo, hi);
+    let c = phi.cos() - s * phi.sin();
+    let r = d / c;
+    let dr_ds = if phi == normal {
+        -d * s / (1.0 + s * s).powf(1.5)
+    } else {
+        d * phi.sin() / (c * c)
+    };
+    (r, [1.0 / c, dr_ds])
+}
+
+impl BottomEstimator {
+    pub fn new(cfg: EstimatorConfig) -> Self {
+        Self {
+            cfg,
+            state: [0.0; 2],
+            cov: [[0.0; 2]; 2],
+            x: 0.0,
+            started: false,
+            rejections: 0,
+            last_accepted: f64::NEG_INFINITY,
+        }
+    }
+
+    /// Propagate to along-track position `x`.
+    pub fn predict(&mut self, x: f64) {
+        let dx = x - self.x;
+        self.x = x;
+        if !self.started || dx == 0.0 {
+            return;
+        }
+        let [h, s] = self.state;
+        self.state = [h + s * dx, s];
+        let p = self.cov;
+        // F P F' with F = [[1, dx], [0, 1]], plus the integrated random walks.
+        let p00 = p[0][0] + dx * (p[0][1] + p[1][0]) + dx * dx * p[1][1];
+        let p01 = p[0][1] + dx * p[1][1];
+        let (qs, qh, a) = (
+            self.cfg.slope_walk.powi(2),
+            self.cfg.depth_walk.powi(2),
+            dx.abs(),
+        );
+        self.cov = [
+            [p00 + qs * a.powi(3) / 3.0 + qh * a, p01 + qs * a * a / 2.0],
+            [p01 + qs * a * a / 2.0, p[1][1] + qs * a],
+        ];
+    }
+
+    /// Fuse an echo of range `range` from depth `depth`, on a beam whose world axis is `axis`
+    /// with half-width `half_width`, at time `t`.
+    pub fn update(
+        &mut self,
+        t: f64,
+        depth: f64,
+        axis: f64,
+        half_width: f64,
+        range: f64,
+    ) -> Verdict {
+        let (lo, hi) = (axis - half_width, axis + half_width);
+        let r_var = self.cfg.range_std.powi(2);
+        if self.started {
+            let [h, s] = self.state;
+            let (pred, g) = plane_range(h - depth, s, lo, hi);
+            let p = self.cov;
+            let pg = [
+                p[0][0] * g[0] + p[0][1] * g[1],
+                p[1][0] * g[0] + p[1][1] * g[1],
+            ];
+            let var = g[0] * pg[0] + g[1] * pg[1] + r_var;
+            let nu = range - pred;
+            if nu * nu <= self.cfg.gate.powi(2) * var {
+                let k = [pg[0] / var, pg[1] / var];
+                self.state = [h + k[0] * nu, s + k[1] * nu];
+                // Joseph form keeps the covariance symmetric and positive.
+                let a = [
+                    [1.0 - k[0] * g[0], -k[0] * g[1]],
+                    [-k[1] * g[0], 1.0 - k[1] * g[1]],
+                ];
+                let mut c = [[0.0; 2]; 2];
+                for i in 0..2 {
+                    for j in 0..2 {
+                        let apa: f64 = (0..2)
+                            .map(|u| (0..2).map(|v| a[i][u] * p[u][v] * a[j][v]).sum::<f64>())
+                            .sum();
+                        c[i][j] = apa + k[i] * k[j] * r_var;
+                    }
+                }
+                self.cov = c;
+                self.rejections = 0;
+                self.last_accepted = t;
+                return Verdict::Accepted;
+            }
+            self.rejections += 1;
+            if self.rejections < self.cfg.reset_after {
+                return Verdict::Rejected;
+            }
+        }
+        // (Re)start on a level bottom through this echo.
+        let (unit, g) = plane_range(1.0, 0.0, lo, hi);
+        self.state = [depth + range / unit, 0.0];
+        self.cov = [
+            [r_var * g[0] * g[0], 0.0],
+            [0.0, self.cfg.initial_slope_std.powi(2)],
+        ];
+        self.started = true;
+        self.rejections = 0;
+        self.last_accepted = t;
+        Verdict::Restarted
+    }
+
+    /// Whether the bottom is lost at time `t`.
+    pub fn lost(&self, t: f64) -> bool {
+        !self.started || t - self.last_accepted > self.cfg.lost_after
+    }
+
+    /// Estimated bottom depth at along-track `x` (extrapolated along the slope) and slope.
+    pub fn bottom_at(&self, x: f64) -> (f64, f64) {
+        let [h, s] = self.state;
+        (h + s * (x - self.x), s)
+    }
+
+    /// Variances of the depth and the slope at the last update.
+    pub fn variances(&self) -> (f64, f64) {
+        (self.cov[0][0], self.cov[1][1])
+    }
+
+    pub fn started(&self) -> bool {
+        self.started
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cfg() -> EstimatorConfig {
+        EstimatorConfig {
+            range_std: 0.05,
+            depth_walk: 0.02,
+            slope_walk: 0.02,
+            initial_slope_std: 0.5,
+            gate: 3.0,
+            reset_after: 5,
+            lost_after: 1.0,
+        }
+    }
+
+    #[test]
+    fn plane_range_gradient_matches_finite_differences() {
+        for &(s, lo, hi) in &[(-0.3, -0.1, 0.1), (0.2, 0.3, 0.5), (-0.5, -0.2, 0.0)] {
+            let (_, g) = plane_range(2.0, s, lo, hi);
+            let e = 1e-6;
+            let fd_h =
+                (plane_range(2.0 + e, s, lo, hi).0 - plane_range(2.0 - e, s, lo, hi).0) / (2.0 * e);
+            let fd_s =
+                (plane_range(2.0, s + e, lo, hi).0 - plane_range(2.0, s - e, lo, hi).0) / (2.0 * e);
+            assert!(
+                (g[0] - fd_h).abs() < 1e-6 && (g[1] - fd_s).abs() < 1e-6,
+                "{s} {g:?} {fd_h} {fd_s}"
+            );
+        }
+    }
+
+    #[test]
+    fn slope_is_learned_from_motion_with_one_beam() {
+        // Bottom h = 10 - 0.2 x seen by a vertical beam from depth 8 - 0.2 x.
+        let mut f = BottomEstimator::new(cfg());
+        let hw = 2f64.to_radians();
+        for k in 0..400 {
+            let x = 0.1 * k as f64;
+            let depth = 8.0 - 0.2 * x;
+            f.predict(x);
+            let range = 2.0 / (1.0f64 + 0.04).sqrt();
+            f.update(0.1 * k as f64, depth, 0.0, hw.max(0.2), range);
+        }
+        let (h, s) = f.bottom_at(39.9);
+        assert!((s + 0.2).abs() < 1e-3, "{s}");
+        assert!((h - (10.0 - 0.2 * 39.9)).abs() < 1e-3, "{h}");
+    }
+}
