@@ -1,13 +1,14 @@
 """mares-ea: eigenstructure assignment, closed-loop simulation and Monte Carlo robustness
-sweeps for AUV pitch-depth control, with the MARES bottom-following design as reference.
+sweeps for AUV pitch-depth control, with the MARES bottom-following design as reference, and
+bottom following in closed loop (:mod:`mares_ea.bottom`).
 
 Conventions: state feedback ``u = -K x`` (closed loop ``A - B K``, as scipy, python-control
 and MATLAB); integrator states ``xi' = r - E x`` appended after the plant states; angles in
 radians.
 """
 
-from . import mares
-from ._core import EigenstructureError, SimulationError, SweepError
+from . import bottom, mares
+from ._core import BottomFollowingError, EigenstructureError, SimulationError, SweepError
 from ._core import __version__ as __version__
 from .eigenstructure import EigenstructureDesign, EigenstructureWarning, assign_eigenstructure
 from .montecarlo import (
@@ -25,6 +26,7 @@ from .reference import Reference
 from .simulate import Saturation, Trajectory, TrajectoryMetrics, simulate
 
 __all__ = [
+    "BottomFollowingError",
     "EigenstructureDesign",
     "EigenstructureError",
     "EigenstructureWarning",
@@ -44,6 +46,7 @@ __all__ = [
     "Uniform",
     "assign_eigenstructure",
     "augment_integrators",
+    "bottom",
     "mares",
     "monte_carlo",
     "simulate",

@@ -6,19 +6,26 @@ import numpy as np
 from numpy.typing import NDArray
 
 __all__ = [
+    "ECHO_COLUMNS",
+    "FOLLOW_COLUMNS",
+    "FOLLOW_METRIC_NAMES",
     "INPUT_METRIC_NAMES",
     "MARES_NOMINAL",
     "MARES_PARAMETER_NAMES",
     "OUTPUT_METRIC_NAMES",
+    "BottomFollowingError",
     "EigenstructureError",
     "SimulationError",
     "SweepError",
     "SweepPlan",
     "__version__",
     "assign_eigenstructure",
+    "check_config",
+    "follow",
     "mares_allocation",
     "mares_diving_model",
     "reference_values",
+    "seabed_points",
     "simulate",
 ]
 
@@ -27,10 +34,14 @@ MARES_PARAMETER_NAMES: list[str]
 MARES_NOMINAL: list[float]
 OUTPUT_METRIC_NAMES: list[str]
 INPUT_METRIC_NAMES: list[str]
+FOLLOW_COLUMNS: list[str]
+ECHO_COLUMNS: list[str]
+FOLLOW_METRIC_NAMES: list[str]
 
 class EigenstructureError(ValueError): ...
 class SimulationError(ValueError): ...
 class SweepError(ValueError): ...
+class BottomFollowingError(ValueError): ...
 
 def assign_eigenstructure(
     a: NDArray[np.float64],
@@ -97,3 +108,26 @@ class SweepPlan:
     ) -> SweepPlan: ...
     def layout(self) -> dict[str, int]: ...
     def run(self, start: int, count: int, workers: int) -> NDArray[np.float64]: ...
+
+def check_config(part: str, cfg: dict[str, Any]) -> None: ...
+def seabed_points(
+    profile_cfg: dict[str, Any], x_min: float, x_max: float
+) -> tuple[list[float], list[float]]: ...
+def follow(
+    a: NDArray[np.float64],
+    b: NDArray[np.float64],
+    g: NDArray[np.float64],
+    e: NDArray[np.float64],
+    k: NDArray[np.float64],
+    seabed: dict[str, Any],
+    altimeter: dict[str, Any],
+    estimator: dict[str, Any],
+    guidance: dict[str, Any],
+    channels: tuple[int | None, int, int, int, int],
+    timing: tuple[float, float, float, float],
+    seed: int,
+    bounds: tuple[list[float], list[float]] | None = None,
+    allocation: NDArray[np.float64] | None = None,
+    lag: list[float] | None = None,
+    divergence_limit: float = 1e6,
+) -> dict[str, Any]: ...

@@ -68,6 +68,62 @@ def _sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+def _follow(args: argparse.Namespace) -> int:
+    import json
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from . import bottom, mares
+
+    seabed = bottom.Seabed.parse(args.profile)
+    altimeter = bottom.Altimeter(
+        tilts_deg=tuple(args.beam or (0.0,)),
+        noise_std=args.noise,
+        outlier=args.outliers,
+        dropout=args.dropouts,
+    )
+    result = bottom.follow(
+        mares.paper_design(),
+        seabed,
+        altitude=args.altitude,
+        duration=args.duration,
+        altimeter=altimeter,
+        guidance=bottom.ReferenceGenerator(look_ahead=args.look_ahead),
+        saturation=mares.thruster_saturation() if args.saturation else None,
+        seed=args.seed,
+    )
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    fig, (top, low) = plt.subplots(2, 1, figsize=(10, 7), height_ratios=(3, 2))
+    result.plot_path(top)
+    top.set_title(f"MARES following {args.profile} at {args.altitude:g} m altitude")
+    result.plot_altitude(low)
+    fig.tight_layout()
+    fig.savefig(out / "follow.png", dpi=120)
+    plt.close(fig)
+    metrics = {
+        "profile": args.profile,
+        "altitude": args.altitude,
+        "duration": args.duration,
+        "seed": args.seed,
+        "metrics": result.metrics.as_dict(),
+    }
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+    m = result.metrics
+    print(
+        f"{args.profile}, altitude {args.altitude:g} m, {args.duration:g} s: altitude error "
+        f"RMS {m.altitude_error_rms:.3f} m, max {m.altitude_error_max:.3f} m; min altitude "
+        f"{m.min_altitude:.3f} m ({'HIT THE BOTTOM' if m.hit_bottom else 'no strike'}); "
+        f"{m.rejected} of {m.echoes} echoes rejected; lost {m.lost_time:.1f} s; "
+        f"{m.distance:.1f} m flown"
+    )
+    print(f"wrote {out}/follow.png and {out}/metrics.json", file=sys.stderr)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="mares-ea",
@@ -126,6 +182,39 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="FILE", help="write the result (.npz, SweepResult.load)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_sweep)
+
+    p = sub.add_parser(
+        "follow",
+        help="fly the paper's controller over a seabed with altimeter, estimator and guidance",
+        description="Bottom following in closed loop: the paper's controller flies MARES at "
+        "--altitude over the seabed --profile, with depth and pitch references from a Kalman "
+        "bottom estimate built from altimeter echoes. Writes follow.png (path over the true "
+        "and estimated seabed, altitude vs time) and metrics.json to --out; prints a summary.",
+    )
+    p.add_argument(
+        "--profile",
+        default="slope:15",
+        help="flat[:DEPTH], slope:DEG, step:HEIGHT[@X], sinusoid:AMPLITUDE,WAVELENGTH, "
+        "random:RMS[,SEED] or csv:PATH (default slope:15)",
+    )
+    p.add_argument("--altitude", type=float, default=2.0, help="desired altitude, m (default 2)")
+    p.add_argument("--duration", type=float, default=60.0, help="run length, s (default 60)")
+    p.add_argument(
+        "--beam",
+        type=float,
+        action="append",
+        metavar="DEG",
+        help="beam tilt from the body's down axis, degrees forward; repeat for more beams "
+        "(default one beam at 0)",
+    )
+    p.add_argument("--noise", type=float, default=0.03, help="range noise std, m (default 0.03)")
+    p.add_argument("--outliers", type=float, default=0.0, help="outlier probability per ping")
+    p.add_argument("--dropouts", type=float, default=0.0, help="dropout probability per ping")
+    p.add_argument("--look-ahead", type=float, default=0.0, help="look-ahead distance, m")
+    p.add_argument("--saturation", action="store_true", help="apply the 10 N thruster limits")
+    p.add_argument("--seed", type=int, default=0, help="sensor seed (default 0)")
+    p.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    p.set_defaults(func=_follow)
     return parser
 
 

@@ -190,6 +190,21 @@ def _references(reference: Any, plant: LinearPlant) -> list[Reference]:
     return out
 
 
+def _saturation_args(
+    saturation: Saturation | None, lag: float | ArrayLike | None, m: int
+) -> tuple[Any, Any, Any]:
+    """Core arguments ``(bounds, allocation, lag)`` of a saturation and lag for m inputs."""
+    bounds = allocation = None
+    if saturation is not None:
+        allocation = saturation.allocation
+        lo, hi = np.asarray(saturation.lower), np.asarray(saturation.upper)
+        if allocation is None and lo.size == 1:
+            lo, hi = np.repeat(lo, m), np.repeat(hi, m)
+        bounds = (lo.tolist(), hi.tolist())
+    lag_v = None if lag is None else np.broadcast_to(np.asarray(lag, dtype=float), (m,)).tolist()
+    return bounds, allocation, lag_v
+
+
 def simulate(
     plant: LinearPlant | Any,
     K: ArrayLike | None,
@@ -262,17 +277,7 @@ def simulate(
     if x0v.shape != (n,) or not np.all(np.isfinite(x0v)):
         raise SimulationError(f"x0 must be {n} finite values")
     refs = _references(reference, plant)
-    bounds = None
-    allocation = None
-    if saturation is not None:
-        allocation = saturation.allocation
-        lo, hi = np.asarray(saturation.lower), np.asarray(saturation.upper)
-        if allocation is None and lo.size == 1:
-            lo, hi = np.repeat(lo, m), np.repeat(hi, m)
-        bounds = (lo.tolist(), hi.tolist())
-    lag_v = None
-    if lag is not None:
-        lag_v = np.broadcast_to(np.asarray(lag, dtype=float), (m,)).tolist()
+    bounds, allocation, lag_v = _saturation_args(saturation, lag, m)
     raw = _core.simulate(
         plant.A,
         plant.B,

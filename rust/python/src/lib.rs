@@ -7,6 +7,7 @@
 
 use pyo3::prelude::*;
 
+mod bottom;
 mod convert;
 mod eigenstructure;
 mod mares;
@@ -32,6 +33,13 @@ pyo3::create_exception!(
     "A Monte Carlo sweep was misconfigured."
 );
 
+pyo3::create_exception!(
+    _core,
+    BottomFollowingError,
+    pyo3::exceptions::PyValueError,
+    "A bottom-following configuration (seabed, altimeter, estimator, guidance) is invalid."
+);
+
 /// Turn a core error into the Python exception of its category.
 pub(crate) fn to_py_err(e: mares_ea_core::CoreError) -> PyErr {
     use mares_ea_core::ErrorKind;
@@ -39,6 +47,7 @@ pub(crate) fn to_py_err(e: mares_ea_core::CoreError) -> PyErr {
         ErrorKind::Design => EigenstructureError::new_err(e.message),
         ErrorKind::Simulation => SimulationError::new_err(e.message),
         ErrorKind::Sweep => SweepError::new_err(e.message),
+        ErrorKind::Bottom => BottomFollowingError::new_err(e.message),
     }
 }
 
@@ -49,6 +58,10 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("EigenstructureError", py.get_type::<EigenstructureError>())?;
     m.add("SimulationError", py.get_type::<SimulationError>())?;
     m.add("SweepError", py.get_type::<SweepError>())?;
+    m.add(
+        "BottomFollowingError",
+        py.get_type::<BottomFollowingError>(),
+    )?;
     m.add_function(wrap_pyfunction!(eigenstructure::assign_eigenstructure, m)?)?;
     mares::register(m)?;
     m.add_function(wrap_pyfunction!(simulate::simulate, m)?)?;
@@ -62,5 +75,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     )?;
     m.add_class::<montecarlo::SweepPlan>()?;
     m.add_function(wrap_pyfunction!(simulate::reference_values, m)?)?;
+    bottom::register(m)?;
     Ok(())
 }

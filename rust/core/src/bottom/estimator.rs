@@ -37,8 +37,8 @@ impl Default for EstimatorConfig {
     fn default() -> Self {
         Self {
             range_std: 0.03,
-            depth_walk: 0.02,
-            slope_walk: 0.05,
+            depth_walk: 0.05,
+            slope_walk: 0.2,
             initial_slope_std: 0.5,
             gate: 3.0,
             reset_after: 10,

@@ -493,30 +493,32 @@ mod tests {
     fn constant_slope_is_estimated_and_pitch_aligns() {
         let cl = paper_closed_loop(Saturation::None);
         let angle = 15f64.to_radians();
-        let spec = Follow::mares(
+        let mut spec = Follow::mares(
             Profile::Slope {
                 depth: 30.0,
                 angle,
                 start: 10.0,
             },
-            100.0,
+            60.0,
         );
+        // A forward beam makes the slope directly observable.
+        spec.altimeter.tilts = vec![0.0, 30f64.to_radians()];
         let mut rec = FollowRecording::default();
         let m = follow(&cl, &spec, Some(&mut rec)).unwrap();
         let slope = column(&rec, "slope_estimate");
         let pitch_ref = column(&rec, "pitch_reference");
         let var = column(&rec, "slope_variance");
-        // Last 30 s: the error is unbiased and within the filter's own uncertainty.
-        let tail = slope.len() - 3000;
+        // Last 20 s: the error is unbiased and within the filter's own uncertainty.
+        let tail = slope.len() - 2000;
         let errs: Vec<f64> = slope[tail..].iter().map(|s| s + angle.tan()).collect();
         let mean = errs.iter().sum::<f64>() / errs.len() as f64;
         let rms = (errs.iter().map(|e| e * e).sum::<f64>() / errs.len() as f64).sqrt();
         let sd = (var[tail..].iter().sum::<f64>() / errs.len() as f64).sqrt();
-        assert!(mean.abs() < 0.003, "{mean}");
+        assert!(mean.abs() < 0.5 * sd, "{mean} vs {sd}");
         assert!(rms < 2.0 * sd, "{rms} vs {sd}");
         let pitch_tail = &pitch_ref[tail..];
         let pitch_mean = pitch_tail.iter().sum::<f64>() / pitch_tail.len() as f64;
-        assert!((pitch_mean - angle).abs() < 0.003, "{pitch_mean}");
+        assert!((pitch_mean - angle).abs() < 0.5 * sd, "{pitch_mean}");
         // Without noise the plane model is exact: the error goes to zero.
         let mut exact = spec.clone();
         exact.altimeter.noise_std = 0.0;

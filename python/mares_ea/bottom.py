@@ -1,0 +1,668 @@
+"""Bottom following in closed loop: seabed, altimeter, bottom estimator, reference generator.
+
+The paper's controller exists to fly MARES at a fixed altitude over an unknown seabed, with
+depth and pitch references built from an estimate of the bottom (Melo & Matos 2012). This
+module makes that loop a simulation (numerics in the Rust core):
+
+* :class:`Seabed` -- the bottom depth ``h(x)`` (m, positive down) against along-track ``x``.
+* :class:`Altimeter` -- beams fixed to the body returning the first echo in their cone, with
+  range limits, noise, dropouts and multipath outliers (seeded).
+* :class:`BottomEstimator` -- a Kalman filter on the bottom depth and slope with innovation
+  gating (outliers rejected, restart after a run of rejections, "lost" after a silence).
+* :class:`ReferenceGenerator` -- depth reference = estimated bottom (optionally ahead) minus
+  the altitude, pitch reference = the estimated slope angle, smoothed and rate limited, with a
+  safety climb when the altitude is too small or the bottom is lost.
+* :func:`follow` -- the loop: the plant with RK4 at ``dt``, the sensor, estimator and
+  references at their own rates (sample-and-hold).
+
+Conventions
+-----------
+Depths are positive down. Angles follow the paper's pitch convention: positive pitch is nose
+up, and a positive seabed slope angle is a bottom rising ahead (depth decreasing with ``x``),
+so the pitch reference on a rising bottom is positive, as in the paper's +15 degree scenario.
+Beam tilts are from the body's downward axis, positive forward, so a beam's axis is at
+``tilt - pitch`` from the vertical. Configuration angles are in degrees (``*_deg``); arrays of
+results are in radians. The linear plant is flown about the depth where it starts, at rest at
+``initial_altitude`` above the bottom; along track ``x' = u0 + u``.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import warnings
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from . import _core
+from ._core import BottomFollowingError
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+
+    from .eigenstructure import EigenstructureDesign
+    from .simulate import Saturation
+
+__all__ = [
+    "Altimeter",
+    "BottomEstimator",
+    "BottomFollowingError",
+    "FollowMetrics",
+    "FollowResult",
+    "ReferenceGenerator",
+    "Seabed",
+    "follow",
+]
+
+
+@dataclass(frozen=True)
+class Seabed:
+    """A seabed profile. Build one with the class methods; :meth:`parse` reads the CLI form.
+
+    Generated profiles are built over the along-track range a run needs; a sampled profile is
+    flat beyond its first and last points (a run that leaves it warns).
+    """
+
+    kind: str
+    params: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        _core.check_config("seabed", self._config())
+
+    def _config(self) -> dict[str, Any]:
+        return {"kind": self.kind, **self.params}
+
+    @classmethod
+    def flat(cls, depth: float = 20.0) -> Seabed:
+        """A level bottom at ``depth`` (m)."""
+        return cls("flat", {"depth": float(depth)})
+
+    @classmethod
+    def slope(cls, angle_deg: float, *, depth: float = 20.0, start: float = 10.0) -> Seabed:
+        """Level at ``depth`` until ``x = start`` (m), then a constant slope of ``angle_deg``
+        (> 0 rises ahead; within +/-80 degrees)."""
+        return cls(
+            "slope",
+            {"depth": float(depth), "angle": math.radians(angle_deg), "start": float(start)},
+        )
+
+    @classmethod
+    def step(
+        cls, height: float, *, at: float = 20.0, depth: float = 20.0, width: float = 0.1
+    ) -> Seabed:
+        """A cliff: the bottom rises by ``height`` (m, < 0 drops) over ``width`` (m) from
+        ``x = at``."""
+        return cls(
+            "step",
+            {"depth": float(depth), "height": float(height), "at": float(at), "width": width},
+        )
+
+    @classmethod
+    def sinusoid(
+        cls, amplitude: float, wavelength: float, *, depth: float = 20.0, phase_deg: float = 0.0
+    ) -> Seabed:
+        """``depth + amplitude sin(2 pi x / wavelength + phase)``."""
+        return cls(
+            "sinusoid",
+            {
+                "depth": float(depth),
+                "amplitude": float(amplitude),
+                "wavelength": float(wavelength),
+                "phase": math.radians(phase_deg),
+            },
+        )
+
+    @classmethod
+    def random(
+        cls,
+        rms: float = 0.5,
+        *,
+        wavelength_min: float = 5.0,
+        wavelength_max: float = 50.0,
+        seed: int = 0,
+        depth: float = 20.0,
+    ) -> Seabed:
+        """Band-limited random terrain of RMS height ``rms`` (m): 64 sinusoids with
+        wavelengths uniform in ``[wavelength_min, wavelength_max]`` and random phases, drawn
+        from ``seed``."""
+        return cls(
+            "random",
+            {
+                "depth": float(depth),
+                "rms": float(rms),
+                "wavelength_min": float(wavelength_min),
+                "wavelength_max": float(wavelength_max),
+                "seed": int(seed),
+            },
+        )
+
+    @classmethod
+    def sampled(cls, x: ArrayLike, depth: ArrayLike) -> Seabed:
+        """A measured profile: depths (m) at strictly increasing ``x`` (m), linear between."""
+        xs = np.asarray(x, dtype=float).reshape(-1)
+        hs = np.asarray(depth, dtype=float).reshape(-1)
+        return cls("sampled", {"x": xs.tolist(), "depths": hs.tolist()})
+
+    @classmethod
+    def from_csv(cls, path: str | Path) -> Seabed:
+        """A sampled profile from a CSV of ``x, depth`` rows (a non-numeric header is
+        skipped)."""
+        rows: list[tuple[float, float]] = []
+        with open(path, newline="") as f:
+            for i, row in enumerate(csv.reader(f)):
+                if not row or row[0].lstrip().startswith("#"):
+                    continue
+                try:
+                    rows.append((float(row[0]), float(row[1])))
+                except (ValueError, IndexError):
+                    if i == 0:
+                        continue
+                    raise BottomFollowingError(
+                        f"{path}, line {i + 1}: expected two numbers 'x, depth', got {row}"
+                    ) from None
+        if not rows:
+            raise BottomFollowingError(f"{path}: no 'x, depth' rows")
+        x, h = zip(*rows, strict=True)
+        return cls.sampled(x, h)
+
+    @classmethod
+    def parse(cls, text: str) -> Seabed:
+        """The CLI form: ``flat[:depth]``, ``slope:angle_deg``, ``step:height[@x]``,
+        ``sinusoid:amplitude,wavelength``, ``random:rms[,seed]`` or ``csv:path``."""
+        kind, _, arg = text.partition(":")
+        try:
+            nums = [float(v) for v in arg.replace("@", ",").split(",")] if arg else []
+            if kind == "flat" and len(nums) <= 1:
+                return cls.flat(*nums)
+            if kind == "slope" and len(nums) == 1:
+                return cls.slope(nums[0])
+            if kind == "step" and len(nums) in (1, 2):
+                return cls.step(nums[0], at=nums[1] if len(nums) == 2 else 20.0)
+            if kind == "sinusoid" and len(nums) == 2:
+                return cls.sinusoid(nums[0], nums[1])
+            if kind == "random" and len(nums) in (1, 2):
+                return cls.random(nums[0], seed=int(nums[1]) if len(nums) == 2 else 0)
+        except ValueError:
+            if kind == "csv" and arg:
+                return cls.from_csv(arg)
+        raise BottomFollowingError(
+            f"cannot read the seabed {text!r}; use flat[:depth], slope:DEG, step:HEIGHT[@X], "
+            "sinusoid:AMPLITUDE,WAVELENGTH, random:RMS[,SEED] or csv:PATH"
+        )
+
+    def with_seed(self, seed: int) -> Seabed:
+        """The same terrain statistics with another seed (random terrain only)."""
+        if self.kind != "random":
+            raise BottomFollowingError(f"a {self.kind} seabed has no seed")
+        return Seabed(self.kind, {**self.params, "seed": int(seed)})
+
+    def points(self, x_min: float, x_max: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The profile's polyline ``(x, depth)`` over ``[x_min, x_max]`` (a sampled profile
+        returns its own points)."""
+        x, h = _core.seabed_points(self._config(), float(x_min), float(x_max))
+        return np.asarray(x), np.asarray(h)
+
+    def depth(self, x: ArrayLike) -> NDArray[np.float64]:
+        """Bottom depth (m) at along-track positions ``x`` (m)."""
+        xs = np.asarray(x, dtype=float)
+        lo, hi = float(np.min(xs)), float(np.max(xs))
+        px, ph = self.points(lo - 1.0, hi + 1.0)
+        return np.interp(xs, px, ph)
+
+
+def _checked(part: str, config: dict[str, Any]) -> dict[str, Any]:
+    _core.check_config(part, config)
+    return config
+
+
+@dataclass(frozen=True)
+class Altimeter:
+    """Down-looking acoustic altimeter (defaults: one 6 degree beam, 0.3-30 m, 3 cm, 10 Hz).
+
+    Parameters
+    ----------
+    tilts_deg : tuple of float
+        Beam tilts from the body's downward axis (degrees, > 0 forward); e.g. ``(0, 30)`` adds
+        a forward-looking beam.
+    beam_width_deg : float
+        Full cone width (degrees). The echo is the nearest bottom point inside the cone.
+    range_min, range_max : float
+        Range window (m); nothing outside it is reported (blanking, reach).
+    noise_std : float
+        Gaussian range noise (m).
+    rate : float
+        Ping rate (Hz), at most the simulation rate ``1 / dt``.
+    dropout, outlier : float
+        Per-ping probabilities of no echo and of a multipath outlier (uniform over the
+        window).
+    """
+
+    tilts_deg: tuple[float, ...] = (0.0,)
+    beam_width_deg: float = 6.0
+    range_min: float = 0.3
+    range_max: float = 30.0
+    noise_std: float = 0.03
+    rate: float = 10.0
+    dropout: float = 0.0
+    outlier: float = 0.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "tilts_deg", tuple(float(t) for t in self.tilts_deg))
+        self._config()
+
+    def _config(self) -> dict[str, Any]:
+        return _checked(
+            "altimeter",
+            {
+                "tilts": [math.radians(t) for t in self.tilts_deg],
+                "beam_width": math.radians(self.beam_width_deg),
+                "range_min": float(self.range_min),
+                "range_max": float(self.range_max),
+                "noise_std": float(self.noise_std),
+                "rate": float(self.rate),
+                "dropout": float(self.dropout),
+                "outlier": float(self.outlier),
+            },
+        )
+
+
+@dataclass(frozen=True)
+class BottomEstimator:
+    """Kalman filter on the bottom depth ``h`` below the vehicle and its slope ``dh/dx``.
+
+    Each echo is modelled as the nearest point of the locally planar bottom inside the beam
+    cone (exact for a plane at any pitch and tilt), so a constant slope is estimated without
+    bias.
+
+    Parameters
+    ----------
+    range_std : float, optional
+        Range noise assumed (m); default the altimeter's ``noise_std`` (at least 1 cm).
+    depth_walk, slope_walk : float
+        Random-walk intensities of the depth (m per sqrt(m) travelled) and the slope (per
+        sqrt(m)): how fast the filter expects the terrain to change.
+    initial_slope_std : float
+        Slope standard deviation when the filter starts or restarts.
+    gate : float
+        Echoes whose innovation exceeds ``gate`` standard deviations are rejected.
+    reset_after : int
+        After this many consecutive rejections the filter restarts from the latest echo (a
+        cliff, not outliers).
+    lost_after : float
+        Seconds without an accepted echo after which the bottom is lost.
+    """
+
+    range_std: float | None = None
+    depth_walk: float = 0.05
+    slope_walk: float = 0.2
+    initial_slope_std: float = 0.5
+    gate: float = 3.0
+    reset_after: int = 10
+    lost_after: float = 1.0
+
+    def __post_init__(self) -> None:
+        self._config(Altimeter())
+
+    def _config(self, altimeter: Altimeter) -> dict[str, Any]:
+        cfg = asdict(self)
+        if self.range_std is None:
+            cfg["range_std"] = max(altimeter.noise_std, 0.01)
+        return _checked("estimator", cfg)
+
+
+@dataclass(frozen=True)
+class ReferenceGenerator:
+    """Depth and pitch references from the bottom estimate.
+
+    Parameters
+    ----------
+    min_altitude : float
+        Altitude (m) below which the safety climb starts; it ends when the estimated
+        altitude is back above halfway to the desired one and the bottom is seen.
+    look_ahead : float
+        Distance ahead (m) at which the estimated bottom sets the depth reference.
+    max_pitch_deg, max_pitch_rate_deg : float
+        Pitch reference limit (degrees) and rate limit (degrees/s).
+    max_depth_rate : float
+        Depth reference rate limit (m/s), also the safety climb rate.
+    time_constant : float
+        First-order reference model (s) smoothing both references; 0 disables it.
+    rate : float
+        Update rate (Hz), at most the simulation rate.
+    """
+
+    min_altitude: float = 1.0
+    look_ahead: float = 0.0
+    max_pitch_deg: float = 30.0
+    max_pitch_rate_deg: float = 10.0
+    max_depth_rate: float = 0.5
+    time_constant: float = 1.0
+    rate: float = 10.0
+
+    def __post_init__(self) -> None:
+        self._config(self.min_altitude + 1.0)
+
+    def _config(self, altitude: float) -> dict[str, Any]:
+        return _checked(
+            "guidance",
+            {
+                "altitude": float(altitude),
+                "min_altitude": float(self.min_altitude),
+                "look_ahead": float(self.look_ahead),
+                "max_pitch": math.radians(self.max_pitch_deg),
+                "max_pitch_rate": math.radians(self.max_pitch_rate_deg),
+                "max_depth_rate": float(self.max_depth_rate),
+                "time_constant": float(self.time_constant),
+                "rate": float(self.rate),
+            },
+        )
+
+
+@dataclass(frozen=True)
+class FollowMetrics:
+    """Metrics of a bottom-following run (over the whole run, every simulation step).
+
+    Attributes
+    ----------
+    altitude_error_rms, altitude_error_max : float
+        RMS and maximum ``|altitude - desired|`` of the true altitude (m).
+    min_altitude : float
+        Smallest true altitude (m); ``hit_bottom`` if it reached 0, first at ``strike_time``
+        (s, NaN if never).
+    pitch_error_rms, pitch_error_max : float
+        Pitch minus the true seabed slope angle below the vehicle (rad).
+    echoes, accepted, rejected, restarts, dropouts, outliers, outliers_rejected : int
+        Beam pings and what became of them (``dropouts`` = no echo; ``outliers`` injected
+        and how many of them the gate rejected).
+    lost_time, safety_time : float
+        Time (s) the bottom was lost and the safety climb was active.
+    distance : float
+        Along-track distance flown (m).
+    diverged : bool
+    inputs : dict
+        Per plant input: ``peak`` (max ``|u|``) and ``saturated_fraction``.
+    """
+
+    altitude_error_rms: float
+    altitude_error_max: float
+    min_altitude: float
+    hit_bottom: bool
+    strike_time: float
+    pitch_error_rms: float
+    pitch_error_max: float
+    echoes: int
+    accepted: int
+    rejected: int
+    restarts: int
+    dropouts: int
+    outliers: int
+    outliers_rejected: int
+    lost_time: float
+    safety_time: float
+    distance: float
+    diverged: bool
+    inputs: dict[str, dict[str, float]]
+
+    @classmethod
+    def _from_values(cls, values: list[float], input_names: tuple[str, ...]) -> FollowMetrics:
+        names = list(_core.FOLLOW_METRIC_NAMES)
+        scalars: dict[str, Any] = dict(zip(names, values[: len(names)], strict=True))
+        for k in ("echoes", "accepted", "rejected", "restarts", "dropouts", "outliers"):
+            scalars[k] = int(scalars[k])
+        scalars["outliers_rejected"] = int(scalars["outliers_rejected"])
+        scalars["hit_bottom"] = bool(scalars["hit_bottom"])
+        scalars["diverged"] = bool(scalars["diverged"])
+        m = len(input_names)
+        rest = values[len(names) :]
+        inputs = {
+            name: {"peak": rest[j], "saturated_fraction": rest[m + j]}
+            for j, name in enumerate(input_names)
+        }
+        return cls(**scalars, inputs=inputs)
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-ready (NaN and inf become None)."""
+
+        def clean(v: Any) -> Any:
+            if isinstance(v, dict):
+                return {k: clean(x) for k, x in v.items()}
+            if isinstance(v, float) and not math.isfinite(v):
+                return None
+            return v
+
+        return {k: clean(v) for k, v in asdict(self).items()}
+
+
+@dataclass(frozen=True)
+class FollowResult:
+    """A bottom-following run, one row per simulation step (``t_k = k dt``).
+
+    Attributes
+    ----------
+    t, x : (N,) ndarray
+        Time (s) and along-track position (m).
+    depth, pitch : (N,) ndarray
+        Vehicle depth (m) and pitch (rad).
+    bottom, altitude : (N,) ndarray
+        True bottom depth below the vehicle and true altitude (m).
+    bottom_estimate, slope_estimate, altitude_estimate : (N,) ndarray
+        Estimator outputs at the vehicle (m, dh/dx, m; NaN before the first echo), with
+        ``bottom_variance`` (m^2) and ``slope_variance``.
+    depth_reference, pitch_reference : (N,) ndarray
+        References held by the controller (m, rad).
+    lost, safety : (N,) bool ndarray
+        Bottom lost; safety climb active.
+    u : (N, m) ndarray
+        Applied plant inputs (``input_names``).
+    echoes : dict of (M,) ndarrays
+        One entry per beam per ping: ``t``, ``beam``, ``axis`` (rad from vertical),
+        ``range`` (NaN: no echo), ``true_range``, ``outlier``, ``verdict`` (0 none,
+        1 accepted, 2 rejected, 3 (re)start), ``hit_x``, ``hit_depth`` (echo on the beam
+        axis).
+    metrics : FollowMetrics
+    seabed : Seabed
+    """
+
+    t: NDArray[np.float64]
+    x: NDArray[np.float64]
+    depth: NDArray[np.float64]
+    pitch: NDArray[np.float64]
+    bottom: NDArray[np.float64]
+    bottom_estimate: NDArray[np.float64]
+    slope_estimate: NDArray[np.float64]
+    bottom_variance: NDArray[np.float64]
+    slope_variance: NDArray[np.float64]
+    altitude: NDArray[np.float64]
+    altitude_estimate: NDArray[np.float64]
+    depth_reference: NDArray[np.float64]
+    pitch_reference: NDArray[np.float64]
+    lost: NDArray[np.bool_]
+    safety: NDArray[np.bool_]
+    u: NDArray[np.float64]
+    echoes: dict[str, NDArray[np.float64]]
+    metrics: FollowMetrics
+    seabed: Seabed
+    altitude_setpoint: float
+    input_names: tuple[str, ...]
+
+    def plot_path(self, ax: Axes | None = None) -> Axes:
+        """Vehicle path over the true and estimated seabed, with accepted and rejected
+        echoes (depth axis pointing down)."""
+        import matplotlib.pyplot as plt
+
+        if ax is None:
+            _, ax = plt.subplots(figsize=(9, 4))
+        ax.plot(self.x, self.bottom, color="saddlebrown", lw=2, label="seabed (true)")
+        ax.plot(self.x, self.bottom_estimate, "--", color="tab:orange", label="seabed (estimate)")
+        ax.plot(self.x, self.depth, color="tab:blue", label="vehicle")
+        ax.plot(
+            self.x, self.depth_reference, ":", color="tab:blue", alpha=0.7, label="depth reference"
+        )
+        v = self.echoes["verdict"]
+        for code, style, label in ((1, ".", "echo accepted"), (2, "x", "echo rejected")):
+            sel = v == code
+            if sel.any():
+                ax.plot(
+                    self.echoes["hit_x"][sel],
+                    self.echoes["hit_depth"][sel],
+                    style,
+                    ms=2 if code == 1 else 5,
+                    alpha=0.5,
+                    label=label,
+                )
+        # Outliers can land far below; keep the view on the seabed and the vehicle.
+        ax.set_ylim(float(np.nanmax(self.bottom)) + 2.0, float(np.nanmin(self.depth)) - 1.0)
+        ax.set_xlabel("along-track x [m]")
+        ax.set_ylabel("depth [m]")
+        ax.legend(fontsize=8, loc="best")
+        return ax
+
+    def plot_altitude(self, ax: Axes | None = None) -> Axes:
+        """True and estimated altitude against time, with the set point."""
+        import matplotlib.pyplot as plt
+
+        if ax is None:
+            _, ax = plt.subplots(figsize=(9, 3))
+        ax.plot(self.t, self.altitude, label="altitude (true)")
+        ax.plot(self.t, self.altitude_estimate, "--", label="altitude (estimate)")
+        ax.axhline(self.altitude_setpoint, color="k", lw=0.8, ls=":", label="set point")
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel("altitude [m]")
+        ax.legend(fontsize=8, loc="best")
+        return ax
+
+
+def _index(names: tuple[str, ...], name: str, what: str) -> int:
+    if name not in names:
+        raise BottomFollowingError(
+            f"the design's plant has no {what} {name!r} (it has {list(names)}); bottom "
+            "following needs the pitch 'theta' and depth 'z' states and tracked outputs"
+        )
+    return names.index(name)
+
+
+def follow(
+    design: EigenstructureDesign,
+    seabed: Seabed,
+    *,
+    altitude: float,
+    duration: float,
+    altimeter: Altimeter | None = None,
+    estimator: BottomEstimator | None = None,
+    guidance: ReferenceGenerator | None = None,
+    speed: float = 1.0,
+    dt: float = 0.01,
+    initial_altitude: float | None = None,
+    saturation: Saturation | None = None,
+    lag: float | ArrayLike | None = None,
+    seed: int = 0,
+    divergence_limit: float = 1e6,
+) -> FollowResult:
+    """Fly ``design`` over ``seabed`` at ``altitude`` for ``duration`` seconds.
+
+    Parameters
+    ----------
+    design : EigenstructureDesign
+        A tracking design whose plant has states ``theta`` (pitch) and ``z`` (depth) and
+        tracks them (e.g. :func:`mares_ea.mares.paper_design`); a ``u`` (surge) state, if
+        present, adds to the forward speed.
+    seabed : Seabed
+    altitude : float
+        Desired altitude (m), above ``guidance.min_altitude``.
+    duration : float
+        Run length (s).
+    altimeter, estimator, guidance : optional
+        Sensor, bottom estimator and reference generator settings (defaults: see each).
+    speed : float, default 1.0
+        Forward speed ``u0`` (m/s) of the design's linearisation (MARES: 1 m/s).
+    dt : float, default 0.01
+        RK4 step (s); the sensor and reference rates must not exceed ``1 / dt``.
+    initial_altitude : float, optional
+        Starting altitude above the bottom at ``x = 0`` (default ``altitude``).
+    saturation, lag : optional
+        Actuator limits and lag, as in :func:`mares_ea.simulate` (e.g.
+        :func:`mares_ea.mares.thruster_saturation`).
+    seed : int
+        Seed of the sensor's noise, dropouts and outliers.
+    divergence_limit : float
+        The run stops, flagged ``diverged``, if ``max |x|`` exceeds this.
+
+    Returns
+    -------
+    FollowResult
+
+    Raises
+    ------
+    BottomFollowingError
+        Invalid settings: altitude not above the minimum, beams outside +/-80 degrees,
+        sensor or guidance rates above the simulation rate, a plant without pitch/depth.
+        A lost bottom is not an error: it shows in ``lost`` and ``metrics.lost_time``.
+    """
+    altimeter = altimeter or Altimeter()
+    estimator = estimator or BottomEstimator()
+    guidance = guidance or ReferenceGenerator()
+    plant = design.plant
+    surge = plant.state_names.index("u") if "u" in plant.state_names else None
+    channels = (
+        surge,
+        _index(plant.state_names, "theta", "state"),
+        _index(plant.state_names, "z", "state"),
+        _index(plant.output_names, "theta", "tracked output"),
+        _index(plant.output_names, "z", "tracked output"),
+    )
+    from .simulate import _saturation_args
+
+    bounds, allocation, lag_v = _saturation_args(saturation, lag, plant.n_inputs)
+    init = altitude if initial_altitude is None else initial_altitude
+    raw = _core.follow(
+        plant.A,
+        plant.B,
+        plant.G,
+        plant.E,
+        np.asarray(design.K, dtype=float),
+        seabed._config(),
+        altimeter._config(),
+        estimator._config(altimeter),
+        guidance._config(altitude),
+        channels,
+        (float(speed), float(dt), float(duration), float(init)),
+        int(seed),
+        bounds,
+        allocation,
+        lag_v,
+        float(divergence_limit),
+    )
+    steps = raw["steps"]
+    cols = {name: steps[:, j] for j, name in enumerate(_core.FOLLOW_COLUMNS)}
+    echoes = {name: raw["echoes"][:, j] for j, name in enumerate(_core.ECHO_COLUMNS)}
+    metrics = FollowMetrics._from_values(raw["metrics"], plant.input_names)
+    if metrics.diverged:
+        warnings.warn(
+            f"the run diverged (max |x| > {divergence_limit:g}); arrays end at the last sample",
+            RuntimeWarning,
+            stacklevel=2,
+        )
+    if seabed.kind == "sampled" and (
+        cols["x"].max() > seabed.params["x"][-1] or cols["x"].min() < seabed.params["x"][0]
+    ):
+        warnings.warn(
+            "the vehicle left the sampled seabed's x range; the bottom was taken as flat "
+            "beyond its ends",
+            RuntimeWarning,
+            stacklevel=2,
+        )
+    flags = {"lost", "safety"}
+    return FollowResult(
+        **{k: (v.astype(bool) if k in flags else v) for k, v in cols.items()},
+        u=steps[:, len(_core.FOLLOW_COLUMNS) :],
+        echoes=echoes,
+        metrics=metrics,
+        seabed=seabed,
+        altitude_setpoint=float(altitude),
+        input_names=plant.input_names,
+    )

@@ -1,0 +1,208 @@
+"""Bottom following: seabed, altimeter, estimator, reference generator and the loop."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from mares_ea import BottomFollowingError, mares
+from mares_ea.bottom import (
+    Altimeter,
+    BottomEstimator,
+    ReferenceGenerator,
+    Seabed,
+    follow,
+)
+from mares_ea.cli import main
+
+
+@pytest.fixture(scope="module")
+def design():
+    return mares.paper_design()
+
+
+def test_seabed_profiles_evaluate_as_documented():
+    assert np.allclose(Seabed.flat(12.0).depth([0.0, 50.0]), 12.0)
+    s = Seabed.slope(15.0, depth=20.0, start=10.0)
+    assert s.depth(30.0) == pytest.approx(20.0 - 20.0 * math.tan(math.radians(15.0)))
+    assert Seabed.step(2.0, at=5.0, width=0.5).depth(10.0) == pytest.approx(18.0)
+    sin = Seabed.sinusoid(1.0, 40.0)
+    assert sin.depth(10.0) == pytest.approx(21.0, abs=2e-3)
+    a, b = Seabed.random(0.5, seed=1), Seabed.random(0.5, seed=1)
+    x = np.linspace(0.0, 500.0, 2001)
+    assert np.array_equal(a.depth(x), b.depth(x))
+    assert not np.array_equal(a.depth(x), a.with_seed(2).depth(x))
+    assert np.std(a.depth(x)) == pytest.approx(0.5, rel=0.3)
+
+
+def test_seabed_parse_and_csv(tmp_path):
+    assert Seabed.parse("slope:15") == Seabed.slope(15.0)
+    assert Seabed.parse("flat") == Seabed.flat()
+    assert Seabed.parse("step:2@30") == Seabed.step(2.0, at=30.0)
+    path = tmp_path / "bed.csv"
+    path.write_text("x,depth\n0,20\n10,19\n20,21\n")
+    bed = Seabed.parse(f"csv:{path}")
+    assert bed.depth(5.0) == pytest.approx(19.5)
+    with pytest.raises(BottomFollowingError, match="cannot read the seabed"):
+        Seabed.parse("mountain:3")
+
+
+@pytest.mark.parametrize(
+    ("make", "match"),
+    [
+        (lambda: Seabed.sampled([0, 1, 1], [1, 2, 3]), "strictly increasing"),
+        (lambda: Seabed.sampled([0, 1, 2], [1, np.nan, 3]), r"depth\[1\]"),
+        (lambda: Seabed.sampled([0], [1]), "at least 2 points"),
+        (lambda: Seabed.slope(85.0), "80 degrees"),
+        (lambda: Seabed.random(0.5, wavelength_min=10, wavelength_max=5), "wavelength_max"),
+        (lambda: Altimeter(tilts_deg=(85.0,)), "80 degrees"),
+        (lambda: Altimeter(beam_width_deg=0.0), "beam width"),
+        (lambda: Altimeter(range_min=5.0, range_max=2.0), "range window"),
+        (lambda: Altimeter(outlier=1.5), "outlier probability"),
+        (lambda: BottomEstimator(gate=0.0), "gate"),
+        (lambda: ReferenceGenerator(max_pitch_deg=95.0), "max_pitch"),
+    ],
+)
+def test_bad_configurations_are_typed_errors(make, match):
+    with pytest.raises(BottomFollowingError, match=match):
+        make()
+
+
+def test_bad_run_settings_are_typed_errors(design):
+    flat = Seabed.flat()
+    with pytest.raises(BottomFollowingError, match="above the minimum altitude"):
+        follow(design, flat, altitude=0.5, duration=10)
+    with pytest.raises(BottomFollowingError, match="above the simulation rate"):
+        follow(design, flat, altitude=2, duration=10, altimeter=Altimeter(rate=500.0))
+    with pytest.raises(BottomFollowingError, match="above the simulation rate"):
+        follow(design, flat, altitude=2, duration=10, guidance=ReferenceGenerator(rate=200.0))
+    assert issubclass(BottomFollowingError, ValueError)
+
+
+def test_flat_bottom_altitude_converges_without_overshoot(design):
+    quiet = Altimeter(noise_std=0.0)
+    r = follow(
+        design, Seabed.flat(), altitude=2.0, duration=60, initial_altitude=4.0, altimeter=quiet
+    )
+    assert r.altitude[-1] == pytest.approx(2.0, abs=1e-3)
+    # Descending from 4 m to 2 m: the altitude never goes below the set point.
+    assert r.altitude.min() >= 2.0 - 1e-6
+    assert r.metrics.min_altitude == pytest.approx(r.altitude.min())
+    assert not r.metrics.hit_bottom
+    assert math.isnan(r.metrics.strike_time)
+
+
+def test_constant_slope_pitch_reference_and_slope_estimate_converge(design):
+    angle = math.radians(15.0)
+    bed = Seabed.slope(15.0, depth=30.0)
+    exact = follow(design, bed, altitude=2, duration=60, altimeter=Altimeter(noise_std=0.0))
+    assert exact.slope_estimate[-1] == pytest.approx(-math.tan(angle), abs=1e-6)
+    assert exact.pitch_reference[-1] == pytest.approx(angle, abs=1e-6)
+    noisy = follow(design, bed, altitude=2, duration=60, altimeter=Altimeter(tilts_deg=(0, 30)))
+    tail = slice(-2000, None)
+    err = noisy.slope_estimate[tail] + math.tan(angle)
+    sd = math.sqrt(noisy.slope_variance[tail].mean())
+    assert abs(err.mean()) < 0.5 * sd
+    assert np.sqrt(np.mean(err**2)) < 2 * sd
+
+
+def test_five_percent_outliers_are_rejected(design):
+    r = follow(
+        design,
+        Seabed.flat(),
+        altitude=2,
+        duration=200,
+        altimeter=Altimeter(outlier=0.05),
+        seed=3,
+    )
+    m = r.metrics
+    assert m.outliers > 50
+    assert m.outliers_rejected / m.outliers > 0.95
+    assert (m.rejected - m.outliers_rejected) / m.echoes < 0.01
+    assert m.altitude_error_max < 0.2
+    e = r.echoes
+    assert int((e["outlier"] == 1).sum()) == m.outliers
+    assert int((e["verdict"] == 2).sum()) == m.rejected
+
+
+def test_runs_are_deterministic_in_the_seed(design):
+    bed = Seabed.random(0.5, seed=4)
+    alt = Altimeter(outlier=0.02, dropout=0.05)
+    a = follow(design, bed, altitude=2, duration=40, altimeter=alt, seed=1)
+    b = follow(design, bed, altitude=2, duration=40, altimeter=alt, seed=1)
+    c = follow(design, bed, altitude=2, duration=40, altimeter=alt, seed=2)
+    assert np.array_equal(a.depth, b.depth) and a.metrics.as_dict() == b.metrics.as_dict()
+    assert not np.array_equal(a.depth, c.depth)
+    assert a.metrics.dropouts > 0
+
+
+def test_a_lost_bottom_is_a_reported_state(design):
+    # The bottom drops 40 m: beyond the altimeter's 30 m reach.
+    r = follow(design, Seabed.step(-40.0, at=10.0), altitude=2, duration=40)
+    assert r.metrics.lost_time > 20
+    assert r.lost[-1] and r.safety[-1]
+    assert r.depth[-1] < r.depth[0] - 5.0  # climbing
+
+
+def test_a_forward_beam_and_look_ahead_clear_a_step_a_down_beam_alone_does_not(design):
+    step = Seabed.step(1.5, at=15.0)
+    ahead = follow(
+        design,
+        step,
+        altitude=2,
+        duration=60,
+        altimeter=Altimeter(tilts_deg=(0, 45)),
+        guidance=ReferenceGenerator(look_ahead=2.0),
+    )
+    down = follow(design, step, altitude=2, duration=60)
+    assert ahead.metrics.min_altitude > 0.75 and ahead.metrics.safety_time == 0
+    assert down.metrics.min_altitude < 0.6 and down.metrics.safety_time > 0
+    assert ahead.altitude[-1] == pytest.approx(2.0, abs=0.05)
+
+
+def test_a_cliff_higher_than_the_altitude_is_a_reported_strike(design):
+    r = follow(design, Seabed.step(3.0, at=15.0), altitude=2, duration=60)
+    assert r.metrics.hit_bottom and r.metrics.min_altitude < 0
+    assert 15.0 <= r.metrics.strike_time < 16.0  # reaching the cliff at 1 m/s
+    assert r.altitude[-1] == pytest.approx(2.0, abs=0.1)  # and it recovers
+
+
+def test_plant_without_pitch_and_depth_is_rejected():
+    from mares_ea import LinearPlant, assign_eigenstructure, augment_integrators
+
+    plant = augment_integrators(LinearPlant([[0.0, 1.0], [0.0, 0.0]], [[0.0], [1.0]]), [0])
+    d = assign_eigenstructure(plant, eigenvalues=[-1.0, -2.0, -3.0])
+    with pytest.raises(BottomFollowingError, match="'theta'"):
+        follow(d, Seabed.flat(), altitude=2, duration=1)
+
+
+def test_leaving_a_sampled_profile_warns(design):
+    bed = Seabed.sampled([0.0, 10.0], [20.0, 20.0])
+    with pytest.warns(RuntimeWarning, match="left the sampled seabed"):
+        follow(design, bed, altitude=2, duration=30)
+
+
+def test_thruster_saturation_is_reported(design):
+    r = follow(
+        design,
+        Seabed.step(2.0, at=10.0),
+        altitude=2,
+        duration=30,
+        saturation=mares.thruster_saturation(),
+    )
+    assert r.metrics.inputs["Z"]["saturated_fraction"] > 0
+    assert r.metrics.inputs["Z"]["peak"] <= 20.0 + 1e-9
+
+
+def test_cli_follow_writes_figure_and_metrics(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["follow", "--profile", "slope:15", "--altitude", "2", "--out", str(out)]) == 0
+    assert (out / "follow.png").stat().st_size > 10_000
+    data = json.loads((out / "metrics.json").read_text())
+    assert data["metrics"]["hit_bottom"] is False
+    assert "altitude error RMS" in capsys.readouterr().out
+    assert main(["follow", "--profile", "nope", "--out", str(out)]) == 1
+    assert "cannot read the seabed" in capsys.readouterr().err
