@@ -5,8 +5,9 @@
 use criterion::{criterion_group, criterion_main, Criterion};
 use std::hint::black_box;
 
+use mares_ea_core::bottom::{follow, Follow, Profile};
 use mares_ea_core::metrics::MetricsAccumulator;
-use mares_ea_core::montecarlo::{Distribution, GainMode, Model, Plan, SweepSaturation};
+use mares_ea_core::montecarlo::{Distribution, GainMode, Model, Plan, Scenario, SweepSaturation};
 use mares_ea_core::reference::{GridReference, Signal};
 use mares_ea_core::simulate::{simulate, ClosedLoop, RunOptions, Saturation};
 use mares_ea_core::{mares, Complex, Designer, Method, Problem};
@@ -129,7 +130,7 @@ fn bench_montecarlo(c: &mut Criterion) {
             e: cl.e.clone(),
             p: 2,
             gain,
-            scenario: Some(slope_references(0.01)),
+            scenario: Scenario::Tracking(slope_references(0.01)),
             saturation: SweepSaturation::None,
             divergence_limit: 1e10,
         })
@@ -225,11 +226,44 @@ fn bench_scaling(c: &mut Criterion) {
     group.finish();
 }
 
+/// One 200 s bottom-following run (dt = 0.01 s, 10 Hz altimeter and guidance).
+fn bench_follow(c: &mut Criterion) {
+    let cl = mares::paper_closed_loop(Saturation::None);
+    let mut group = c.benchmark_group("follow_200s");
+    let slope = Follow::mares(
+        Profile::Slope {
+            depth: 30.0,
+            angle: 15f64.to_radians(),
+            start: 10.0,
+        },
+        200.0,
+    );
+    let mut rough = Follow::mares(
+        Profile::Random {
+            depth: 30.0,
+            rms: 0.5,
+            wavelength_min: 5.0,
+            wavelength_max: 50.0,
+            seed: 1,
+        },
+        200.0,
+    );
+    rough.altimeter.tilts = vec![0.0, 30f64.to_radians()];
+    rough.altimeter.outlier = 0.05;
+    for (name, spec) in [("slope15", slope), ("random_2beams_outliers", rough)] {
+        group.bench_function(name, |bench| {
+            bench.iter(|| follow(black_box(&cl), black_box(&spec), None).unwrap())
+        });
+    }
+    group.finish();
+}
+
 criterion_group!(
     benches,
     bench_design,
     bench_simulate,
     bench_montecarlo,
+    bench_follow,
     bench_scaling
 );
 criterion_main!(benches);

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -12,6 +13,7 @@ from mares_ea import BottomFollowingError, mares
 from mares_ea.bottom import (
     Altimeter,
     BottomEstimator,
+    FollowScenario,
     ReferenceGenerator,
     Seabed,
     follow,
@@ -206,3 +208,54 @@ def test_cli_follow_writes_figure_and_metrics(tmp_path, capsys):
     assert "altitude error RMS" in capsys.readouterr().out
     assert main(["follow", "--profile", "nope", "--out", str(out)]) == 1
     assert "cannot read the seabed" in capsys.readouterr().err
+
+
+def test_monte_carlo_over_terrain_sensor_and_model(design):
+    from mares_ea import SweepError, monte_carlo
+
+    sc = FollowScenario(
+        Seabed.random(0.7, wavelength_min=8.0),
+        altitude=2.0,
+        duration=60,
+        altimeter=Altimeter(outlier=0.02, dropout=0.02),
+    )
+    unc = mares.uncertainty(0.2)
+    a = monte_carlo(design, unc, scenario=sc, n_samples=64, seed=5, workers=1, progress=False)
+    b = monte_carlo(
+        design, unc, scenario=sc, n_samples=64, seed=5, workers=2, chunk_size=7, progress=False
+    )
+    for name in ("altitude_error_rms", "min_altitude", "hit_bottom", "distance"):
+        assert np.array_equal(a.metrics[name], b.metrics[name]), name
+    s = a.summary()
+    assert s.probability_strike == pytest.approx(np.mean(a.metrics["hit_bottom"] == 1))
+    assert "P(bottom strike)" in str(s)
+    # Each sample draws its own terrain: the same plant over a fixed terrain differs.
+    fixed = monte_carlo(
+        design,
+        unc,
+        scenario=FollowScenario(sc.seabed, 2.0, 60, sc.altimeter, vary_terrain=False),
+        n_samples=64,
+        seed=5,
+        progress=False,
+    )
+    assert not np.array_equal(fixed.metrics["min_altitude"], a.metrics["min_altitude"])
+    # Without sensor randomness a sample flown again on its own plant gives the sweep's
+    # metrics exactly.
+    quiet = FollowScenario(Seabed.slope(10.0), 2.0, 40, Altimeter(noise_std=0.0))
+    swept = monte_carlo(design, unc, scenario=quiet, n_samples=3, seed=2, progress=False)
+    i = 1
+    base = swept.plant(i)
+    sample = SimpleNamespace(plant=design.plant.with_matrices(base.A, base.B), K=design.K)
+    p = mares.MaresParameters.from_array(swept.parameters[i])
+    again = follow(
+        sample, quiet.seabed, altitude=2, duration=40, altimeter=quiet.altimeter, speed=p.u0
+    )
+    for name in ("altitude_error_rms", "min_altitude", "pitch_error_max", "distance", "peak_Z"):
+        got = (
+            again.metrics.inputs["Z"]["peak"] if name == "peak_Z" else getattr(again.metrics, name)
+        )
+        assert got == swept.metrics[name][i], name
+    with pytest.raises(SweepError, match="keep_trajectories"):
+        monte_carlo(
+            design, unc, scenario=sc, n_samples=4, seed=0, keep_trajectories=[0], progress=False
+        )

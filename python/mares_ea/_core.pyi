@@ -102,6 +102,16 @@ class SweepPlan:
         references: list[list[_Component]] | None = None,
         dt: float = 0.01,
         n_steps: int = 0,
+        follow: tuple[
+            dict[str, Any],
+            dict[str, Any],
+            dict[str, Any],
+            dict[str, Any],
+            tuple[int | None, int, int, int, int],
+            tuple[float, float, float, float],
+            bool,
+        ]
+        | None = None,
         saturation: tuple[str, float, list[float], list[float], NDArray[np.float64] | None]
         | None = None,
         divergence_limit: float = 1e10,

@@ -46,6 +46,7 @@ if TYPE_CHECKING:
     from matplotlib.axes import Axes
 
     from .eigenstructure import EigenstructureDesign
+    from .plant import LinearPlant
     from .simulate import Saturation
 
 __all__ = [
@@ -54,6 +55,7 @@ __all__ = [
     "BottomFollowingError",
     "FollowMetrics",
     "FollowResult",
+    "FollowScenario",
     "ReferenceGenerator",
     "Seabed",
     "follow",
@@ -537,6 +539,53 @@ class FollowResult:
         return ax
 
 
+@dataclass(frozen=True)
+class FollowScenario:
+    """A bottom-following run as a Monte Carlo scenario (see :func:`follow` for the fields).
+
+    Passed as ``scenario=`` to :func:`mares_ea.monte_carlo`, every sample flies it on its
+    perturbed plant with its own sensor seed, its own terrain seed when ``vary_terrain`` and
+    the seabed is random, and (MARES model) its own forward speed ``u0``. The sweep's metrics
+    are :class:`FollowMetrics` per sample; its summary gives ``P(strike)``.
+    """
+
+    seabed: Seabed
+    altitude: float
+    duration: float
+    altimeter: Altimeter = field(default_factory=Altimeter)
+    estimator: BottomEstimator = field(default_factory=BottomEstimator)
+    guidance: ReferenceGenerator = field(default_factory=ReferenceGenerator)
+    speed: float = 1.0
+    dt: float = 0.01
+    initial_altitude: float | None = None
+    vary_terrain: bool = True
+
+    @property
+    def name(self) -> str:
+        return f"follow:{self.seabed.kind}"
+
+    def _core_args(self, plant: LinearPlant) -> tuple[Any, ...]:
+        """The core's ``(seabed, altimeter, estimator, guidance, channels, timing)``."""
+        surge = plant.state_names.index("u") if "u" in plant.state_names else None
+        channels = (
+            surge,
+            _index(plant.state_names, "theta", "state"),
+            _index(plant.state_names, "z", "state"),
+            _index(plant.output_names, "theta", "tracked output"),
+            _index(plant.output_names, "z", "tracked output"),
+        )
+        init = self.altitude if self.initial_altitude is None else self.initial_altitude
+        timing = (float(self.speed), float(self.dt), float(self.duration), float(init))
+        return (
+            self.seabed._config(),
+            self.altimeter._config(),
+            self.estimator._config(self.altimeter),
+            self.guidance._config(self.altitude),
+            channels,
+            timing,
+        )
+
+
 def _index(names: tuple[str, ...], name: str, what: str) -> int:
     if name not in names:
         raise BottomFollowingError(
@@ -603,34 +652,34 @@ def follow(
         sensor or guidance rates above the simulation rate, a plant without pitch/depth.
         A lost bottom is not an error: it shows in ``lost`` and ``metrics.lost_time``.
     """
-    altimeter = altimeter or Altimeter()
-    estimator = estimator or BottomEstimator()
-    guidance = guidance or ReferenceGenerator()
-    plant = design.plant
-    surge = plant.state_names.index("u") if "u" in plant.state_names else None
-    channels = (
-        surge,
-        _index(plant.state_names, "theta", "state"),
-        _index(plant.state_names, "z", "state"),
-        _index(plant.output_names, "theta", "tracked output"),
-        _index(plant.output_names, "z", "tracked output"),
-    )
     from .simulate import _saturation_args
 
+    scenario = FollowScenario(
+        seabed,
+        altitude,
+        duration,
+        altimeter or Altimeter(),
+        estimator or BottomEstimator(),
+        guidance or ReferenceGenerator(),
+        speed=speed,
+        dt=dt,
+        initial_altitude=initial_altitude,
+    )
+    plant = design.plant
     bounds, allocation, lag_v = _saturation_args(saturation, lag, plant.n_inputs)
-    init = altitude if initial_altitude is None else initial_altitude
+    bed, alt, est, gui, channels, timing = scenario._core_args(plant)
     raw = _core.follow(
         plant.A,
         plant.B,
         plant.G,
         plant.E,
         np.asarray(design.K, dtype=float),
-        seabed._config(),
-        altimeter._config(),
-        estimator._config(altimeter),
-        guidance._config(altitude),
+        bed,
+        alt,
+        est,
+        gui,
         channels,
-        (float(speed), float(dt), float(duration), float(init)),
+        timing,
         int(seed),
         bounds,
         allocation,

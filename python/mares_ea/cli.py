@@ -85,18 +85,42 @@ def _follow(args: argparse.Namespace) -> int:
         outlier=args.outliers,
         dropout=args.dropouts,
     )
+    guidance = bottom.ReferenceGenerator(look_ahead=args.look_ahead)
+    saturation = mares.thruster_saturation() if args.saturation else None
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    if args.samples:
+        from .montecarlo import monte_carlo
+
+        sweep = monte_carlo(
+            mares.paper_design(),
+            mares.uncertainty(args.relative),
+            scenario=bottom.FollowScenario(
+                seabed, args.altitude, args.duration, altimeter, guidance=guidance
+            ),
+            n_samples=args.samples,
+            seed=args.seed,
+            saturation="thrusters" if args.saturation else None,
+            progress=not args.quiet,
+        )
+        sweep.save(out / "sweep.npz")
+        print(
+            f"{args.samples} runs over {args.profile} at {args.altitude:g} m, +/-"
+            f"{100 * args.relative:g} % on every MARES parameter, seed {args.seed}"
+        )
+        print(sweep.summary())
+        print(f"wrote {out}/sweep.npz", file=sys.stderr)
+        return 0
     result = bottom.follow(
         mares.paper_design(),
         seabed,
         altitude=args.altitude,
         duration=args.duration,
         altimeter=altimeter,
-        guidance=bottom.ReferenceGenerator(look_ahead=args.look_ahead),
-        saturation=mares.thruster_saturation() if args.saturation else None,
+        guidance=guidance,
+        saturation=saturation,
         seed=args.seed,
     )
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     fig, (top, low) = plt.subplots(2, 1, figsize=(10, 7), height_ratios=(3, 2))
     result.plot_path(top)
     top.set_title(f"MARES following {args.profile} at {args.altitude:g} m altitude")
@@ -212,7 +236,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--dropouts", type=float, default=0.0, help="dropout probability per ping")
     p.add_argument("--look-ahead", type=float, default=0.0, help="look-ahead distance, m")
     p.add_argument("--saturation", action="store_true", help="apply the 10 N thruster limits")
-    p.add_argument("--seed", type=int, default=0, help="sensor seed (default 0)")
+    p.add_argument("--seed", type=int, default=0, help="sensor (and sweep) seed (default 0)")
+    p.add_argument(
+        "--samples",
+        type=int,
+        default=0,
+        metavar="N",
+        help="instead of one run, a Monte Carlo sweep of N runs, each with its own model "
+        "parameters (+/- --relative), sensor noise and, for random terrain, terrain; prints "
+        "P(bottom strike) and altitude-error quantiles and writes sweep.npz",
+    )
+    p.add_argument(
+        "--relative", type=float, default=0.2, help="sweep: uniform +/- fraction (default 0.2)"
+    )
+    p.add_argument("--quiet", action="store_true", help="sweep: no progress bar")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
     p.set_defaults(func=_follow)
     return parser

@@ -271,9 +271,12 @@ def monte_carlo(
         The nominal design; its plant (before integrators) must match the uncertainty's model.
     uncertainty : Uncertainty
         e.g. ``mares.uncertainty(relative=0.2)``.
-    scenario : str or mares.Scenario, optional
+    scenario : str, mares.Scenario or bottom.FollowScenario, optional
         ``"depth_step"`` or ``"slope"`` (or a Scenario): simulate each sample (RK4, dt 0.01 s)
-        and record its metrics. Without a scenario only the spectrum is computed.
+        and record its metrics. A :class:`~mares_ea.bottom.FollowScenario` flies each sample
+        over the seabed with its own sensor (and terrain) seed and records the
+        bottom-following metrics (``hit_bottom``, ``altitude_error_rms``, ...). Without a
+        scenario only the spectrum is computed.
     n_samples : int
     seed : int
         Seed of the per-sample random streams (0 <= seed < 2**64).
@@ -356,8 +359,18 @@ def monte_carlo(
             raise SweepError(
                 "the uncertainty was built for a plant of another size than the design's"
             )
-    sc = None
-    if scenario is not None:
+    from .bottom import FollowScenario
+
+    follows = isinstance(scenario, FollowScenario)
+    if follows and keep:
+        raise SweepError(
+            "keep_trajectories is not available for bottom-following sweeps; fly a sample "
+            "again with mares_ea.bottom.follow on SweepResult.plant(i)"
+        )
+    sc: Any = None
+    if follows:
+        sc = scenario
+    elif scenario is not None:
         sc = mares.scenario(scenario) if isinstance(scenario, str) else scenario
         if not hasattr(sc, "reference") or not hasattr(sc, "t_final"):
             raise SweepError(
@@ -391,7 +404,9 @@ def monte_carlo(
             weights=design.weights,
             method=design.method,
         )
-    if sc is not None:
+    if follows:
+        spec["follow"] = (*sc._core_args(plant), bool(sc.vary_terrain))
+    elif sc is not None:
         spec.update(
             references=[list(sc.reference[name].components) for name in plant.output_names],
             dt=dt,
@@ -496,8 +511,14 @@ def _run_dask(spec, chunks, table, client, workers, bar) -> None:
 # -- results --------------------------------------------------------------------------------
 
 
-def _metric_names(plant: LinearPlant) -> list[str]:
+def _metric_names(plant: LinearPlant, follows: bool = False) -> list[str]:
     """Names of the scenario metric columns, in the engine's order."""
+    if follows:
+        return (
+            list(_core.FOLLOW_METRIC_NAMES)
+            + [f"peak_{i}" for i in plant.input_names]
+            + [f"saturated_fraction_{i}" for i in plant.input_names]
+        )
     return [f"{m}_{o}" for o in plant.output_names for m in _core.OUTPUT_METRIC_NAMES] + [
         f"{m}_{i}" for i in plant.input_names for m in _core.INPUT_METRIC_NAMES
     ]
@@ -511,7 +532,8 @@ class SweepSummary:
     the *linear* closed loop; with saturation the loop is nonlinear, and
     ``probability_settled`` (the fraction of usable samples whose output ends within the 2 %
     band of its final reference) is the meaningful check. Overshoot probabilities skip outputs
-    whose reference does not change (overshoot undefined).
+    whose reference does not change (overshoot undefined). ``probability_strike`` (bottom
+    following sweeps only) is the fraction of usable samples whose vehicle reached the bottom.
     """
 
     n_samples: int
@@ -524,6 +546,7 @@ class SweepSummary:
     probability_no_overshoot: dict[str, float]
     probability_settled: dict[str, float]
     statistics: dict[str, dict[str, float]]
+    probability_strike: float | None = None
 
     def __str__(self) -> str:
         lines = [
@@ -540,6 +563,10 @@ class SweepSummary:
         for name, p in self.probability_settled.items():
             lines.append(
                 f"P({name.removeprefix('settling_time_')} settled within 2 % by the end) = {p:.4f}"
+            )
+        if self.probability_strike is not None:
+            lines.append(
+                f"P(bottom strike) = {self.probability_strike:.4f}   (among usable samples)"
             )
         lines.append("")
         lines.append(
@@ -604,10 +631,11 @@ class SweepResult:
             for j in range(n_aug):
                 metrics[f"residual_v{j + 1}"] = res[:, j].copy()
         if sc is not None:
-            names = _metric_names(design.plant)
+            names = _metric_names(design.plant, follows=not hasattr(sc, "reference"))
             block = table[:, layout["metrics"] : layout["metrics"] + layout["n_metrics"]]
             for k, name in enumerate(names):
-                metrics[name] = block[:, k].copy()
+                if name != "diverged":  # the layout's own column, already in metrics
+                    metrics[name] = block[:, k].copy()
         e0 = layout["eigenvalues"]
         eig = table[:, e0 : e0 + 2 * n_aug : 2] + 1j * table[:, e0 + 1 : e0 + 2 * n_aug : 2]
         base = design.plant.base or design.plant
@@ -722,6 +750,9 @@ class SweepResult:
             probability_no_overshoot=no_os,
             probability_settled=settled,
             statistics=stats,
+            probability_strike=float(np.mean(m["hit_bottom"][usable] == 1))
+            if "hit_bottom" in m and usable.any()
+            else None,
         )
 
     # -- persistence ---------------------------------------------------------------------------

@@ -8,10 +8,12 @@
 //! in the last bits across CPUs and platforms). Samples are independent; there is no
 //! cross-sample reduction in the engine.
 
-use rand_chacha::rand_core::SeedableRng;
+use rand_chacha::rand_core::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
+use crate::bottom::follow::METRIC_NAMES as FOLLOW_METRICS;
+use crate::bottom::{follow, Follow};
 use crate::eigenstructure::{Design, Designer, Method, Problem};
 use crate::error::{CoreError, ErrorKind};
 use crate::mares;
@@ -191,6 +193,22 @@ pub enum SweepSaturation {
     },
 }
 
+/// What each sample runs after its spectrum.
+#[derive(Clone, Debug)]
+pub enum Scenario {
+    /// Nothing: the closed-loop spectrum only.
+    Spectrum,
+    /// A reference-tracking simulation on this grid ([`crate::metrics`] metrics).
+    Tracking(GridReference),
+    /// A bottom-following run ([`bottom::follow`] metrics). Each sample gets its own sensor
+    /// seed and, with `vary_terrain`, its own random-terrain seed; with the MARES model the
+    /// sample's `u0` is the forward speed.
+    Follow {
+        spec: Box<Follow>,
+        vary_terrain: bool,
+    },
+}
+
 /// Everything a sweep needs; validated by [`Plan::new`].
 #[derive(Clone, Debug)]
 pub struct Plan {
@@ -206,7 +224,7 @@ pub struct Plan {
     pub e: Vec<f64>,
     pub p: usize,
     pub gain: GainMode,
-    pub scenario: Option<GridReference>,
+    pub scenario: Scenario,
     pub saturation: SweepSaturation,
     pub divergence_limit: f64,
 }
@@ -278,12 +296,29 @@ impl Plan {
             }
             _ => {}
         }
-        if let Some(s) = &plan.scenario {
-            if s.p != plan.p {
+        match &plan.scenario {
+            Scenario::Tracking(s) if s.p != plan.p => {
                 return Err(CoreError::sweep(
                     "scenario references do not match the tracked outputs",
                 ));
             }
+            Scenario::Follow { spec, .. } => {
+                let probe = ClosedLoop {
+                    n: na,
+                    m,
+                    p: plan.p,
+                    a: plan.a_aug.clone(),
+                    b: vec![0.0; na * m],
+                    g: plan.g.clone(),
+                    e: plan.e.clone(),
+                    k: vec![0.0; m * na],
+                    saturation: Saturation::None,
+                    lag: None,
+                };
+                spec.validate(&probe)
+                    .map_err(|e| CoreError::sweep(e.message))?;
+            }
+            _ => {}
         }
         match &plan.saturation {
             SweepSaturation::MaresThrusters { .. } if plan.model != Model::Mares => {
@@ -313,10 +348,10 @@ impl Plan {
     pub fn layout(&self) -> Layout {
         let np = self.model.n_params();
         let (_, m) = self.model.dims();
-        let n_metrics = if self.scenario.is_some() {
-            self.p * OUTPUT_METRICS + m * INPUT_METRICS
-        } else {
-            0
+        let n_metrics = match self.scenario {
+            Scenario::Spectrum => 0,
+            Scenario::Tracking(_) => self.p * OUTPUT_METRICS + m * INPUT_METRICS,
+            Scenario::Follow { .. } => FOLLOW_METRICS.len() + 2 * m,
         };
         let metrics = np + 6 + self.n_aug;
         let eigenvalues = metrics + n_metrics;
@@ -337,12 +372,15 @@ impl Plan {
     }
 
     /// The parameters of sample `index` (the same numbers the sweep uses).
-    pub fn sample_parameters(&self, index: u64, out: &mut [f64]) {
+    /// Returns the sample's stream after the parameter draws (its sensor and terrain seeds
+    /// come next).
+    pub fn sample_parameters(&self, index: u64, out: &mut [f64]) -> ChaCha8Rng {
         let mut rng = ChaCha8Rng::seed_from_u64(self.seed);
         rng.set_stream(index);
         for (slot, d) in out.iter_mut().zip(&self.distributions) {
             *slot = d.quantile(uniform(&mut rng));
         }
+        rng
     }
 
     /// Run samples `start..start + rows` into `out` (`rows x width`, row-major) on `pool`.
@@ -410,7 +448,7 @@ impl Worker {
         let na = plan.n_aug;
         row.iter_mut().for_each(|v| *v = f64::NAN);
         let np = plan.model.n_params();
-        plan.sample_parameters(index, &mut row[..np]);
+        let mut rng = plan.sample_parameters(index, &mut row[..np]);
         let physical = plan.model.build(&row[..np], &mut self.a, &mut self.b);
         row[lay.valid] = physical as u8 as f64;
         row[lay.design_ok] = 0.0;
@@ -486,31 +524,54 @@ impl Worker {
             row[lay.eigenvalues + 2 * k + 1] = e.im;
         }
 
-        if let Some(refs) = &plan.scenario {
-            self.cl.saturation = match &plan.saturation {
-                SweepSaturation::None => Saturation::None,
-                SweepSaturation::Fixed(s) => s.clone(),
-                SweepSaturation::MaresThrusters { limit } => {
-                    let mut p = [0.0; mares::N_INPUTS * mares::N_THRUSTERS];
-                    mares::allocation(row[10], &mut p);
-                    match Saturation::allocation(m, p.to_vec(), vec![-limit; 4], vec![*limit; 4]) {
-                        Ok(s) => s,
-                        Err(_) => return,
+        if matches!(plan.scenario, Scenario::Spectrum) {
+            return;
+        }
+        self.cl.saturation = match &plan.saturation {
+            SweepSaturation::None => Saturation::None,
+            SweepSaturation::Fixed(s) => s.clone(),
+            SweepSaturation::MaresThrusters { limit } => {
+                let mut p = [0.0; mares::N_INPUTS * mares::N_THRUSTERS];
+                mares::allocation(row[10], &mut p);
+                match Saturation::allocation(m, p.to_vec(), vec![-limit; 4], vec![*limit; 4]) {
+                    Ok(s) => s,
+                    Err(_) => return,
+                }
+            }
+        };
+        let metrics = lay.metrics..lay.metrics + lay.n_metrics;
+        match &plan.scenario {
+            Scenario::Spectrum => {}
+            Scenario::Tracking(refs) => {
+                let opts = RunOptions {
+                    x0: &self.x0,
+                    divergence_limit: plan.divergence_limit,
+                };
+                match simulate(&self.cl, refs, &opts, None, &mut self.acc) {
+                    Ok(summary) if !summary.diverged => {
+                        self.acc.finish(&mut self.metrics);
+                        self.metrics.flatten(&mut row[metrics]);
                     }
+                    Ok(_) => row[lay.diverged] = 1.0,
+                    Err(_) => {}
                 }
-            };
-            let opts = RunOptions {
-                x0: &self.x0,
-                divergence_limit: plan.divergence_limit,
-            };
-            match simulate(&self.cl, refs, &opts, None, &mut self.acc) {
-                Ok(summary) if !summary.diverged => {
-                    self.acc.finish(&mut self.metrics);
-                    self.metrics
-                        .flatten(&mut row[lay.metrics..lay.metrics + lay.n_metrics]);
+            }
+            Scenario::Follow { spec, vary_terrain } => {
+                let mut run = (**spec).clone();
+                let (terrain, sensor) = (rng.next_u64(), rng.next_u64());
+                run.seed = sensor;
+                if *vary_terrain {
+                    run.profile = run.profile.with_seed(terrain);
                 }
-                Ok(_) => row[lay.diverged] = 1.0,
-                Err(_) => {}
+                if plan.model == Model::Mares {
+                    run.speed = row[9];
+                }
+                // A sample whose speed is not positive cannot fly: it keeps NaN metrics.
+                if let Ok(result) = follow(&self.cl, &run, None) {
+                    row[metrics].copy_from_slice(&result.values);
+                    let diverged = FOLLOW_METRICS.iter().position(|n| *n == "diverged");
+                    row[lay.diverged] = diverged.map_or(0.0, |j| result.values[j]);
+                }
             }
         }
     }
@@ -587,7 +648,7 @@ mod tests {
             e: vec![],
             p: 0,
             gain: GainMode::Fixed(vec![0.0; 15]),
-            scenario: None,
+            scenario: Scenario::Spectrum,
             saturation: SweepSaturation::None,
             divergence_limit: 1e10,
         };

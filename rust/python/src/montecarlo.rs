@@ -5,10 +5,11 @@ use numpy::{Complex64, IntoPyArray, PyArray2, PyReadonlyArray2};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use mares_ea_core::montecarlo::{Distribution, GainMode, Model, Plan, SweepSaturation};
+use mares_ea_core::montecarlo::{Distribution, GainMode, Model, Plan, Scenario, SweepSaturation};
 use mares_ea_core::reference::GridReference;
 use mares_ea_core::simulate::Saturation;
 
+use crate::bottom;
 use crate::convert::{col_major, col_major_complex, complex_vec};
 use crate::eigenstructure::parse_method;
 use crate::simulate::{signal, Component};
@@ -61,6 +62,19 @@ type SaturationSpec<'py> = (
     Option<PyReadonlyArray2<'py, f64>>,
 );
 
+/// A bottom-following run: the configuration dicts of `mares_ea.bottom.follow`, its state and
+/// reference indices, `(speed, dt, duration, initial_altitude)` and whether each sample draws
+/// its own terrain.
+type FollowSpec<'py> = (
+    Bound<'py, PyDict>,
+    Bound<'py, PyDict>,
+    Bound<'py, PyDict>,
+    Bound<'py, PyDict>,
+    (Option<usize>, usize, usize, usize, usize),
+    (f64, f64, f64, f64),
+    bool,
+);
+
 /// A validated sweep (see `mares_ea.monte_carlo`); `run` computes rows for an index range.
 #[pyclass(frozen, module = "mares_ea._core")]
 pub struct SweepPlan {
@@ -73,7 +87,7 @@ impl SweepPlan {
     #[pyo3(signature = (
         distributions, seed, a_aug, g, e, *, model="mares", model_a=None, model_b=None,
         entries=Vec::new(), k=None, eigenvalues=None, desired=None, weights=None, method="cls",
-        references=None, dt=0.01, n_steps=0, saturation=None, divergence_limit=1e10
+        references=None, dt=0.01, n_steps=0, follow=None, saturation=None, divergence_limit=1e10
     ))]
     #[allow(clippy::too_many_arguments)]
     fn new(
@@ -94,6 +108,7 @@ impl SweepPlan {
         references: Option<Vec<Vec<Component>>>,
         dt: f64,
         n_steps: usize,
+        follow: Option<FollowSpec<'_>>,
         saturation: Option<SaturationSpec<'_>>,
         divergence_limit: f64,
     ) -> PyResult<Self> {
@@ -143,9 +158,30 @@ impl SweepPlan {
                 ))
             }
         };
-        let scenario = match references {
-            None => None,
-            Some(refs) => {
+        let scenario = match (references, follow) {
+            (Some(_), Some(_)) => {
+                return Err(SweepError::new_err(
+                    "give either tracking references or a bottom-following run, not both",
+                ))
+            }
+            (None, None) => Scenario::Spectrum,
+            (None, Some(f)) => {
+                let (seabed, altimeter, estimator, guidance, channels, timing, vary_terrain) = f;
+                Scenario::Follow {
+                    spec: Box::new(bottom::spec(
+                        &seabed,
+                        &altimeter,
+                        &estimator,
+                        &guidance,
+                        channels,
+                        timing,
+                        0,
+                        divergence_limit,
+                    )?),
+                    vary_terrain,
+                }
+            }
+            (Some(refs), None) => {
                 if !(dt > 0.0 && dt.is_finite()) {
                     return Err(SweepError::new_err(format!(
                         "dt must be positive and finite, got {dt}"
@@ -160,7 +196,7 @@ impl SweepPlan {
                     )));
                 }
                 let signals = refs.into_iter().map(signal).collect::<PyResult<Vec<_>>>()?;
-                Some(GridReference::sample(&signals, dt, n_steps).0)
+                Scenario::Tracking(GridReference::sample(&signals, dt, n_steps).0)
             }
         };
         let (_, m) = model.dims();
