@@ -259,3 +259,25 @@ def test_monte_carlo_over_terrain_sensor_and_model(design):
         monte_carlo(
             design, unc, scenario=sc, n_samples=4, seed=0, keep_trajectories=[0], progress=False
         )
+
+
+def test_paper_design_slows_down_on_a_climb_and_surge_hold_does_not(design):
+    # Paper design: steady surge u = 0.328 theta + 0.131 dz, so a climb brakes the vehicle.
+    plant = design.plant
+    x_ss = -np.linalg.solve(plant.A - plant.B @ design.K, plant.G)
+    assert x_ss[0] == pytest.approx([0.3276, 0.1306], abs=1e-3)
+    bed = Seabed.slope(10.0, depth=60.0)
+    paper = follow(design, bed, altitude=2, duration=150)
+    hold = follow(mares.surge_hold_design(), bed, altitude=2, duration=150)
+    assert paper.metrics.distance < 90
+    assert hold.metrics.distance > 145
+    assert abs(hold.pitch_reference[-1] - math.radians(10.0)) < 0.02
+    assert not hold.metrics.hit_bottom
+    held = mares.surge_hold_design()
+    x_hold = -np.linalg.solve(held.plant.A - held.plant.B @ held.K, held.plant.G)
+    assert np.allclose(x_hold[0], [0.0, 0.0, 1.0], atol=1e-9)
+
+
+def test_a_seabed_above_the_surface_warns(design):
+    with pytest.warns(RuntimeWarning, match="shallower than"):
+        follow(mares.surge_hold_design(), Seabed.slope(15.0), altitude=2, duration=120)

@@ -705,6 +705,14 @@ def follow(
             RuntimeWarning,
             stacklevel=2,
         )
+    shallowest = float(np.min(cols["bottom"]))
+    if shallowest < altitude:
+        warnings.warn(
+            f"the seabed rises to {shallowest:.3g} m depth on the path, shallower than the "
+            f"{altitude:g} m altitude: the depth reference stops at the surface there",
+            RuntimeWarning,
+            stacklevel=2,
+        )
     flags = {"lost", "safety"}
     return FollowResult(
         **{k: (v.astype(bool) if k in flags else v) for k, v in cols.items()},

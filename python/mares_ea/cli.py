@@ -86,6 +86,7 @@ def _follow(args: argparse.Namespace) -> int:
         dropout=args.dropouts,
     )
     guidance = bottom.ReferenceGenerator(look_ahead=args.look_ahead)
+    design = mares.surge_hold_design() if args.design == "surge-hold" else mares.paper_design()
     saturation = mares.thruster_saturation() if args.saturation else None
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -93,7 +94,7 @@ def _follow(args: argparse.Namespace) -> int:
         from .montecarlo import monte_carlo
 
         sweep = monte_carlo(
-            mares.paper_design(),
+            design,
             mares.uncertainty(args.relative),
             scenario=bottom.FollowScenario(
                 seabed, args.altitude, args.duration, altimeter, guidance=guidance
@@ -112,7 +113,7 @@ def _follow(args: argparse.Namespace) -> int:
         print(f"wrote {out}/sweep.npz", file=sys.stderr)
         return 0
     result = bottom.follow(
-        mares.paper_design(),
+        design,
         seabed,
         altitude=args.altitude,
         duration=args.duration,
@@ -123,13 +124,16 @@ def _follow(args: argparse.Namespace) -> int:
     )
     fig, (top, low) = plt.subplots(2, 1, figsize=(10, 7), height_ratios=(3, 2))
     result.plot_path(top)
-    top.set_title(f"MARES following {args.profile} at {args.altitude:g} m altitude")
+    top.set_title(
+        f"MARES ({args.design} design) following {args.profile} at {args.altitude:g} m altitude"
+    )
     result.plot_altitude(low)
     fig.tight_layout()
     fig.savefig(out / "follow.png", dpi=120)
     plt.close(fig)
     metrics = {
         "profile": args.profile,
+        "design": args.design,
         "altitude": args.altitude,
         "duration": args.duration,
         "seed": args.seed,
@@ -222,6 +226,13 @@ def build_parser() -> argparse.ArgumentParser:
         "random:RMS[,SEED] or csv:PATH (default slope:15)",
     )
     p.add_argument("--altitude", type=float, default=2.0, help="desired altitude, m (default 2)")
+    p.add_argument(
+        "--design",
+        choices=("paper", "surge-hold"),
+        default="paper",
+        help="paper (default): Tables 2-3; surge-hold: plus an integrator on the surge "
+        "perturbation, so the forward speed does not drift with depth",
+    )
     p.add_argument("--duration", type=float, default=60.0, help="run length, s (default 60)")
     p.add_argument(
         "--beam",

@@ -43,6 +43,7 @@ __all__ = [
     "paper_design",
     "paper_plant",
     "scenario",
+    "surge_hold_design",
     "thruster_saturation",
     "uncertainty",
 ]
@@ -207,6 +208,34 @@ def paper_design(
             paper_plant(params),
             eigenvalues=PAPER_EIGENVALUES,
             desired=PAPER_EIGENVECTORS,
+            method=method,
+        )
+
+
+def surge_hold_design(
+    eigenvalue: float = -1.0, method: Method = "cls", params: MaresParameters | None = None
+) -> EigenstructureDesign:
+    """The paper's design plus an integrator of the surge perturbation ``u`` (reference 0).
+
+    The paper's controller leaves the steady-state surge free: holding a pitch ``theta`` and a
+    depth change ``dz`` it settles at ``u = 0.328 theta + 0.131 dz`` (m/s, rad, m), so on a
+    long climb the vehicle slows down, and after about 8 m of climb at 15 degrees it stops
+    (``u = -u0``). Integral action on ``u`` makes its steady state 0 for any references.
+    The plant is :func:`diving_model` augmented with ``xi_theta, xi_z, xi_u`` (8 states,
+    tracked outputs ``theta, z, u``); the eigenvalues are Table 2 plus ``eigenvalue`` for the
+    new mode, the eigenvectors Table 3 with the ``xi_u`` row and the new column free.
+    """
+    import warnings
+
+    plant = augment_integrators(diving_model(params), ["theta", "z", "u"])
+    desired = np.full((8, 8), np.nan, dtype=np.complex128)
+    desired[:7, :7] = PAPER_EIGENVECTORS
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return assign_eigenstructure(
+            plant,
+            eigenvalues=[*PAPER_EIGENVALUES, eigenvalue],
+            desired=desired,
             method=method,
         )
 
