@@ -73,8 +73,31 @@ def test_bad_configurations_are_typed_errors(make, match):
         make()
 
 
+def test_parse_reports_the_underlying_error():
+    with pytest.raises(BottomFollowingError, match="80 degrees"):
+        Seabed.parse("slope:85")
+    with pytest.raises(BottomFollowingError, match="wavelength must be positive"):
+        Seabed.parse("sinusoid:1,0")
+    with pytest.raises(BottomFollowingError, match="cannot read"):
+        Seabed.parse("step:1,2")
+    with pytest.raises(BottomFollowingError, match="1-D"):
+        Seabed.sampled([[0, 1], [2, 3]], [[1, 2], [3, 4]])
+
+
 def test_bad_run_settings_are_typed_errors(design):
     flat = Seabed.flat()
+    with pytest.raises(BottomFollowingError, match="range window"):
+        follow(design, Seabed.flat(100.0), altitude=40, duration=10)
+    with pytest.raises(BottomFollowingError, match="points"):
+        follow(design, Seabed.sinusoid(0.1, 1e-9), altitude=2, duration=10)
+    with pytest.raises(BottomFollowingError, match="points"):
+        Seabed.random(0.5, wavelength_min=1e-300, wavelength_max=1.0).points(0.0, 10.0)
+    with pytest.raises(BottomFollowingError, match="seed"):
+        follow(design, flat, altitude=2, duration=10, seed=-1)
+    with pytest.raises(BottomFollowingError, match="at least one step"):
+        follow(design, flat, altitude=2, duration=0.001)
+    with pytest.raises(BottomFollowingError, match="too many"):
+        follow(design, flat, altitude=2, duration=1e9)
     with pytest.raises(BottomFollowingError, match="above the minimum altitude"):
         follow(design, flat, altitude=0.5, duration=10)
     with pytest.raises(BottomFollowingError, match="above the simulation rate"):
@@ -183,7 +206,7 @@ def test_plant_without_pitch_and_depth_is_rejected():
 
 def test_leaving_a_sampled_profile_warns(design):
     bed = Seabed.sampled([0.0, 10.0], [20.0, 20.0])
-    with pytest.warns(RuntimeWarning, match="left the sampled seabed"):
+    with pytest.warns(RuntimeWarning, match="beyond the seabed profile"):
         follow(design, bed, altitude=2, duration=30)
 
 
@@ -227,7 +250,8 @@ def test_monte_carlo_over_terrain_sensor_and_model(design):
     for name in ("altitude_error_rms", "min_altitude", "hit_bottom", "distance"):
         assert np.array_equal(a.metrics[name], b.metrics[name]), name
     s = a.summary()
-    assert s.probability_strike == pytest.approx(np.mean(a.metrics["hit_bottom"] == 1))
+    usable = a.usable()
+    assert s.probability_strike == pytest.approx(np.mean(a.metrics["hit_bottom"][usable] == 1))
     assert "P(bottom strike)" in str(s)
     # Each sample draws its own terrain: the same plant over a fixed terrain differs.
     fixed = monte_carlo(
@@ -281,3 +305,23 @@ def test_paper_design_slows_down_on_a_climb_and_surge_hold_does_not(design):
 def test_a_seabed_above_the_surface_warns(design):
     with pytest.warns(RuntimeWarning, match="shallower than"):
         follow(mares.surge_hold_design(), Seabed.slope(15.0), altitude=2, duration=120)
+
+
+def test_paper_design_speeds_up_on_a_descent_and_surge_hold_does_not(design):
+    descent = Seabed.slope(-15.0, depth=20.0)
+    paper = follow(design, descent, altitude=2, duration=100)
+    hold = follow(mares.surge_hold_design(), descent, altitude=2, duration=100)
+    assert paper.metrics.distance > 240.0  # u = 0.131 dz: +2.6 m/s after a 20 m descent
+    assert 95.0 < hold.metrics.distance < 105.0
+    assert paper.metrics.off_profile_time == 0  # generated profiles cover [-u0 T, 4 u0 T]
+
+
+def test_bad_sweep_scenarios_fail_before_running(design):
+    from mares_ea import SweepError, monte_carlo
+
+    for sc in (
+        FollowScenario(Seabed.sinusoid(0.1, 1e-7), altitude=2.0, duration=10),
+        FollowScenario(Seabed.flat(), altitude=2.0, duration=1e9),
+    ):
+        with pytest.raises(SweepError):
+            monte_carlo(design, mares.uncertainty(0.2), scenario=sc, n_samples=4, seed=0)

@@ -21,9 +21,11 @@ Depths are positive down. Angles follow the paper's pitch convention: positive p
 up, and a positive seabed slope angle is a bottom rising ahead (depth decreasing with ``x``),
 so the pitch reference on a rising bottom is positive, as in the paper's +15 degree scenario.
 Beam tilts are from the body's downward axis, positive forward, so a beam's axis is at
-``tilt - pitch`` from the vertical. Configuration angles are in degrees (``*_deg``); arrays of
-results are in radians. The linear plant is flown about the depth where it starts, at rest at
-``initial_altitude`` above the bottom; along track ``x' = u0 + u``.
+``tilt - pitch`` from the vertical. (The paper's kinematic row ``z' = w + u0 theta``, kept
+verbatim in the plant, reads the other way; see docs/bottom-following.md.) Configuration
+angles are in degrees (``*_deg``); arrays of results are in radians. The linear plant is
+flown about the depth where it starts, at rest at ``initial_altitude`` above the bottom;
+along track ``x' = u0 + u``.
 """
 
 from __future__ import annotations
@@ -146,8 +148,12 @@ class Seabed:
     @classmethod
     def sampled(cls, x: ArrayLike, depth: ArrayLike) -> Seabed:
         """A measured profile: depths (m) at strictly increasing ``x`` (m), linear between."""
-        xs = np.asarray(x, dtype=float).reshape(-1)
-        hs = np.asarray(depth, dtype=float).reshape(-1)
+        xs = np.asarray(x, dtype=float)
+        hs = np.asarray(depth, dtype=float)
+        if xs.ndim != 1 or hs.ndim != 1:
+            raise BottomFollowingError(
+                f"x and depth must be 1-D arrays, got shapes {xs.shape} and {hs.shape}"
+            )
         return cls("sampled", {"x": xs.tolist(), "depths": hs.tolist()})
 
     @classmethod
@@ -177,8 +183,14 @@ class Seabed:
         """The CLI form: ``flat[:depth]``, ``slope:angle_deg``, ``step:height[@x]``,
         ``sinusoid:amplitude,wavelength``, ``random:rms[,seed]`` or ``csv:path``."""
         kind, _, arg = text.partition(":")
+        if kind == "csv" and arg:
+            return cls.from_csv(arg)
+        sep = "@" if kind == "step" else ","
         try:
-            nums = [float(v) for v in arg.replace("@", ",").split(",")] if arg else []
+            nums = [float(v) for v in arg.split(sep)] if arg else []
+        except ValueError:
+            nums = None
+        if nums is not None:
             if kind == "flat" and len(nums) <= 1:
                 return cls.flat(*nums)
             if kind == "slope" and len(nums) == 1:
@@ -187,11 +199,8 @@ class Seabed:
                 return cls.step(nums[0], at=nums[1] if len(nums) == 2 else 20.0)
             if kind == "sinusoid" and len(nums) == 2:
                 return cls.sinusoid(nums[0], nums[1])
-            if kind == "random" and len(nums) in (1, 2):
+            if kind == "random" and len(nums) in (1, 2) and float(nums[-1]).is_integer():
                 return cls.random(nums[0], seed=int(nums[1]) if len(nums) == 2 else 0)
-        except ValueError:
-            if kind == "csv" and arg:
-                return cls.from_csv(arg)
         raise BottomFollowingError(
             f"cannot read the seabed {text!r}; use flat[:depth], slope:DEG, step:HEIGHT[@X], "
             "sinusoid:AMPLITUDE,WAVELENGTH, random:RMS[,SEED] or csv:PATH"
@@ -385,6 +394,10 @@ class FollowMetrics:
         Time (s) the bottom was lost and the safety climb was active.
     distance : float
         Along-track distance flown (m).
+    off_profile_time : float
+        Time (s) the vehicle was beyond the seabed profile's range, where the bottom is taken
+        as flat (a sampled profile's ends; generated profiles cover ``[-u0 T, 4 u0 T]`` plus
+        the altimeter's reach).
     diverged : bool
     inputs : dict
         Per plant input: ``peak`` (max ``|u|``) and ``saturated_fraction``.
@@ -407,6 +420,7 @@ class FollowMetrics:
     lost_time: float
     safety_time: float
     distance: float
+    off_profile_time: float
     diverged: bool
     inputs: dict[str, dict[str, float]]
 
@@ -545,7 +559,8 @@ class FollowScenario:
 
     Passed as ``scenario=`` to :func:`mares_ea.monte_carlo`, every sample flies it on its
     perturbed plant with its own sensor seed, its own terrain seed when ``vary_terrain`` and
-    the seabed is random, and (MARES model) its own forward speed ``u0``. The sweep's metrics
+    the seabed is random, and, with the MARES model, its own forward speed ``u0`` (``speed``
+    is then not used). The sweep's metrics
     are :class:`FollowMetrics` per sample; its summary gives ``P(strike)``.
     """
 
@@ -654,6 +669,8 @@ def follow(
     """
     from .simulate import _saturation_args
 
+    if not (isinstance(seed, (int, np.integer)) and 0 <= seed < 2**64):
+        raise BottomFollowingError(f"seed must be an integer in [0, 2**64), got {seed!r}")
     scenario = FollowScenario(
         seabed,
         altitude,
@@ -696,12 +713,11 @@ def follow(
             RuntimeWarning,
             stacklevel=2,
         )
-    if seabed.kind == "sampled" and (
-        cols["x"].max() > seabed.params["x"][-1] or cols["x"].min() < seabed.params["x"][0]
-    ):
+    if metrics.off_profile_time > 0:
         warnings.warn(
-            "the vehicle left the sampled seabed's x range; the bottom was taken as flat "
-            "beyond its ends",
+            f"the vehicle spent {metrics.off_profile_time:.3g} s beyond the seabed profile "
+            f"(x from {cols['x'].min():.4g} to {cols['x'].max():.4g} m); the bottom was taken as "
+            "flat beyond its ends",
             RuntimeWarning,
             stacklevel=2,
         )

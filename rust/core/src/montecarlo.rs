@@ -12,8 +12,8 @@ use rand_chacha::rand_core::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
-use crate::bottom::follow::METRIC_NAMES as FOLLOW_METRICS;
-use crate::bottom::{follow, Follow};
+use crate::bottom::follow::{DIVERGED as FOLLOW_DIVERGED, METRIC_NAMES as FOLLOW_METRICS};
+use crate::bottom::{follow, Follow, Seabed};
 use crate::eigenstructure::{Design, Designer, Method, Problem};
 use crate::error::{CoreError, ErrorKind};
 use crate::mares;
@@ -200,9 +200,9 @@ pub enum Scenario {
     Spectrum,
     /// A reference-tracking simulation on this grid ([`crate::metrics`] metrics).
     Tracking(GridReference),
-    /// A bottom-following run ([`bottom::follow`] metrics). Each sample gets its own sensor
-    /// seed and, with `vary_terrain`, its own random-terrain seed; with the MARES model the
-    /// sample's `u0` is the forward speed.
+    /// A bottom-following run ([`crate::bottom::follow`] metrics). Each sample gets its own
+    /// sensor seed and, with `vary_terrain`, its own random-terrain seed; with the MARES model
+    /// the sample's `u0` replaces the run's forward speed.
     Follow {
         spec: Box<Follow>,
         vary_terrain: bool,
@@ -315,7 +315,10 @@ impl Plan {
                     saturation: Saturation::None,
                     lag: None,
                 };
+                // Building the seabed once catches profiles too fine for the run's length.
+                let (lo, hi) = spec.seabed_range();
                 spec.validate(&probe)
+                    .and_then(|_| Seabed::new(&spec.profile, lo, hi))
                     .map_err(|e| CoreError::sweep(e.message))?;
             }
             _ => {}
@@ -568,9 +571,12 @@ impl Worker {
                 }
                 // A sample whose speed is not positive cannot fly: it keeps NaN metrics.
                 if let Ok(result) = follow(&self.cl, &run, None) {
-                    row[metrics].copy_from_slice(&result.values);
-                    let diverged = FOLLOW_METRICS.iter().position(|n| *n == "diverged");
-                    row[lay.diverged] = diverged.map_or(0.0, |j| result.values[j]);
+                    // As for tracking runs, a diverged run keeps NaN metrics.
+                    if result.values[FOLLOW_DIVERGED] != 0.0 {
+                        row[lay.diverged] = 1.0;
+                    } else {
+                        row[metrics].copy_from_slice(&result.values);
+                    }
                 }
             }
         }

@@ -11,7 +11,7 @@ use mares_ea_core::bottom::{
     follow as run, Altimeter, Channels, EstimatorConfig, Follow, FollowRecording, GuidanceConfig,
     Profile, Seabed,
 };
-use mares_ea_core::simulate::ClosedLoop;
+use mares_ea_core::simulate::{ClosedLoop, MAX_RECORDING_BYTES};
 
 use crate::convert::col_major;
 use crate::simulate::saturation_from;
@@ -222,10 +222,15 @@ pub fn follow<'py>(
         divergence_limit,
     )?;
     spec.validate(&cl).map_err(to_py_err)?;
-    let steps = spec.steps();
-    if steps > 100_000_000 {
+    let rows = spec.steps() as u64 + 1;
+    let pings = (spec.duration * spec.altimeter.rate) as u64 + 1;
+    let bytes = rows * (COLUMNS.len() + m) as u64 * 8
+        + pings * (spec.altimeter.tilts.len() * ECHO_COLUMNS.len()) as u64 * 8;
+    if bytes > MAX_RECORDING_BYTES {
         return Err(BottomFollowingError::new_err(format!(
-            "duration / dt = {steps} steps is too many to record; increase dt or shorten the run"
+            "recording this run would need {:.1} GiB (limit {} GiB); increase dt or shorten the run",
+            bytes as f64 / (1u64 << 30) as f64,
+            MAX_RECORDING_BYTES >> 30
         )));
     }
     let mut rec = FollowRecording::default();

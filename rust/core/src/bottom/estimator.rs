@@ -147,9 +147,11 @@ impl BottomEstimator {
             self.cfg.depth_walk.powi(2),
             dx.abs(),
         );
+        // The slope walk's depth-slope covariance has the sign of the motion.
+        let q01 = qs * dx * a / 2.0;
         self.cov = [
-            [p00 + qs * a.powi(3) / 3.0 + qh * a, p01 + qs * a * a / 2.0],
-            [p01 + qs * a * a / 2.0, p[1][1] + qs * a],
+            [p00 + qs * a.powi(3) / 3.0 + qh * a, p01 + q01],
+            [p01 + q01, p[1][1] + qs * a],
         ];
     }
 
@@ -202,12 +204,15 @@ impl BottomEstimator {
                 return Verdict::Rejected;
             }
         }
-        // (Re)start on a level bottom through this echo.
-        let (unit, g) = plane_range(1.0, 0.0, lo, hi);
-        self.state = [depth + range / unit, 0.0];
+        // (Re)start on a level bottom through this echo: `h = depth + range cos(phi)`, with
+        // the unknown slope (variance `vs`) adding `-s * offset` for an echo `offset` ahead.
+        let phi = 0f64.clamp(lo, hi);
+        let (c, offset) = (phi.cos(), range * phi.sin());
+        let vs = self.cfg.initial_slope_std.powi(2);
+        self.state = [depth + range * c, 0.0];
         self.cov = [
-            [r_var * g[0] * g[0], 0.0],
-            [0.0, self.cfg.initial_slope_std.powi(2)],
+            [r_var * c * c + offset * offset * vs, -offset * vs],
+            [-offset * vs, vs],
         ];
         self.started = true;
         self.rejections = 0;
@@ -254,31 +259,71 @@ mod tests {
 
     #[test]
     fn plane_range_gradient_matches_finite_differences() {
-        for &(s, lo, hi) in &[(-0.3, -0.1, 0.1), (0.2, 0.3, 0.5), (-0.5, -0.2, 0.0)] {
+        // The first case has the plane's normal (atan(0.1)) inside the cone, the others not.
+        for &(s, lo, hi) in &[
+            (-0.1, -0.2, 0.3),
+            (-0.3, -0.1, 0.1),
+            (0.2, 0.3, 0.5),
+            (-0.5, -0.2, 0.0),
+        ] {
             let (_, g) = plane_range(2.0, s, lo, hi);
             let e = 1e-6;
-            let fd_h =
-                (plane_range(2.0 + e, s, lo, hi).0 - plane_range(2.0 - e, s, lo, hi).0) / (2.0 * e);
-            let fd_s =
-                (plane_range(2.0, s + e, lo, hi).0 - plane_range(2.0, s - e, lo, hi).0) / (2.0 * e);
+            let r = |d: f64, s: f64| plane_range(d, s, lo, hi).0;
+            let fd_h = (r(2.0 + e, s) - r(2.0 - e, s)) / (2.0 * e);
+            let fd_s = (r(2.0, s + e) - r(2.0, s - e)) / (2.0 * e);
             assert!(
                 (g[0] - fd_h).abs() < 1e-6 && (g[1] - fd_s).abs() < 1e-6,
                 "{s} {g:?} {fd_h} {fd_s}"
             );
         }
+        // Inside the cone the echo is the perpendicular distance.
+        assert!((plane_range(2.0, -0.1, -0.2, 0.3).0 - 2.0 / 1.01f64.sqrt()).abs() < 1e-15);
+    }
+
+    #[test]
+    fn a_restart_from_a_tilted_beam_carries_the_slope_uncertainty() {
+        let mut f = BottomEstimator::new(cfg());
+        let axis = 45f64.to_radians();
+        let hw = 2f64.to_radians();
+        assert_eq!(f.update(0.0, 8.0, axis, hw, 3.0), Verdict::Restarted);
+        let phi = axis - hw;
+        let (h, s) = f.bottom_at(0.0);
+        assert!((h - (8.0 + 3.0 * phi.cos())).abs() < 1e-12 && s == 0.0);
+        let (vh, vs) = f.variances();
+        let offset = 3.0 * phi.sin();
+        let want = (0.05 * phi.cos()).powi(2) + offset * offset * 0.25;
+        assert!((vh - want).abs() < 1e-12 && vs == 0.25, "{vh} {want}");
+    }
+
+    #[test]
+    fn moving_back_and_forth_keeps_the_covariance_consistent() {
+        // Forward then back by the same distance: the slope-walk cross terms cancel in sign,
+        // so the depth variance grows by the same amount both ways.
+        let mut f = BottomEstimator::new(cfg());
+        f.update(0.0, 8.0, 0.0, 0.1, 2.0);
+        let (v0, _) = f.variances();
+        f.predict(1.0);
+        let (v1, _) = f.variances();
+        let mut g = BottomEstimator::new(cfg());
+        g.update(0.0, 8.0, 0.0, 0.1, 2.0);
+        g.predict(-1.0);
+        let (v2, _) = g.variances();
+        assert!(v1 > v0 && (v1 - v2).abs() < 1e-15, "{v0} {v1} {v2}");
+        assert!(f.cov[0][1] > 0.0 && g.cov[0][1] < 0.0);
     }
 
     #[test]
     fn slope_is_learned_from_motion_with_one_beam() {
         // Bottom h = 10 - 0.2 x seen by a vertical beam from depth 8 - 0.2 x.
         let mut f = BottomEstimator::new(cfg());
-        let hw = 2f64.to_radians();
+        // 11.5 degree half-width: the plane's normal (11.3 degrees back) stays in the cone.
+        let hw = 0.2;
         for k in 0..400 {
             let x = 0.1 * k as f64;
             let depth = 8.0 - 0.2 * x;
             f.predict(x);
             let range = 2.0 / (1.0f64 + 0.04).sqrt();
-            f.update(0.1 * k as f64, depth, 0.0, hw.max(0.2), range);
+            f.update(0.1 * k as f64, depth, 0.0, hw, range);
         }
         let (h, s) = f.bottom_at(39.9);
         assert!((s + 0.2).abs() < 1e-3, "{s}");

@@ -19,6 +19,9 @@ use super::seabed::{Profile, Seabed};
 use crate::error::CoreError;
 use crate::simulate::{integrate, ClosedLoop, Integration, KernelAlloc, Stepper};
 
+/// Longest run accepted (steps of dt).
+pub const MAX_STEPS: usize = 100_000_000;
+
 /// Columns of the per-step recording (then one column per plant input).
 pub const COLUMNS: [&str; 15] = [
     "t",
@@ -54,7 +57,7 @@ pub const ECHO_COLUMNS: [&str; 9] = [
 ];
 
 /// Scalar metrics of a run (see [`FollowMetrics`] for the per-input ones that follow).
-pub const METRIC_NAMES: [&str; 18] = [
+pub const METRIC_NAMES: [&str; 19] = [
     "altitude_error_rms",
     "altitude_error_max",
     "min_altitude",
@@ -72,8 +75,12 @@ pub const METRIC_NAMES: [&str; 18] = [
     "lost_time",
     "safety_time",
     "distance",
+    "off_profile_time",
     "diverged",
 ];
+
+/// Index of `diverged` in [`METRIC_NAMES`].
+pub const DIVERGED: usize = METRIC_NAMES.len() - 1;
 
 /// Where the tracking loop's states and references are.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -161,6 +168,26 @@ impl Follow {
                 self.speed
             ));
         }
+        if self.duration < self.dt {
+            return bad(format!(
+                "duration ({} s) must be at least one step dt = {} s",
+                self.duration, self.dt
+            ));
+        }
+        if self.steps() > MAX_STEPS {
+            return bad(format!(
+                "duration / dt = {:.3e} steps is too many (limit {MAX_STEPS}); increase dt or shorten the run",
+                self.duration / self.dt
+            ));
+        }
+        let (lo, hi) = (self.altimeter.range_min, self.altimeter.range_max);
+        if !(self.guidance.altitude > lo && self.guidance.altitude < hi) {
+            return bad(format!(
+                "the desired altitude ({} m) is outside the altimeter's range window ({lo}, {hi}) m: \
+                 the bottom could never be seen there",
+                self.guidance.altitude
+            ));
+        }
         if !(self.initial_altitude.is_finite() && self.initial_altitude > 0.0) {
             return bad(format!(
                 "initial altitude must be positive, got {} m",
@@ -184,11 +211,13 @@ impl Follow {
         Ok(())
     }
 
-    /// Along-track range over which generated profiles are built: behind the start by the
-    /// beam's reach and ahead by twice the nominal distance (surge perturbations), plus reach.
+    /// Along-track range over which generated profiles are built: the beam's reach around
+    /// `[-u0 T, 4 u0 T]`. Surge perturbations can carry a design beyond it (the paper's design
+    /// speeds up on descents); the time spent outside is the `off_profile_time` metric.
     pub fn seabed_range(&self) -> (f64, f64) {
         let reach = self.altimeter.range_max + self.guidance.look_ahead + 10.0;
-        (-reach, 2.0 * self.speed * self.duration + reach)
+        let nominal = self.speed * self.duration;
+        (-nominal - reach, 4.0 * nominal + reach)
     }
 
     pub fn steps(&self) -> usize {
@@ -252,6 +281,7 @@ struct Tally {
     outliers_rejected: u64,
     lost_steps: u64,
     safety_steps: u64,
+    off_profile_steps: u64,
     samples: u64,
 }
 
@@ -288,6 +318,7 @@ impl Integration for Run<'_> {
         let mut r = vec![0.0; p];
         let mut x = 0.0;
         let (mut pings, mut updates) = (0u64, 0u64);
+        let mut last_update = 0.0;
         let mut peak = vec![0.0f64; m];
         let mut saturated = vec![0u64; m];
         let mut tally = Tally {
@@ -377,10 +408,17 @@ impl Integration for Run<'_> {
                 f64::NAN
             };
             if t * spec.guidance.rate >= updates as f64 - 1e-9 {
+                // Grid points fall at or after the nominal update times: the elapsed time varies.
+                let period = if updates == 0 {
+                    1.0 / spec.guidance.rate
+                } else {
+                    t - last_update
+                };
+                last_update = t;
                 updates += 1;
                 let (ahead, _) = estimator.bottom_at(x + spec.guidance.look_ahead);
                 guidance.update(
-                    1.0 / spec.guidance.rate,
+                    period,
                     &BottomView {
                         depth_ahead: ahead,
                         slope: slope_est,
@@ -389,8 +427,12 @@ impl Integration for Run<'_> {
                     },
                 );
             }
-            tally.lost_steps += lost as u64;
-            tally.safety_steps += guidance.safety() as u64;
+            // Times count the intervals that start at this sample.
+            if k < n_steps {
+                tally.lost_steps += lost as u64;
+                tally.safety_steps += guidance.safety() as u64;
+                tally.off_profile_steps += !seabed.covers(x) as u64;
+            }
             if let Some(rec) = recording.as_deref_mut() {
                 let (var_h, var_s) = estimator.variances();
                 rec.steps.extend([
@@ -443,6 +485,7 @@ impl Integration for Run<'_> {
             tally.lost_steps as f64 * h,
             tally.safety_steps as f64 * h,
             x,
+            tally.off_profile_steps as f64 * h,
             diverged as u8 as f64,
         ];
         values.extend(peak);

@@ -170,3 +170,55 @@ impl ReferenceGenerator {
         self.safety
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn view(altitude: f64, lost: bool) -> BottomView {
+        BottomView {
+            depth_ahead: 20.0,
+            slope: 0.0,
+            altitude,
+            lost,
+        }
+    }
+
+    #[test]
+    fn safety_climbs_until_halfway_back_and_the_bottom_is_seen() {
+        let mut g = ReferenceGenerator::new(GuidanceConfig::default(), 18.0);
+        g.update(0.1, &view(2.0, false));
+        assert!(!g.safety());
+        // Below the 1 m minimum: climb at the rate limit (0.5 m/s).
+        g.update(0.1, &view(0.9, false));
+        assert!(g.safety());
+        let d = g.depth();
+        g.update(0.1, &view(1.2, false));
+        assert!(g.safety(), "still below halfway (1.5 m)");
+        assert!((d - g.depth() - 0.05).abs() < 1e-12);
+        g.update(0.1, &view(1.6, true));
+        assert!(g.safety(), "bottom lost");
+        g.update(0.1, &view(1.6, false));
+        assert!(!g.safety());
+    }
+
+    #[test]
+    fn references_follow_the_estimate_within_their_limits() {
+        let cfg = GuidanceConfig::default();
+        let mut g = ReferenceGenerator::new(cfg.clone(), 18.0);
+        let steep = BottomView {
+            depth_ahead: 10.0,
+            slope: -1.0, // 45 degrees, above the 30 degree limit
+            altitude: 10.0,
+            lost: false,
+        };
+        for _ in 0..1000 {
+            let (d, p) = (g.depth(), g.pitch());
+            g.update(0.1, &steep);
+            assert!((g.depth() - d).abs() <= cfg.max_depth_rate * 0.1 + 1e-12);
+            assert!((g.pitch() - p).abs() <= cfg.max_pitch_rate * 0.1 + 1e-12);
+        }
+        assert!((g.depth() - 8.0).abs() < 1e-9);
+        assert!((g.pitch() - cfg.max_pitch).abs() < 1e-9);
+    }
+}

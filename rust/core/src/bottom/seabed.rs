@@ -5,6 +5,8 @@
 //! ahead (depth decreasing with `x`), the case of the paper's +15 degree slope whose depth
 //! reference ramps up at `-u0 sin 15 deg`.
 
+use std::f64::consts::FRAC_PI_2;
+
 use rand_chacha::rand_core::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -13,6 +15,9 @@ use crate::random::uniform;
 
 /// Sinusoids summed by [`Profile::Random`].
 const RANDOM_COMPONENTS: usize = 64;
+
+/// Most points a generated profile may have (16 bytes each).
+pub const MAX_POINTS: usize = 4_000_000;
 
 /// How a seabed is generated over the along-track range a run needs.
 #[derive(Clone, Debug, PartialEq)]
@@ -213,13 +218,18 @@ impl Seabed {
             )));
         }
         let mut pts: Vec<(f64, f64)> = Vec::new();
-        let sample = |pts: &mut Vec<(f64, f64)>, spacing: f64, f: &dyn Fn(f64) -> f64| {
-            let n = ((x_max - x_min) / spacing).ceil().max(1.0) as usize;
-            pts.extend((0..=n).map(|i| {
-                let x = x_min + (x_max - x_min) * i as f64 / n as f64;
-                (x, f(x))
-            }));
+        // Intervals of a uniform grid of about `spacing` over the range, within the cap.
+        let intervals = |spacing: f64| -> Result<usize, CoreError> {
+            let n = ((x_max - x_min) / spacing).ceil().max(1.0);
+            if n >= MAX_POINTS as f64 {
+                return Err(CoreError::bottom(format!(
+                    "the seabed over [{x_min:.1}, {x_max:.1}] m at {spacing:.3e} m spacing would need \
+                     {n:.3e} points (limit {MAX_POINTS}); use longer wavelengths or a shorter run"
+                )));
+            }
+            Ok(n as usize)
         };
+        let grid = |n: usize, i: usize| x_min + (x_max - x_min) * i as f64 / n as f64;
         match profile {
             Profile::Flat { depth } => pts.extend([(x_min, *depth), (x_max, *depth)]),
             Profile::Slope {
@@ -248,9 +258,11 @@ impl Seabed {
                 phase,
             } => {
                 let k = 2.0 * std::f64::consts::PI / wavelength;
-                sample(&mut pts, wavelength / 64.0, &|x| {
-                    depth + amplitude * (k * x + phase).sin()
-                });
+                let n = intervals(wavelength / 64.0)?;
+                pts.extend((0..=n).map(|i| {
+                    let x = grid(n, i);
+                    (x, depth + amplitude * (k * x + phase).sin())
+                }));
             }
             Profile::Random {
                 depth,
@@ -270,9 +282,27 @@ impl Seabed {
                     .collect();
                 // Each unit sinusoid has mean square 1/2, so the sum's RMS is `a sqrt(N / 2)`.
                 let a = rms * (2.0 / RANDOM_COMPONENTS as f64).sqrt();
-                sample(&mut pts, wavelength_min / 16.0, &|x| {
-                    depth + a * comps.iter().map(|(k, p)| (k * x + p).sin()).sum::<f64>()
-                });
+                let n = intervals(wavelength_min / 16.0)?;
+                let dx = (x_max - x_min) / n as f64;
+                // Each sinusoid advances by a rotation on the uniform grid: one sin/cos per
+                // component instead of one per point (the rounding drift stays near 1e-13).
+                let mut phasors: Vec<[f64; 4]> = comps
+                    .iter()
+                    .map(|&(k, p)| {
+                        let (s, c) = (k * x_min + p).sin_cos();
+                        let (sr, cr) = (k * dx).sin_cos();
+                        [s, c, sr, cr]
+                    })
+                    .collect();
+                pts.extend((0..=n).map(|i| {
+                    let mut sum = 0.0;
+                    for ph in phasors.iter_mut() {
+                        let [s, c, sr, cr] = *ph;
+                        sum += s;
+                        *ph = [s * cr + c * sr, c * cr - s * sr, sr, cr];
+                    }
+                    (grid(n, i), depth + a * sum)
+                }));
             }
             Profile::Sampled { x, depth } => {
                 return Ok(Seabed {
@@ -293,6 +323,11 @@ impl Seabed {
             }
         }
         Ok(seabed)
+    }
+
+    /// Whether `x` is inside the polyline's range (beyond it the bottom is taken as flat).
+    pub fn covers(&self, x: f64) -> bool {
+        x >= self.x[0] && x <= self.x[self.x.len() - 1]
     }
 
     pub fn points(&self) -> (&[f64], &[f64]) {
@@ -333,7 +368,7 @@ impl Seabed {
 
     /// Range of the nearest point of the bottom inside the beam cone from `(px, pz)` whose
     /// axis makes angle `axis` with the downward vertical (> 0 forward) and whose half-width
-    /// is `half_width` (both rad, the cone inside +/-90 degrees), if it is within `range_max`.
+    /// is `half_width` (both rad, `half_width` below 90 degrees), if it is within `range_max`.
     ///
     /// The nearest point is what an altimeter's first echo measures, and it is never hidden
     /// behind another part of the bottom (anything in front of it would be nearer).
@@ -353,8 +388,10 @@ impl Seabed {
         );
         let f_lo = |v: (f64, f64)| v.0 * dl.1 - v.1 * dl.0;
         let f_hi = |v: (f64, f64)| dh.0 * v.1 - dh.1 * v.0;
-        let x_lo = px + range_max * lo_angle.sin().min(0.0);
-        let x_hi = px + range_max * hi_angle.sin().max(0.0);
+        // Horizontal extent of the cone out to range_max (its edge can pass the horizontal).
+        let reach = |a: f64| range_max * a.clamp(-FRAC_PI_2, FRAC_PI_2).sin();
+        let x_lo = px + reach(lo_angle).min(0.0);
+        let x_hi = px + reach(hi_angle).max(0.0);
         let mut best = f64::INFINITY;
         let mut visit = |a: (f64, f64), b: (f64, f64)| {
             let a = (a.0 - px, a.1 - pz);
@@ -478,6 +515,35 @@ mod tests {
             depth: vec![1.0, f64::NAN],
         };
         assert!(nan.validate().unwrap_err().message.contains("depth[1]"));
+    }
+
+    #[test]
+    fn random_terrain_recurrence_matches_the_analytic_sum() {
+        let p = Profile::Random {
+            depth: 30.0,
+            rms: 0.5,
+            wavelength_min: 5.0,
+            wavelength_max: 50.0,
+            seed: 7,
+        };
+        let s = Seabed::new(&p, -50.0, 5000.0).unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let comps: Vec<(f64, f64)> = (0..RANDOM_COMPONENTS)
+            .map(|_| {
+                let lambda = 5.0 + 45.0 * uniform(&mut rng);
+                (
+                    2.0 * std::f64::consts::PI / lambda,
+                    2.0 * std::f64::consts::PI * uniform(&mut rng),
+                )
+            })
+            .collect();
+        let a = 0.5 * (2.0 / RANDOM_COMPONENTS as f64).sqrt();
+        let (x, h) = s.points();
+        let worst = x.iter().zip(h).fold(0.0f64, |w, (&x, &h)| {
+            let exact = 30.0 + a * comps.iter().map(|(k, p)| (k * x + p).sin()).sum::<f64>();
+            w.max((h - exact).abs())
+        });
+        assert!(worst < 1e-9, "{worst}");
     }
 
     #[test]
