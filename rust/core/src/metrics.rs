@@ -102,6 +102,18 @@ struct OutputState {
     prev: Option<(f64, f64)>,
 }
 
+/// `max(a, b)` for a running maximum `a` that is never NaN: like `f64::max` it keeps `a` when
+/// `b` is NaN, in one compare instead of `f64::max`'s NaN handling on both sides (this runs
+/// several times per step of every sweep sample).
+#[inline(always)]
+fn larger(a: f64, b: f64) -> f64 {
+    if b > a {
+        b
+    } else {
+        a
+    }
+}
+
 /// Streaming accumulator; reset it for each run.
 #[derive(Clone, Debug, Default)]
 pub struct MetricsAccumulator {
@@ -143,7 +155,7 @@ impl MetricsAccumulator {
         let t = k as f64 * self.h;
         for (st, (&yo, &ro)) in self.outputs.iter_mut().zip(y.iter().zip(r)) {
             let err = ro - yo;
-            st.max_error = st.max_error.max(err.abs());
+            st.max_error = larger(st.max_error, err.abs());
             st.last_error = err;
             if st.ramp_end == k {
                 st.ramp_end_error = err;
@@ -152,8 +164,8 @@ impl MetricsAccumulator {
                 continue;
             }
             let shape = st.shape;
-            st.max_beyond = st.max_beyond.max(st.sign * (yo - shape.last));
-            st.max_wrong_way = st.max_wrong_way.max(-st.sign * (yo - shape.initial));
+            st.max_beyond = larger(st.max_beyond, st.sign * (yo - shape.last));
+            st.max_wrong_way = larger(st.max_wrong_way, -st.sign * (yo - shape.initial));
             // Progress through the change, 0 at r_initial and 1 at r_final.
             let frac = (yo - shape.initial) * st.inv_delta;
             if st.t90.is_none() {
@@ -190,9 +202,10 @@ impl MetricsAccumulator {
             }
             st.prev = Some((t, frac));
         }
-        for (j, (&uj, &sat)) in u.iter().zip(saturated).enumerate() {
-            self.peaks[j] = self.peaks[j].max(uj.abs());
-            self.saturated[j] += sat as usize;
+        let counts = self.peaks.iter_mut().zip(self.saturated.iter_mut());
+        for ((peak, count), (&uj, &sat)) in counts.zip(u.iter().zip(saturated)) {
+            *peak = larger(*peak, uj.abs());
+            *count += sat as usize;
         }
         self.samples += 1;
     }

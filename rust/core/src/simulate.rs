@@ -505,7 +505,7 @@ where
     }
 
     /// Evaluate the commanded and applied inputs and the tracked outputs at the current state.
-    #[inline]
+    #[inline(always)]
     pub(crate) fn observe(&mut self) {
         let k = self.kernel;
         mul_rows(&k.k_rows, &self.z, -1.0, self.u_cmd.as_mut_slice());
@@ -572,7 +572,7 @@ where
 
     /// One RK4 step of length `h` with references `r0`, `rh`, `r1` at its start, middle and
     /// end; returns `false` if the new state is NaN or beyond `limit`.
-    #[inline]
+    #[inline(always)]
     pub(crate) fn step(&mut self, h: f64, r0: &[f64], rh: &[f64], r1: &[f64], limit: f64) -> bool {
         let k = self.kernel;
         let p = self.cl.p;
@@ -607,7 +607,12 @@ where
             }
         }
         std::mem::swap(&mut self.z, &mut self.z_next);
-        !self.z.iter().any(|v| v.is_nan() || v.abs() > limit)
+        // Branch-free so that it vectorises; NaN fails the comparison.
+        let mut finite = true;
+        for v in self.z.iter() {
+            finite &= v.abs() <= limit;
+        }
+        finite
     }
 
     /// `acc = Az stage + Bz sat(-Kz stage) + Gz r`.
