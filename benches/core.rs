@@ -97,8 +97,8 @@ fn bench_simulate(c: &mut Criterion) {
 fn bench_montecarlo(c: &mut Criterion) {
     let cl = mares::paper_closed_loop(Saturation::None);
     let (lams, desired) = paper_specification();
-    let samples = 1000;
-    let mut group = c.benchmark_group("montecarlo_slope_1000_samples");
+    let samples = 10_000;
+    let mut group = c.benchmark_group("montecarlo_slope_10000_samples");
     group.sample_size(10);
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     let modes = [

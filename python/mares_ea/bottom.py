@@ -468,7 +468,8 @@ class FollowResult:
         True bottom depth below the vehicle and true altitude (m).
     bottom_estimate, slope_estimate, altitude_estimate : (N,) ndarray
         Estimator outputs at the vehicle (m, dh/dx, m; NaN before the first echo), with
-        ``bottom_variance`` (m^2) and ``slope_variance``.
+        ``bottom_variance`` (m^2), ``slope_variance`` and ``bottom_slope_covariance`` (m):
+        the filter's covariance of ``[h, dh/dx]``.
     depth_reference, pitch_reference : (N,) ndarray
         References held by the controller (m, rad).
     lost, safety : (N,) bool ndarray
@@ -493,6 +494,7 @@ class FollowResult:
     slope_estimate: NDArray[np.float64]
     bottom_variance: NDArray[np.float64]
     slope_variance: NDArray[np.float64]
+    bottom_slope_covariance: NDArray[np.float64]
     altitude: NDArray[np.float64]
     altitude_estimate: NDArray[np.float64]
     depth_reference: NDArray[np.float64]

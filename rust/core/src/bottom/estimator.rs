@@ -231,9 +231,9 @@ impl BottomEstimator {
         (h + s * (x - self.x), s)
     }
 
-    /// Variances of the depth and the slope at the last update.
-    pub fn variances(&self) -> (f64, f64) {
-        (self.cov[0][0], self.cov[1][1])
+    /// Covariance of `[h, dh/dx]` at the last update or prediction.
+    pub fn covariance(&self) -> [[f64; 2]; 2] {
+        self.cov
     }
 
     pub fn started(&self) -> bool {
@@ -289,7 +289,7 @@ mod tests {
         let phi = axis - hw;
         let (h, s) = f.bottom_at(0.0);
         assert!((h - (8.0 + 3.0 * phi.cos())).abs() < 1e-12 && s == 0.0);
-        let (vh, vs) = f.variances();
+        let [[vh, _], [_, vs]] = f.covariance();
         let offset = 3.0 * phi.sin();
         let want = (0.05 * phi.cos()).powi(2) + offset * offset * 0.25;
         assert!((vh - want).abs() < 1e-12 && vs == 0.25, "{vh} {want}");
@@ -301,13 +301,13 @@ mod tests {
         // so the depth variance grows by the same amount both ways.
         let mut f = BottomEstimator::new(cfg());
         f.update(0.0, 8.0, 0.0, 0.1, 2.0);
-        let (v0, _) = f.variances();
+        let v0 = f.covariance()[0][0];
         f.predict(1.0);
-        let (v1, _) = f.variances();
+        let v1 = f.covariance()[0][0];
         let mut g = BottomEstimator::new(cfg());
         g.update(0.0, 8.0, 0.0, 0.1, 2.0);
         g.predict(-1.0);
-        let (v2, _) = g.variances();
+        let v2 = g.covariance()[0][0];
         assert!(v1 > v0 && (v1 - v2).abs() < 1e-15, "{v0} {v1} {v2}");
         assert!(f.cov[0][1] > 0.0 && g.cov[0][1] < 0.0);
     }

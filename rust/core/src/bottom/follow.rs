@@ -23,7 +23,7 @@ use crate::simulate::{integrate, ClosedLoop, Integration, KernelAlloc, Stepper};
 pub const MAX_STEPS: usize = 100_000_000;
 
 /// Columns of the per-step recording (then one column per plant input).
-pub const COLUMNS: [&str; 15] = [
+pub const COLUMNS: [&str; 16] = [
     "t",
     "x",
     "depth",
@@ -33,6 +33,7 @@ pub const COLUMNS: [&str; 15] = [
     "slope_estimate",
     "bottom_variance",
     "slope_variance",
+    "bottom_slope_covariance",
     "altitude",
     "altitude_estimate",
     "depth_reference",
@@ -434,7 +435,7 @@ impl Integration for Run<'_> {
                 tally.off_profile_steps += !seabed.covers(x) as u64;
             }
             if let Some(rec) = recording.as_deref_mut() {
-                let (var_h, var_s) = estimator.variances();
+                let [[var_h, cov], [_, var_s]] = estimator.covariance();
                 rec.steps.extend([
                     t,
                     x,
@@ -445,6 +446,7 @@ impl Integration for Run<'_> {
                     slope_est,
                     var_h,
                     var_s,
+                    cov,
                     altitude,
                     altitude_est,
                     guidance.depth(),
