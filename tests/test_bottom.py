@@ -44,6 +44,9 @@ def test_seabed_parse_and_csv(tmp_path):
     assert Seabed.parse("slope:15") == Seabed.slope(15.0)
     assert Seabed.parse("flat") == Seabed.flat()
     assert Seabed.parse("step:2@30") == Seabed.step(2.0, at=30.0)
+    assert Seabed.parse("random:0.5") == Seabed.random(0.5)
+    assert Seabed.parse("random:0.5,3") == Seabed.random(0.5, seed=3)
+    assert Seabed.parse("sinusoid:1,40") == Seabed.sinusoid(1.0, 40.0)
     path = tmp_path / "bed.csv"
     path.write_text("x,depth\n0,20\n10,19\n20,21\n")
     bed = Seabed.parse(f"csv:{path}")
@@ -229,8 +232,15 @@ def test_cli_follow_writes_figure_and_metrics(tmp_path, capsys):
     data = json.loads((out / "metrics.json").read_text())
     assert data["metrics"]["hit_bottom"] is False
     assert "altitude error RMS" in capsys.readouterr().out
-    assert main(["follow", "--profile", "nope", "--out", str(out)]) == 1
+    bad = tmp_path / "never"
+    assert main(["follow", "--profile", "nope", "--out", str(bad)]) == 1
     assert "cannot read the seabed" in capsys.readouterr().err
+    assert not bad.exists()  # nothing is written for a rejected run
+    sweep = tmp_path / "mc"
+    args = ["follow", "--profile", "random:0.5", "--samples", "40", "--quiet", "--out", str(sweep)]
+    assert main(args) == 0
+    assert "P(bottom strike)" in capsys.readouterr().out
+    assert (sweep / "sweep.npz").exists()
 
 
 def test_monte_carlo_over_terrain_sensor_and_model(design):

@@ -199,7 +199,7 @@ class Seabed:
                 return cls.step(nums[0], at=nums[1] if len(nums) == 2 else 20.0)
             if kind == "sinusoid" and len(nums) == 2:
                 return cls.sinusoid(nums[0], nums[1])
-            if kind == "random" and len(nums) in (1, 2) and float(nums[-1]).is_integer():
+            if kind == "random" and (len(nums) == 1 or (len(nums) == 2 and nums[1].is_integer())):
                 return cls.random(nums[0], seed=int(nums[1]) if len(nums) == 2 else 0)
         raise BottomFollowingError(
             f"cannot read the seabed {text!r}; use flat[:depth], slope:DEG, step:HEIGHT[@X], "

@@ -89,7 +89,6 @@ def _follow(args: argparse.Namespace) -> int:
     design = mares.surge_hold_design() if args.design == "surge-hold" else mares.paper_design()
     saturation = mares.thruster_saturation() if args.saturation else None
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     if args.samples:
         from .montecarlo import monte_carlo
 
@@ -104,6 +103,7 @@ def _follow(args: argparse.Namespace) -> int:
             saturation="thrusters" if args.saturation else None,
             progress=not args.quiet,
         )
+        out.mkdir(parents=True, exist_ok=True)
         sweep.save(out / "sweep.npz")
         print(
             f"{args.samples} runs over {args.profile} at {args.altitude:g} m, +/-"
@@ -122,6 +122,7 @@ def _follow(args: argparse.Namespace) -> int:
         saturation=saturation,
         seed=args.seed,
     )
+    out.mkdir(parents=True, exist_ok=True)
     fig, (top, low) = plt.subplots(2, 1, figsize=(10, 7), height_ratios=(3, 2))
     result.plot_path(top)
     top.set_title(
