@@ -53,7 +53,7 @@ def main() -> None:
     ax.set_ylim(bottom=0)
     ax.set_xlabel("samples per sweep")
     ax.set_ylabel("samples / s")
-    ax.set_title("monte_carlo throughput: slope scenario (4,001 RK4 steps), fixed gain")
+    ax.set_title("monte_carlo, slope scenario (4,001 RK4 steps), fixed gain", fontsize=10)
     ax.grid(True, alpha=0.3)
     ax.legend()
     fig.tight_layout()

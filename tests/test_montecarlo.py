@@ -217,6 +217,8 @@ def test_cli_sweep(tmp_path, capsys):
     assert SweepResult.load(out).n_samples == 200
 
 
+# Re-simulating a redesigned sample redoes the paper's design, whose known unmet entries warn.
+@pytest.mark.filterwarnings("ignore::mares_ea.EigenstructureWarning")
 def test_kept_trajectories_match_sweep_metrics(design):
     for mode in ("fixed", "redesign"):
         r = monte_carlo(
