@@ -303,18 +303,7 @@ impl Plan {
                 ));
             }
             Scenario::Follow { spec, .. } => {
-                let probe = ClosedLoop {
-                    n: na,
-                    m,
-                    p: plan.p,
-                    a: plan.a_aug.clone(),
-                    b: vec![0.0; na * m],
-                    g: plan.g.clone(),
-                    e: plan.e.clone(),
-                    k: vec![0.0; m * na],
-                    saturation: Saturation::None,
-                    lag: None,
-                };
+                let probe = plan.closed_loop();
                 // Building the seabed once catches profiles too fine for the run's length.
                 let (lo, hi) = spec.seabed_range();
                 spec.validate(&probe)
@@ -374,6 +363,23 @@ impl Plan {
         }
     }
 
+    /// The augmented loop with the nominal `A_aug` and zero `B`, `K`, which each sample fills.
+    fn closed_loop(&self) -> ClosedLoop {
+        let (na, m) = (self.n_aug, self.model.dims().1);
+        ClosedLoop {
+            n: na,
+            m,
+            p: self.p,
+            a: self.a_aug.clone(),
+            b: vec![0.0; na * m],
+            g: self.g.clone(),
+            e: self.e.clone(),
+            k: vec![0.0; m * na],
+            saturation: Saturation::None,
+            lag: None,
+        }
+    }
+
     /// The parameters of sample `index` (the same numbers the sweep uses).
     /// Returns the sample's stream after the parameter draws (its sensor and terrain seeds
     /// come next).
@@ -423,18 +429,7 @@ impl Worker {
             b: vec![0.0; n * m],
             b_aug: vec![0.0; na * m],
             acl: vec![0.0; na * na],
-            cl: ClosedLoop {
-                n: na,
-                m,
-                p: plan.p,
-                a: plan.a_aug.clone(),
-                b: vec![0.0; na * m],
-                g: plan.g.clone(),
-                e: plan.e.clone(),
-                k: vec![0.0; m * na],
-                saturation: Saturation::None,
-                lag: None,
-            },
+            cl: plan.closed_loop(),
             designer: Designer::new(),
             design: Design::default(),
             eig: Eigensolver::new(na),

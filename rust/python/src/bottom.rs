@@ -11,10 +11,9 @@ use mares_ea_core::bottom::{
     follow as run, Altimeter, Channels, EstimatorConfig, Follow, FollowRecording, GuidanceConfig,
     Profile, Seabed,
 };
-use mares_ea_core::simulate::{ClosedLoop, MAX_RECORDING_BYTES};
+use mares_ea_core::simulate::MAX_RECORDING_BYTES;
 
-use crate::convert::col_major;
-use crate::simulate::saturation_from;
+use crate::simulate::closed_loop;
 use crate::{to_py_err, BottomFollowingError};
 
 fn item<'py, T: FromPyObjectOwned<'py>>(d: &Bound<'py, PyDict>, key: &str) -> PyResult<T> {
@@ -194,23 +193,8 @@ pub fn follow<'py>(
     lag: Option<Vec<f64>>,
     divergence_limit: f64,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let (n, _, a) = col_major(&a)?;
-    let (_, m, b) = col_major(&b)?;
-    let (_, p, g) = col_major(&g)?;
-    let (_, _, e) = col_major(&e)?;
-    let (_, _, k) = col_major(&k)?;
-    let cl = ClosedLoop {
-        n,
-        m,
-        p,
-        a,
-        b,
-        g,
-        e,
-        k,
-        saturation: saturation_from(m, bounds, allocation)?,
-        lag,
-    };
+    let cl = closed_loop([&a, &b, &g, &e, &k], bounds, allocation, lag)?;
+    let m = cl.m;
     let spec = spec(
         seabed,
         altimeter,

@@ -87,6 +87,34 @@ pub fn saturation_from(
     }
 }
 
+/// The closed loop of `[A, B, G, E, K]` with its saturation and lag (shapes checked by
+/// [`ClosedLoop::validate`] where it runs).
+pub fn closed_loop(
+    matrices: [&PyReadonlyArray2<'_, f64>; 5],
+    bounds: Option<(Vec<f64>, Vec<f64>)>,
+    allocation: Option<PyReadonlyArray2<'_, f64>>,
+    lag: Option<Vec<f64>>,
+) -> PyResult<ClosedLoop> {
+    let [a, b, g, e, k] = matrices;
+    let (n, _, a) = col_major(a)?;
+    let (_, m, b) = col_major(b)?;
+    let (_, p, g) = col_major(g)?;
+    let (_, _, e) = col_major(e)?;
+    let (_, _, k) = col_major(k)?;
+    Ok(ClosedLoop {
+        n,
+        m,
+        p,
+        a,
+        b,
+        g,
+        e,
+        k,
+        saturation: saturation_from(m, bounds, allocation)?,
+        lag,
+    })
+}
+
 pub fn metrics_dict<'py>(py: Python<'py>, m: &Metrics) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     let mut flat = vec![
@@ -121,24 +149,8 @@ pub fn simulate<'py>(
     lag: Option<Vec<f64>>,
     divergence_limit: f64,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let (n, _, a) = col_major(&a)?;
-    let (_, m, b) = col_major(&b)?;
-    let (_, p, g) = col_major(&g)?;
-    let (_, _, e) = col_major(&e)?;
-    let (_, _, k) = col_major(&k)?;
-    let saturation = saturation_from(m, bounds, allocation)?;
-    let cl = ClosedLoop {
-        n,
-        m,
-        p,
-        a,
-        b,
-        g,
-        e,
-        k,
-        saturation,
-        lag,
-    };
+    let cl = closed_loop([&a, &b, &g, &e, &k], bounds, allocation, lag)?;
+    let (n, m, p) = (cl.n, cl.m, cl.p);
     cl.validate().map_err(to_py_err)?;
     if !(dt > 0.0 && dt.is_finite()) {
         return Err(SimulationError::new_err(format!(
