@@ -335,3 +335,15 @@ def test_bad_sweep_scenarios_fail_before_running(design):
     ):
         with pytest.raises(SweepError):
             monte_carlo(design, mares.uncertainty(0.2), scenario=sc, n_samples=4, seed=0)
+
+
+def test_samples_that_cannot_fly_are_left_out(design):
+    from mares_ea import monte_carlo
+
+    sc = FollowScenario(Seabed.flat(), altitude=2.0, duration=5, altimeter=Altimeter(noise_std=0))
+    r = monte_carlo(design, mares.uncertainty(1.5), scenario=sc, n_samples=200, seed=1)
+    u0 = r.parameters[:, r.parameter_names.index("u0")]
+    assert (u0 <= 0).sum() > 10
+    assert (r.metrics["valid"][u0 <= 0] == 0).all()
+    usable = r.usable()
+    assert usable.any() and np.isfinite(r.metrics["hit_bottom"][usable]).all()

@@ -221,6 +221,8 @@ class Seabed:
     def depth(self, x: ArrayLike) -> NDArray[np.float64]:
         """Bottom depth (m) at along-track positions ``x`` (m)."""
         xs = np.asarray(x, dtype=float)
+        if xs.size == 0 or not np.all(np.isfinite(xs)):
+            raise BottomFollowingError("x must be a non-empty array of finite positions")
         lo, hi = float(np.min(xs)), float(np.max(xs))
         px, ph = self.points(lo - 1.0, hi + 1.0)
         return np.interp(xs, px, ph)
@@ -562,7 +564,9 @@ class FollowScenario:
     Passed as ``scenario=`` to :func:`mares_ea.monte_carlo`, every sample flies it on its
     perturbed plant with its own sensor seed, its own terrain seed when ``vary_terrain`` and
     the seabed is random, and, with the MARES model, its own forward speed ``u0`` (``speed``
-    is then not used). The sweep's metrics
+    then only sizes the seabed checked before the sweep starts). A sample that cannot fly the
+    run (``u0 <= 0``, or a speed whose seabed would exceed the point limit) is flagged
+    ``valid = 0`` and left out of the statistics. The sweep's metrics
     are :class:`FollowMetrics` per sample; its summary gives ``P(strike)``.
     """
 

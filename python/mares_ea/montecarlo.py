@@ -511,6 +511,17 @@ def _run_dask(spec, chunks, table, client, workers, bar) -> None:
 # -- results --------------------------------------------------------------------------------
 
 
+def _strike_probability(
+    m: Mapping[str, NDArray[np.float64]], usable: NDArray[np.bool_]
+) -> float | None:
+    """P(hit_bottom) over the usable samples of a bottom-following sweep (None otherwise)."""
+    if "hit_bottom" not in m:
+        return None
+    hit = m["hit_bottom"][usable]
+    hit = hit[np.isfinite(hit)]
+    return float(np.mean(hit == 1)) if hit.size else None
+
+
 def _metric_names(plant: LinearPlant, follows: bool = False) -> list[str]:
     """Names of the scenario metric columns, in the engine's order."""
     if follows:
@@ -750,9 +761,7 @@ class SweepResult:
             probability_no_overshoot=no_os,
             probability_settled=settled,
             statistics=stats,
-            probability_strike=float(np.mean(m["hit_bottom"][usable] == 1))
-            if "hit_bottom" in m and usable.any()
-            else None,
+            probability_strike=_strike_probability(m, usable),
         )
 
     # -- persistence ---------------------------------------------------------------------------

@@ -564,14 +564,15 @@ impl Worker {
                 if plan.model == Model::Mares {
                     run.speed = row[9];
                 }
-                // A sample whose speed is not positive cannot fly: it keeps NaN metrics.
-                if let Ok(result) = follow(&self.cl, &run, None) {
+                match follow(&self.cl, &run, None) {
                     // As for tracking runs, a diverged run keeps NaN metrics.
-                    if result.values[FOLLOW_DIVERGED] != 0.0 {
+                    Ok(result) if result.values[FOLLOW_DIVERGED] != 0.0 => {
                         row[lay.diverged] = 1.0;
-                    } else {
-                        row[metrics].copy_from_slice(&result.values);
                     }
+                    Ok(result) => row[metrics].copy_from_slice(&result.values),
+                    // A sample that cannot fly the run (its u0 <= 0, or its faster u0 needs a
+                    // seabed beyond the point limit) is not a plant the statistics can use.
+                    Err(_) => row[lay.valid] = 0.0,
                 }
             }
         }

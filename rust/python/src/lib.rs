@@ -9,7 +9,8 @@ use pyo3::prelude::*;
 
 // Every simulation hands its recorded trajectory (hundreds of KB) to numpy. glibc's malloc
 // returns such blocks to the kernel when they are freed, so the next run faults the pages in
-// again, which costs more than the RK4 itself on virtual machines; mimalloc keeps them.
+// again, which costs more than the RK4 itself on virtual machines; mimalloc keeps freed pages
+// for a while (about a second), so runs in a loop reuse them.
 #[global_allocator]
 static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 

@@ -5,7 +5,7 @@
 //! ahead (depth decreasing with `x`), the case of the paper's +15 degree slope whose depth
 //! reference ramps up at `-u0 sin 15 deg`.
 
-use std::f64::consts::FRAC_PI_2;
+use std::f64::consts::{FRAC_PI_2, PI};
 
 use rand_chacha::rand_core::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -223,7 +223,7 @@ impl Seabed {
             let n = ((x_max - x_min) / spacing).ceil().max(1.0);
             if n >= MAX_POINTS as f64 {
                 return Err(CoreError::bottom(format!(
-                    "the seabed over [{x_min:.1}, {x_max:.1}] m at {spacing:.3e} m spacing would need \
+                    "the seabed over [{x_min:.3e}, {x_max:.3e}] m at {spacing:.3e} m spacing would need \
                      {n:.3e} points (limit {MAX_POINTS}); use longer wavelengths or a shorter run"
                 )));
             }
@@ -285,7 +285,8 @@ impl Seabed {
                 let n = intervals(wavelength_min / 16.0)?;
                 let dx = (x_max - x_min) / n as f64;
                 // Each sinusoid advances by a rotation on the uniform grid: one sin/cos per
-                // component instead of one per point (the rounding drift stays near 1e-13).
+                // component instead of one per point (the rounding drift grows with the number
+                // of points: about 1e-13 m at 10^4, 1e-10 m at the 4 M limit).
                 let mut phasors: Vec<[f64; 4]> = comps
                     .iter()
                     .map(|&(k, p)| {
@@ -380,6 +381,8 @@ impl Seabed {
         half_width: f64,
         range_max: f64,
     ) -> Option<f64> {
+        // A pitch far beyond the linear range can turn the axis past the horizontal.
+        let axis = (axis + PI).rem_euclid(2.0 * PI) - PI;
         let (lo_angle, hi_angle) = (axis - half_width, axis + half_width);
         // Inside the cone: angle >= lo (cross(v, d_lo) >= 0) and angle <= hi (cross(d_hi, v) >= 0).
         let (dl, dh) = (
