@@ -95,6 +95,8 @@ def test_bad_run_settings_are_typed_errors(design):
         follow(design, Seabed.sinusoid(0.1, 1e-9), altitude=2, duration=10)
     with pytest.raises(BottomFollowingError, match="points"):
         Seabed.random(0.5, wavelength_min=1e-300, wavelength_max=1.0).points(0.0, 10.0)
+    with pytest.raises(BottomFollowingError, match="above the surface"):
+        follow(design, Seabed.flat(1.0), altitude=2, duration=10)
     with pytest.raises(BottomFollowingError, match="seed"):
         follow(design, flat, altitude=2, duration=10, seed=-1)
     with pytest.raises(BottomFollowingError, match="at least one step"):

@@ -308,6 +308,7 @@ impl Plan {
                 let (lo, hi) = spec.seabed_range();
                 spec.validate(&probe)
                     .and_then(|_| Seabed::new(&spec.profile, lo, hi))
+                    .and_then(|seabed| spec.start_depth(&seabed))
                     .map_err(|e| CoreError::sweep(e.message))?;
             }
             _ => {}

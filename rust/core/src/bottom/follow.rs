@@ -221,6 +221,20 @@ impl Follow {
         (-nominal - reach, 4.0 * nominal + reach)
     }
 
+    /// Depth `z0` at which the run starts (the linearisation depth), above the bottom at x = 0.
+    pub fn start_depth(&self, seabed: &Seabed) -> Result<f64, CoreError> {
+        let z0 = seabed.depth(0.0) - self.initial_altitude;
+        if z0 < 0.0 {
+            return Err(CoreError::bottom(format!(
+                "the seabed at x = 0 is {} m deep, less than the initial altitude {} m: the \
+                 vehicle would start above the surface",
+                seabed.depth(0.0),
+                self.initial_altitude
+            )));
+        }
+        Ok(z0)
+    }
+
     pub fn steps(&self) -> usize {
         (self.duration / self.dt).round().max(1.0) as usize
     }
@@ -249,10 +263,12 @@ pub fn follow(
     spec.validate(cl)?;
     let (lo, hi) = spec.seabed_range();
     let seabed = Seabed::new(&spec.profile, lo, hi)?;
+    let z0 = spec.start_depth(&seabed)?;
     let x0 = vec![0.0; cl.n];
     let job = Run {
         spec,
         seabed: &seabed,
+        z0,
         recording,
     };
     Ok(integrate(cl, spec.dt, &x0, job))
@@ -261,6 +277,8 @@ pub fn follow(
 struct Run<'a> {
     spec: &'a Follow,
     seabed: &'a Seabed,
+    /// Depth of the linearisation (the start).
+    z0: f64,
     recording: Option<&'a mut FollowRecording>,
 }
 
@@ -296,6 +314,7 @@ impl Integration for Run<'_> {
         let Run {
             spec,
             seabed,
+            z0,
             mut recording,
         } = self;
         let (m, p) = (s.inputs(), s.references());
@@ -303,7 +322,6 @@ impl Integration for Run<'_> {
         let alt = &spec.altimeter;
         let half_width = 0.5 * alt.beam_width;
         let (h, n_steps) = (spec.dt, spec.steps());
-        let z0 = seabed.depth(0.0) - spec.initial_altitude;
         let mut rng = ChaCha8Rng::seed_from_u64(spec.seed);
         let mut estimator = BottomEstimator::new(spec.estimator.clone());
         let mut guidance = ReferenceGenerator::new(spec.guidance.clone(), z0);
