@@ -228,11 +228,6 @@ class Seabed:
         return np.interp(xs, px, ph)
 
 
-def _checked(part: str, config: dict[str, Any]) -> dict[str, Any]:
-    _core.check_config(part, config)
-    return config
-
-
 @dataclass(frozen=True)
 class Altimeter:
     """Down-looking acoustic altimeter (defaults: one 6 degree beam, 0.3-30 m, 3 cm, 10 Hz).
@@ -266,22 +261,20 @@ class Altimeter:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "tilts_deg", tuple(float(t) for t in self.tilts_deg))
-        self._config()
+        # Checked where it is set; `follow` checks the whole run again in the core.
+        _core.check_config("altimeter", self._config())
 
     def _config(self) -> dict[str, Any]:
-        return _checked(
-            "altimeter",
-            {
-                "tilts": [math.radians(t) for t in self.tilts_deg],
-                "beam_width": math.radians(self.beam_width_deg),
-                "range_min": float(self.range_min),
-                "range_max": float(self.range_max),
-                "noise_std": float(self.noise_std),
-                "rate": float(self.rate),
-                "dropout": float(self.dropout),
-                "outlier": float(self.outlier),
-            },
-        )
+        return {
+            "tilts": [math.radians(t) for t in self.tilts_deg],
+            "beam_width": math.radians(self.beam_width_deg),
+            "range_min": float(self.range_min),
+            "range_max": float(self.range_max),
+            "noise_std": float(self.noise_std),
+            "rate": float(self.rate),
+            "dropout": float(self.dropout),
+            "outlier": float(self.outlier),
+        }
 
 
 @dataclass(frozen=True)
@@ -319,13 +312,13 @@ class BottomEstimator:
     lost_after: float = 1.0
 
     def __post_init__(self) -> None:
-        self._config(Altimeter())
+        _core.check_config("estimator", self._config(Altimeter()))
 
     def _config(self, altimeter: Altimeter) -> dict[str, Any]:
         cfg = asdict(self)
         if self.range_std is None:
             cfg["range_std"] = max(altimeter.noise_std, 0.01)
-        return _checked("estimator", cfg)
+        return cfg
 
 
 @dataclass(frozen=True)
@@ -358,22 +351,19 @@ class ReferenceGenerator:
     rate: float = 10.0
 
     def __post_init__(self) -> None:
-        self._config(self.min_altitude + 1.0)
+        _core.check_config("guidance", self._config(self.min_altitude + 1.0))
 
     def _config(self, altitude: float) -> dict[str, Any]:
-        return _checked(
-            "guidance",
-            {
-                "altitude": float(altitude),
-                "min_altitude": float(self.min_altitude),
-                "look_ahead": float(self.look_ahead),
-                "max_pitch": math.radians(self.max_pitch_deg),
-                "max_pitch_rate": math.radians(self.max_pitch_rate_deg),
-                "max_depth_rate": float(self.max_depth_rate),
-                "time_constant": float(self.time_constant),
-                "rate": float(self.rate),
-            },
-        )
+        return {
+            "altitude": float(altitude),
+            "min_altitude": float(self.min_altitude),
+            "look_ahead": float(self.look_ahead),
+            "max_pitch": math.radians(self.max_pitch_deg),
+            "max_pitch_rate": math.radians(self.max_pitch_rate_deg),
+            "max_depth_rate": float(self.max_depth_rate),
+            "time_constant": float(self.time_constant),
+            "rate": float(self.rate),
+        }
 
 
 @dataclass(frozen=True)
