@@ -187,3 +187,76 @@ def test_step_at_time_zero_is_a_change():
     m = tr.metrics().outputs["x"]
     assert m["rise_time"] == pytest.approx(0.5 * np.log(9), abs=1e-3)
     assert m["overshoot"] == pytest.approx(0.0, abs=1e-9)
+
+
+# -- bad allocations and grids are typed errors (review defects 4-6) ------------------------
+
+_NAN_ALLOCATION_RUN = """
+import numpy as np, mares_ea as ea
+from mares_ea import mares
+P = np.array(mares.thruster_saturation().allocation)
+P[0, 0] = np.nan
+sat = ea.Saturation((-10.0,) * 4, (10.0,) * 4, P)  # past the constructor's own check
+d = mares.paper_design()
+sc = mares.scenario("slope")
+for call in (
+    lambda: ea.simulate(d, None, sc.reference, sc.t_final, saturation=sat),
+    lambda: ea.monte_carlo(d, mares.uncertainty(0.1), scenario="slope", n_samples=2, seed=0,
+                           saturation=sat),
+):
+    try:
+        call()
+    except ValueError as e:
+        print(type(e).__name__, e)
+"""
+
+
+def test_nan_allocation_is_an_error_not_a_hang():
+    # In a subprocess with a time limit: the old pseudo-inverse looped forever on NaN with the
+    # GIL held, which no in-process timeout can interrupt.
+    import subprocess
+    import sys
+
+    out = subprocess.run(
+        [sys.executable, "-c", _NAN_ALLOCATION_RUN],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=True,
+    ).stdout.splitlines()
+    assert len(out) == 2 and all("NaN" in line for line in out), out
+
+
+@pytest.mark.parametrize(
+    ("allocation", "match_"),
+    [
+        (np.zeros((3, 0)), "non-empty|at least 3 actuators"),
+        (np.array([[1.0, np.inf], [0.0, 1.0]]), "NaN or Inf"),
+        (np.array([[1.0, 1.0], [1.0, 1.0]]), "full row rank"),
+        (np.ones((3, 2)), "at least 3 actuators"),
+    ],
+)
+@pytest.mark.parametrize("checked", [True, False], ids=["constructor", "core"])
+def test_bad_allocation_is_a_simulation_error(allocation, match_, checked):
+    # The constructor refuses what it can see; the core refuses the rest, and everything
+    # when the Saturation is built by hand.
+    m, q = allocation.shape
+    plant = LinearPlant(-np.eye(m), np.eye(m))
+    with pytest.raises(SimulationError, match=match_):
+        if checked:
+            sat = Saturation.actuators(allocation, 1.0)
+        else:
+            sat = Saturation((-1.0,) * q, (1.0,) * q, allocation)
+        simulate(plant, np.zeros((m, m)), None, 1.0, saturation=sat)
+
+
+def test_huge_grids_are_simulation_errors_from_every_entry_point():
+    design = mares.paper_design()
+    with pytest.raises(SimulationError, match="too many"):
+        simulate(design, None, None, 1e300, dt=1e-10)
+    p = design.plant
+    args = (p.A, p.B, p.G, p.E, design.K, [[]] * p.n_outputs, 0.01)
+    with pytest.raises(SimulationError, match="GiB"):
+        ea._core.simulate(*args, 2**64 - 1, [0.0] * p.n_states)
+    with pytest.raises(SimulationError, match="n_steps must be an integer"):
+        ea._core.simulate(*args, 2**70, [0.0] * p.n_states)

@@ -101,7 +101,7 @@ class SweepPlan:
         method: str = "cls",
         references: list[list[_Component]] | None = None,
         dt: float = 0.01,
-        n_steps: int = 0,
+        n_steps: int | None = None,
         follow: tuple[
             dict[str, Any],
             dict[str, Any],

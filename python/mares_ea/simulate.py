@@ -60,9 +60,21 @@ class Saturation:
     def actuators(cls, allocation: ArrayLike, limit: ArrayLike) -> Saturation:
         """Bounds ``|f_a| <= limit`` on the actuators of ``u = allocation @ f``."""
         P = np.array(allocation, dtype=float)
-        if P.ndim != 2:
-            raise SimulationError(f"allocation must be 2-D (inputs x actuators), got {P.shape}")
-        lim = np.broadcast_to(np.asarray(limit, dtype=float), (P.shape[1],))
+        if P.ndim != 2 or P.size == 0:
+            raise SimulationError(
+                f"allocation must be a non-empty 2-D array (inputs x actuators), got {P.shape}"
+            )
+        if not np.all(np.isfinite(P)):
+            raise SimulationError("allocation contains NaN or Inf; pass finite values")
+        try:
+            lim = np.broadcast_to(np.asarray(limit, dtype=float), (P.shape[1],))
+        except ValueError:
+            raise SimulationError(
+                f"limit must be a number or one value per actuator ({P.shape[1]}), "
+                f"got shape {np.shape(limit)}"
+            ) from None
+        if not np.all(lim >= 0):
+            raise SimulationError(f"actuator limits must be >= 0 (no NaN), got {lim.tolist()}")
         return cls(tuple((-lim).tolist()), tuple(lim.tolist()), P)
 
 
@@ -270,9 +282,10 @@ def simulate(
             isinstance(value, (int, float, np.floating)) and math.isfinite(value) and value > 0
         ):
             raise SimulationError(f"{name} must be a positive finite number, got {value!r}")
-    n_steps = math.ceil(t_final / dt - 1e-9)
-    if n_steps > 2**40:
-        raise SimulationError(f"t_final / dt = {t_final / dt:.3g} steps is too many; increase dt")
+    steps = t_final / dt  # inf when the ratio overflows
+    if not steps <= 2**40:
+        raise SimulationError(f"t_final / dt = {steps:.3g} steps is too many; increase dt")
+    n_steps = math.ceil(steps - 1e-9)
     x0v = np.zeros(n) if x0 is None else np.array(x0, dtype=np.float64).reshape(-1)
     if x0v.shape != (n,) or not np.all(np.isfinite(x0v)):
         raise SimulationError(f"x0 must be {n} finite values")

@@ -28,7 +28,8 @@ pub const MAX_RECORDING_BYTES: u64 = 2 << 30;
 
 /// Bytes of a recorded trajectory (`t`, `x`, `u`, `u_commanded`, `r`, `y`) of `n_steps` steps.
 pub fn recording_bytes(n_steps: u64, n: u64, m: u64, p: u64) -> u64 {
-    (n_steps + 1)
+    n_steps
+        .saturating_add(1)
         .saturating_mul(1 + n + 2 * m + 2 * p)
         .saturating_mul(8)
 }
@@ -55,6 +56,11 @@ pub enum Saturation {
 
 impl Saturation {
     /// Allocation saturation from `P` (`m x q`, column-major) and actuator bounds.
+    ///
+    /// `P` must be finite with full row rank (`q >= m`, every input reachable). The
+    /// minimum-norm allocation is then `P^+ = P^T (P P^T)^-1`, computed by a Cholesky
+    /// factorisation: a direct method, so no input can make it iterate without end (an SVD
+    /// would, on NaN).
     pub fn allocation(
         m: usize,
         alloc: Vec<f64>,
@@ -67,16 +73,32 @@ impl Saturation {
                 "allocation matrix must be {m} x {q} (inputs x actuators) with {q} bounds"
             )));
         }
+        if q < m {
+            return Err(CoreError::simulation(format!(
+                "the allocation matrix is {m} x {q}: {m} inputs need at least {m} actuators \
+                 (one column per actuator)"
+            )));
+        }
+        if alloc.iter().any(|v| !v.is_finite()) {
+            return Err(CoreError::non_finite(
+                crate::ErrorKind::Simulation,
+                "the allocation matrix",
+            ));
+        }
         check_bounds(&lo, &hi, "actuator")?;
         let p = DMatrix::from_column_slice(m, q, &alloc);
-        let pinv = p
-            .clone()
-            .pseudo_inverse(1e-12)
-            .map_err(|e| CoreError::simulation(format!("allocation matrix: {e}")))?;
-        if (&p * &pinv - DMatrix::identity(m, m)).amax() > 1e-9 {
-            return Err(CoreError::simulation(
-                "the allocation matrix must have full row rank (every input reachable by the actuators)",
-            ));
+        let rank_deficient = || {
+            CoreError::simulation(
+                "the allocation matrix must have full row rank (every input reachable by the \
+                 actuators); check for an input no actuator drives",
+            )
+        };
+        let gram = (&p * p.transpose()).cholesky().ok_or_else(rank_deficient)?;
+        let pinv = p.transpose() * gram.inverse();
+        if !pinv.iter().all(|v| v.is_finite())
+            || (&p * &pinv - DMatrix::identity(m, m)).amax() > 1e-9
+        {
+            return Err(rank_deficient());
         }
         Ok(Saturation::Allocation {
             alloc,
@@ -804,6 +826,34 @@ mod tests {
         };
         let s = simulate(&cl, &refs, &opts, None, &mut acc).unwrap();
         assert!(s.diverged && s.samples < 10_001);
+    }
+
+    #[test]
+    fn bad_allocations_are_errors_not_hangs_or_panics() {
+        let bounds = |q: usize| (vec![-1.0; q], vec![1.0; q]);
+        let (lo, hi) = bounds(4);
+        let mut p = vec![
+            1.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.45, 0.0, 1.0, -0.45,
+        ];
+        p[0] = f64::NAN;
+        let e = Saturation::allocation(3, p, lo.clone(), hi.clone()).unwrap_err();
+        assert!(e.message.contains("NaN"), "{}", e.message);
+        let inf = vec![f64::INFINITY; 12];
+        assert!(Saturation::allocation(3, inf, lo.clone(), hi.clone()).is_err());
+        // No actuators at all, and fewer actuators than inputs.
+        assert!(Saturation::allocation(3, vec![], vec![], vec![]).is_err());
+        let (lo2, hi2) = bounds(2);
+        assert!(Saturation::allocation(3, vec![1.0; 6], lo2, hi2).is_err());
+        // Rank deficient: the third input (row) is reached by no actuator.
+        let flat = vec![1.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 0.0];
+        let e = Saturation::allocation(3, flat, lo, hi).unwrap_err();
+        assert!(e.message.contains("full row rank"), "{}", e.message);
+    }
+
+    #[test]
+    fn recording_size_saturates_instead_of_wrapping() {
+        assert_eq!(recording_bytes(u64::MAX, 7, 3, 2), u64::MAX);
+        assert!(recording_bytes(u64::MAX - 1, 1, 1, 1) > MAX_RECORDING_BYTES);
     }
 
     #[test]

@@ -50,6 +50,17 @@ pub fn complex_vec(a: &PyReadonlyArray1<'_, Complex64>) -> PyResult<Vec<Complex>
         .collect())
 }
 
+/// A count from a Python integer. A negative or too large one becomes the caller's typed
+/// error (`err`) naming the argument, rather than pyo3's `OverflowError`.
+pub fn count(obj: &Bound<'_, PyAny>, what: &str, err: fn(String) -> PyErr) -> PyResult<usize> {
+    obj.extract::<usize>().map_err(|_| {
+        err(format!(
+            "{what} must be an integer in [0, {}], got {obj}",
+            usize::MAX
+        ))
+    })
+}
+
 pub fn vec_f64(a: &PyReadonlyArray1<'_, f64>) -> PyResult<Vec<f64>> {
     check_aligned(a.is_aligned())?;
     Ok(a.as_array().to_vec())

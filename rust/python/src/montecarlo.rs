@@ -10,7 +10,7 @@ use mares_ea_core::reference::GridReference;
 use mares_ea_core::simulate::Saturation;
 
 use crate::bottom;
-use crate::convert::{col_major, col_major_complex, complex_vec};
+use crate::convert::{col_major, col_major_complex, complex_vec, count};
 use crate::eigenstructure::parse_method;
 use crate::simulate::{signal, Component};
 use crate::{to_py_err, SweepError};
@@ -87,7 +87,7 @@ impl SweepPlan {
     #[pyo3(signature = (
         distributions, seed, a_aug, g, e, *, model="mares", model_a=None, model_b=None,
         entries=Vec::new(), k=None, eigenvalues=None, desired=None, weights=None, method="cls",
-        references=None, dt=0.01, n_steps=0, follow=None, saturation=None, divergence_limit=1e10
+        references=None, dt=0.01, n_steps=None, follow=None, saturation=None, divergence_limit=1e10
     ))]
     #[allow(clippy::too_many_arguments)]
     fn new(
@@ -107,11 +107,12 @@ impl SweepPlan {
         method: &str,
         references: Option<Vec<Vec<Component>>>,
         dt: f64,
-        n_steps: usize,
+        n_steps: Option<&Bound<'_, PyAny>>,
         follow: Option<FollowSpec<'_>>,
         saturation: Option<SaturationSpec<'_>>,
         divergence_limit: f64,
     ) -> PyResult<Self> {
+        let n_steps = n_steps.map_or(Ok(0), |n| count(n, "n_steps", SweepError::new_err))?;
         let model = match (model, model_a, model_b) {
             ("mares", _, _) => Model::Mares,
             ("entries", Some(a), Some(b)) => {

@@ -14,7 +14,7 @@ use mares_ea_core::simulate::{
     MAX_RECORDING_BYTES,
 };
 
-use crate::convert::{col_major, vec_f64};
+use crate::convert::{col_major, count, vec_f64};
 use crate::{to_py_err, SimulationError};
 
 /// One component of a reference: `(times, left, right, tail_slope)`.
@@ -142,13 +142,14 @@ pub fn simulate<'py>(
     k: PyReadonlyArray2<'py, f64>,
     references: Vec<Vec<Component>>,
     dt: f64,
-    n_steps: usize,
+    n_steps: &Bound<'py, PyAny>,
     x0: Vec<f64>,
     bounds: Option<(Vec<f64>, Vec<f64>)>,
     allocation: Option<PyReadonlyArray2<'py, f64>>,
     lag: Option<Vec<f64>>,
     divergence_limit: f64,
 ) -> PyResult<Bound<'py, PyDict>> {
+    let n_steps = count(n_steps, "n_steps", SimulationError::new_err)?;
     let cl = closed_loop([&a, &b, &g, &e, &k], bounds, allocation, lag)?;
     let (n, m, p) = (cl.n, cl.m, cl.p);
     cl.validate().map_err(to_py_err)?;
