@@ -319,3 +319,110 @@ def test_half_open_truncated_normal(design):
     unc = Uncertainty({"m33": TruncatedNormal(62.25, 30.0, 40.0, np.inf)})
     p = monte_carlo(design, unc, n_samples=500, seed=0).parameters[:, 1]
     assert p.min() >= 40.0 and p.max() > 62.25
+
+
+# -- the summary tells the truth (review defects 1-3) ---------------------------------------
+
+
+def _result(metrics: dict[str, list[float]], **flags: list[float]) -> SweepResult:
+    """A hand-made SweepResult: every sample physical, designed, stable unless flagged."""
+    n = len(next(iter(metrics.values())))
+    base = {"valid": [1.0] * n, "design_ok": [1.0] * n, "stable": [1.0] * n, "diverged": [0.0] * n}
+    base.update(flags)
+    m = {k: np.asarray(v, dtype=float) for k, v in {**base, **metrics}.items()}
+    m.setdefault("spectral_abscissa", np.full(n, -1.0))
+    m.setdefault("min_damping", np.full(n, 1.0))
+    return SweepResult(np.zeros((n, 0)), (), m, np.zeros((n, 0), complex), {})
+
+
+def test_summary_quantiles_count_never_as_a_value():
+    inf = np.inf
+    r = _result({"settling_time_z": [3.0, inf, inf, 5.0, inf]})
+    st = r.summary().statistics["settling_time_z"]
+    assert st["median"] == inf and st["max"] == inf and st["worst"] == inf
+    assert st["min"] == 3.0 and st["q05"] == pytest.approx(3.4)
+    assert st["n_inf"] == 3 and st["fraction_inf"] == pytest.approx(0.6)
+    assert int(st["worst_index"]) in (1, 2, 4)
+    # A metric that never has a finite value is still reported, not dropped.
+    never = _result({"settling_time_z": [inf, inf]}).summary()
+    assert never.statistics["settling_time_z"]["median"] == inf
+    assert never.probability_settled["settling_time_z"] == 0.0
+
+
+def test_summary_probabilities_count_failed_runs_as_failures():
+    # 2 usable (one settled, one not), 2 diverged, 1 unstable, 1 non-physical.
+    nan = np.nan
+    r = _result(
+        {
+            "settling_time_z": [2.0, np.inf, nan, nan, 4.0, nan],
+            "overshoot_z": [0.0, 5.0, nan, nan, 0.0, nan],
+        },
+        diverged=[0, 0, 1, 1, 0, 0],
+        stable=[1, 1, 1, 1, 0, 1],
+        valid=[1, 1, 1, 1, 1, 0],
+    )
+    s = r.summary()
+    assert (s.n_physical, s.n_usable, s.n_diverged, s.n_unstable, s.n_invalid) == (5, 2, 2, 1, 1)
+    assert s.n_failed == 3
+    assert s.probability_settled["settling_time_z"] == pytest.approx(1 / 5)
+    assert s.probability_no_overshoot["overshoot_z"] == pytest.approx(1 / 5)
+    assert s.probability_stable == pytest.approx(4 / 5)
+    text = str(s)
+    assert "over 5 physical samples" in text and "excluded as non-physical: 1" in text
+    assert "among stable samples" not in text
+
+
+def test_worst_case_follows_each_metrics_direction():
+    r = _result(
+        {
+            "min_altitude": [1.699, 0.345, 1.2],
+            "distance": [60.0, 20.0, 40.0],
+            "steady_state_error_z": [0.1, -0.3, 0.2],
+            "overshoot_z": [1.0, 0.0, 9.0],
+            "hit_bottom": [0.0, 1.0, 0.0],
+        }
+    )
+    st = r.summary().statistics
+    assert st["min_altitude"]["worst_index"] == 1 and st["min_altitude"]["worst"] == 0.345
+    assert st["distance"]["worst_index"] == 1
+    assert st["steady_state_error_z"]["worst_index"] == 1
+    assert st["overshoot_z"]["worst_index"] == 2
+    assert r.to_pandas().attrs["worse"]["min_altitude"] == "lower"
+    assert ea.montecarlo.worse("saturated_fraction_X") == "higher"
+    with pytest.raises(KeyError, match="declares no worse direction"):
+        ea.montecarlo.worse("no_such_metric")
+
+
+def test_every_sweep_column_declares_its_worse_direction(design):
+    redesign = monte_carlo(
+        design, mares.uncertainty(0.1), scenario="slope", n_samples=3, seed=0, mode="redesign"
+    )
+    for name in redesign.metrics:
+        if name not in ("valid", "design_ok", "stable", "diverged"):
+            assert ea.montecarlo.worse(name) in ("higher", "lower", "magnitude")
+
+
+def test_thruster_limited_slope_summary_is_not_flattering(design):
+    # The review's case, smaller: most samples never settle in depth with the 10 N thrusters.
+    r = monte_carlo(
+        design,
+        mares.uncertainty(0.2),
+        scenario="slope",
+        n_samples=200,
+        seed=0,
+        saturation="thrusters",
+        divergence_limit=12,
+    )
+    s = r.summary()
+    m = r.metrics
+    physical = m["valid"] == 1
+    settled = r.usable() & np.isfinite(m["settling_time_z"])
+    assert s.probability_settled["settling_time_z"] == settled.sum() / physical.sum()
+    assert s.n_diverged > 0
+    st = s.statistics["settling_time_z"]
+    values = m["settling_time_z"][r.usable()]
+    # Independently: "never" as a huge finite time, so numpy's quantile stays defined.
+    for key, q in (("q05", 0.05), ("median", 0.5), ("q95", 0.95)):
+        expected = np.quantile(np.where(np.isinf(values), 1e300, values), q)
+        assert st[key] == (np.inf if expected > 1e290 else pytest.approx(expected))
+    assert st["n_inf"] == int(np.isinf(values).sum())

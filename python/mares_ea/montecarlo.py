@@ -48,6 +48,8 @@ MAX_TABLE_BYTES = 8 * 2**30
 """Largest result table a sweep allocates (about 17 million samples with a scenario)."""
 NO_OVERSHOOT_TOLERANCE = 0.1
 """Overshoot below this (% of the reference change) counts as none in summaries."""
+_FLAGS = frozenset({"stable", "valid", "design_ok", "diverged"})
+"""Per-sample flags, not metrics: they have no statistics and no worse direction."""
 
 
 # -- distributions --------------------------------------------------------------------------
@@ -311,9 +313,10 @@ def monte_carlo(
     Ctrl-C stops the sweep at the end of the current chunk (about a second at the default
     chunk size) and raises ``KeyboardInterrupt``; no worker threads are left running.
     Samples whose parameters are not physical (a mass, inertia or lever arm <= 0, possible
-    with normal distributions) are flagged ``valid = False`` and have NaN metrics; they, and
-    samples whose redesign failed or whose simulation diverged, are excluded from the
-    statistics of :meth:`SweepResult.summary`, which reports their counts.
+    with normal distributions) are flagged ``valid = False`` and have NaN metrics; they are
+    excluded from every probability of :meth:`SweepResult.summary`. A physical sample whose
+    redesign failed, whose linear closed loop is unstable or whose simulation diverged counts
+    there as failing every criterion (see :class:`SweepSummary`).
     """
     from . import mares
 
@@ -458,6 +461,12 @@ def monte_carlo(
     result = SweepResult._from_table(
         table, layout, design, uncertainty, sc, mode, int(seed), saturation
     )
+    if "n_steps" in spec:
+        grid = np.arange(spec["n_steps"] + 1) * dt
+        result.info["reference_changes"] = {
+            name: bool(np.ptp(np.append(sc.reference[name](grid), sc.reference[name](0.0, "left"))))
+            for name in plant.output_names
+        }
     for i in keep:
         result.trajectories[i] = _resimulate(
             result, i, design, mode, sc, saturation, divergence_limit
@@ -511,17 +520,6 @@ def _run_dask(spec, chunks, table, client, workers, bar) -> None:
 # -- results --------------------------------------------------------------------------------
 
 
-def _strike_probability(
-    m: Mapping[str, NDArray[np.float64]], usable: NDArray[np.bool_]
-) -> float | None:
-    """P(hit_bottom) over the usable samples of a bottom-following sweep (None otherwise)."""
-    if "hit_bottom" not in m:
-        return None
-    hit = m["hit_bottom"][usable]
-    hit = hit[np.isfinite(hit)]
-    return float(np.mean(hit == 1)) if hit.size else None
-
-
 def _metric_names(plant: LinearPlant, follows: bool = False) -> list[str]:
     """Names of the scenario metric columns, in the engine's order."""
     if follows:
@@ -535,19 +533,122 @@ def _metric_names(plant: LinearPlant, follows: bool = False) -> list[str]:
     ]
 
 
+Worse = Literal["higher", "lower", "magnitude"]
+
+METRIC_WORSE: dict[str, Worse] = {
+    # spectrum and design
+    "spectral_abscissa": "higher",
+    "min_damping": "lower",
+    "condition_number": "higher",
+    "max_residual": "higher",
+    "residual": "higher",
+    # tracking runs, per output (suffix _<output>) and per input (suffix _<input>)
+    "overshoot": "higher",
+    "undershoot": "higher",
+    "rise_time": "higher",
+    "settling_time": "higher",
+    "steady_state_error": "magnitude",
+    "max_error": "higher",
+    "ramp_end_error": "magnitude",
+    "peak": "higher",
+    "saturated_fraction": "higher",
+    # bottom following
+    "altitude_error_rms": "higher",
+    "altitude_error_max": "higher",
+    "min_altitude": "lower",
+    "hit_bottom": "higher",
+    "strike_time": "lower",
+    "pitch_error_rms": "higher",
+    "pitch_error_max": "higher",
+    "echoes": "lower",
+    "accepted": "lower",
+    "rejected": "higher",
+    "restarts": "higher",
+    "dropouts": "higher",
+    "outliers": "higher",
+    "outliers_rejected": "lower",
+    "lost_time": "higher",
+    "safety_time": "higher",
+    "distance": "lower",
+    "off_profile_time": "higher",
+}
+"""Which direction of each metric is worse: the one table the summary's worst cases,
+:meth:`SweepResult.plot_histogram` and :meth:`SweepResult.to_pandas` (``attrs["worse"]``)
+use. Keys are metric names without their ``_<output>``/``_<input>``/``_v<k>`` suffix;
+``"magnitude"`` means a larger ``|value|`` is worse (signed errors)."""
+
+
+def worse(metric: str) -> Worse:
+    """Which direction of ``metric`` (a sweep column name) is worse, from :data:`METRIC_WORSE`.
+
+    Raises ``KeyError`` for a metric the table does not declare.
+
+    >>> worse("min_altitude"), worse("settling_time_z"), worse("steady_state_error_theta")
+    ('lower', 'higher', 'magnitude')
+    """
+    if metric in METRIC_WORSE:
+        return METRIC_WORSE[metric]
+    bases = [b for b in METRIC_WORSE if metric.startswith(b + "_")]
+    if not bases:
+        raise KeyError(f"metric {metric!r} declares no worse direction (see METRIC_WORSE)")
+    return METRIC_WORSE[max(bases, key=len)]
+
+
+def _quantiles(values: NDArray[np.float64], qs: Sequence[float]) -> list[float]:
+    """Linear-interpolation quantiles (numpy's default) that treat +/-inf as values.
+
+    ``np.quantile`` interpolates ``a + (inf - a) * 0`` into NaN; here a quantile that falls
+    on a finite sample stays finite and one that reaches into the infinite ones is infinite.
+    """
+    v = np.sort(values)
+    out = []
+    for q in qs:
+        h = (v.size - 1) * q
+        lo, hi = math.floor(h), math.ceil(h)
+        a, b, frac = v[lo], v[hi], h - lo
+        if frac == 0 or a == b:
+            out.append(float(a))
+        elif math.isinf(a) or math.isinf(b):
+            out.append(float(b) if math.isinf(b) else float(a))
+        else:
+            out.append(float(a + (b - a) * frac))
+    return out
+
+
 @dataclass(frozen=True)
 class SweepSummary:
-    """Probability of stability and per-metric statistics over the usable samples.
+    """What a sweep says about the controller: probabilities, counts and statistics.
 
-    ``probability_stable`` is over physical, designed samples and refers to the eigenvalues of
-    the *linear* closed loop; with saturation the loop is nonlinear, and
-    ``probability_settled`` (the fraction of usable samples whose output ends within the 2 %
-    band of its final reference) is the meaningful check. Overshoot probabilities skip outputs
-    whose reference does not change (overshoot undefined). ``probability_strike`` (bottom
-    following sweeps only) is the fraction of usable samples whose vehicle reached the bottom.
+    Denominators
+        Every probability is over the ``n_physical`` samples whose parameters are physical
+        (``valid``); the ``n_invalid`` non-physical ones (a mass, inertia or lever arm <= 0,
+        or a bottom-following run the sample cannot fly) are excluded. A physical sample
+        whose redesign failed, whose linear closed loop is unstable or whose run diverged
+        (``n_failed = n_design_failed + n_unstable + n_diverged``) counts as failing every
+        criterion: not stable, not settled, overshooting, and (bottom following) a strike.
+    ``probability_stable``
+        The closed-loop eigenvalues of the *linear* loop in the open left half-plane. With
+        saturation the loop is nonlinear and ``probability_settled`` is the meaningful check.
+    ``probability_no_overshoot[overshoot_<o>]``
+        Overshoot of output ``o`` below :data:`NO_OVERSHOOT_TOLERANCE` (% of the reference
+        change of the final transition); only for outputs whose reference changes.
+    ``probability_settled[settling_time_<o>]``
+        Output ``o`` inside its 2 % band by the end of the run; only for outputs whose
+        reference changes.
+    ``probability_strike``
+        Bottom-following sweeps: the vehicle reached the bottom (or the run failed).
+    ``statistics[metric]``
+        Over the ``n_usable`` samples (physical, designed, stable, not diverged; the
+        spectral metrics over all physical, designed samples): ``min``, ``q05``, ``median``,
+        ``q95``, ``max`` (infinite values, such as a settling time that never came, count as
+        values), ``n`` (samples with a defined value; NaN, e.g. the strike time of a run that
+        never struck, is left out), ``n_inf`` and ``fraction_inf`` (infinite values among
+        them), ``worst`` and ``worst_index`` (the worst sample in the direction
+        :func:`worse` declares for the metric).
     """
 
     n_samples: int
+    n_physical: int
     n_usable: int
     n_invalid: int
     n_design_failed: int
@@ -559,37 +660,75 @@ class SweepSummary:
     statistics: dict[str, dict[str, float]]
     probability_strike: float | None = None
 
+    @property
+    def n_failed(self) -> int:
+        """Physical samples counted as failing every criterion (design, stability, divergence)."""
+        return self.n_design_failed + self.n_unstable + self.n_diverged
+
     def __str__(self) -> str:
+        over = f"over {self.n_physical} physical samples"
         lines = [
-            f"samples: {self.n_samples}  (non-physical {self.n_invalid}, design failed "
-            f"{self.n_design_failed}, unstable {self.n_unstable}, diverged {self.n_diverged})",
-            f"P(stable) = {self.probability_stable:.4f}   (eigenvalues of the linear closed loop;"
-            " with saturation see P(settled))",
+            f"samples: {self.n_samples}; excluded as non-physical: {self.n_invalid}",
+            f"of the {self.n_physical} physical: design failed {self.n_design_failed}, "
+            f"unstable {self.n_unstable}, diverged {self.n_diverged} (each counted as failing "
+            f"every criterion below); usable {self.n_usable}",
+            f"P(stable) = {self.probability_stable:.4f}   ({over}; eigenvalues of the linear "
+            "closed loop; with saturation see P(settled))",
         ]
         for name, p in self.probability_no_overshoot.items():
             lines.append(
                 f"P(no overshoot in {name.removeprefix('overshoot_')}, < "
-                f"{NO_OVERSHOOT_TOLERANCE} %) = {p:.4f}   (among stable samples)"
+                f"{NO_OVERSHOOT_TOLERANCE} %) = {p:.4f}   ({over})"
             )
         for name, p in self.probability_settled.items():
             lines.append(
-                f"P({name.removeprefix('settling_time_')} settled within 2 % by the end) = {p:.4f}"
+                f"P({name.removeprefix('settling_time_')} settled within 2 % by the end) = "
+                f"{p:.4f}   ({over})"
             )
         if self.probability_strike is not None:
             lines.append(
-                f"P(bottom strike) = {self.probability_strike:.4f}   (among usable samples)"
+                f"P(bottom strike) = {self.probability_strike:.4f}   ({over}; a failed run "
+                "counts as a strike)"
             )
         lines.append("")
         lines.append(
-            f"{'metric':<28} {'min':>10} {'q05':>10} {'median':>10} {'q95':>10} {'max':>10}"
-            f" {'worst i':>8}"
+            f"statistics over the {self.n_usable} usable samples (inf = never; worst in the "
+            "direction each metric declares):"
         )
-        for name, s in self.statistics.items():
+        lines.append(
+            f"{'metric':<28} {'min':>10} {'q05':>10} {'median':>10} {'q95':>10} {'max':>10}"
+            f" {'inf':>7} {'worst':>10} {'worst i':>8}"
+        )
+        for name, st in self.statistics.items():
             lines.append(
-                f"{name:<28} {s['min']:10.4g} {s['q05']:10.4g} {s['median']:10.4g} "
-                f"{s['q95']:10.4g} {s['max']:10.4g} {int(s['worst_index']):>8}"
+                f"{name:<28} {st['min']:10.4g} {st['q05']:10.4g} {st['median']:10.4g} "
+                f"{st['q95']:10.4g} {st['max']:10.4g} {int(st['n_inf']):>7} "
+                f"{st['worst']:10.4g} {int(st['worst_index']):>8}"
             )
         return "\n".join(lines)
+
+
+def _statistics(values: NDArray[np.float64], index: NDArray[np.intp], direction: Worse):
+    """Statistics of one metric over the samples ``index`` (NaN left out), or None."""
+    defined = ~np.isnan(values)
+    if not defined.any():
+        return None
+    v, idx = values[defined], index[defined]
+    k = {"higher": np.argmax, "lower": np.argmin}.get(direction, lambda a: np.argmax(np.abs(a)))(v)
+    q05, median, q95 = _quantiles(v, (0.05, 0.5, 0.95))
+    n_inf = int(np.isinf(v).sum())
+    return {
+        "min": float(v.min()),
+        "q05": q05,
+        "median": median,
+        "q95": q95,
+        "max": float(v.max()),
+        "n": int(v.size),
+        "n_inf": n_inf,
+        "fraction_inf": n_inf / v.size,
+        "worst": float(v[k]),
+        "worst_index": int(idx[k]),
+    }
 
 
 @dataclass(frozen=True, eq=False)
@@ -696,72 +835,73 @@ class SweepResult:
         return (m["valid"] == 1) & (m["design_ok"] == 1) & (m["stable"] == 1) & (m["diverged"] == 0)
 
     def to_pandas(self) -> Any:
-        """A DataFrame: one row per sample, parameter columns then metric columns."""
+        """A DataFrame: one row per sample, parameter columns then metric columns.
+
+        ``df.attrs["worse"]`` maps each metric column to the direction that is worse
+        (:data:`METRIC_WORSE`).
+        """
         import pandas as pd
 
         data = {n: self.parameters[:, k] for k, n in enumerate(self.parameter_names)}
         data.update(self.metrics)
-        return pd.DataFrame(data)
+        df = pd.DataFrame(data)
+        df.attrs["worse"] = {name: worse(name) for name in self.metrics if name not in _FLAGS}
+        return df
+
+    def _changes(self, metric: str) -> bool:
+        """Whether the reference of ``metric``'s output changes (its relative metrics exist)."""
+        output = metric.removeprefix("overshoot_").removeprefix("settling_time_")
+        known = self.info.get("reference_changes", {})
+        if output in known:
+            return bool(known[output])
+        # Files saved before the flag: judge by the values.
+        return bool((~np.isnan(self.metrics[metric])).any())
 
     def summary(self) -> SweepSummary:
+        """Probabilities, counts and per-metric statistics; see :class:`SweepSummary`."""
         m = self.metrics
-        valid = (m["valid"] == 1) & (m["design_ok"] == 1)
-        stable = valid & (m["stable"] == 1)
+        physical = m["valid"] == 1
+        designed = physical & (m["design_ok"] == 1)
+        stable = designed & (m["stable"] == 1)
         usable = self.usable()
+        n_physical = int(physical.sum())
+
+        def probability(ok: NDArray[np.bool_]) -> float:
+            # ok is judged on the usable samples; every other physical sample failed.
+            return float((ok & usable).sum() / n_physical) if n_physical else math.nan
+
         stats: dict[str, dict[str, float]] = {}
-        skip = {"stable", "valid", "design_ok", "diverged"}
         for name, values in m.items():
-            if name in skip:
+            if name in _FLAGS:
                 continue
-            v = values[usable if name not in ("spectral_abscissa", "min_damping") else valid]
-            finite = np.isfinite(v)
-            if not finite.any():
-                continue
-            idx = np.flatnonzero(
-                usable if name not in ("spectral_abscissa", "min_damping") else valid
-            )
-            vf = v[finite]
-            # Worst: the largest abscissa, the smallest damping, the largest |value| otherwise
-            # (errors are signed).
-            if name == "spectral_abscissa":
-                k = int(np.argmax(vf))
-            elif name == "min_damping":
-                k = int(np.argmin(vf))
-            else:
-                k = int(np.argmax(np.abs(vf)))
-            worst = idx[finite][k]
-            stats[name] = {
-                "min": float(vf.min()),
-                "q05": float(np.quantile(vf, 0.05)),
-                "median": float(np.median(vf)),
-                "q95": float(np.quantile(vf, 0.95)),
-                "max": float(vf.max()),
-                "worst_index": float(worst),
-            }
+            over = designed if name in ("spectral_abscissa", "min_damping") else usable
+            st = _statistics(values[over], np.flatnonzero(over), worse(name))
+            if st is not None:
+                stats[name] = st
         no_os: dict[str, float] = {}
         settled: dict[str, float] = {}
-        for name in m:
-            # Overshoot is undefined (NaN) for an output whose reference does not change.
-            if name.startswith("overshoot_"):
-                v = m[name][usable]
-                if np.isfinite(v).any():
-                    no_os[name] = float(np.mean(v[np.isfinite(v)] < NO_OVERSHOOT_TOLERANCE))
-            if name.startswith("settling_time_"):
-                v = m[name][usable]
-                if (~np.isnan(v)).any():
-                    settled[name] = float(np.mean(np.isfinite(v[~np.isnan(v)])))
+        for name, values in m.items():
+            if name.startswith("overshoot_") and self._changes(name):
+                no_os[name] = probability(values < NO_OVERSHOOT_TOLERANCE)
+            if name.startswith("settling_time_") and self._changes(name):
+                settled[name] = probability(np.isfinite(values))
+        strike = None
+        if "hit_bottom" in m:
+            # A failed physical run counts as a strike: it did not stay clear of the bottom.
+            strike = 1.0 - probability(m["hit_bottom"] == 0)
         return SweepSummary(
             n_samples=self.n_samples,
+            n_physical=n_physical,
             n_usable=int(usable.sum()),
-            n_invalid=int((m["valid"] != 1).sum()),
-            n_design_failed=int(((m["valid"] == 1) & (m["design_ok"] != 1)).sum()),
-            n_unstable=int((valid & (m["stable"] != 1)).sum()),
+            n_invalid=int((~physical).sum()),
+            n_design_failed=int((physical & ~designed).sum()),
+            n_unstable=int((designed & ~stable).sum()),
             n_diverged=int((stable & (m["diverged"] == 1)).sum()),
-            probability_stable=float(stable.sum() / max(valid.sum(), 1)),
+            probability_stable=float(stable.sum() / n_physical) if n_physical else math.nan,
             probability_no_overshoot=no_os,
             probability_settled=settled,
             statistics=stats,
-            probability_strike=_strike_probability(m, usable),
+            probability_strike=strike,
         )
 
     # -- persistence ---------------------------------------------------------------------------
@@ -822,16 +962,24 @@ class SweepResult:
         return ax
 
     def plot_histogram(self, metric: str, ax: Any = None, bins: int = 50) -> Any:
-        """Histogram of one metric over the usable samples."""
+        """Histogram of one metric over the usable samples.
+
+        Infinite values ("never") cannot be binned; their count is given in the title. The
+        x label says which direction is worse (:data:`METRIC_WORSE`).
+        """
         import matplotlib.pyplot as plt
 
         if metric not in self.metrics:
             raise KeyError(f"unknown metric {metric!r}; available: {', '.join(self.metrics)}")
         ax = ax or plt.subplots(figsize=(6, 4))[1]
         v = self.metrics[metric][self.usable()]
+        v = v[~np.isnan(v)]
         ax.hist(v[np.isfinite(v)], bins=bins)
-        ax.set_xlabel(metric)
+        arrow = {"higher": "worse ->", "lower": "<- worse", "magnitude": "<- worse ->"}
+        ax.set_xlabel(f"{metric}   ({arrow[worse(metric)]})" if metric not in _FLAGS else metric)
         ax.set_ylabel("samples")
+        n_inf = int(np.isinf(v).sum())
+        ax.set_title(f"{v.size} usable samples" + (f", {n_inf} infinite (never)" if n_inf else ""))
         return ax
 
     def plot_scatter(self, metric: str, parameter: str, ax: Any = None) -> Any:
