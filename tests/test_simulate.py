@@ -260,3 +260,55 @@ def test_huge_grids_are_simulation_errors_from_every_entry_point():
         ea._core.simulate(*args, 2**64 - 1, [0.0] * p.n_states)
     with pytest.raises(SimulationError, match="n_steps must be an integer"):
         ea._core.simulate(*args, 2**70, [0.0] * p.n_states)
+
+
+def second_order(zeta, omega):
+    # y'' + 2 zeta omega y' + omega^2 y = omega^2 r, driven by the reference alone.
+    A = [[0.0, 1.0], [-(omega**2), -2 * zeta * omega]]
+    return LinearPlant(A, [[0.0], [0.0]], ["y", "v"], E=[[1.0, 0.0]], G=[[0.0], [omega**2]])
+
+
+def test_transient_metrics_are_those_of_the_final_transition():
+    # 0 -> 2 at 1 s, then -> 1 at 10 s: the first response has died out by 10 s, so the
+    # final transition is a unit step down from rest at 2, with the textbook overshoot.
+    zeta, omega = 0.7, 3.0
+    plant = second_order(zeta, omega)
+    ref = Reference.step(1.0, 2.0) + Reference.step(10.0, -1.0)
+    m = simulate(plant, [[0.0, 0.0]], ref, 25.0, dt=0.001).metrics().outputs["y"]
+    single = simulate(plant, [[0.0, 0.0]], Reference.step(1.0, 1.0), 16.0, dt=0.001)
+    s = single.metrics().outputs["y"]
+    textbook = 100 * np.exp(-np.pi * zeta / np.sqrt(1 - zeta**2))
+    assert m["overshoot"] == pytest.approx(textbook, rel=1e-4)
+    assert m["undershoot"] == pytest.approx(0.0, abs=1e-3)
+    assert m["rise_time"] == pytest.approx(s["rise_time"], abs=1e-6)
+    assert m["settling_time"] == pytest.approx(s["settling_time"], abs=1e-6)
+    assert m["max_error"] == pytest.approx(2.0)  # whole run: the first step
+
+
+@pytest.mark.parametrize(
+    "ref",
+    [
+        Reference.step(-1.0, 1.0) + Reference.step(0.0, 1.0),
+        Reference.piecewise_linear([-1, 0, 0, 10], [0, 0, 1, 1]),
+    ],
+)
+def test_change_at_zero_after_earlier_breakpoints_counts(ref):
+    # The initial value is the left limit at 0, whatever breakpoints lie before it.
+    tau = 0.5
+    tr = simulate(first_order(tau), [[0.0]], ref, 6.0, dt=0.001, x0=[ref(0.0, "left")])
+    m = tr.metrics().outputs["x"]
+    assert m["rise_time"] == pytest.approx(tau * np.log(9), abs=1e-3)
+    assert m["settling_time"] == pytest.approx(tau * np.log(50), abs=1e-3)
+    assert m["overshoot"] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_fine_sampled_reference_is_not_snapped():
+    # A reference sampled at 1 kHz on a 10 ms grid: no jumps, so nothing moves and the
+    # recorded reference is the signal at the grid points.
+    t = np.arange(5001) * 1e-3
+    ref = Reference.sampled(t, np.sin(2 * np.pi * 0.5 * t))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        tr = simulate(first_order(0.5), [[0.0]], ref, 5.0, dt=0.01)
+    assert np.max(np.abs(tr.r[:, 0] - ref(tr.t))) < 1e-12
+    assert np.max(np.abs(tr.r[:, 0] - np.sin(2 * np.pi * 0.5 * tr.t))) < 1e-5

@@ -4,8 +4,10 @@ Every reference is a piecewise-linear function of time with possible jumps; refe
 (``Reference.step(5, 0.26) + Reference.ramp(5, -0.26, end=20)``) and scale. The simulator
 evaluates each RK4 step ``[t_k, t_k + h]`` on the signal *on that interval*: right limit at
 ``t_k``, value at the midpoint, left limit at ``t_k + h``, so a jump on a grid point acts from
-that point on. A breakpoint between grid points is snapped to the nearest grid point (with a
-``RuntimeWarning``).
+that point on. Kinks between grid points are evaluated where they are (a signal sampled finer
+than the grid is followed exactly at these times); a jump between grid points is snapped to
+the nearest grid point (with a ``RuntimeWarning``). Breakpoints before ``t = 0`` only set the
+initial value, the left limit at 0.
 """
 
 from __future__ import annotations
@@ -88,8 +90,9 @@ class Reference:
 
     @classmethod
     def sampled(cls, t: ArrayLike, values: ArrayLike) -> Reference:
-        """A signal sampled at times ``t`` (e.g. the simulation grid), linear between samples
-        (so RK4's midpoint sees the average of neighbouring samples)."""
+        """A signal sampled at times ``t`` (s), linear between samples (so on the simulation
+        grid RK4's midpoint sees the average of neighbouring samples; sampled finer than the
+        grid, the simulation follows it at RK4's stage times)."""
         t_ = _finite(t, "t")
         if np.any(np.diff(t_) <= 0):
             raise ValueError("sample times must be strictly increasing")

@@ -82,12 +82,20 @@ class Saturation:
 class TrajectoryMetrics:
     """Time-domain metrics of a run (see ``mares_ea_core::metrics`` for definitions).
 
-    ``outputs[name]`` has ``overshoot`` and ``undershoot`` (% of the reference change),
-    ``rise_time`` (10-90 %, s), ``settling_time`` (2 % band after the last reference change,
-    s; inf if not settled), ``steady_state_error``, ``max_error`` (max ``|r - y|``) and
-    ``ramp_end_error`` (``r - y`` where the last ramp ends; NaN without a ramp). Quantities
-    relative to the reference change are NaN when the reference does not change.
-    ``inputs[name]`` has ``peak`` (max ``|u|`` applied) and ``saturated_fraction``.
+    The transient metrics are those of the reference's *final transition*: its last
+    uninterrupted movement toward the final value ``r_final``, which starts at ``t_0`` after
+    the last pause (a whole grid step at a constant value) or reversal of the reference, or at
+    0 (a step: the step; a ramp then a hold: the ramp from its start). With ``r_0`` the value
+    just before ``t_0`` (before ``t = 0``: the left limit at 0) and the change
+    ``delta = r_final - r_0``, ``outputs[name]`` has, over ``t >= t_0``, ``overshoot`` (beyond
+    ``r_final``) and ``undershoot`` (the wrong way from ``r_0``), both % of ``|delta|``, and
+    ``rise_time`` (10-90 % of ``delta``, s); ``settling_time`` (s, from the last change of the
+    reference until ``y`` stays within 2 % of ``|delta|`` of ``r_final``; inf if not settled).
+    Over the whole run: ``steady_state_error`` (``r - y`` at the end), ``max_error``
+    (max ``|r - y|``) and ``ramp_end_error`` (``r - y`` at the first grid point at or after
+    the end of the last ramp; NaN without a ramp). Quantities relative to ``delta`` are NaN
+    when the reference does not change. ``inputs[name]`` has ``peak`` (max ``|u|`` applied)
+    and ``saturated_fraction``.
     """
 
     outputs: dict[str, dict[str, float]]
@@ -308,8 +316,8 @@ def simulate(
     )
     if raw["snapped"]:
         warnings.warn(
-            f"a reference breakpoint is not on the time grid (dt = {dt}); it was moved to the "
-            "nearest grid point",
+            f"a reference jump is not on the time grid (dt = {dt}); it acts from the nearest "
+            "grid point",
             RuntimeWarning,
             stacklevel=2,
         )

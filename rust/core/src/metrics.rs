@@ -1,16 +1,22 @@
 //! Time-domain metrics of a closed-loop run, accumulated sample by sample so that Monte Carlo
 //! sweeps get them without storing trajectories.
 //!
-//! Per tracked output, with `delta = r_final - r_initial` the total reference change:
+//! The transient metrics describe the reference's **final transition** (see
+//! [`ReferenceShape`]: the last uninterrupted movement toward the final value, e.g. the step,
+//! or the ramp from its start). Per tracked output, with `r_0` the reference just before the
+//! final transition starts at `t_0`, `r_final` its final value and `delta = r_final - r_0`,
+//! over `t >= t_0`:
 //! * overshoot: `100 * max(0, max_t sign(delta) (y - r_final)) / |delta|` (%);
-//! * undershoot: `100 * max(0, max_t -sign(delta) (y - r_initial)) / |delta|` (%), motion the
-//!   wrong way first;
+//! * undershoot: `100 * max(0, max_t -sign(delta) (y - r_0)) / |delta|` (%), motion the wrong
+//!   way first;
 //! * rise time: from the first crossing of 10 % to the first crossing of 90 % of the change
 //!   (linear interpolation between samples);
 //! * settling time: from the last change of the reference until `y` stays within 2 % of
-//!   `|delta|` around `r_final` (interpolated; infinite if it has not settled by the end);
-//! * steady-state error `r_final - y(t_end)`; the maximum `|r - y|`; `r - y` where the last ramp
-//!   ends (NaN without a ramp).
+//!   `|delta|` around `r_final` (interpolated; infinite if it has not settled by the end).
+//!
+//! Over the whole run: the steady-state error `r_final - y(t_end)`; the maximum `|r - y|`;
+//! `r - y` where the last ramp ends (at the first grid point at or after its end; NaN without
+//! a ramp).
 //!
 //! Metrics relative to `delta` are NaN when the reference does not change. Per input: the peak
 //! `|u|` applied and the fraction of samples where the command was saturated.
@@ -128,7 +134,7 @@ impl MetricsAccumulator {
     pub fn reset(&mut self, shapes: &[ReferenceShape], n_inputs: usize, h: f64) {
         self.outputs.clear();
         for s in shapes {
-            let delta = s.last - s.initial;
+            let delta = s.last - s.before;
             self.outputs.push(OutputState {
                 shape: *s,
                 delta,
@@ -160,14 +166,14 @@ impl MetricsAccumulator {
             if st.ramp_end == k {
                 st.ramp_end_error = err;
             }
-            if st.delta == 0.0 {
+            let shape = st.shape;
+            if st.delta == 0.0 || k < shape.transition_from {
                 continue;
             }
-            let shape = st.shape;
             st.max_beyond = larger(st.max_beyond, st.sign * (yo - shape.last));
-            st.max_wrong_way = larger(st.max_wrong_way, -st.sign * (yo - shape.initial));
-            // Progress through the change, 0 at r_initial and 1 at r_final.
-            let frac = (yo - shape.initial) * st.inv_delta;
+            st.max_wrong_way = larger(st.max_wrong_way, -st.sign * (yo - shape.before));
+            // Progress through the change, 0 at r_0 and 1 at r_final.
+            let frac = (yo - shape.before) * st.inv_delta;
             if st.t90.is_none() {
                 match st.prev {
                     None => {
@@ -196,7 +202,7 @@ impl MetricsAccumulator {
                 if was_outside && !st.outside {
                     // Entered the band between the previous sample and this one.
                     let (tp, fp) = st.prev.expect("a previous sample");
-                    let dev_prev = ((shape.initial + fp * st.delta) - shape.last).abs();
+                    let dev_prev = ((shape.before + fp * st.delta) - shape.last).abs();
                     st.settle_at = tp + (t - tp) * (dev_prev - st.band) / (dev_prev - dev);
                 }
             }
@@ -270,8 +276,9 @@ mod tests {
         // y = 1 - exp(-t/tau) for a unit step at t = 0: rise tau ln 9, settling tau ln 50.
         let (tau, h, n) = (0.5, 1e-4, 100_000);
         let shape = ReferenceShape {
-            initial: 0.0,
+            before: 0.0,
             last: 1.0,
+            transition_from: 0,
             settled_from: 0,
             ramp_end: None,
         };
@@ -301,8 +308,9 @@ mod tests {
     #[test]
     fn overshoot_of_a_bump() {
         let shape = ReferenceShape {
-            initial: 0.0,
+            before: 0.0,
             last: 2.0,
+            transition_from: 0,
             settled_from: 0,
             ramp_end: None,
         };
@@ -315,5 +323,36 @@ mod tests {
         acc.finish(&mut m);
         assert!((m.outputs[0].overshoot - 25.0).abs() < 1e-12);
         assert!((m.inputs[0].saturated_fraction - 0.2).abs() < 1e-12);
+    }
+
+    #[test]
+    fn transients_are_those_of_the_final_transition() {
+        // 0 -> 2 with a 25 % overshoot, then 2 -> 1 at k = 4 with 10 %; max error over all.
+        let shape = ReferenceShape {
+            before: 2.0,
+            last: 1.0,
+            transition_from: 4,
+            settled_from: 4,
+            ramp_end: None,
+        };
+        let mut acc = MetricsAccumulator::default();
+        acc.reset(&[shape], 0, 1.0);
+        let ys = [0.0, 2.5, 2.0, 2.0, 2.0, 1.5, 0.9, 1.0, 1.0];
+        for (k, y) in ys.iter().enumerate() {
+            let r = if k < 4 { 2.0 } else { 1.0 };
+            acc.push(k, &[*y], &[r], &[], &[]);
+        }
+        let mut m = Metrics::default();
+        acc.finish(&mut m);
+        let o = m.outputs[0];
+        assert!((o.overshoot - 10.0).abs() < 1e-12, "{}", o.overshoot);
+        assert_eq!(o.undershoot, 0.0);
+        // 10 % at 4.2 (y = 1.9), 90 % at 5 + 0.4 / 0.6 (y = 1.1).
+        assert!(
+            (o.rise_time - (5.0 + 0.4 / 0.6 - 4.2)).abs() < 1e-12,
+            "{}",
+            o.rise_time
+        );
+        assert_eq!(o.max_error, 2.0);
     }
 }

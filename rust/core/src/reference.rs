@@ -2,15 +2,15 @@
 //!
 //! A [`Signal`] is given by breakpoints `t_i` with left and right limits; between breakpoints
 //! it is linear, before the first constant, after the last it continues with `tail_slope`.
-//! Steps, ramps, piecewise-linear profiles and signals sampled on the time grid (linear
+//! Steps, ramps, piecewise-linear profiles and signals sampled on any time base (linear
 //! between samples) are all of this form, and sums of them too ([`Signal::sum`]).
 //!
 //! For RK4 each step `[t_k, t_k + h]` sees the signal *on that interval*: the right limit at
-//! `t_k`, the true value at the midpoint, the left limit at `t_k + h`. A jump on a grid point
-//! then acts from that point on and RK4 keeps its fourth order. Breakpoints that fall between
-//! grid points are **snapped** to the nearest grid point (reported, so callers can warn);
-//! breakpoints that snap onto the same point merge (left limit of the first, right of the
-//! last).
+//! `t_k`, the value at the midpoint, the left limit at `t_k + h`. Kinks (breakpoints without a
+//! jump) anywhere are evaluated exactly at these stage times, so a signal sampled finer than
+//! the grid is followed as it is. A jump on a grid point acts from that point on and RK4 keeps
+//! its fourth order; a jump between grid points inside the run is **snapped** to the nearest
+//! grid point (reported, so callers can warn), jumps snapped onto the same point add up.
 
 use crate::error::CoreError;
 
@@ -114,32 +114,6 @@ impl Signal {
             v0 + (v1 - v0) * (t - t0) / (t1 - t0)
         }
     }
-
-    /// The signal with breakpoints moved to the nearest multiple of `h`, and whether any moved.
-    pub fn snapped(&self, h: f64) -> (Signal, bool) {
-        let mut out = Signal {
-            times: vec![],
-            left: vec![],
-            right: vec![],
-            tail_slope: self.tail_slope,
-        };
-        let mut moved = false;
-        for i in 0..self.times.len() {
-            let t = self.times[i];
-            let ts = (t / h).round() * h;
-            if (ts - t).abs() > 1e-9 * h {
-                moved = true;
-            }
-            if out.times.last() == Some(&ts) {
-                *out.right.last_mut().expect("non-empty") = self.right[i];
-            } else {
-                out.times.push(ts);
-                out.left.push(self.left[i]);
-                out.right.push(self.right[i]);
-            }
-        }
-        (out, moved)
-    }
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -149,14 +123,78 @@ pub enum Side {
 }
 
 /// Per tracked output, what the metrics need to know about its reference in advance.
+///
+/// The **final transition** is the last uninterrupted movement of the reference toward its
+/// final value: going back from where the reference settles, the jumps and ramps that move it
+/// one way, up to a pause (a whole grid step at a constant value), a reversal or `t = 0`.
+/// For a step it is the step; for a ramp followed by a hold, the ramp from its start.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct ReferenceShape {
-    pub initial: f64,
+    /// Value just before the final transition (its left limit there; before `t = 0`, the
+    /// left limit at 0).
+    pub before: f64,
+    /// Final value, at the last grid point.
     pub last: f64,
-    /// First grid index from which the reference stays at its final value.
+    /// Grid index at which the final transition starts.
+    pub transition_from: usize,
+    /// First grid index from which the reference stays at its final value (its last change).
     pub settled_from: usize,
-    /// Grid index where the last ramp segment ends, if the reference has a ramp.
+    /// First grid index at or after the end of the last step in which the reference moves
+    /// (the end of its last ramp), if it ever moves inside a step.
     pub ramp_end: Option<usize>,
+}
+
+impl ReferenceShape {
+    /// The shape of one sampled reference: `initial` is the left limit at 0, `start`, `mid`
+    /// and `end` give the step samples of [`GridReference`] by grid index.
+    fn of(
+        n_steps: usize,
+        initial: f64,
+        start: impl Fn(usize) -> f64,
+        mid: impl Fn(usize) -> f64,
+        end: impl Fn(usize) -> f64,
+    ) -> Self {
+        let last = start(n_steps);
+        let moves = |k: usize| start(k) != mid(k) || mid(k) != end(k);
+        let ramp_end = (0..n_steps).rev().find(|&k| moves(k)).map(|k| k + 1);
+        let settled_from = (0..n_steps)
+            .rev()
+            .find(|&k| start(k) != last || mid(k) != last || end(k) != last)
+            .map_or(0, |k| k + 1);
+        // Back from the last change over the jumps (at t_k) and steps (t_{k-1}..t_k) that move
+        // the reference in the direction `dir` of the last change.
+        let mut k = settled_from;
+        let mut dir = 0.0;
+        let before = loop {
+            let left = if k == 0 { initial } else { end(k - 1) };
+            let jump = start(k) - left;
+            if jump * dir < 0.0 {
+                break start(k);
+            }
+            if jump != 0.0 {
+                dir = jump.signum();
+            }
+            if k == 0 {
+                break left;
+            }
+            let (d1, d2) = (mid(k - 1) - start(k - 1), end(k - 1) - mid(k - 1));
+            let pause = d1 == 0.0 && d2 == 0.0;
+            if pause || d1 * d2 < 0.0 || d1 * dir < 0.0 || d2 * dir < 0.0 {
+                break left;
+            }
+            if dir == 0.0 {
+                dir = (d1 + d2).signum();
+            }
+            k -= 1;
+        };
+        ReferenceShape {
+            before,
+            last,
+            transition_from: k,
+            settled_from,
+            ramp_end,
+        }
+    }
 }
 
 /// References sampled for `n_steps` RK4 steps of size `h` from `t = 0`; row-major, `p` per row.
@@ -175,7 +213,7 @@ pub struct GridReference {
 }
 
 impl GridReference {
-    /// Sample signals (snapped to the grid); returns whether any breakpoint had to move.
+    /// Sample signals at RK4's stage times; returns whether any jump had to move onto the grid.
     pub fn sample(signals: &[Signal], h: f64, n_steps: usize) -> (Self, bool) {
         let p = signals.len();
         let mut g = GridReference {
@@ -189,55 +227,113 @@ impl GridReference {
         };
         let mut any_moved = false;
         for (o, signal) in signals.iter().enumerate() {
-            let (s, moved) = signal.snapped(h);
-            any_moved |= moved;
-            let index: Vec<i64> = s.times.iter().map(|t| (t / h).round() as i64).collect();
-            let mut seg = 0;
+            let mut walk = GridWalk::new(signal, h, n_steps);
+            any_moved |= walk.moved_any();
+            let initial = walk.at(0.0, Side::Left);
             for k in 0..=n_steps {
-                while seg < index.len() && index[seg] <= k as i64 {
-                    seg += 1;
-                }
-                let tk = k as f64 * h;
-                // At t_k itself the breakpoint on k (if any) is counted: its right limit.
-                g.start[k * p + o] = if seg > 0 && index[seg - 1] == k as i64 {
-                    s.right[seg - 1]
-                } else {
-                    s.segment_value(seg, tk)
-                };
+                let q = k as f64;
+                g.start[k * p + o] = walk.at(q, Side::Right);
                 if k < n_steps {
-                    g.mid[k * p + o] = s.segment_value(seg, tk + 0.5 * h);
-                    let t1 = (k + 1) as f64 * h;
-                    g.end[k * p + o] = if seg < index.len() && index[seg] == (k + 1) as i64 {
-                        s.left[seg]
-                    } else {
-                        s.segment_value(seg, t1)
-                    };
+                    g.mid[k * p + o] = walk.at(q + 0.5, Side::Right);
+                    g.end[k * p + o] = walk.at(q + 1.0, Side::Left);
                 }
             }
-            let at = |k: usize| g.start[k * p + o];
-            let last = at(n_steps);
-            let settled_from = (0..=n_steps)
-                .rev()
-                .find(|&k| at(k) != last)
-                .map_or(0, |k| k + 1);
-            let ramp_end = (0..n_steps)
-                .rev()
-                .find(|&k| g.end[k * p + o] != g.start[k * p + o])
-                .map(|k| k + 1);
-            // The value *before* the run: a step at t = 0 is a change, not the initial value.
-            let initial = if index.first() == Some(&0) {
-                s.left[0]
-            } else {
-                at(0)
-            };
-            g.shapes.push(ReferenceShape {
+            let shape = ReferenceShape::of(
+                n_steps,
                 initial,
-                last,
-                settled_from,
-                ramp_end,
-            });
+                |k| g.start[k * p + o],
+                |k| g.mid[k * p + o],
+                |k| g.end[k * p + o],
+            );
+            g.shapes.push(shape);
         }
         (g, any_moved)
+    }
+}
+
+/// How many of the sorted `positions` lie before position `q` (at `q` itself: counted from
+/// the right, not from the left). `i` only moves forward: the grid walk never goes back.
+fn advance(i: &mut usize, positions: &[f64], q: f64, side: Side) -> usize {
+    while *i < positions.len() && (positions[*i] < q || (side == Side::Right && positions[*i] == q))
+    {
+        *i += 1;
+    }
+    *i
+}
+
+/// A signal evaluated in one pass at increasing grid positions `q` (time `q h`): O(samples +
+/// breakpoints), as sweeps sample every scenario.
+///
+/// Kinks are evaluated where they are, which is exact for RK4's stage times. A jump between
+/// grid points inside the run is moved to the nearest grid point (the jump's size is added
+/// from there instead of from its own time), so that it acts on whole steps.
+struct GridWalk<'a> {
+    signal: &'a Signal,
+    h: f64,
+    /// Breakpoint positions in steps; exact integers for those within 1e-9 of a grid point,
+    /// so that rounding in `k h` cannot put a jump on the wrong side of its grid point.
+    pos: Vec<f64>,
+    /// Moved jumps: their own positions, the grid points they act from, and the cumulative
+    /// sums of their sizes (`moved_sum[i]` for the first `i`).
+    moved_at: Vec<f64>,
+    moved_to: Vec<f64>,
+    moved_sum: Vec<f64>,
+    cursor: [usize; 3],
+}
+
+impl<'a> GridWalk<'a> {
+    fn new(signal: &'a Signal, h: f64, n_steps: usize) -> Self {
+        let pos: Vec<f64> = signal
+            .times
+            .iter()
+            .map(|t| {
+                let q = t / h;
+                if (q - q.round()).abs() <= 1e-9 {
+                    q.round()
+                } else {
+                    q
+                }
+            })
+            .collect();
+        let (mut moved_at, mut moved_to, mut moved_sum) = (vec![], vec![], vec![0.0]);
+        for (i, &q) in pos.iter().enumerate() {
+            let jump = signal.right[i] - signal.left[i];
+            // Jumps before 0 or after the last grid point never act on a step.
+            if jump != 0.0 && q != q.round() && q > 0.0 && q < n_steps as f64 {
+                moved_at.push(q);
+                moved_to.push(q.round());
+                moved_sum.push(moved_sum[moved_sum.len() - 1] + jump);
+            }
+        }
+        Self {
+            signal,
+            h,
+            pos,
+            moved_at,
+            moved_to,
+            moved_sum,
+            cursor: [0; 3],
+        }
+    }
+
+    fn moved_any(&self) -> bool {
+        !self.moved_at.is_empty()
+    }
+
+    /// Value at position `q` (not below any earlier query's), limit from `side` at a jump.
+    fn at(&mut self, q: f64, side: Side) -> f64 {
+        let [bp, from, to] = &mut self.cursor;
+        let s = self.signal;
+        let i = advance(bp, &self.pos, q, side);
+        let value = match side {
+            Side::Right if i > 0 && self.pos[i - 1] == q => s.right[i - 1],
+            Side::Left if i < self.pos.len() && self.pos[i] == q => s.left[i],
+            _ => s.segment_value(i, q * self.h),
+        };
+        // Equal counts give exactly 0: signals without moved jumps are sampled unchanged.
+        let acting = advance(to, &self.moved_to, q, side);
+        let passed = advance(from, &self.moved_at, q, side);
+        value + (self.moved_sum[acting] - self.moved_sum[passed])
     }
 }
 
@@ -264,9 +360,93 @@ mod tests {
     #[test]
     fn step_at_zero_counts_as_a_change() {
         let (g, _) = GridReference::sample(&[step(0.0, 1.0)], 0.5, 2);
-        assert_eq!(g.shapes[0].initial, 0.0);
+        assert_eq!(g.shapes[0].before, 0.0);
         assert_eq!(g.shapes[0].last, 1.0);
+        assert_eq!(g.shapes[0].transition_from, 0);
         assert_eq!(g.start[0], 1.0);
+    }
+
+    #[test]
+    fn initial_value_is_the_left_limit_at_zero_after_earlier_breakpoints() {
+        let s = Signal::sum(&[step(-1.0, 1.0), step(0.0, 1.0)]);
+        let (g, moved) = GridReference::sample(&[s], 0.5, 2);
+        assert!(!moved);
+        assert_eq!(g.start[0], 2.0);
+        assert_eq!((g.shapes[0].before, g.shapes[0].last), (1.0, 2.0));
+        assert_eq!(g.shapes[0].transition_from, 0);
+    }
+
+    fn shape(times: &[f64], left: &[f64], right: &[f64], h: f64, n: usize) -> ReferenceShape {
+        let s = Signal::new(times.to_vec(), left.to_vec(), right.to_vec(), 0.0).unwrap();
+        GridReference::sample(&[s], h, n).0.shapes[0]
+    }
+
+    #[test]
+    fn final_transition_starts_after_the_last_pause_or_reversal() {
+        // 0 -> 2 at 1, -> 1 at 2: the step down.
+        let s = shape(&[1.0, 2.0], &[0.0, 2.0], &[2.0, 1.0], 0.5, 8);
+        assert_eq!(
+            (s.before, s.last, s.transition_from, s.settled_from),
+            (2.0, 1.0, 4, 4)
+        );
+        // A pause, then a ramp from 2 to 3 and a hold: the ramp from its start.
+        let s = shape(
+            &[0.5, 2.0, 3.0],
+            &[0.0, 0.0, -1.0],
+            &[0.0, 0.0, -1.0],
+            0.5,
+            8,
+        );
+        assert_eq!((s.before, s.transition_from, s.settled_from), (0.0, 4, 6));
+        assert_eq!(s.ramp_end, Some(6));
+        // A step and, without a pause, a ramp on the same way: both.
+        let s = shape(&[1.0, 2.0], &[0.0, 2.0], &[1.0, 2.0], 0.5, 8);
+        assert_eq!((s.before, s.transition_from, s.settled_from), (0.0, 2, 4));
+        // Up a ramp, then a jump back down: the jump alone.
+        let s = shape(&[0.0, 1.0], &[0.0, 1.0], &[0.0, 0.5], 0.5, 4);
+        assert_eq!((s.before, s.last, s.transition_from), (1.0, 0.5, 2));
+        // No change at all.
+        let s = shape(&[-1.0, 1.0], &[3.0, 3.0], &[3.0, 3.0], 0.5, 4);
+        assert_eq!((s.before, s.last), (3.0, 3.0));
+    }
+
+    #[test]
+    fn kinks_between_grid_points_are_evaluated_at_the_stage_times() {
+        // A signal sampled every 1 ms on a 10 ms grid: nothing moves, every stage is exact.
+        let (h, n) = (0.01, 50);
+        let times: Vec<f64> = (0..=600).map(|i| i as f64 * 1e-3).collect();
+        let values: Vec<f64> = times.iter().map(|t| (7.0 * t).sin()).collect();
+        let s = Signal::new(times, values.clone(), values, 0.0).unwrap();
+        let (g, moved) = GridReference::sample(std::slice::from_ref(&s), h, n);
+        assert!(!moved);
+        for k in 0..n {
+            let t = k as f64 * h;
+            assert!((g.start[k] - s.value(t, Side::Right)).abs() < 1e-15);
+            assert!((g.mid[k] - s.value(t + 0.5 * h, Side::Right)).abs() < 1e-15);
+            assert!((g.end[k] - s.value(t + h, Side::Left)).abs() < 1e-15);
+        }
+        assert_eq!(g.shapes[0].ramp_end, Some(n));
+    }
+
+    #[test]
+    fn only_jumps_inside_the_run_are_snapped() {
+        // The kink at 0.2 (ramp start) stays, the jump of +2 at 0.7 acts from 0.5; the ones
+        // before 0 and after the last grid point 1.0 are left alone.
+        let s = Signal::new(
+            vec![-0.3, 0.2, 0.7, 1.2],
+            vec![0.0, 1.0, 1.5, 3.5],
+            vec![1.0, 1.0, 3.5, 9.0],
+            0.0,
+        )
+        .unwrap();
+        let (g, moved) = GridReference::sample(&[s], 0.5, 2);
+        assert!(moved);
+        let close = |a: &[f64], b: &[f64]| a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-15);
+        assert!(close(&g.start, &[1.0, 3.3, 3.5]), "{:?}", g.start);
+        assert!(close(&g.mid, &[1.05, 3.5]), "{:?}", g.mid);
+        assert!(close(&g.end, &[1.3, 3.5]), "{:?}", g.end);
+        let outside = Signal::new(vec![-0.3, 1.2], vec![0.0; 2], vec![1.0; 2], 0.0).unwrap();
+        assert!(!GridReference::sample(&[outside], 0.5, 2).1);
     }
 
     #[test]
@@ -282,7 +462,7 @@ mod tests {
     }
 
     #[test]
-    fn off_grid_breakpoint_is_snapped_and_reported() {
+    fn off_grid_jump_is_snapped_and_reported() {
         let (g, moved) = GridReference::sample(&[step(0.74, 2.0)], 0.5, 2);
         assert!(moved);
         assert_eq!(g.start, vec![0.0, 2.0, 2.0]);
