@@ -139,6 +139,39 @@ def test_constant_slope_pitch_reference_and_slope_estimate_converge(design):
     assert np.sqrt(np.mean(err**2)) < 2 * sd
 
 
+@pytest.mark.parametrize("width_deg", [0.2, 6.0])
+def test_a_nose_up_pitch_turns_the_beams_forward(design, width_deg):
+    # NED, pitch positive nose up: a beam's world axis is tilt + pitch from the vertical.
+    # Checked on the altimeter's own outputs (axis, true range), not through the estimator.
+    alpha, start = math.radians(15.0), 10.0
+    bed = Seabed.slope(15.0, depth=30.0, start=start)
+    alt = Altimeter(tilts_deg=(0.0, 10.0), beam_width_deg=width_deg, noise_std=0.0)
+    r = follow(design, bed, altitude=2, duration=60, altimeter=alt)
+    e = r.echoes
+    k = np.rint(e["t"] / 0.01).astype(int)
+    x, pitch = r.x[k], r.pitch[k]
+    on_slope = x > start + 5.0
+    assert on_slope.sum() > 500
+    tilt = np.radians(np.array(alt.tilts_deg))[e["beam"].astype(int)]
+    axis = tilt + pitch
+    np.testing.assert_allclose(e["axis"], axis, rtol=0, atol=1e-15)
+    # The plane's normal is alpha forward of the vertical; along a direction phi the plane is
+    # perpendicular / cos(phi - alpha) away, and the first echo comes from the direction in
+    # the cone closest to the normal (for the narrow beam, at most 0.1 degree off its axis).
+    perpendicular = (bed.depth(x) - r.depth[k]) * math.cos(alpha)
+    half = math.radians(0.5 * width_deg)
+    phi = np.clip(alpha, axis - half, axis + half)
+    want = perpendicular / np.cos(phi - alpha)
+    np.testing.assert_allclose(e["true_range"][on_slope], want[on_slope], rtol=1e-12)
+    np.testing.assert_array_equal(e["range"], e["true_range"])
+    if width_deg == 6.0:
+        # Pitched nose up to within 3 degrees of the slope (the climb passes 12.35 degrees on
+        # its way to 15), the default down beam measures the perpendicular distance.
+        level = on_slope & (e["beam"] == 0) & (np.abs(pitch - alpha) < half)
+        assert level.sum() > 100
+        np.testing.assert_allclose(e["range"][level], perpendicular[level], rtol=1e-12)
+
+
 def test_five_percent_outliers_are_rejected(design):
     r = follow(
         design,

@@ -4,7 +4,9 @@ bottom following in closed loop (:mod:`mares_ea.bottom`).
 
 Conventions: state feedback ``u = -K x`` (closed loop ``A - B K``, as scipy, python-control
 and MATLAB); integrator states ``xi' = r - E x`` appended after the plant states; angles in
-radians.
+radians; frame NED (``x`` forward, depth ``z`` down, pitch ``theta`` positive nose up). The
+MARES plant keeps the paper's kinematic row ``z' = w + u0 theta`` verbatim, which reads the
+other way (see docs/bottom-following.md).
 """
 
 from . import bottom, mares

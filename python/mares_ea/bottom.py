@@ -17,12 +17,14 @@ module makes that loop a simulation (numerics in the Rust core):
 
 Conventions
 -----------
-Depths are positive down. Angles follow the paper's pitch convention: positive pitch is nose
-up, and a positive seabed slope angle is a bottom rising ahead (depth decreasing with ``x``),
-so the pitch reference on a rising bottom is positive, as in the paper's +15 degree scenario.
-Beam tilts are from the body's downward axis, positive forward, so a beam's axis is at
-``tilt - pitch`` from the vertical. (The paper's kinematic row ``z' = w + u0 theta``, kept
-verbatim in the plant, reads the other way; see docs/bottom-following.md.) Configuration
+The package's frame is NED: ``x`` forward along track, depth ``z`` positive down, pitch
+positive nose up. A positive seabed slope angle is a bottom rising ahead (depth decreasing
+with ``x``), so the pitch reference on a rising bottom is positive, as in the paper's +15
+degree scenario. Beam tilts are from the body's downward axis, positive forward; a nose-up
+pitch turns that axis forward, so a beam's axis is at ``tilt + pitch`` from the vertical
+(positive forward) and, pitched to the slope, a zero-tilt beam is perpendicular to the
+bottom. (The paper's kinematic row ``z' = w + u0 theta``, kept verbatim in the plant, reads
+the other way; see docs/bottom-following.md.) Configuration
 angles are in degrees (``*_deg``); arrays of results are in radians. The linear plant is
 flown about the depth where it starts, at rest at ``initial_altitude`` above the bottom;
 along track ``x' = u0 + u``.
@@ -469,7 +471,8 @@ class FollowResult:
     u : (N, m) ndarray
         Applied plant inputs (``input_names``).
     echoes : dict of (M,) ndarrays
-        One entry per beam per ping: ``t``, ``beam``, ``axis`` (rad from vertical),
+        One entry per beam per ping: ``t``, ``beam``, ``axis`` (rad from the vertical,
+        > 0 forward: the beam's tilt plus the pitch),
         ``range`` (NaN: no echo), ``true_range``, ``outlier``, ``verdict`` (0 none,
         1 accepted, 2 rejected, 3 (re)start), ``hit_x``, ``hit_depth`` (echo on the beam
         axis).

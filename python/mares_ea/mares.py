@@ -10,7 +10,9 @@ depth (m), all deviations from the linearisation point ``u0 = 1 m/s``. Inputs
 ``tau = [X, Z, M]``: surge force (N), heave force (N), pitch moment (N m).
 
 Sign convention: the paper's kinematic row is ``z' = w + theta`` (with ``u0 = 1``), not
-Fossen's ``z' = w - u0 theta``; it is reproduced verbatim.
+Fossen's ``z' = w - u0 theta``; it is reproduced verbatim. It reads a positive pitch as nose
+down, against the package's frame (NED, pitch positive nose up), which the paper's slope
+scenario and the bottom-following sensors follow; see docs/bottom-following.md.
 """
 
 from __future__ import annotations

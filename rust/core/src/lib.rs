@@ -3,7 +3,9 @@
 //! `mares-ea-python` crate converts and validates at the boundary.
 //!
 //! Conventions: matrices are column-major slices, feedback is `u = -K x` (closed loop
-//! `A - B K`), angles are radians.
+//! `A - B K`), angles are radians, the frame is NED (`x` forward, depth `z` down, pitch
+//! `theta` positive nose up). The MARES plant keeps the paper's kinematic row
+//! `z' = w + u0 theta` verbatim, which reads the other way (see [`mares`]).
 
 pub mod bottom;
 pub mod dense;

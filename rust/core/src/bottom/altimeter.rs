@@ -2,10 +2,11 @@
 //! range of the first echo inside its cone, with range limits, noise, dropouts and multipath
 //! outliers drawn from a seeded stream.
 //!
-//! Beam tilts are measured from the body's downward axis, positive forward. The body pitch
-//! follows the paper's convention (positive = nose up, aligned with a rising bottom), so a
-//! beam's axis in the world is `tilt - theta` from the vertical: with the pitch matched to the
-//! bottom slope, a zero-tilt beam looks straight into the bottom.
+//! Frames (the package's convention): NED, `x` forward along track, `z` down, pitch `theta`
+//! positive nose up. Beam tilts are measured from the body's downward axis, positive forward.
+//! A nose-up rotation turns the body's down axis forward, so a beam's axis in the world is
+//! `tilt + theta` from the vertical, positive forward ([`beam_axis`]): over a bottom rising
+//! at angle `alpha` with `theta = alpha`, a zero-tilt beam looks along the bottom's normal.
 
 use rand_chacha::ChaCha8Rng;
 
@@ -15,6 +16,15 @@ use crate::random::{normal, uniform};
 
 /// Tilts and half-widths are limited so that every beam looks downward.
 const MAX_LOOK_ANGLE: f64 = 80.0 * std::f64::consts::PI / 180.0;
+
+/// World angle from the downward vertical (rad, > 0 forward) of the axis of a beam tilted
+/// `tilt` from the body's down axis (rad, > 0 forward) at pitch `pitch` (rad, > 0 nose up).
+///
+/// The one definition of the beam geometry: the echoes carry this axis, and the estimator's
+/// measurement model and the echo log use it from there.
+pub fn beam_axis(tilt: f64, pitch: f64) -> f64 {
+    tilt + pitch
+}
 
 #[derive(Clone, Debug, PartialEq)]
 pub struct Altimeter {
@@ -37,7 +47,7 @@ pub struct Altimeter {
 /// One beam's answer to one ping.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Echo {
-    /// World angle of the beam axis from the vertical (rad, > 0 forward).
+    /// World angle of the beam axis from the vertical (rad, > 0 forward): [`beam_axis`].
     pub axis: f64,
     /// Measured range, `None` when nothing came back.
     pub range: Option<f64>,
@@ -124,7 +134,7 @@ impl Altimeter {
     ) {
         let half = 0.5 * self.beam_width;
         for (echo, tilt) in out.iter_mut().zip(&self.tilts) {
-            let axis = tilt - pitch;
+            let axis = beam_axis(*tilt, pitch);
             let true_range = seabed
                 .first_return(x, depth, axis, half, self.range_max)
                 .filter(|r| *r >= self.range_min);
@@ -143,6 +153,72 @@ impl Altimeter {
                 true_range,
                 outlier,
             };
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use rand_chacha::rand_core::SeedableRng;
+
+    use super::*;
+    use crate::bottom::Profile;
+
+    #[test]
+    fn a_nose_up_pitch_turns_the_beams_forward() {
+        // A plane rising at 15 degrees, the vehicle 2 m above it (vertically) at x = 0.
+        let alpha = 15f64.to_radians();
+        let seabed = Seabed::new(
+            &Profile::Slope {
+                depth: 20.0,
+                angle: alpha,
+                start: -50.0,
+            },
+            -100.0,
+            100.0,
+        )
+        .unwrap();
+        let depth = seabed.depth(0.0) - 2.0;
+        let perpendicular = 2.0 * alpha.cos();
+        let alt = Altimeter {
+            tilts: vec![0.0, 10f64.to_radians(), -20f64.to_radians()],
+            beam_width: 0.2f64.to_radians(),
+            noise_std: 0.0,
+            ..Altimeter::default()
+        };
+        let half = 0.5 * alt.beam_width;
+        let mut rng = ChaCha8Rng::seed_from_u64(0);
+        let mut echoes = vec![
+            Echo {
+                axis: 0.0,
+                range: None,
+                true_range: None,
+                outlier: false,
+            };
+            alt.tilts.len()
+        ];
+        for pitch in [12.35f64.to_radians(), alpha] {
+            alt.ping(&seabed, 0.0, depth, pitch, &mut rng, &mut echoes);
+            for (e, tilt) in echoes.iter().zip(&alt.tilts) {
+                let axis = tilt + pitch;
+                assert!((e.axis - axis).abs() < 1e-15, "{} vs {axis}", e.axis);
+                // The plane's normal is `alpha` forward of the vertical; along a direction `phi`
+                // the plane is `perpendicular / cos(phi - alpha)` away, and the nearest point
+                // inside the cone is on the direction closest to the normal.
+                let phi = alpha.clamp(axis - half, axis + half);
+                let want = perpendicular / (phi - alpha).cos();
+                let along_axis = perpendicular / (axis - alpha).cos();
+                let got = e.range.unwrap();
+                assert!(
+                    (got - want).abs() < 1e-12,
+                    "{pitch} {tilt}: {got} vs {want}"
+                );
+                assert!((got - along_axis).abs() < 1e-3 * along_axis);
+                assert_eq!(e.true_range, e.range);
+            }
+            if pitch == alpha {
+                assert!((echoes[0].range.unwrap() - perpendicular).abs() < 1e-12);
+            }
         }
     }
 }

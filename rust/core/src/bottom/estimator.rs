@@ -156,7 +156,8 @@ impl BottomEstimator {
     }
 
     /// Fuse an echo of range `range` from depth `depth`, on a beam whose world axis is `axis`
-    /// with half-width `half_width`, at time `t`.
+    /// (from the vertical, > 0 forward: [`Echo::axis`](super::altimeter::Echo::axis), so the
+    /// filter never applies the pitch itself) with half-width `half_width`, at time `t`.
     pub fn update(
         &mut self,
         t: f64,

@@ -2,12 +2,13 @@
 //! bottom estimate.
 //!
 //! Targets: depth = estimated bottom depth `look_ahead` metres ahead minus the desired
-//! altitude; pitch = the estimated slope angle `atan(-dh/dx)` in the paper's convention
-//! (positive for a rising bottom), limited to `max_pitch`. Each target passes through a
-//! first-order reference model (`time_constant`) and a rate limit, so the controller never
-//! sees a step. Safety: when the estimated altitude falls below `min_altitude` or the bottom is
-//! lost, the depth reference climbs at the rate limit and the pitch reference levels, until
-//! the altitude is back above halfway between the minimum and the desired altitude.
+//! altitude; pitch = the estimated slope angle `atan(-dh/dx)`, positive nose up (NED: positive
+//! for a rising bottom, as in the paper's slope scenario), limited to `max_pitch`. Each target
+//! passes through a first-order reference model (`time_constant`) and a rate limit, so the
+//! controller never sees a step. Safety: when the estimated altitude falls below
+//! `min_altitude` or the bottom is lost, the depth reference climbs at the rate limit and the
+//! pitch reference levels, until the altitude is back above halfway between the minimum and
+//! the desired altitude.
 
 use crate::error::CoreError;
 

@@ -1,9 +1,9 @@
 //! Seabed profiles: the depth of the bottom `h(x)` (m, positive down) against along-track
 //! distance `x` (m), as a polyline with strictly increasing `x`, flat beyond its ends.
 //!
-//! Slope angles follow the paper's pitch convention: a positive angle is a bottom that rises
-//! ahead (depth decreasing with `x`), the case of the paper's +15 degree slope whose depth
-//! reference ramps up at `-u0 sin 15 deg`.
+//! Slope angles are those of the pitch that aligns with them (NED, positive nose up): a
+//! positive angle is a bottom that rises ahead (depth decreasing with `x`), the case of the
+//! paper's +15 degree slope whose depth reference ramps up at `-u0 sin 15 deg`.
 
 use std::f64::consts::{FRAC_PI_2, PI};
 
