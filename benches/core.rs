@@ -244,7 +244,7 @@ fn bench_follow(c: &mut Criterion) {
             rms: 0.5,
             wavelength_min: 5.0,
             wavelength_max: 50.0,
-            seed: 1,
+            seed: 1.into(),
         },
         200.0,
     );

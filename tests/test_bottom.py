@@ -202,6 +202,30 @@ def test_runs_are_deterministic_in_the_seed(design):
     assert a.metrics.dropouts > 0
 
 
+def test_terrain_and_sensor_noise_of_one_seed_are_unrelated(design):
+    # Regression: Seabed.random(seed=s) and follow(seed=s) used to read the same stream. A
+    # one-wavelength terrain is a Im(Z exp(ikx)), Z the sum of exp(2 pi i U) over its 64
+    # phase draws (draws 1, 3, ..., 127 of its stream); the sensor draws (event, noise,
+    # spurious) per echo, so the noise of the even echoes is Phi^-1 of draws 1, 7, ..., 127,
+    # 22 of those phases. A shared stream correlates Z with their sum (about sqrt(22 / 64),
+    # 0.51 over these seeds on the old code); independent streams do not (0.08).
+    lam, n_seeds = 10.0, 100
+    x = np.arange(0.0, 20 * lam, lam / 200)
+    quiet = Altimeter(outlier=0.0, dropout=0.0)
+    terrain, sensor = [], []
+    for s in range(n_seeds):
+        bed = Seabed.random(1.0, wavelength_min=lam, wavelength_max=lam, seed=s)
+        h = bed.depth(x) - 20.0
+        terrain.append(1j * np.mean(h * np.exp(-2j * np.pi * x / lam)))
+        e = follow(design, Seabed.flat(), altitude=2, duration=5, altimeter=quiet, seed=s).echoes
+        noise = (e["range"][0:43:2] - e["true_range"][0:43:2]) / quiet.noise_std
+        u = np.array([0.5 * math.erfc(-n / math.sqrt(2)) for n in noise])
+        sensor.append(np.exp(2j * np.pi * u).sum())
+    t, p = np.array(terrain), np.array(sensor)
+    r = abs(np.vdot(t, p)) / math.sqrt(np.vdot(t, t).real * np.vdot(p, p).real)
+    assert r < 0.3, r
+
+
 def test_a_lost_bottom_is_a_reported_state(design):
     # The bottom drops 40 m: beyond the altimeter's 30 m reach.
     r = follow(design, Seabed.step(-40.0, at=10.0), altitude=2, duration=40)

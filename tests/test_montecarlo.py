@@ -426,3 +426,69 @@ def test_thruster_limited_slope_summary_is_not_flattering(design):
         expected = np.quantile(np.where(np.isinf(values), 1e300, values), q)
         assert st[key] == (np.inf if expected > 1e290 else pytest.approx(expected))
     assert st["n_inf"] == int(np.isinf(values).sum())
+
+
+def test_truncated_normal_far_out_is_drawn_inside_its_window_and_usable(design):
+    # Z_w 38 sigma out used to draw NaN, counted as unstable; a window beyond ~38.5 sigma used
+    # to collapse onto its bound instead of keeping its spread (about sigma / a).
+    names = mares.PARAMETER_NAMES
+    nominal = dict(zip(names, mares.MaresParameters().as_array(), strict=True))
+    sigma = {"Z_w": 0.5, "M_q": 1e-3, "X_u": 1e-3}
+    windows = {"Z_w": (38.0, 39.0), "M_q": (-1001.0, -1000.0), "X_u": (40.0, np.inf)}
+    dists = {
+        n: TruncatedNormal(
+            nominal[n], sigma[n], nominal[n] + a * sigma[n], nominal[n] + b * sigma[n]
+        )
+        for n, (a, b) in windows.items()
+    }
+    result = monte_carlo(design, Uncertainty(dists), n_samples=200, seed=4)
+    for n, d in dists.items():
+        p = result.parameters[:, names.index(n)]
+        assert np.all(np.isfinite(p)) and np.all((p >= d.low) & (p <= d.high)), n
+        assert np.ptp(p) > 0, n
+    # Beyond 40 sigma the offset from the bound is close to Exp(1) / 40.
+    offset = (result.parameters[:, names.index("X_u")] - nominal["X_u"]) / sigma["X_u"] - 40
+    assert 40 * offset.mean() == pytest.approx(1.0, rel=0.2)
+    s = result.summary()
+    assert s.n_invalid == 0 and s.n_unstable == 0 and s.probability_stable == 1.0
+
+
+@pytest.mark.parametrize(
+    "low, high",
+    [
+        (-np.inf, np.inf),
+        (-np.inf, -1000.0),
+        (-60.0, -37.7),
+        (-38.5, -38.0),
+        (-3.0, 1.0),
+        (-0.1, np.inf),
+        (0.0, 8.0),
+        (1.0, 3.0),
+        (8.0, 20.0),
+        (37.7, 38.5),
+        (38.0, 39.0),
+        (40.0, np.inf),
+        (1000.0, 1001.0),
+    ],
+)
+def test_truncated_normal_quantiles_match_scipy(low, high):
+    stats = pytest.importorskip("scipy.stats")
+    # scipy's own error grows past 1 - 1e-4 in some windows (it inverts Phi near 1 there).
+    u = np.concatenate(
+        [np.logspace(-12, -1, 12), np.linspace(0.05, 0.95, 19), 1 - np.logspace(-1, -4, 4)]
+    )
+    mean, sigma = 2.0, 3.0
+    got = TruncatedNormal(mean, sigma, mean + low * sigma, mean + high * sigma).ppf(u)
+    z = (got - mean) / sigma
+    ref = stats.truncnorm.ppf(u, low, high)
+    assert np.all(np.abs(z - ref) <= 1e-12 * np.maximum(np.abs(ref), 1.0))
+
+
+def test_normal_quantiles_match_scipy():
+    special = pytest.importorskip("scipy.special")
+    u = np.concatenate(
+        [np.logspace(-300, -1, 40), np.linspace(0.05, 0.95, 19), 1 - np.logspace(-1, -15, 15)]
+    )
+    assert np.allclose(Normal(0.0, 1.0).ppf(u), special.ndtri(u), rtol=1e-14, atol=1e-15)
+    with pytest.raises(SweepError, match=r"\(0, 1\)"):
+        Normal(0.0, 1.0).ppf([0.5, 1.0])

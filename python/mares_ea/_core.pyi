@@ -21,6 +21,7 @@ __all__ = [
     "__version__",
     "assign_eigenstructure",
     "check_config",
+    "distribution_ppf",
     "follow",
     "mares_allocation",
     "mares_diving_model",
@@ -119,6 +120,9 @@ class SweepPlan:
     def layout(self) -> dict[str, int]: ...
     def run(self, start: int, count: int, workers: int) -> NDArray[np.float64]: ...
 
+def distribution_ppf(
+    spec: tuple[str, float, float, float, float], u: NDArray[np.float64]
+) -> NDArray[np.float64]: ...
 def check_config(part: str, cfg: dict[str, Any]) -> None: ...
 def seabed_points(
     profile_cfg: dict[str, Any], x_min: float, x_max: float

@@ -135,7 +135,8 @@ class Seabed:
     ) -> Seabed:
         """Band-limited random terrain of RMS height ``rms`` (m): 64 sinusoids with
         wavelengths uniform in ``[wavelength_min, wavelength_max]`` and random phases, drawn
-        from ``seed``."""
+        from the terrain stream of ``seed``, which is independent of the sensor stream of the
+        same seed in :func:`follow` (key scheme: :mod:`mares_ea.montecarlo`)."""
         return cls(
             "random",
             {
@@ -555,12 +556,14 @@ class FollowScenario:
     """A bottom-following run as a Monte Carlo scenario (see :func:`follow` for the fields).
 
     Passed as ``scenario=`` to :func:`mares_ea.monte_carlo`, every sample flies it on its
-    perturbed plant with its own sensor seed, its own terrain seed when ``vary_terrain`` and
-    the seabed is random, and, with the MARES model, its own forward speed ``u0`` (``speed``
-    then only sizes the seabed checked before the sweep starts). A sample that cannot fly the
-    run (``u0 <= 0``, or a speed whose seabed would exceed the point limit) is flagged
-    ``valid = 0`` and left out of the statistics. The sweep's metrics
-    are :class:`FollowMetrics` per sample; its summary gives ``P(strike)``.
+    perturbed plant with its own sensor noise, its own terrain when ``vary_terrain`` and the
+    seabed is random (sample ``i`` of a sweep with seed ``s`` uses the sensor and terrain
+    streams ``(s, i)``; the seabed's own seed then does not matter), and, with the MARES
+    model, its own forward speed ``u0`` (``speed`` then only sizes the seabed checked before
+    the sweep starts). A sample that cannot fly the run (``u0 <= 0``, or a speed whose seabed
+    would exceed the point limit) is flagged ``valid = 0`` and left out of the statistics.
+    The sweep's metrics are :class:`FollowMetrics` per sample; its summary gives
+    ``P(strike)``.
     """
 
     seabed: Seabed
@@ -651,7 +654,8 @@ def follow(
         Actuator limits and lag, as in :func:`mares_ea.simulate` (e.g.
         :func:`mares_ea.mares.thruster_saturation`).
     seed : int
-        Seed of the sensor's noise, dropouts and outliers.
+        Seed of the sensor's noise, dropouts and outliers (its own stream: a random seabed
+        with the same seed draws unrelated numbers; key scheme: :mod:`mares_ea.montecarlo`).
     divergence_limit : float
         The run stops, flagged ``diverged``, if ``max |x|`` exceeds this.
 

@@ -5,10 +5,19 @@ simulation with metrics) in parallel with the GIL released; this module validate
 request, splits the index range into chunks (for progress bars, Ctrl-C and Dask) and wraps
 the table in a :class:`SweepResult`.
 
-Reproducibility: sample ``i`` uses its own random stream (ChaCha8, ``seed``, stream ``i``), one
-uniform per parameter through the distribution's inverse CDF. With the same build on the same
-kind of machine, results are bit-identical for any ``workers``, ``chunk_size`` and ``backend``
-(across different CPUs or platforms, SIMD kernels and libm may differ in the last bits).
+Random streams: every random number in the package comes from a ChaCha8 stream keyed by
+``(seed, purpose, index)``, the purpose being sweep parameters, terrain or sensor. A single
+run uses index 0: ``Seabed.random(seed=s)`` draws its terrain from ``(s, terrain, 0)`` and
+``bottom.follow(seed=s)`` its sensor noise, dropouts and outliers from ``(s, sensor, 0)``. A
+sweep with ``seed=s`` gives sample ``i`` the streams ``(s, parameters, i)`` (one uniform per
+parameter through the distribution's inverse CDF) and, in a bottom-following sweep,
+``(s, sensor, i)`` and, with ``vary_terrain``, ``(s, terrain, i)``. Distinct keys never
+share numbers: the terrain and the sensor noise of one seed are independent.
+
+Reproducibility: a sample's result depends only on ``(seed, i)``. With the same build on the
+same kind of machine, results are bit-identical for any ``workers``, ``chunk_size`` and
+``backend`` (across different CPUs or platforms, SIMD kernels and libm may differ in the last
+bits).
 """
 
 from __future__ import annotations
@@ -22,7 +31,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from . import _core
 from ._core import SweepError
@@ -55,8 +64,28 @@ _FLAGS = frozenset({"stable", "valid", "design_ok", "diverged"})
 # -- distributions --------------------------------------------------------------------------
 
 
+class _Distribution:
+    """What every distribution shares: its core spec and inverse CDF."""
+
+    def spec(self) -> tuple[str, float, float, float, float]:
+        raise NotImplementedError
+
+    def ppf(self, u: ArrayLike) -> NDArray[np.float64]:
+        """The value at probability ``u`` (array-like, each in (0, 1)): the inverse CDF a
+        sweep applies to each sample's uniform draws, in the parameter's units.
+
+        A :class:`TruncatedNormal` window on one side of the mean is inverted through tail
+        ratios, so its values are finite and inside the window however many sigmas out it
+        lies (the tests compare with ``scipy.stats.truncnorm.ppf``)."""
+        _validate(type(self).__name__, self)
+        q = np.asarray(u, dtype=float)
+        if not np.all((q > 0) & (q < 1)):
+            raise SweepError("probabilities must be in (0, 1)")
+        return _core.distribution_ppf(self.spec(), q.ravel()).reshape(q.shape)
+
+
 @dataclass(frozen=True)
-class Fixed:
+class Fixed(_Distribution):
     """A parameter held at ``value``."""
 
     value: float
@@ -66,7 +95,7 @@ class Fixed:
 
 
 @dataclass(frozen=True)
-class Uniform:
+class Uniform(_Distribution):
     """Uniform on ``[low, high]``."""
 
     low: float
@@ -92,7 +121,7 @@ class Uniform:
 
 
 @dataclass(frozen=True)
-class Normal:
+class Normal(_Distribution):
     """Normal with ``mean`` and standard deviation ``sigma``."""
 
     mean: float
@@ -103,8 +132,9 @@ class Normal:
 
 
 @dataclass(frozen=True)
-class TruncatedNormal:
-    """Normal(``mean``, ``sigma``) restricted to ``[low, high]`` (sampled by inverse CDF)."""
+class TruncatedNormal(_Distribution):
+    """Normal(``mean``, ``sigma``) restricted to ``[low, high]`` (sampled by inverse CDF;
+    either bound may be infinite, and the window may lie any number of sigmas out)."""
 
     mean: float
     sigma: float
@@ -118,7 +148,7 @@ class TruncatedNormal:
 Distribution = Fixed | Uniform | Normal | TruncatedNormal
 
 
-def _validate(name: str, d: Distribution) -> None:
+def _validate(name: str, d: _Distribution) -> None:
     vals = [float(v) for v in d.spec()[1:]]
     # A truncated normal may be open on one side (low=-inf or high=inf).
     finite_needed = vals[:2] if isinstance(d, TruncatedNormal) else vals
@@ -276,12 +306,14 @@ def monte_carlo(
     scenario : str, mares.Scenario or bottom.FollowScenario, optional
         ``"depth_step"`` or ``"slope"`` (or a Scenario): simulate each sample (RK4, dt 0.01 s)
         and record its metrics. A :class:`~mares_ea.bottom.FollowScenario` flies each sample
-        over the seabed with its own sensor (and terrain) seed and records the
+        over the seabed with its own sensor (and terrain) stream and records the
         bottom-following metrics (``hit_bottom``, ``altitude_error_rms``, ...). Without a
         scenario only the spectrum is computed.
     n_samples : int
     seed : int
-        Seed of the per-sample random streams (0 <= seed < 2**64).
+        Seed of the per-sample random streams (0 <= seed < 2**64): sample ``i`` draws its
+        parameters, and in a bottom-following sweep its sensor noise and terrain, from streams
+        keyed by ``(seed, i)`` (see the module docs).
     mode : {'fixed', 'redesign'}
         ``'fixed'``: the nominal gain on every sample (robustness of the controller).
         ``'redesign'``: EA redone per sample with the design's specification (robustness of
@@ -313,10 +345,11 @@ def monte_carlo(
     Ctrl-C stops the sweep at the end of the current chunk (about a second at the default
     chunk size) and raises ``KeyboardInterrupt``; no worker threads are left running.
     Samples whose parameters are not physical (a mass, inertia or lever arm <= 0, possible
-    with normal distributions) are flagged ``valid = False`` and have NaN metrics; they are
-    excluded from every probability of :meth:`SweepResult.summary`. A physical sample whose
-    redesign failed, whose linear closed loop is unstable or whose simulation diverged counts
-    there as failing every criterion (see :class:`SweepSummary`).
+    with normal distributions, or a parameter that is not finite) are flagged
+    ``valid = False`` and have NaN metrics; they are excluded from every probability of
+    :meth:`SweepResult.summary`. A physical sample whose redesign failed, whose linear closed
+    loop is unstable or whose simulation diverged counts there as failing every criterion
+    (see :class:`SweepSummary`).
     """
     from . import mares
 

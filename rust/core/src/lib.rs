@@ -14,7 +14,7 @@ pub mod error;
 pub mod mares;
 pub mod metrics;
 pub mod montecarlo;
-mod random;
+pub mod random;
 pub mod reference;
 pub mod simulate;
 pub mod spectrum;

@@ -1,15 +1,15 @@
 //! Monte Carlo robustness sweeps: perturbed plants, their closed-loop spectra and time-domain
 //! metrics, in parallel and deterministically.
 //!
-//! Sample `i` draws its parameters from its own ChaCha8 stream (`seed`, stream `i`), one
-//! uniform per parameter mapped through the inverse CDF of the parameter's distribution, so
-//! its result depends only on `(seed, i)`: bit-identical whatever the number of threads or the
-//! chunking, for the same build on the same kind of machine (SIMD kernels and libm may differ
-//! in the last bits across CPUs and platforms). Samples are independent; there is no
+//! Sample `i` draws its parameters from its own stream (`seed`, [`Purpose::SweepParameters`],
+//! index `i`; see [`crate::random`]), one uniform per parameter mapped through the inverse CDF
+//! of the parameter's distribution, and a bottom-following sample its terrain and sensor
+//! streams under the same `(seed, i)`, so its result depends only on `(seed, i)`:
+//! bit-identical whatever the number of threads or the chunking, for the same build on the
+//! same kind of machine (SIMD kernels and libm may differ in the last bits across CPUs and
+//! platforms). Samples are independent; there is no
 //! cross-sample reduction in the engine.
 
-use rand_chacha::rand_core::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
 use crate::bottom::follow::{DIVERGED as FOLLOW_DIVERGED, METRIC_NAMES as FOLLOW_METRICS};
@@ -18,7 +18,7 @@ use crate::eigenstructure::{Design, Designer, Method, Problem};
 use crate::error::{CoreError, ErrorKind};
 use crate::mares;
 use crate::metrics::{Metrics, MetricsAccumulator, INPUT_METRICS, OUTPUT_METRICS};
-use crate::random::{norm_cdf, norm_ppf, uniform};
+use crate::random::{norm_ppf, stream, truncated_normal_ppf, uniform, Purpose, StreamKey};
 use crate::reference::GridReference;
 use crate::simulate::{simulate, ClosedLoop, RunOptions, Saturation};
 use crate::spectrum::{min_damping, spectral_abscissa, Complex, Eigensolver};
@@ -86,21 +86,7 @@ impl Distribution {
                 if sigma == 0.0 {
                     return mean.clamp(low, high);
                 }
-                let (a, b) = ((low - mean) / sigma, (high - mean) / sigma);
-                if a.signum() == b.signum() && norm_cdf(-a.abs().min(b.abs())) == 0.0 {
-                    // A window beyond ~38 sigma: the CDF underflows at both bounds and all
-                    // the mass sits at the bound nearer the mean.
-                    return if a > 0.0 { low } else { high };
-                }
-                // Work in the lower tail for accuracy: reflect when the interval is above 0.
-                let z = if a > 0.0 {
-                    let (pa, pb) = (norm_cdf(-b), norm_cdf(-a));
-                    -norm_ppf(pb - u * (pb - pa))
-                } else {
-                    let (pa, pb) = (norm_cdf(a), norm_cdf(b));
-                    norm_ppf(pa + u * (pb - pa))
-                };
-                (mean + sigma * z).clamp(low, high)
+                truncated_normal_ppf(u, mean, sigma, low, high)
             }
         }
     }
@@ -137,9 +123,10 @@ impl Model {
         }
     }
 
-    /// Plant `(A, B)` of a parameter vector; `false` if the parameters are not physical.
+    /// Plant `(A, B)` of a parameter vector; `false` if the parameters are not physical
+    /// (a parameter that is not finite, or a MARES mass, inertia or lever arm not positive).
     pub fn build(&self, params: &[f64], a: &mut [f64], b: &mut [f64]) -> bool {
-        match self {
+        let physical = match self {
             Model::Mares => {
                 let p: [f64; 11] = params.try_into().expect("11 MARES parameters");
                 mares::diving_model(&p, a, b);
@@ -163,7 +150,8 @@ impl Model {
                 }
                 true
             }
-        }
+        };
+        physical && params.iter().all(|v| v.is_finite())
     }
 }
 
@@ -200,9 +188,10 @@ pub enum Scenario {
     Spectrum,
     /// A reference-tracking simulation on this grid ([`crate::metrics`] metrics).
     Tracking(GridReference),
-    /// A bottom-following run ([`crate::bottom::follow`] metrics). Each sample gets its own
-    /// sensor seed and, with `vary_terrain`, its own random-terrain seed; with the MARES model
-    /// the sample's `u0` replaces the run's forward speed.
+    /// A bottom-following run ([`crate::bottom::follow`] metrics). Sample `i` flies with the
+    /// sensor stream `(seed, i)` and, with `vary_terrain`, random terrain from the terrain
+    /// stream `(seed, i)` ([`crate::random`]); with the MARES model the sample's `u0` replaces
+    /// the run's forward speed.
     Follow {
         spec: Box<Follow>,
         vary_terrain: bool,
@@ -381,16 +370,20 @@ impl Plan {
         }
     }
 
+    /// The key of sample `index`'s streams (parameters, terrain, sensor).
+    pub fn sample_key(&self, index: u64) -> StreamKey {
+        StreamKey {
+            seed: self.seed,
+            index,
+        }
+    }
+
     /// The parameters of sample `index` (the same numbers the sweep uses).
-    /// Returns the sample's stream after the parameter draws (its sensor and terrain seeds
-    /// come next).
-    pub fn sample_parameters(&self, index: u64, out: &mut [f64]) -> ChaCha8Rng {
-        let mut rng = ChaCha8Rng::seed_from_u64(self.seed);
-        rng.set_stream(index);
+    pub fn sample_parameters(&self, index: u64, out: &mut [f64]) {
+        let mut rng = stream(self.sample_key(index), Purpose::SweepParameters);
         for (slot, d) in out.iter_mut().zip(&self.distributions) {
             *slot = d.quantile(uniform(&mut rng));
         }
-        rng
     }
 
     /// Run samples `start..start + rows` into `out` (`rows x width`, row-major) on `pool`.
@@ -447,7 +440,7 @@ impl Worker {
         let na = plan.n_aug;
         row.iter_mut().for_each(|v| *v = f64::NAN);
         let np = plan.model.n_params();
-        let mut rng = plan.sample_parameters(index, &mut row[..np]);
+        plan.sample_parameters(index, &mut row[..np]);
         let physical = plan.model.build(&row[..np], &mut self.a, &mut self.b);
         row[lay.valid] = physical as u8 as f64;
         row[lay.design_ok] = 0.0;
@@ -557,10 +550,10 @@ impl Worker {
             }
             Scenario::Follow { spec, vary_terrain } => {
                 let mut run = (**spec).clone();
-                let (terrain, sensor) = (rng.next_u64(), rng.next_u64());
-                run.seed = sensor;
+                let key = plan.sample_key(index);
+                run.seed = key;
                 if *vary_terrain {
-                    run.profile = run.profile.with_seed(terrain);
+                    run.profile = run.profile.with_seed(key);
                 }
                 if plan.model == Model::Mares {
                     run.speed = row[9];
@@ -585,17 +578,6 @@ mod tests {
     use super::*;
 
     #[test]
-    fn normal_quantile_is_accurate() {
-        for (p, z) in [
-            (0.5, 0.0),
-            (0.975, 1.959963984540054),
-            (0.001, -3.090232306167813),
-        ] {
-            assert!((norm_ppf(p) - z).abs() < 1e-12, "{p}");
-        }
-    }
-
-    #[test]
     fn truncated_normal_stays_in_bounds_even_in_far_tails() {
         let d = Distribution::TruncatedNormal {
             mean: 0.0,
@@ -607,6 +589,66 @@ mod tests {
             let v = d.quantile(u);
             assert!((8.0..=9.0).contains(&v), "{v}");
         }
+    }
+
+    fn mares_plan(distributions: Vec<Distribution>) -> Plan {
+        Plan {
+            model: Model::Mares,
+            distributions,
+            seed: 7,
+            n_aug: 5,
+            a_aug: vec![0.0; 25],
+            g: vec![],
+            e: vec![],
+            p: 0,
+            gain: GainMode::Fixed(vec![0.0; 15]),
+            scenario: Scenario::Spectrum,
+            saturation: SweepSaturation::None,
+            divergence_limit: 1e10,
+        }
+    }
+
+    fn sample_row(plan: &Plan, index: u64) -> Vec<f64> {
+        let mut row = vec![0.0; plan.layout().width];
+        Worker::new(plan).sample(plan, index, &mut row);
+        row
+    }
+
+    #[test]
+    fn a_parameter_38_sigma_out_is_drawn_and_usable() {
+        // X_u (index 3) need not be positive: a NaN draw here used to pass as physical and
+        // show up as an unstable sample.
+        let mut d: Vec<_> = mares::nominal()
+            .iter()
+            .map(|&v| Distribution::Fixed(v))
+            .collect();
+        let x_u = mares::nominal()[3];
+        d[3] = Distribution::TruncatedNormal {
+            mean: x_u,
+            sigma: 0.01,
+            low: x_u + 0.38,
+            high: x_u + 0.39,
+        };
+        let plan = Plan::new(mares_plan(d)).unwrap();
+        let lay = plan.layout();
+        for i in 0..20 {
+            let row = sample_row(&plan, i);
+            assert!((x_u + 0.38..=x_u + 0.39).contains(&row[3]), "{}", row[3]);
+            assert_eq!(row[lay.valid], 1.0);
+            assert!(row[lay.spectral_abscissa].is_finite());
+        }
+    }
+
+    #[test]
+    fn a_parameter_that_is_not_finite_makes_the_sample_invalid() {
+        // Plan::new refuses such a distribution; the engine must still not count the sample.
+        let mut d: Vec<_> = mares::nominal()
+            .iter()
+            .map(|&v| Distribution::Fixed(v))
+            .collect();
+        d[3] = Distribution::Fixed(f64::NAN);
+        let plan = mares_plan(d);
+        assert_eq!(sample_row(&plan, 0)[plan.layout().valid], 0.0);
     }
 
     #[test]
@@ -635,26 +677,15 @@ mod tests {
 
     #[test]
     fn parameters_depend_only_on_seed_and_index() {
-        let plan = Plan {
-            model: Model::Mares,
-            distributions: mares::nominal()
+        let plan = mares_plan(
+            mares::nominal()
                 .iter()
                 .map(|&v| Distribution::Uniform {
-                    low: 0.8 * v,
-                    high: 1.2 * v,
+                    low: (0.8 * v).min(1.2 * v),
+                    high: (0.8 * v).max(1.2 * v),
                 })
                 .collect(),
-            seed: 7,
-            n_aug: 5,
-            a_aug: vec![0.0; 25],
-            g: vec![],
-            e: vec![],
-            p: 0,
-            gain: GainMode::Fixed(vec![0.0; 15]),
-            scenario: Scenario::Spectrum,
-            saturation: SweepSaturation::None,
-            divergence_limit: 1e10,
-        };
+        );
         let (mut a, mut b) = ([0.0; 11], [0.0; 11]);
         plan.sample_parameters(42, &mut a);
         plan.sample_parameters(42, &mut b);

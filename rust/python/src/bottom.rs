@@ -53,7 +53,7 @@ pub fn profile(d: &Bound<'_, PyDict>) -> PyResult<Profile> {
             rms: item(d, "rms")?,
             wavelength_min: item(d, "wavelength_min")?,
             wavelength_max: item(d, "wavelength_max")?,
-            seed: item(d, "seed")?,
+            seed: item::<u64>(d, "seed")?.into(),
         },
         "sampled" => Profile::Sampled {
             x: item(d, "x")?,
@@ -135,7 +135,7 @@ pub fn spec(
         dt,
         duration,
         initial_altitude,
-        seed,
+        seed: seed.into(),
         divergence_limit,
     })
 }

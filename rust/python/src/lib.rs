@@ -81,6 +81,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
         mares_ea_core::metrics::INPUT_METRIC_NAMES.to_vec(),
     )?;
     m.add_class::<montecarlo::SweepPlan>()?;
+    m.add_function(wrap_pyfunction!(montecarlo::distribution_ppf, m)?)?;
     m.add_function(wrap_pyfunction!(simulate::reference_values, m)?)?;
     bottom::register(m)?;
     Ok(())

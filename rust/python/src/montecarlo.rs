@@ -1,7 +1,7 @@
 //! Binding of the Monte Carlo engine: a validated sweep plan that runs index ranges.
 
 use numpy::ndarray::Array2;
-use numpy::{Complex64, IntoPyArray, PyArray2, PyReadonlyArray2};
+use numpy::{Complex64, IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
@@ -50,6 +50,25 @@ fn distribution(d: &DistSpec) -> PyResult<Distribution> {
             )))
         }
     })
+}
+
+/// The inverse CDF of a distribution at each `u` in (0, 1): the map the sweep applies to each
+/// sample's uniform draws.
+#[pyfunction]
+pub fn distribution_ppf<'py>(
+    py: Python<'py>,
+    spec: DistSpec,
+    u: PyReadonlyArray1<'py, f64>,
+) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    let d = distribution(&spec)?;
+    d.validate(&spec.0).map_err(to_py_err)?;
+    let u = u.as_array();
+    if let Some(bad) = u.iter().find(|v| !(**v > 0.0 && **v < 1.0)) {
+        return Err(SweepError::new_err(format!(
+            "probabilities must be in (0, 1), got {bad}"
+        )));
+    }
+    Ok(u.map(|&v| d.quantile(v)).into_pyarray(py))
 }
 
 /// `(kind, limit, lower, upper, allocation)`: ("thrusters", limit, ..), ("box", _, lo, hi, _)

@@ -7,9 +7,6 @@
 //! Along track `x' = u0 + u` (surge perturbation `u`), integrated with the trapezoidal rule on
 //! the RK4 grid (`u` is smooth and small, the error is far below the sensor noise).
 
-use rand_chacha::rand_core::SeedableRng;
-use rand_chacha::ChaCha8Rng;
-
 use nalgebra::{DefaultAllocator, Dim};
 
 use super::altimeter::{Altimeter, Echo};
@@ -17,6 +14,7 @@ use super::estimator::{BottomEstimator, EstimatorConfig, Verdict};
 use super::guidance::{BottomView, GuidanceConfig, ReferenceGenerator};
 use super::seabed::{Profile, Seabed};
 use crate::error::CoreError;
+use crate::random::{stream, Purpose, StreamKey};
 use crate::simulate::{integrate, ClosedLoop, Integration, KernelAlloc, Stepper};
 
 /// Longest run accepted (steps of dt).
@@ -108,8 +106,8 @@ pub struct Follow {
     pub dt: f64,
     pub duration: f64,
     pub initial_altitude: f64,
-    /// Seed of the sensor stream.
-    pub seed: u64,
+    /// Key of the sensor's [`Purpose::Sensor`] stream.
+    pub seed: StreamKey,
     pub divergence_limit: f64,
 }
 
@@ -134,7 +132,7 @@ impl Follow {
             speed: 1.0,
             dt: 0.01,
             duration,
-            seed: 0,
+            seed: StreamKey::default(),
             divergence_limit: 1e6,
         }
     }
@@ -322,7 +320,7 @@ impl Integration for Run<'_> {
         let alt = &spec.altimeter;
         let half_width = 0.5 * alt.beam_width;
         let (h, n_steps) = (spec.dt, spec.steps());
-        let mut rng = ChaCha8Rng::seed_from_u64(spec.seed);
+        let mut rng = stream(spec.seed, Purpose::Sensor);
         let mut estimator = BottomEstimator::new(spec.estimator.clone());
         let mut guidance = ReferenceGenerator::new(spec.guidance.clone(), z0);
         let mut echoes = vec![
@@ -596,7 +594,7 @@ mod tests {
         let cl = paper_closed_loop(Saturation::None);
         let mut spec = Follow::mares(Profile::Flat { depth: 20.0 }, 200.0);
         spec.altimeter.outlier = 0.05;
-        spec.seed = 3;
+        spec.seed = 3.into();
         let m = follow(&cl, &spec, None).unwrap();
         let (outliers, caught) = (metric(&m, "outliers"), metric(&m, "outliers_rejected"));
         let good_rejected = metric(&m, "rejected") - caught;
@@ -618,7 +616,7 @@ mod tests {
                 rms: 0.5,
                 wavelength_min: 10.0,
                 wavelength_max: 60.0,
-                seed: 1,
+                seed: 1.into(),
             },
             50.0,
         );
@@ -627,7 +625,7 @@ mod tests {
         let bits = |m: FollowMetrics| m.values.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
         let a = bits(follow(&cl, &spec, None).unwrap());
         assert_eq!(a, bits(follow(&cl, &spec, None).unwrap()));
-        spec.seed = 2;
+        spec.seed = 2.into();
         assert_ne!(a, bits(follow(&cl, &spec, None).unwrap()));
     }
 

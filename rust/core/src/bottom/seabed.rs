@@ -7,11 +7,8 @@
 
 use std::f64::consts::{FRAC_PI_2, PI};
 
-use rand_chacha::rand_core::SeedableRng;
-use rand_chacha::ChaCha8Rng;
-
 use crate::error::CoreError;
-use crate::random::uniform;
+use crate::random::{stream, uniform, Purpose, StreamKey};
 
 /// Sinusoids summed by [`Profile::Random`].
 const RANDOM_COMPONENTS: usize = 64;
@@ -46,13 +43,14 @@ pub enum Profile {
         phase: f64,
     },
     /// Band-limited random terrain: a sum of sinusoids with wavelengths uniform in
-    /// `[wavelength_min, wavelength_max]` and uniform phases, scaled to the RMS height `rms`.
+    /// `[wavelength_min, wavelength_max]` and uniform phases, scaled to the RMS height `rms`,
+    /// drawn from the [`Purpose::Terrain`] stream of `seed`.
     Random {
         depth: f64,
         rms: f64,
         wavelength_min: f64,
         wavelength_max: f64,
-        seed: u64,
+        seed: StreamKey,
     },
     /// A user's sampled profile (strictly increasing `x`).
     Sampled {
@@ -141,8 +139,8 @@ impl Profile {
         }
     }
 
-    /// The same profile with another terrain seed (only random terrain has one).
-    pub fn with_seed(&self, seed: u64) -> Profile {
+    /// The same profile with another terrain key (only random terrain has one).
+    pub fn with_seed(&self, seed: StreamKey) -> Profile {
         match self {
             Profile::Random {
                 depth,
@@ -271,7 +269,7 @@ impl Seabed {
                 wavelength_max,
                 seed,
             } => {
-                let mut rng = ChaCha8Rng::seed_from_u64(*seed);
+                let mut rng = stream(*seed, Purpose::Terrain);
                 let comps: Vec<(f64, f64)> = (0..RANDOM_COMPONENTS)
                     .map(|_| {
                         let lambda =
@@ -527,10 +525,10 @@ mod tests {
             rms: 0.5,
             wavelength_min: 5.0,
             wavelength_max: 50.0,
-            seed: 7,
+            seed: 7.into(),
         };
         let s = Seabed::new(&p, -50.0, 5000.0).unwrap();
-        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let mut rng = stream(7.into(), Purpose::Terrain);
         let comps: Vec<(f64, f64)> = (0..RANDOM_COMPONENTS)
             .map(|_| {
                 let lambda = 5.0 + 45.0 * uniform(&mut rng);
@@ -556,11 +554,11 @@ mod tests {
             rms: 0.5,
             wavelength_min: 5.0,
             wavelength_max: 50.0,
-            seed: 7,
+            seed: 7.into(),
         };
         let a = Seabed::new(&p, 0.0, 5000.0).unwrap();
         assert_eq!(a, Seabed::new(&p, 0.0, 5000.0).unwrap());
-        assert_ne!(a, Seabed::new(&p.with_seed(8), 0.0, 5000.0).unwrap());
+        assert_ne!(a, Seabed::new(&p.with_seed(8.into()), 0.0, 5000.0).unwrap());
         let (_, h) = a.points();
         let rms = (h.iter().map(|v| (v - 30.0).powi(2)).sum::<f64>() / h.len() as f64).sqrt();
         assert!((rms - 0.5).abs() < 0.1, "{rms}");
