@@ -188,7 +188,7 @@ pub enum Scenario {
     Spectrum,
     /// A reference-tracking simulation on this grid ([`crate::metrics`] metrics).
     Tracking(GridReference),
-    /// A bottom-following run ([`crate::bottom::follow`] metrics). Sample `i` flies with the
+    /// A bottom-following run ([`crate::bottom::follow()`] metrics). Sample `i` flies with the
     /// sensor stream `(seed, i)` and, with `vary_terrain`, random terrain from the terrain
     /// stream `(seed, i)` ([`crate::random`]); with the MARES model the sample's `u0` replaces
     /// the run's forward speed.
