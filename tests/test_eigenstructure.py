@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import warnings
 
 import numpy as np
@@ -16,7 +17,41 @@ from mares_ea import (
     EigenstructureWarning,
     LinearPlant,
     assign_eigenstructure,
+    augment_integrators,
     mares,
+)
+
+# mares.paper_design().K as computed before issue 11 (minimum-norm CLS, the paper's method).
+PAPER_K = np.array(
+    [
+        [
+            111.78589133072238,
+            9.4109060105335178,
+            47.433644644525749,
+            206.75142085844203,
+            61.115865292699873,
+            -189.32967582167979,
+            -74.616924704612003,
+        ],
+        [
+            -0.051547679785164779,
+            300.58247876613387,
+            11.603730259109353,
+            120.39538374058543,
+            795.87230963458694,
+            209.55962312131896,
+            -514.03813572124579,
+        ],
+        [
+            0.045788046738609749,
+            6.7418017479747849,
+            51.662556081611783,
+            176.92625660869672,
+            36.390015068867527,
+            -137.74635710745633,
+            -41.359536215032961,
+        ],
+    ]
 )
 
 DOUBLE_INTEGRATOR = (np.array([[0.0, 1.0], [0.0, 0.0]]), np.array([[0.0], [1.0]]))
@@ -307,7 +342,7 @@ def test_multiplicity_above_rank_b():
 def test_uncontrollable_mode_is_named():
     A = np.diag([-1.0, 3.0])
     B = np.array([[1.0], [0.0]])
-    with pytest.raises(EigenstructureError, match=r"mode 3 .* uncontrollable"):
+    with pytest.raises(EigenstructureError, match=r"the mode at 3 \(x1\) cannot be moved"):
         assign_eigenstructure(A, B, eigenvalues=[-2, -4])
     d = assign_eigenstructure(A, B, eigenvalues=[-2, 3])
     assert np.allclose(sorted(d.eigenvalues.real), [-2, 3])
@@ -369,3 +404,106 @@ def test_ill_conditioned_warning():
     with pytest.warns(EigenstructureWarning, match="ill-conditioned"):
         d = assign_eigenstructure(A, B, eigenvalues=[-1.0, -1.0 - 1e-7])
     assert d.condition_number > 1e6
+
+
+# -- controllability first, order independence, true warnings (issue 11) --------------------
+
+
+def one_fin_plant():
+    """A depth-plane plant with one fin and integrators on theta and z: one input cannot hold
+    both integrals, so the mode at 0 is uncontrollable."""
+    A = [[-0.7819, 0.5888, 0.0207, 0], [4.5029, -0.4966, -0.7083, 0], [0, 1, 0, 0]]
+    A.append([1, 0, -1.5, 0])
+    B = [[-0.2821], [-1.5958], [0], [0]]
+    plant = LinearPlant(A, B, ["w", "q", "theta", "z"], ["ds"])
+    return augment_integrators(plant, ["theta", "z"])
+
+
+def test_requested_uncontrollable_mode_works_in_every_order():
+    plant = one_fin_plant()
+    gains = []
+    for order in itertools.permutations([0.0, -1.5, -2.0, -2.5, -3.0, -3.5]):
+        d = assign_eigenstructure(plant, eigenvalues=order)
+        assert np.allclose(d.eigenvalues, order, rtol=1e-9, atol=1e-9)
+        gains.append(d.K)
+    gains = np.array(gains)
+    assert np.abs(gains - gains[0]).max() <= 1e-9 * np.abs(gains[0]).max()
+
+
+def test_unrequested_uncontrollable_mode_is_named_with_its_states():
+    """The mode at 0 is defective in A (z feeds xi_z): its computed eigenvalues are spread by
+    ~2e-8, where a PBH test finds full rank; the staircase isolates it exactly. Its left
+    eigenvector (the combination no input changes) is mostly xi_theta and z."""
+    with pytest.raises(
+        EigenstructureError,
+        match=r"^the mode at 0 \(xi_theta, z\) cannot be moved by any input.*request it",
+    ):
+        assign_eigenstructure(one_fin_plant(), eigenvalues=[-1, -1.5, -2, -2.5, -3, -3.5])
+
+
+def test_met_column_with_more_entries_than_inputs_does_not_warn():
+    A = np.array([[-1.0, 0, 0], [0, -2, 0], [0, 1, 0]])
+    B = np.array([[1.0, 0], [0, 1], [0, 0]])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        d = assign_eigenstructure(
+            A, B, eigenvalues=[-3, -4, -5], desired={0: {"x0": 1, "x1": 0, "x2": 0}}
+        )
+    assert d.residuals[0] < 1e-14
+    assert d.warnings == []
+
+
+def test_over_specification_counts_entries_as_written():
+    """A real value in a complex column is one entry (its imaginary part fixed to 0)."""
+    rng = np.random.default_rng(5)
+    A, B = rng.normal(size=(3, 3)), rng.normal(size=(3, 1))
+    with pytest.warns(EigenstructureWarning, match=r"specifies 2 entries \(4 real and imaginary"):
+        d = assign_eigenstructure(
+            A, B, eigenvalues=[-1 + 2j, -1 - 2j, -3], desired={0: {"x0": 1.0, "x1": 1.0}}
+        )
+    assert [kind for kind, _ in d.warning_kinds] == ["over_specified"]
+
+
+def test_same_pairs_in_any_order_give_the_same_design():
+    rng = np.random.default_rng(11)
+    compared = 0
+    for _ in range(60):
+        n = int(rng.integers(3, 9))
+        m = int(rng.integers(1, min(4, n)))
+        A, B = rng.normal(size=(n, n)), rng.normal(size=(n, m))
+        lams: list[complex] = []
+        while len(lams) < n:
+            if n - len(lams) >= 2 and rng.random() < 0.4:
+                re, im = -rng.uniform(0.5, 5), rng.uniform(0.2, 3)
+                lams += [complex(re, im), complex(re, -im)]
+            else:
+                lams.append(complex(-rng.uniform(0.5, 6), 0))
+        lams_arr = np.array(lams)
+        D = np.full((n, n), complex(np.nan, 0.0))
+        for j, lam in enumerate(lams_arr):
+            if lam.imag >= 0 and rng.random() < 0.5:
+                D[rng.integers(n), j] = 1.0
+        for _ in range(3):
+            perm = rng.permutation(n)
+            one = assign_quiet(A, B, eigenvalues=lams_arr, desired=D)
+            two = assign_quiet(A, B, eigenvalues=lams_arr[perm], desired=D[:, perm])
+            if one.condition_number > 1e6:
+                continue
+            compared += 1
+            np.testing.assert_allclose(two.K, one.K, rtol=0, atol=1e-9 * np.abs(one.K).max())
+            np.testing.assert_allclose(two.residuals, one.residuals[perm], rtol=1e-9, atol=1e-12)
+            assert two.condition_number == pytest.approx(one.condition_number, rel=1e-9)
+            np.testing.assert_allclose(
+                two.eigenvalue_condition_numbers, one.eigenvalue_condition_numbers[perm], rtol=1e-9
+            )
+            inverse = np.argsort(perm)
+            kinds = sorted(
+                (k, None if c is None else int(inverse[c])) for k, c in one.warning_kinds
+            )
+            assert sorted(two.warning_kinds, key=str) == sorted(kinds, key=str)
+    assert compared > 100
+
+
+def test_paper_design_gain_is_unchanged():
+    """The reproduction keeps the paper's method: the gain to 1e-12 of the original code."""
+    np.testing.assert_allclose(mares.paper_design().K, PAPER_K, rtol=1e-12, atol=0)

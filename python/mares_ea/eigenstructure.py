@@ -191,8 +191,12 @@ def assign_eigenstructure(
     B : (n, m) array_like, optional
         Input matrix when ``plant_or_A`` is a matrix.
     eigenvalues : (n,) array_like of complex
-        Desired closed-loop eigenvalues; complex ones in conjugate pairs, in any order.
-        An eigenvalue may repeat up to ``rank(B)`` times.
+        Desired closed-loop eigenvalues; complex ones in conjugate pairs, in any order: the
+        same (eigenvalue, desired column) pairs in another order give the same ``K`` (to
+        rounding) and the same diagnostics, reported in the order given. An eigenvalue may
+        repeat up to ``rank(B)`` times (more at an uncontrollable mode, by the number of its
+        independent eigenvectors). Every uncontrollable mode of ``(A, B)`` must be among them
+        (as often as its multiplicity): no feedback moves it.
     desired : (n, n) array_like or dict, optional
         Desired eigenvectors, column ``j`` for eigenvalue ``j``. NaN marks a free entry. As a
         dict: ``{column: {state_name: value}}``, other entries free. For a complex pair the
@@ -201,6 +205,8 @@ def assign_eigenstructure(
         one part frees only that part, and ``NaN + 0j`` (what ``np.full(n, np.nan,
         dtype=complex)`` gives) is entirely free. Note that ``1 + 1j*np.nan`` is NaN in both
         parts in numpy; write ``complex(1, np.nan)`` for "real part 1, imaginary part free".
+        A real value in a complex column is one entry whose imaginary part is fixed to 0
+        (two real conditions); messages count entries as written.
     method : {'cls', 'projection'}, default 'cls'
         ``'cls'``: orthonormal null-space basis (constrained least squares); works when an
         eigenvalue equals an open-loop one. ``'projection'``: ``(lambda I - A)^-1 B`` (Andry
@@ -217,17 +223,24 @@ def assign_eigenstructure(
     ------
     EigenstructureError
         Wrong shapes or counts, NaN/Inf in A or B, unpaired complex eigenvalues, an eigenvalue
-        repeated more than ``rank(B)`` times, a request that would move an uncontrollable
-        mode, a desired column whose specified entries are all zero, a singular ``lambda I -
-        A`` for the projection method, or a singular achieved eigenvector matrix.
+        repeated more often than it can have independent eigenvectors, an uncontrollable mode
+        missing from ``eigenvalues`` (the message names its value and the states that carry
+        it, e.g. "the mode at 0 (xi_theta, z) cannot be moved by any input"), a defective
+        uncontrollable mode (a Jordan block no feedback splits), a desired column whose
+        specified entries are all zero, a singular ``lambda I - A`` for the projection
+        method, or a singular achieved eigenvector matrix. Controllability is checked first
+        (orthogonal staircase, rank tolerance 1e-10 relative), so these do not depend on the
+        order of ``eigenvalues``.
 
     Warns
     -----
     EigenstructureWarning
-        When a specification cannot be met (residual above tolerance), a column specifies
-        more entries than inputs allow exactly, specified entries are tied by a row no input
-        drives, or the eigenvector matrix is ill-conditioned. The same texts are in
-        ``design.warnings``.
+        When the specified entries of a column are not met (residual above 1e-8 relative;
+        kind ``over_specified`` if it specifies more than its achievable subspace has
+        dimensions, else ``not_met``), specified entries are tied by a row no input drives,
+        or the eigenvector matrix is ill-conditioned. A column that specifies more entries
+        than inputs but is met (the plant's own rows imply the extra ones) does not warn.
+        The same texts are in ``design.warnings``.
 
     Examples
     --------

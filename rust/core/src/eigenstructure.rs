@@ -11,7 +11,7 @@
 //! All arithmetic is real: a complex eigenvalue `a + bi` is handled through the real form of
 //! its complex null-space problem, with coordinates ordered `[Re v, Re w, Im v, Im w]`.
 
-use crate::dense::{norm, Dense, JacobiSvd, LeastSquares, PivotedQr};
+use crate::dense::{dot, norm, Dense, JacobiSvd, LeastSquares, PivotedQr};
 use crate::error::{CoreError, ErrorKind};
 use crate::spectrum::{match_to, Complex, Eigensolver};
 
@@ -24,6 +24,11 @@ const RESIDUAL_RTOL: f64 = 1e-8;
 pub const ILL_CONDITIONED: f64 = 1e6;
 /// Condition number above which the eigenvector matrix is treated as singular.
 const SINGULAR: f64 = 1e13;
+/// Computed uncontrollable modes closer than this (relative to the largest entry of `A`, at
+/// least 1) are one mode: a defective mode of multiplicity 3 is computed spread by ~1e-5.
+const MODE_CLUSTER_RTOL: f64 = 1e-4;
+/// A requested eigenvalue this close (same scale) to an uncontrollable mode requests it.
+const MODE_MATCH_RTOL: f64 = 1e-8;
 
 /// How the achievable subspace is parametrised.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -44,7 +49,8 @@ pub struct Problem<'a> {
     pub a: &'a [f64],
     /// `n x m`
     pub b: &'a [f64],
-    /// `n` requested eigenvalues; complex ones in conjugate pairs, in any order.
+    /// `n` requested eigenvalues; complex ones in conjugate pairs, in any order (the result
+    /// depends on the (eigenvalue, desired column) pairs, not on their order).
     pub eigenvalues: &'a [Complex],
     /// `n x n` desired eigenvectors (column `j` for eigenvalue `j`); a NaN real or imaginary
     /// part leaves that part free, and an entry `NaN + 0i` is entirely free.
@@ -59,9 +65,10 @@ pub struct Problem<'a> {
 /// Category of a design warning.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum WarningKind {
-    /// The specified entries of a column could not all be met.
+    /// The specified entries of a column could not all be met (and were not too many).
     NotMet,
-    /// More entries specified than the achievable subspace has dimensions.
+    /// A column not met that specifies more entries than its achievable subspace has
+    /// dimensions (a met one does not warn).
     OverSpecified,
     /// Specified entries tied by a row no input drives, in a way they violate.
     TiedByRow,
@@ -135,6 +142,18 @@ pub struct Designer {
     eig: Option<Eigensolver>,
     eig_in: Vec<f64>,
     eig_out: Vec<Complex>,
+    /// Orthonormal basis of the controllable subspace (first columns).
+    ctrb: Dense,
+    /// Orthonormal basis of its complement, and `A` restricted to it.
+    t_unc: Dense,
+    a_unc: Vec<f64>,
+    eig_unc: Option<Eigensolver>,
+    /// Largest entry of `A` (at least 1), the scale of the mode tolerances.
+    a_scale: f64,
+    /// Requested values that stand for an uncontrollable mode.
+    uncontrollable: Vec<Complex>,
+    /// Governing columns in canonical order (specified, then free).
+    order: Vec<usize>,
 }
 
 fn err(message: String) -> CoreError {
@@ -167,9 +186,9 @@ impl Designer {
         let n = p.n;
         let names = Names(p.state_names);
         self.pair_eigenvalues(p)?;
+        self.check_controllability(p, &names)?;
         let rank_b = self.rank_of_b(p);
         self.check_multiplicity(p, rank_b)?;
-        self.check_controllability(p)?;
 
         out.warnings.clear();
         out.residuals.clear();
@@ -188,21 +207,50 @@ impl Designer {
             self.collect_specs(p, j, &names)?;
         }
         // Specified columns first, then free columns, each as independent as possible of the
-        // ones already chosen.
-        for j in 0..n {
-            if !matches!(self.roles[j], Role::Lower { .. }) && !self.specs[j].is_empty() {
-                out.residuals[j] = self.fit_specified(p, j, &names, &mut out.warnings)?;
+        // ones already chosen. Only the free choice depends on what came before, so both run
+        // in a canonical order (not the user's): the same (eigenvalue, column) pairs give the
+        // same vectors in any order. Free columns with the largest subspaces go last: a
+        // requested uncontrollable mode has extra dimensions, one of which (the mode's own
+        // direction) it needs, and only sees what it must complement once the others are in.
+        self.order.clear();
+        self.order
+            .extend((0..n).filter(|&j| !matches!(self.roles[j], Role::Lower { .. })));
+        let (basis, specs) = (&self.basis, &self.specs);
+        let complex_dim = |j: usize| {
+            let d = basis[j].cols();
+            if p.eigenvalues[j].im != 0.0 {
+                d / 2
+            } else {
+                d
             }
+        };
+        self.order.sort_by(|&a, &b| {
+            (specs[a].is_empty().cmp(&specs[b].is_empty()))
+                .then_with(|| {
+                    if specs[a].is_empty() {
+                        complex_dim(a).cmp(&complex_dim(b))
+                    } else {
+                        std::cmp::Ordering::Equal
+                    }
+                })
+                .then_with(|| canonical_cmp(p, a, b))
+        });
+        let n_specified = self
+            .order
+            .iter()
+            .filter(|&&j| !self.specs[j].is_empty())
+            .count();
+        for t in 0..n_specified {
+            let j = self.order[t];
+            out.residuals[j] = self.fit_specified(p, j, &names, &mut out.warnings)?;
         }
-        let mut chosen: Vec<usize> = (0..n)
-            .filter(|&j| !matches!(self.roles[j], Role::Lower { .. }) && !self.specs[j].is_empty())
-            .collect();
-        for j in 0..n {
-            if !matches!(self.roles[j], Role::Lower { .. }) && self.specs[j].is_empty() {
-                self.fit_free(p, j, &chosen);
-                chosen.push(j);
-            }
+        for t in n_specified..self.order.len() {
+            let j = self.order[t];
+            let chosen = std::mem::take(&mut self.order);
+            self.fit_free(p, j, &chosen[..t]);
+            self.order = chosen;
         }
+        out.warnings.sort_by_key(|w| w.column);
         for (j, &role) in self.roles.iter().enumerate() {
             if let Role::Lower { partner } = role {
                 out.residuals[j] = out.residuals[partner];
@@ -288,71 +336,261 @@ impl Designer {
         self.qr.factor(RANK_RTOL)
     }
 
-    fn check_multiplicity(&self, p: &Problem, rank_b: usize) -> Result<(), CoreError> {
+    /// Refuse an eigenvalue requested more often than it can have independent eigenvectors:
+    /// `rank(B)`, plus the PBH rank deficiency where it is an uncontrollable mode (whose
+    /// eigenvectors need no input).
+    fn check_multiplicity(&mut self, p: &Problem, rank_b: usize) -> Result<(), CoreError> {
         for j in 0..p.n {
             if matches!(self.roles[j], Role::Lower { .. }) {
                 continue;
             }
             let lam = p.eigenvalues[j];
             let count = (0..p.n).filter(|&k| p.eigenvalues[k] == lam).count();
-            if count > rank_b {
+            if count <= rank_b {
+                continue;
+            }
+            let extra = if self.uncontrollable.contains(&lam) {
+                self.pbh_deficiency(p, lam)
+            } else {
+                0
+            };
+            if count > rank_b + extra {
+                let limit = rank_b + extra;
                 return Err(err(format!(
-                    "eigenvalue {lam} is requested {count} times but rank(B) = {rank_b}: state \
-                     feedback can give an eigenvalue at most rank(B) independent eigenvectors; \
-                     request it at most {rank_b} times or spread the copies apart"
+                    "eigenvalue {lam} is requested {count} times but rank(B) = {rank_b}{}: state \
+                     feedback can give an eigenvalue at most {limit} independent eigenvectors; \
+                     request it at most {limit} times or spread the copies apart",
+                    if extra > 0 {
+                        format!(
+                            " and it is an uncontrollable mode of geometric multiplicity {extra}"
+                        )
+                    } else {
+                        String::new()
+                    }
                 )));
             }
         }
         Ok(())
     }
 
-    /// PBH test at every open-loop eigenvalue: an uncontrollable mode stays an eigenvalue of
-    /// `A - B K` for every `K`, so it must be among the requested ones.
-    fn check_controllability(&mut self, p: &Problem) -> Result<(), CoreError> {
+    /// Controllability first: an uncontrollable mode stays an eigenvalue of `A - B K` for
+    /// every `K`, so it must be among the requested ones (as often as its algebraic
+    /// multiplicity), and it must not be defective, since the closed loop then cannot be
+    /// diagonalised whatever `K` is.
+    ///
+    /// The modes come from an orthogonal controllability staircase rather than from PBH tests
+    /// at the computed eigenvalues of `A`: a defective eigenvalue of `A` (an undriven chain of
+    /// integrators) is computed only to about `sqrt(eps)`, where `[mu I - A | B]` looks full
+    /// rank, while the uncontrollable block `A_uc` isolates exactly the modes no input reaches.
+    fn check_controllability(&mut self, p: &Problem, names: &Names) -> Result<(), CoreError> {
         let n = p.n;
-        let solver = match &mut self.eig {
-            Some(s) if s.dim() == n => s,
-            slot => slot.insert(Eigensolver::new(n)),
+        self.a_scale = p.a.iter().fold(0.0f64, |s, v| s.max(v.abs())).max(1.0);
+        self.uncontrollable.clear();
+        let r = self.controllable_basis(p);
+        if r == n {
+            return Ok(());
+        }
+        // T_u: orthonormal complement of the controllable subspace; A_uc = T_u^T A T_u.
+        let nu = n - r;
+        self.qr.a.reset(n, r);
+        for c in 0..r {
+            self.qr.a.col_mut(c).copy_from_slice(self.ctrb.col(c));
+        }
+        self.qr.factor(0.0);
+        self.qr.null_complement(&mut self.t_unc);
+        self.a_unc.clear();
+        self.a_unc.resize(nu * nu, 0.0);
+        self.work.clear();
+        self.work.resize(n, 0.0);
+        for c in 0..nu {
+            for i in 0..n {
+                self.work[i] = (0..n).map(|l| p.a[i + l * n] * self.t_unc.get(l, c)).sum();
+            }
+            for i in 0..nu {
+                self.a_unc[i + c * nu] = dot(self.t_unc.col(i), &self.work);
+            }
+        }
+        let solver = match &mut self.eig_unc {
+            Some(s) if s.dim() == nu => s,
+            slot => slot.insert(Eigensolver::new(nu)),
         };
         self.eig_out.clear();
-        self.eig_out.resize(n, Complex::default());
-        solver.eigenvalues(p.a, &mut self.eig_out, ErrorKind::Design)?;
-        let a_norm = p.a.iter().fold(0.0f64, |s, v| s.max(v.abs())).max(1.0);
-        let tol = 1e-8 * a_norm;
-        let modes: Vec<Complex> = self
-            .eig_out
-            .iter()
-            .copied()
-            .filter(|e| e.im >= 0.0)
-            .collect();
-        let mut seen: Vec<Complex> = Vec::new();
-        for mu in modes {
-            if seen.iter().any(|s| s.dist(mu) <= tol) {
+        self.eig_out.resize(nu, Complex::default());
+        solver.eigenvalues(&self.a_unc, &mut self.eig_out, ErrorKind::Design)?;
+
+        // Group the computed modes: a defective mode of multiplicity k is computed as k values
+        // spread by about eps^(1/k) (6e-6 for k = 3), whose mean is accurate.
+        let cluster_tol = MODE_CLUSTER_RTOL * self.a_scale;
+        let match_tol = MODE_MATCH_RTOL * self.a_scale;
+        let mut group = vec![false; nu];
+        for s in 0..nu {
+            if group[s] {
                 continue;
             }
-            seen.push(mu);
-            let rank = self.pbh_rank(p, mu);
-            let full = if mu.im == 0.0 { n } else { 2 * n };
-            if rank >= full {
-                continue;
+            group[s] = true;
+            let mut members = vec![self.eig_out[s]];
+            let mut k = 0;
+            while k < members.len() {
+                for t in 0..nu {
+                    if !group[t] && self.eig_out[t].dist(members[k]) <= cluster_tol {
+                        group[t] = true;
+                        members.push(self.eig_out[t]);
+                    }
+                }
+                k += 1;
             }
-            let deficiency = if mu.im == 0.0 {
-                n - rank
-            } else {
-                (2 * n - rank) / 2
+            let multiplicity = members.len();
+            let sum = members.iter().fold(Complex::default(), |acc, e| {
+                Complex::new(acc.re + e.re, acc.im + e.im)
+            });
+            let mut mu = Complex::new(sum.re / multiplicity as f64, sum.im / multiplicity as f64);
+            if mu.im.abs() <= cluster_tol {
+                mu.im = 0.0;
+            }
+            if mu.im < 0.0 {
+                continue; // the conjugate of a mode with positive imaginary part
+            }
+            // A requested value stands for the mode when it is the mean or one of the computed
+            // members (two distinct modes closer than the cluster tolerance form one group).
+            let matches = |l: &Complex| {
+                l.dist(mu) <= match_tol
+                    || members.iter().any(|e| {
+                        l.dist(if mu.im == 0.0 {
+                            Complex::new(e.re, 0.0)
+                        } else {
+                            *e
+                        }) <= match_tol
+                    })
             };
-            let requested = p.eigenvalues.iter().filter(|l| l.dist(mu) <= tol).count();
-            if requested < deficiency {
+            let requested = p.eigenvalues.iter().filter(|l| matches(l)).count();
+            if requested < multiplicity {
+                let states = self.dominant_states(p, mu, names);
+                let shown = fmt_mode(mu, self.a_scale);
                 return Err(err(format!(
-                    "the open-loop mode {mu} of (A, B) is uncontrollable (PBH: rank of \
-                     [{mu}*I - A, B] is {} < n = {n}); no state feedback moves it, so it must be \
-                     among the requested eigenvalues ({deficiency} time(s)); request it, or change \
-                     B so that it reaches this mode",
-                    if mu.im == 0.0 { rank } else { rank / 2 }
+                    "the mode at {shown} ({states}) cannot be moved by any input: it is \
+                     uncontrollable, so it stays an eigenvalue of A - B K for every K; request it \
+                     ({multiplicity} time(s), {requested} found among the eigenvalues) or remove \
+                     the state"
+                )));
+            }
+            // Independent eigenvectors at the requested values that need no input: the CLS
+            // subspaces there have this many extra dimensions.
+            let start = self.uncontrollable.len();
+            for l in p.eigenvalues.iter().filter(|l| matches(l)) {
+                if !self.uncontrollable[start..].contains(l) {
+                    self.uncontrollable.push(*l);
+                }
+            }
+            let mut deficiency = 0;
+            for t in start..self.uncontrollable.len() {
+                deficiency += self.pbh_deficiency(p, self.uncontrollable[t]);
+            }
+            if deficiency < multiplicity {
+                let states = self.dominant_states(p, mu, names);
+                let shown = fmt_mode(mu, self.a_scale);
+                return Err(err(format!(
+                    "the mode at {shown} ({states}) is uncontrollable with multiplicity \
+                     {multiplicity}, but [lambda*I - A | B] loses rank only {deficiency} at the \
+                     requested value(s): A - B K keeps a Jordan block there for every K, so no \
+                     eigenvector matrix exists; request it at exactly its value, remove the state \
+                     or let an input drive it"
                 )));
             }
         }
         Ok(())
+    }
+
+    /// Orthonormal basis of the controllable subspace (block Krylov space of `(A, B)`) in the
+    /// first columns of `self.ctrb`, by Gram-Schmidt with reorthogonalisation; returns its
+    /// dimension. A candidate is new when what is left of it after projection exceeds
+    /// `RANK_RTOL` times the norm of the operator that produced it.
+    fn controllable_basis(&mut self, p: &Problem) -> usize {
+        let (n, m) = (p.n, p.m);
+        self.ctrb.reset(n, n);
+        let frobenius = |x: &[f64]| x.iter().map(|v| v * v).sum::<f64>().sqrt();
+        let (b_tol, a_tol) = (RANK_RTOL * frobenius(p.b), RANK_RTOL * frobenius(p.a));
+        let mut r = 0;
+        for c in 0..m {
+            if r == n {
+                break;
+            }
+            self.work.clear();
+            self.work.extend_from_slice(&p.b[c * n..(c + 1) * n]);
+            r += usize::from(orthogonalise_into(&mut self.ctrb, r, &mut self.work, b_tol));
+        }
+        let mut next = 0;
+        while next < r && r < n {
+            self.work.clear();
+            self.work.resize(n, 0.0);
+            let q = self.ctrb.col(next);
+            for (l, &ql) in q.iter().enumerate() {
+                for i in 0..n {
+                    self.work[i] += p.a[i + l * n] * ql;
+                }
+            }
+            next += 1;
+            r += usize::from(orthogonalise_into(&mut self.ctrb, r, &mut self.work, a_tol));
+        }
+        r
+    }
+
+    /// The states that carry the uncontrollable mode `mu`: the largest entries of its left
+    /// eigenvectors `y` (`y^T A = mu y^T`, `y^T B = 0`), the combinations of states that evolve
+    /// as `exp(mu t)` whatever the input does.
+    fn dominant_states(&mut self, p: &Problem, mu: Complex, names: &Names) -> String {
+        let (n, nu) = (p.n, self.t_unc.cols());
+        let complex = mu.im != 0.0;
+        let dim = if complex { 2 * nu } else { nu };
+        // Left null vectors of mu I - A_uc: right singular vectors of its transpose (the real
+        // form of a complex matrix's conjugate transpose is its real form's transpose).
+        self.svd.a.reset(dim, dim);
+        for i in 0..nu {
+            for c in 0..nu {
+                let v = (if i == c { mu.re } else { 0.0 }) - self.a_unc[i + c * nu];
+                self.svd.a.set(c, i, v);
+                if complex {
+                    self.svd.a.set(nu + c, nu + i, v);
+                }
+            }
+            if complex {
+                self.svd.a.set(nu + i, i, -mu.im);
+                self.svd.a.set(i, nu + i, mu.im);
+            }
+        }
+        let sigma = self.svd.compute(true).to_vec();
+        let smax = sigma.iter().fold(0.0f64, |s, &v| s.max(v));
+        let smin = sigma.iter().fold(f64::INFINITY, |s, &v| s.min(v));
+        let cut = (smin * (1.0 + 1e-6)).max(1e-8 * smax);
+        let mut weight = vec![0.0; n];
+        for (c, _) in sigma.iter().enumerate().filter(|(_, &s)| s <= cut) {
+            for half in 0..(dim / nu) {
+                for (i, w) in weight.iter_mut().enumerate() {
+                    let y: f64 = (0..nu)
+                        .map(|l| self.t_unc.get(i, l) * self.svd.v.get(half * nu + l, c))
+                        .sum();
+                    *w += y * y;
+                }
+            }
+        }
+        let big = weight.iter().fold(0.0f64, |s, &v| s.max(v));
+        let mut states: Vec<usize> = (0..n).filter(|&i| weight[i] >= 0.25 * big).collect();
+        states.sort_by(|&a, &b| weight[b].total_cmp(&weight[a]));
+        states
+            .iter()
+            .map(|&i| names.get(i))
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
+
+    /// Number of independent eigenvectors at `mu` that no input reaches: the rank deficiency
+    /// of `[mu I - A | B]` (complex rank for complex `mu`).
+    fn pbh_deficiency(&mut self, p: &Problem, mu: Complex) -> usize {
+        let rank = self.pbh_rank(p, mu);
+        if mu.im == 0.0 {
+            p.n - rank
+        } else {
+            (2 * p.n - rank) / 2
+        }
     }
 
     /// Rank of `[mu I - A | B]` (twice the complex rank for complex `mu`, via the real form).
@@ -619,26 +857,50 @@ impl Designer {
             }
             self.proj.factor(RANK_RTOL)
         };
-        if k > v_dim {
-            warnings.push(DesignWarning {
-                kind: WarningKind::OverSpecified,
-                column: Some(j),
-                message: format!(
-                    "column {j} (eigenvalue {lam}) specifies {k} {}entries but its achievable \
-                     subspace has dimension {v_dim} (the number of independent inputs), so at most \
-                     {v_dim} can be met exactly",
-                    if complex { "real/imaginary " } else { "" }
-                ),
-            });
-        }
         if residual > RESIDUAL_RTOL * target_norm.max(1.0) {
+            // Counted as the user wrote them: an entry is one row of the column, whatever
+            // parts of it are fixed (a real value in a complex column fixes its imaginary
+            // part to 0).
+            let mut rows: Vec<usize> = specs.iter().map(|s| s.coord % (p.n + p.m)).collect();
+            rows.sort_unstable();
+            rows.dedup();
+            let entries = rows.len();
+            let met = format!(
+                "the achieved eigenvector is the least-squares closest, residual {residual:.4e}"
+            );
+            let (kind, message) = if k <= v_dim {
+                (
+                    WarningKind::NotMet,
+                    format!(
+                        "column {j} (eigenvalue {lam}): the {entries} specified entries cannot \
+                         all be met; {met}"
+                    ),
+                )
+            } else if complex {
+                (
+                    WarningKind::OverSpecified,
+                    format!(
+                        "column {j} (eigenvalue {lam}) specifies {entries} entries ({k} real and \
+                         imaginary parts; a real value fixes the imaginary part to 0) but its \
+                         achievable subspace has complex dimension {} (the number of independent \
+                         inputs), {v_dim} real parameters, so they cannot all be met; {met}",
+                        v_dim / 2
+                    ),
+                )
+            } else {
+                (
+                    WarningKind::OverSpecified,
+                    format!(
+                        "column {j} (eigenvalue {lam}) specifies {entries} entries but its \
+                         achievable subspace has dimension {v_dim} (the number of independent \
+                         inputs), so they cannot all be met; {met}"
+                    ),
+                )
+            };
             warnings.push(DesignWarning {
-                kind: WarningKind::NotMet,
+                kind,
                 column: Some(j),
-                message: format!(
-                    "column {j} (eigenvalue {lam}): the specified entries cannot all be met; the \
-                     achieved eigenvector is the least-squares closest, residual {residual:.4e}"
-                ),
+                message,
             });
         }
         if !complex {
@@ -936,7 +1198,10 @@ impl Designer {
                 self.eig_in[i + j * n] -= bk;
             }
         }
-        let solver = self.eig.as_mut().expect("created by check_controllability");
+        let solver = match &mut self.eig {
+            Some(s) if s.dim() == n => s,
+            slot => slot.insert(Eigensolver::new(n)),
+        };
         self.eig_out.clear();
         self.eig_out.resize(n, Complex::default());
         solver.eigenvalues(&self.eig_in, &mut self.eig_out, ErrorKind::Design)?;
@@ -998,6 +1263,72 @@ fn normalise_phase(v: &mut [f64], n: usize, complex: bool) {
         v[i] = re * c - im * s;
         v[n + i] = re * s + im * c;
     }
+}
+
+/// Gram-Schmidt step (twice, for orthogonality to working precision): remove from `x` its
+/// components along the first `r` columns of `q`; if more than `tol` is left, store it
+/// normalised as column `r` and return true.
+fn orthogonalise_into(q: &mut Dense, r: usize, x: &mut [f64], tol: f64) -> bool {
+    for _ in 0..2 {
+        for c in 0..r {
+            let s = dot(q.col(c), x);
+            for (xi, qi) in x.iter_mut().zip(q.col(c)) {
+                *xi -= s * qi;
+            }
+        }
+    }
+    let nx = norm(x);
+    if nx <= tol || nx == 0.0 {
+        return false;
+    }
+    for (qi, xi) in q.col_mut(r).iter_mut().zip(x.iter()) {
+        *qi = xi / nx;
+    }
+    true
+}
+
+/// A total order on (eigenvalue, desired column, weights column), the data that determine a
+/// column's vector; NaN (free) and signed zeros compare as their meaning.
+fn canonical_cmp(p: &Problem, a: usize, b: usize) -> std::cmp::Ordering {
+    let n = p.n;
+    let key = |x: f64| {
+        if x.is_nan() {
+            (1u8, 0.0)
+        } else {
+            (0u8, if x == 0.0 { 0.0 } else { x })
+        }
+    };
+    let cmp = |x: f64, y: f64| {
+        let (kx, ky) = (key(x), key(y));
+        kx.0.cmp(&ky.0).then(kx.1.total_cmp(&ky.1))
+    };
+    let (la, lb) = (p.eigenvalues[a], p.eigenvalues[b]);
+    let mut ord = cmp(la.re, lb.re).then(cmp(la.im, lb.im));
+    if let Some(d) = p.desired {
+        for i in 0..n {
+            let (x, y) = (d[i + a * n], d[i + b * n]);
+            ord = ord.then(cmp(x.re, y.re)).then(cmp(x.im, y.im));
+        }
+    }
+    if let Some(w) = p.weights {
+        for i in 0..n {
+            ord = ord.then(cmp(w[i + a * n], w[i + b * n]));
+        }
+    }
+    ord
+}
+
+/// An uncontrollable mode for a message: rounded to 9 significant digits, parts below the
+/// accuracy of the computed modes shown as 0.
+fn fmt_mode(mu: Complex, scale: f64) -> String {
+    let clean = |x: f64| {
+        if x.abs() <= 1e-9 * scale {
+            0.0
+        } else {
+            format!("{x:.8e}").parse().unwrap_or(x)
+        }
+    };
+    Complex::new(clean(mu.re), clean(mu.im)).to_string()
 }
 
 fn fmt_c(c: Complex) -> String {
@@ -1201,5 +1532,316 @@ mod tests {
             .iter()
             .zip(&lams)
             .all(|(g, w)| g.dist(*w) < 1e-9));
+    }
+
+    /// The one-fin REMUS-like plant of issue 11 with integrators on theta and z: its mode at
+    /// 0 is uncontrollable (one input cannot hold both integrals).
+    fn one_fin_plant() -> (Vec<f64>, Vec<f64>, Vec<String>) {
+        let a4 = [
+            [-0.7819, 0.5888, 0.0207, 0.0],
+            [4.5029, -0.4966, -0.7083, 0.0],
+            [0.0, 1.0, 0.0, 0.0],
+            [1.0, 0.0, -1.5, 0.0],
+        ];
+        let n = 6;
+        let mut a = vec![0.0; n * n];
+        for (i, row) in a4.iter().enumerate() {
+            for (j, &v) in row.iter().enumerate() {
+                a[i + j * n] = v;
+            }
+        }
+        a[4 + 2 * n] = -1.0;
+        a[5 + 3 * n] = -1.0;
+        let b = vec![-0.2821, -1.5958, 0.0, 0.0, 0.0, 0.0];
+        let names = ["w", "q", "theta", "z", "xi_theta", "xi_z"]
+            .map(String::from)
+            .to_vec();
+        (a, b, names)
+    }
+
+    fn real(values: &[f64]) -> Vec<Complex> {
+        values.iter().map(|&r| Complex::new(r, 0.0)).collect()
+    }
+
+    /// Every permutation of `items` (Heap's algorithm).
+    fn permutations(items: &[f64]) -> Vec<Vec<f64>> {
+        let mut a = items.to_vec();
+        let mut c = vec![0; a.len()];
+        let mut out = vec![a.clone()];
+        let mut i = 0;
+        while i < a.len() {
+            if c[i] < i {
+                a.swap(if i % 2 == 0 { 0 } else { c[i] }, i);
+                out.push(a.clone());
+                c[i] += 1;
+                i = 0;
+            } else {
+                c[i] = 0;
+                i += 1;
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn requested_uncontrollable_mode_works_in_every_order() {
+        let (a, b, names) = one_fin_plant();
+        let orders = permutations(&[0.0, -1.5, -2.0, -2.5, -3.0, -3.5]);
+        assert_eq!(orders.len(), 720);
+        let mut designer = Designer::new();
+        let mut first: Option<Vec<f64>> = None;
+        for order in orders {
+            let lams = real(&order);
+            let d = designer
+                .design(&Problem {
+                    n: 6,
+                    m: 1,
+                    a: &a,
+                    b: &b,
+                    eigenvalues: &lams,
+                    desired: None,
+                    weights: None,
+                    method: Method::Cls,
+                    state_names: &names,
+                })
+                .unwrap_or_else(|e| panic!("{order:?}: {e}"));
+            for (got, want) in d.eigenvalues.iter().zip(&lams) {
+                assert!(got.dist(*want) < 1e-9 * want.abs().max(1.0), "{order:?}");
+            }
+            let k0 = first.get_or_insert_with(|| d.k.clone());
+            let scale = k0.iter().fold(0.0f64, |s, v| s.max(v.abs()));
+            for (x, y) in d.k.iter().zip(k0.iter()) {
+                assert!(
+                    (x - y).abs() <= 1e-9 * scale,
+                    "{order:?}: {:?} vs {k0:?}",
+                    d.k
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn unrequested_uncontrollable_mode_is_named_with_its_states() {
+        // The mode at 0 is defective in A (z feeds xi_z), so its computed eigenvalues are
+        // spread by ~2e-8 and a PBH test at them finds full rank.
+        let (a, b, names) = one_fin_plant();
+        let lams = real(&[-1.0, -1.5, -2.0, -2.5, -3.0, -3.5]);
+        let e = Designer::new()
+            .design(&Problem {
+                n: 6,
+                m: 1,
+                a: &a,
+                b: &b,
+                eigenvalues: &lams,
+                desired: None,
+                weights: None,
+                method: Method::Cls,
+                state_names: &names,
+            })
+            .unwrap_err();
+        assert!(
+            e.message
+                .starts_with("the mode at 0 (xi_theta, z) cannot be moved by any input"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn uncontrollable_modes_of_higher_multiplicity() {
+        // Two undriven integrators (x1, x2) beside a driven one: 0 must be requested twice,
+        // although rank(B) = 1, because the undriven modes need no input.
+        let a = [0.0; 9];
+        let b = [1.0, 0.0, 0.0];
+        let mut p = Problem {
+            n: 3,
+            m: 1,
+            a: &a,
+            b: &b,
+            eigenvalues: &[],
+            desired: None,
+            weights: None,
+            method: Method::Cls,
+            state_names: &[],
+        };
+        let lams = real(&[0.0, -1.0, 0.0]);
+        p.eigenvalues = &lams;
+        let d = Designer::new().design(&p).unwrap();
+        assert!((d.k[0] - 1.0).abs() < 1e-12 && d.k[1].abs() < 1e-12 && d.k[2].abs() < 1e-12);
+        let once = real(&[0.0, -1.0, -2.0]);
+        p.eigenvalues = &once;
+        let e = Designer::new().design(&p).unwrap_err();
+        assert!(e.message.contains("request it (2 time(s), 1 found"), "{e}");
+
+        // An undriven chain of two integrators is a Jordan block that no K splits.
+        let chain = [0.0, 0.0, 1.0, 0.0];
+        let lams = real(&[0.0, 0.0]);
+        let e = Designer::new()
+            .design(&Problem {
+                n: 2,
+                m: 1,
+                a: &chain,
+                b: &[0.0, 0.0],
+                eigenvalues: &lams,
+                desired: None,
+                weights: None,
+                method: Method::Cls,
+                state_names: &[],
+            })
+            .unwrap_err();
+        assert!(e.message.contains("Jordan block"), "{e}");
+    }
+
+    #[test]
+    fn met_column_with_more_entries_than_inputs_does_not_warn() {
+        // x2' = x1, so x1 = 0 forces x2 = 0: three entries, two inputs, all met.
+        let a = [-1.0, 0.0, 0.0, 0.0, -2.0, 1.0, 0.0, 0.0, 0.0];
+        let b = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0];
+        let lams = real(&[-3.0, -4.0, -5.0]);
+        let nan = Complex::new(f64::NAN, 0.0);
+        let mut desired = vec![nan; 9];
+        desired[0] = Complex::new(1.0, 0.0);
+        desired[1] = Complex::new(0.0, 0.0);
+        desired[2] = Complex::new(0.0, 0.0);
+        let d = Designer::new()
+            .design(&Problem {
+                n: 3,
+                m: 2,
+                a: &a,
+                b: &b,
+                eigenvalues: &lams,
+                desired: Some(&desired),
+                weights: None,
+                method: Method::Cls,
+                state_names: &[],
+            })
+            .unwrap();
+        assert!(d.residuals[0] < 1e-14, "{:?}", d.residuals);
+        assert!(d.warnings.is_empty(), "{:?}", d.warnings);
+    }
+
+    /// A small deterministic generator for the random systems below (xorshift64*).
+    struct Rng(u64);
+
+    impl Rng {
+        fn next(&mut self) -> f64 {
+            self.0 ^= self.0 >> 12;
+            self.0 ^= self.0 << 25;
+            self.0 ^= self.0 >> 27;
+            (self.0.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 11) as f64 / (1u64 << 53) as f64
+        }
+
+        fn normal(&mut self) -> f64 {
+            (-2.0 * (1.0 - self.next()).ln()).sqrt() * (std::f64::consts::TAU * self.next()).cos()
+        }
+
+        fn below(&mut self, k: usize) -> usize {
+            ((self.next() * k as f64) as usize).min(k - 1)
+        }
+    }
+
+    #[test]
+    fn same_pairs_in_any_order_give_the_same_design() {
+        let mut rng = Rng(0x9e37_79b9_7f4a_7c15);
+        let mut designer = Designer::new();
+        let mut compared = 0;
+        for _ in 0..200 {
+            let n = 3 + rng.below(6);
+            let m = 1 + rng.below(3.min(n - 1));
+            let a: Vec<f64> = (0..n * n).map(|_| rng.normal()).collect();
+            let b: Vec<f64> = (0..n * m).map(|_| rng.normal()).collect();
+            let mut lams = Vec::new();
+            while lams.len() < n {
+                if n - lams.len() >= 2 && rng.next() < 0.4 {
+                    let (re, im) = (-0.5 - 4.5 * rng.next(), 0.2 + 2.8 * rng.next());
+                    lams.push(Complex::new(re, im));
+                    lams.push(Complex::new(re, -im));
+                } else {
+                    lams.push(Complex::new(-0.5 - 5.5 * rng.next(), 0.0));
+                }
+            }
+            // Some columns partly specified (the governing member of a pair only), the rest free.
+            let nan = Complex::new(f64::NAN, 0.0);
+            let mut desired = vec![nan; n * n];
+            for (j, lam) in lams.iter().enumerate() {
+                if lam.im < 0.0 || rng.next() < 0.5 {
+                    continue;
+                }
+                let i = rng.below(n);
+                desired[i + j * n] = Complex::new(1.0, 0.0);
+                if rng.next() < 0.5 {
+                    desired[(i + 1) % n + j * n] = Complex::new(rng.normal(), 0.0);
+                }
+            }
+            let mut perm: Vec<usize> = (0..n).collect();
+            for i in (1..n).rev() {
+                perm.swap(i, rng.below(i + 1));
+            }
+            let lams_p: Vec<Complex> = perm.iter().map(|&j| lams[j]).collect();
+            let mut desired_p = vec![nan; n * n];
+            for (jp, &j) in perm.iter().enumerate() {
+                desired_p[jp * n..(jp + 1) * n].copy_from_slice(&desired[j * n..(j + 1) * n]);
+            }
+            let problem = |eigenvalues, desired| Problem {
+                n,
+                m,
+                a: &a,
+                b: &b,
+                eigenvalues,
+                desired: Some(desired),
+                weights: None,
+                method: Method::Cls,
+                state_names: &[],
+            };
+            let one = designer.design(&problem(&lams, &desired));
+            let two = designer.design(&problem(&lams_p, &desired_p));
+            let (one, two) = match (one, two) {
+                (Ok(x), Ok(y)) => (x, y),
+                (Err(x), Err(y)) => {
+                    assert_eq!(x.kind, y.kind);
+                    continue;
+                }
+                (x, y) => panic!("one order fails, the other not: {x:?} / {y:?}"),
+            };
+            if one.condition_number > 1e6 {
+                continue;
+            }
+            compared += 1;
+            let scale = one.k.iter().fold(0.0f64, |s, v| s.max(v.abs()));
+            for (x, y) in one.k.iter().zip(&two.k) {
+                assert!((x - y).abs() <= 1e-9 * scale, "{:?} vs {:?}", one.k, two.k);
+            }
+            let rel = |x: f64, y: f64| (x - y).abs() <= 1e-9 * x.abs().max(1.0);
+            let abs_max = |v: &[f64]| v.iter().fold(0.0f64, |s, x| s.max(x.abs()));
+            let acl = n as f64 * (abs_max(&a) + m as f64 * abs_max(&b) * scale);
+            assert!(rel(one.condition_number, two.condition_number));
+            for (jp, &j) in perm.iter().enumerate() {
+                assert!(rel(one.residuals[j], two.residuals[jp]));
+                assert!(rel(
+                    one.eigenvalue_condition_numbers[j],
+                    two.eigenvalue_condition_numbers[jp]
+                ));
+                // Both are computed eigenvalues of (nearly) the same matrix: each within
+                // ~eps * kappa * |A - B K| of the truth.
+                let tol = 1e-9 * lams[j].abs() + 1e-13 * one.eigenvalue_condition_numbers[j] * acl;
+                assert!(
+                    one.eigenvalues[j].dist(two.eigenvalues[jp]) <= tol,
+                    "{:?} vs {:?} (cond {})",
+                    one.eigenvalues,
+                    two.eigenvalues,
+                    one.condition_number
+                );
+            }
+            let kinds = |d: &Design, map: &dyn Fn(usize) -> usize| {
+                let mut v: Vec<_> = d
+                    .warnings
+                    .iter()
+                    .map(|w| (w.column.map(map), w.kind as u8))
+                    .collect();
+                v.sort();
+                v
+            };
+            assert_eq!(kinds(&one, &|j| j), kinds(&two, &|jp| perm[jp]));
+        }
+        assert!(compared > 150, "{compared}");
     }
 }
