@@ -10,7 +10,7 @@ use mares_ea_core::metrics::MetricsAccumulator;
 use mares_ea_core::montecarlo::{Distribution, GainMode, Model, Plan, Scenario, SweepSaturation};
 use mares_ea_core::reference::{GridReference, Signal};
 use mares_ea_core::simulate::{simulate, ClosedLoop, RunOptions, Saturation};
-use mares_ea_core::{mares, Complex, Designer, Method, Problem};
+use mares_ea_core::{mares, Complex, Designer, Free, Method, Problem};
 
 fn paper_problem<'a>(
     a: &'a [f64],
@@ -18,6 +18,7 @@ fn paper_problem<'a>(
     lams: &'a [Complex],
     desired: &'a [Complex],
     method: Method,
+    free: Free,
 ) -> Problem<'a> {
     Problem {
         n: 7,
@@ -28,6 +29,7 @@ fn paper_problem<'a>(
         desired: Some(desired),
         weights: None,
         method,
+        free,
         state_names: &[],
     }
 }
@@ -45,8 +47,12 @@ fn bench_design(c: &mut Criterion) {
     let (a, b, _, _) = mares::paper_plant();
     let (lams, desired) = paper_specification();
     let mut group = c.benchmark_group("ea_mares_7state");
-    for (name, method) in [("cls", Method::Cls), ("projection", Method::Projection)] {
-        let problem = paper_problem(&a, &b, &lams, &desired, method);
+    for (name, method, free) in [
+        ("cls", Method::Cls, Free::MinNorm),
+        ("projection", Method::Projection, Free::MinNorm),
+        ("cls_robust", Method::Cls, Free::Robust),
+    ] {
+        let problem = paper_problem(&a, &b, &lams, &desired, method, free);
         let mut designer = Designer::new();
         let mut out = Default::default();
         group.bench_function(name, |bench| {
@@ -110,6 +116,7 @@ fn bench_montecarlo(c: &mut Criterion) {
                 desired: Some(desired),
                 weights: None,
                 method: Method::Cls,
+                free: Free::MinNorm,
             },
         ),
     ];
@@ -187,6 +194,7 @@ fn bench_scaling(c: &mut Criterion) {
             desired: None,
             weights: None,
             method: Method::Cls,
+            free: Free::MinNorm,
             state_names: &[],
         };
         let mut designer = Designer::new();

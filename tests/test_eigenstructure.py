@@ -419,11 +419,12 @@ def one_fin_plant():
     return augment_integrators(plant, ["theta", "z"])
 
 
-def test_requested_uncontrollable_mode_works_in_every_order():
+@pytest.mark.parametrize("free", ["robust", "min_norm"])
+def test_requested_uncontrollable_mode_works_in_every_order(free):
     plant = one_fin_plant()
     gains = []
     for order in itertools.permutations([0.0, -1.5, -2.0, -2.5, -3.0, -3.5]):
-        d = assign_eigenstructure(plant, eigenvalues=order)
+        d = assign_eigenstructure(plant, eigenvalues=order, free=free)
         assert np.allclose(d.eigenvalues, order, rtol=1e-9, atol=1e-9)
         gains.append(d.K)
     gains = np.array(gains)
@@ -483,16 +484,20 @@ def test_same_pairs_in_any_order_give_the_same_design():
         for j, lam in enumerate(lams_arr):
             if lam.imag >= 0 and rng.random() < 0.5:
                 D[rng.integers(n), j] = 1.0
-        for _ in range(3):
+        for free in ("robust", "min_norm"):
             perm = rng.permutation(n)
-            one = assign_quiet(A, B, eigenvalues=lams_arr, desired=D)
-            two = assign_quiet(A, B, eigenvalues=lams_arr[perm], desired=D[:, perm])
+            one = assign_quiet(A, B, eigenvalues=lams_arr, desired=D, free=free)
+            two = assign_quiet(A, B, eigenvalues=lams_arr[perm], desired=D[:, perm], free=free)
             if one.condition_number > 1e6:
                 continue
             compared += 1
             np.testing.assert_allclose(two.K, one.K, rtol=0, atol=1e-9 * np.abs(one.K).max())
             np.testing.assert_allclose(two.residuals, one.residuals[perm], rtol=1e-9, atol=1e-12)
             assert two.condition_number == pytest.approx(one.condition_number, rel=1e-9)
+            assert two.initial_condition_number == pytest.approx(
+                one.initial_condition_number, rel=1e-9
+            )
+            assert (two.iterations, two.converged) == (one.iterations, one.converged)
             np.testing.assert_allclose(
                 two.eigenvalue_condition_numbers, one.eigenvalue_condition_numbers[perm], rtol=1e-9
             )
@@ -501,9 +506,65 @@ def test_same_pairs_in_any_order_give_the_same_design():
                 (k, None if c is None else int(inverse[c])) for k, c in one.warning_kinds
             )
             assert sorted(two.warning_kinds, key=str) == sorted(kinds, key=str)
-    assert compared > 100
+    assert compared > 80
 
 
 def test_paper_design_gain_is_unchanged():
     """The reproduction keeps the paper's method: the gain to 1e-12 of the original code."""
     np.testing.assert_allclose(mares.paper_design().K, PAPER_K, rtol=1e-12, atol=0)
+
+
+# -- robust use of the remaining freedom ---------------------------------------------------
+
+
+def test_robust_is_the_default_and_reports_what_it_did():
+    rng = np.random.default_rng(2)
+    A, B = rng.normal(size=(6, 6)), rng.normal(size=(6, 2))
+    lams = [-1, -2, -3, -4, -1 + 1j, -1 - 1j]
+    robust = assign_eigenstructure(A, B, eigenvalues=lams)
+    base = assign_eigenstructure(A, B, eigenvalues=lams, free="min_norm")
+    assert robust.free == "robust" and base.free == "min_norm"
+    assert robust.initial_condition_number == pytest.approx(base.condition_number, rel=1e-9)
+    assert robust.condition_number < 0.5 * base.condition_number
+    assert robust.iterations > 0 and robust.converged
+    assert (base.iterations, base.converged) == (0, True)
+    assert base.initial_condition_number == base.condition_number
+    assert np.allclose(match(lams, np.linalg.eigvals(robust.closed_loop)), lams, atol=1e-9)
+    assert "conditioning sweeps" in robust.report()
+    assert robust.redesign(LinearPlant(A, B)).free == "robust"
+
+
+def test_robust_keeps_least_squares_residuals_and_never_conditions_worse():
+    rng = np.random.default_rng(4)
+    for _ in range(40):
+        n = int(rng.integers(3, 9))
+        m = int(rng.integers(1, min(4, n)))
+        A, B = rng.normal(size=(n, n)), rng.normal(size=(n, m))
+        lams = -rng.uniform(0.5, 6, size=n)
+        D = np.full((n, n), complex(np.nan, 0.0))
+        for j in range(n):
+            if rng.random() < 0.6:
+                D[rng.choice(n, size=min(m, 2), replace=False), j] = [1.0, 0.0][: min(m, 2)]
+        try:
+            base = assign_quiet(A, B, eigenvalues=lams, desired=D, free="min_norm")
+        except EigenstructureError:
+            continue
+        robust = assign_quiet(A, B, eigenvalues=lams, desired=D)
+        assert robust.condition_number <= base.condition_number * (1 + 1e-9)
+        np.testing.assert_allclose(robust.residuals, base.residuals, rtol=1e-9, atol=1e-12)
+        spec = ~np.isnan(D.real)
+        np.testing.assert_allclose(robust.eigenvectors[spec], base.eigenvectors[spec], atol=1e-9)
+
+
+def test_paper_design_keeps_min_norm_and_robust_is_available():
+    paper = mares.paper_design()
+    robust = mares.paper_design(free="robust")
+    assert paper.free == "min_norm"
+    np.testing.assert_allclose(robust.residuals, paper.residuals, rtol=1e-9, atol=1e-12)
+    assert robust.condition_number <= paper.condition_number
+
+
+def test_unknown_free_mode():
+    A, B = DOUBLE_INTEGRATOR
+    with pytest.raises(EigenstructureError, match="unknown free 'best'"):
+        assign_eigenstructure(A, B, eigenvalues=[-1, -2], free="best")  # type: ignore[arg-type]

@@ -51,6 +51,7 @@ def assign_eigenstructure(
     weights: NDArray[np.float64] | None = None,
     method: str = "cls",
     state_names: list[str] = ...,
+    free: str = "robust",
 ) -> dict[str, Any]: ...
 def mares_diving_model(
     params: list[float],
@@ -99,6 +100,7 @@ class SweepPlan:
         desired: NDArray[np.complex128] | None = None,
         weights: NDArray[np.float64] | None = None,
         method: str = "cls",
+        free: str = "min_norm",
         references: list[list[_Component]] | None = None,
         dt: float = 0.01,
         n_steps: int | None = None,

@@ -26,6 +26,7 @@ __all__ = [
 ]
 
 Method = Literal["cls", "projection"]
+Free = Literal["robust", "min_norm"]
 DesiredSpec = ArrayLike | Mapping[int, Mapping[str | int, complex | float]] | None
 
 
@@ -57,6 +58,16 @@ class EigenstructureDesign:
     eigenvalue_condition_numbers : (n,) ndarray of float64
         ``||y_i|| ||x_i|| / |y_i^H x_i|`` per eigenvalue (sensitivity to perturbations of A).
     method : {'cls', 'projection'}
+    free : {'robust', 'min_norm'}
+        How the freedom left after the fit was used (see :func:`assign_eigenstructure`).
+    initial_condition_number : float
+        ``condition_number`` of the minimum-norm choice, before the conditioning sweeps
+        (equal to ``condition_number`` for ``free='min_norm'``).
+    iterations : int
+        Conditioning sweeps done (0 for ``free='min_norm'``).
+    converged : bool
+        Whether the sweeps stopped because the condition number settled (always True for
+        ``free='min_norm'``) rather than at their limit.
     warnings : list of str
         Every way the result falls short of the specification.
     plant : LinearPlant
@@ -76,6 +87,10 @@ class EigenstructureDesign:
     method: str
     warnings: list[str]
     plant: LinearPlant
+    free: str = "robust"
+    initial_condition_number: float = float("nan")
+    iterations: int = 0
+    converged: bool = True
     desired: NDArray[np.complex128] | None = None
     weights: NDArray[np.float64] | None = None
     warning_kinds: list[tuple[str, int | None]] = field(default_factory=list, repr=False)
@@ -86,20 +101,23 @@ class EigenstructureDesign:
         return self.plant.A - self.plant.B @ self.K
 
     def redesign(self, plant: LinearPlant | Any) -> EigenstructureDesign:
-        """The same specification (eigenvalues, eigenvectors, weights, method) on ``plant``."""
+        """The same specification (eigenvalues, eigenvectors, weights, method, free) on
+        ``plant``."""
         return assign_eigenstructure(
             plant,
             eigenvalues=self.requested_eigenvalues,
             desired=self.desired,
             method=self.method,  # type: ignore[arg-type]
             weights=self.weights,
+            free=self.free,  # type: ignore[arg-type]
         )
 
     def report(self) -> str:
         """A plain-text table of the design: eigenvalues, residuals, conditioning, warnings."""
         names = self.plant.state_names
         lines = [
-            f"Eigenstructure design ({self.method}), {self.plant.n_states} states, "
+            f"Eigenstructure design ({self.method}, free={self.free}), {self.plant.n_states} "
+            "states, "
             f"{self.plant.n_inputs} inputs",
             "",
             f"{'':>4} {'requested':>16} {'achieved':>22} {'|error|':>9} {'residual':>9} "
@@ -110,7 +128,14 @@ class EigenstructureDesign:
                 f"{j:>4} {_fmt_complex(r):>16} {_fmt_complex(a, 12):>22} {abs(a - r):9.1e} "
                 f"{self.residuals[j]:9.3g} {self.eigenvalue_condition_numbers[j]:9.3g}"
             )
-        lines += ["", f"eigenvector condition number: {self.condition_number:.4g}", ""]
+        lines += ["", f"eigenvector condition number: {self.condition_number:.4g}"]
+        if self.free == "robust":
+            lines.append(
+                f"  (minimum-norm choice {self.initial_condition_number:.4g}; "
+                f"{self.iterations} conditioning sweeps, "
+                f"{'converged' if self.converged else 'not converged'})"
+            )
+        lines.append("")
         lines.append("gain K (u = -K x):")
         header = " " * 8 + "".join(f"{s:>11}" for s in names)
         lines.append(header)
@@ -177,6 +202,7 @@ def assign_eigenstructure(
     desired: DesiredSpec = None,
     method: Method = "cls",
     weights: ArrayLike | None = None,
+    free: Free = "robust",
 ) -> EigenstructureDesign:
     """Assign closed-loop eigenvalues and (approximately) eigenvectors by state feedback.
 
@@ -214,6 +240,17 @@ def assign_eigenstructure(
     weights : (n, n) array_like, optional
         Non-negative weight of each desired entry in the fit (0 frees it): the fit minimises
         ``sum w_ij^2 (v_ij - d_ij)^2``, so a weight of 10 makes an entry 100 times as costly.
+    free : {'robust', 'min_norm'}, default 'robust'
+        Use of the freedom the fit leaves (a free column keeps its whole achievable subspace;
+        a column specifying fewer entries than it has dimensions, the set of least-squares
+        optimal vectors). ``'min_norm'``: the minimum-norm fit, and for free columns the unit
+        vector farthest from the columns already chosen (the paper's method). ``'robust'``:
+        start there, then sweep the columns in the manner of Kautsky, Nichols & Van Dooren's
+        method 0, turning each inside its allowed set towards the normal of the others, to
+        make the eigenvector matrix well conditioned; the residuals stay the least-squares
+        optimum, a specified column's eigenvector grows at most 10 times over its
+        minimum-norm fit, and ``condition_number`` is never above the minimum-norm one
+        (``initial_condition_number``).
 
     Returns
     -------
@@ -252,6 +289,10 @@ def assign_eigenstructure(
     array([[2., 2.]])
     """
     plant = _as_plant(plant_or_A, B)
+    if free not in ("robust", "min_norm"):
+        raise EigenstructureError(
+            f"unknown free {free!r}: use 'robust' (conditioning) or 'min_norm' (the paper's choice)"
+        )
     if method not in ("cls", "projection"):
         raise EigenstructureError(
             f"unknown method {method!r}: use 'cls' (constrained least squares) or 'projection'"
@@ -268,7 +309,9 @@ def assign_eigenstructure(
             raise EigenstructureError(
                 f"weights must be ({plant.n_states}, {plant.n_states}), got {W.shape}"
             )
-    raw = _core.assign_eigenstructure(plant.A, plant.B, lams, D, W, method, list(plant.state_names))
+    raw = _core.assign_eigenstructure(
+        plant.A, plant.B, lams, D, W, method, list(plant.state_names), free
+    )
     messages = [msg for _, _, msg in raw["warnings"]]
     for msg in messages:
         _warnings.warn(msg, EigenstructureWarning, stacklevel=2)
@@ -291,6 +334,10 @@ def assign_eigenstructure(
         desired=D,
         weights=W,
         warning_kinds=[(kind, col) for kind, col, _ in raw["warnings"]],
+        free=free,
+        initial_condition_number=float(raw["initial_condition_number"]),
+        iterations=int(raw["iterations"]),
+        converged=bool(raw["converged"]),
     )
 
 

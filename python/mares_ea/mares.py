@@ -22,7 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import _core
-from .eigenstructure import EigenstructureDesign, Method, assign_eigenstructure
+from .eigenstructure import EigenstructureDesign, Free, Method, assign_eigenstructure
 from .plant import LinearPlant, augment_integrators
 from .reference import Reference
 from .simulate import Saturation
@@ -193,12 +193,14 @@ for _arr in (PAPER_EIGENVALUES, PAPER_OBTAINED_EIGENVALUES, PAPER_EIGENVECTORS):
 
 
 def paper_design(
-    method: Method = "cls", params: MaresParameters | None = None
+    method: Method = "cls", params: MaresParameters | None = None, free: Free = "min_norm"
 ) -> EigenstructureDesign:
     """The paper's design: Table 2 eigenvalues and Table 3 eigenvectors on :func:`paper_plant`.
 
     Table 3 asks for some entries no feedback can give (see docs/paper-design.md); the design
-    warns about them and its ``residuals`` say by how much each column misses.
+    warns about them and its ``residuals`` say by how much each column misses. By default the
+    paper's own method (least squares, ``free='min_norm'``); ``free='robust'`` uses the
+    remaining freedom for conditioning (see :func:`~mares_ea.assign_eigenstructure`).
     """
     import warnings
 
@@ -209,6 +211,7 @@ def paper_design(
             eigenvalues=PAPER_EIGENVALUES,
             desired=PAPER_EIGENVECTORS,
             method=method,
+            free=free,
         )
 
 
@@ -237,6 +240,7 @@ def surge_hold_design(
             eigenvalues=[*PAPER_EIGENVALUES, eigenvalue],
             desired=desired,
             method=method,
+            free="min_norm",
         )
 
 

@@ -406,6 +406,7 @@ def monte_carlo(
             desired=design.desired,
             weights=design.weights,
             method=design.method,
+            free=design.free,
         )
     if follows:
         spec["follow"] = (*sc._core_args(plant), bool(sc.vary_terrain))

@@ -46,6 +46,7 @@ def second_integrator_design() -> EigenstructureDesign:
             plant,
             eigenvalues=np.r_[mares.PAPER_EIGENVALUES, SECOND_INTEGRATOR_EIGENVALUE],
             desired=desired,
+            free="min_norm",
         )
 
 

@@ -29,6 +29,14 @@ const SINGULAR: f64 = 1e13;
 const MODE_CLUSTER_RTOL: f64 = 1e-4;
 /// A requested eigenvalue this close (same scale) to an uncontrollable mode requests it.
 const MODE_MATCH_RTOL: f64 = 1e-8;
+/// Conditioning sweeps stop when a sweep changes the condition number by less than this
+/// fraction, or after `MAX_SWEEPS` (scipy's `place_poles` defaults: 1e-3 on `|det|`, 30).
+const SWEEP_RTOL: f64 = 1e-3;
+const MAX_SWEEPS: usize = 50;
+/// A specified column's eigenvector may grow at most this much over its minimum-norm fit:
+/// far out in the least-squares-optimal set its specified entries, though still met, would
+/// be negligible in the direction the closed loop actually has.
+const MAX_GROWTH: f64 = 10.0;
 
 /// How the achievable subspace is parametrised.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -38,6 +46,22 @@ pub enum Method {
     Cls,
     /// `(lambda I - A)^-1 B` (Andry et al. 1983); fails where `lambda I - A` is singular.
     Projection,
+}
+
+/// How the freedom left in each eigenvector is used once its specified entries are fitted.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Free {
+    /// The minimum-norm least-squares fit for specified columns, and for free columns the
+    /// unit vector farthest from the columns already chosen (the paper's method).
+    MinNorm,
+    /// Start from `MinNorm`, then move each column inside its allowed set (the whole
+    /// achievable subspace for a free column, the affine set of least-squares-optimal vectors
+    /// for a specified one) to make the eigenvector matrix well conditioned, by sweeps in the
+    /// manner of Kautsky, Nichols & Van Dooren's method 0: each column in turn is turned
+    /// towards the normal of the span of the others (for a complex pair, the pair's 2-D
+    /// volume against the others is maximised). The best matrix seen is kept, so its
+    /// condition number is never above `MinNorm`'s.
+    Robust,
 }
 
 /// One eigenstructure-assignment request. Matrices are column-major.
@@ -58,6 +82,8 @@ pub struct Problem<'a> {
     /// `n x n` non-negative weights of the desired entries in the fit.
     pub weights: Option<&'a [f64]>,
     pub method: Method,
+    /// Use of the freedom left after the fit.
+    pub free: Free,
     /// Names of the states, used in messages (may be empty).
     pub state_names: &'a [String],
 }
@@ -100,6 +126,13 @@ pub struct Design {
     /// Per eigenvalue, `||y_i|| ||x_i|| / |y_i^H x_i|` (1 is perfectly conditioned).
     pub eigenvalue_condition_numbers: Vec<f64>,
     pub warnings: Vec<DesignWarning>,
+    /// `condition_number` of the `MinNorm` choice (equal to it for `Free::MinNorm`).
+    pub initial_condition_number: f64,
+    /// Conditioning sweeps done (0 for `Free::MinNorm`).
+    pub iterations: usize,
+    /// Whether the sweeps stopped because the condition number settled (always true for
+    /// `Free::MinNorm`) rather than at the sweep limit.
+    pub converged: bool,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -154,6 +187,18 @@ pub struct Designer {
     uncontrollable: Vec<Complex>,
     /// Governing columns in canonical order (specified, then free).
     order: Vec<usize>,
+    /// Per governing column, the vectors spanning its allowed set (full `[v; w]` rows): the
+    /// fit and the fit-preserving directions for a specified column, the subspace basis
+    /// for a free one.
+    params: Vec<Dense>,
+    best_x: Vec<Vec<f64>>,
+    /// Governing columns whose allowed set leaves a choice, in canonical order.
+    movable: Vec<usize>,
+    iter_v: Dense,
+    normal: Dense,
+    sym: Vec<f64>,
+    sym_vecs: Vec<f64>,
+    trial: Vec<f64>,
 }
 
 fn err(message: String) -> CoreError {
@@ -251,6 +296,16 @@ impl Designer {
             self.order = chosen;
         }
         out.warnings.sort_by_key(|w| w.column);
+        out.initial_condition_number = f64::NAN;
+        out.iterations = 0;
+        out.converged = true;
+        if p.free == Free::Robust {
+            self.robustify(p, out);
+            for t in 0..n_specified {
+                let j = self.order[t];
+                out.residuals[j] = spec_residual(&self.specs[j], &self.x[j]);
+            }
+        }
         for (j, &role) in self.roles.iter().enumerate() {
             if let Role::Lower { partner } = role {
                 out.residuals[j] = out.residuals[partner];
@@ -259,6 +314,10 @@ impl Designer {
 
         self.assemble(p);
         self.diagnose_and_solve(p, out)?;
+        if out.initial_condition_number.is_nan() {
+            // MinNorm, or Robust with nothing to move.
+            out.initial_condition_number = out.condition_number;
+        }
         self.achieved_eigenvalues(p, out)?;
         self.write_eigenvectors(p, out);
         if out.condition_number > ILL_CONDITIONED {
@@ -825,11 +884,7 @@ impl Designer {
                 *xi += bi * self.coef[c];
             }
         }
-        let residual = specs
-            .iter()
-            .map(|s| (x[s.coord] - s.target).powi(2))
-            .sum::<f64>()
-            .sqrt();
+        let residual = spec_residual(specs, x);
         let target_norm = specs
             .iter()
             .map(|s| s.target * s.target)
@@ -1054,6 +1109,294 @@ impl Designer {
         }
     }
 
+    /// `Free::Robust` (see there). The sweeps visit the governing columns in canonical order,
+    /// so the result does not depend on the order of the request either.
+    fn robustify(&mut self, p: &Problem, out: &mut Design) {
+        let n = p.n;
+        self.params.resize_with(n, Dense::default);
+        self.best_x.resize_with(n, Vec::new);
+        for t in 0..self.order.len() {
+            let j = self.order[t];
+            self.allowed_set(j);
+        }
+        // A column is movable if its allowed set has more than one direction (up to the
+        // phase of a complex vector); with none movable `MinNorm` is the answer.
+        let movable = |j: usize| {
+            let dirs = self.params[j].cols() - usize::from(!self.specs[j].is_empty());
+            let per_direction = if p.eigenvalues[j].im != 0.0 && self.specs[j].is_empty() {
+                2
+            } else {
+                1
+            };
+            dirs > per_direction
+        };
+        self.movable.clear();
+        self.movable
+            .extend(self.order.iter().copied().filter(|&j| movable(j)));
+        if self.movable.is_empty() {
+            return;
+        }
+        let mut best = self.unit_condition(p);
+        out.initial_condition_number = best;
+        self.keep_best();
+        let mut previous = best;
+        out.converged = false;
+        for sweep in 0..MAX_SWEEPS {
+            for t in 0..self.movable.len() {
+                let j = self.movable[t];
+                self.improve_column(p, j);
+            }
+            out.iterations = sweep + 1;
+            let cond = self.unit_condition(p);
+            if cond < best {
+                best = cond;
+                self.keep_best();
+            }
+            if (previous - cond).abs() <= SWEEP_RTOL * cond {
+                out.converged = true;
+                break;
+            }
+            previous = cond;
+        }
+        for t in 0..self.order.len() {
+            let j = self.order[t];
+            self.x[j].clone_from(&self.best_x[j]);
+        }
+    }
+
+    fn keep_best(&mut self) {
+        for &j in &self.order {
+            self.best_x[j].clone_from(&self.x[j]);
+        }
+    }
+
+    /// The vectors spanning column `j`'s allowed set, in `self.params[j]`: for a specified
+    /// column its least-squares fit followed by the directions that leave the fitted entries
+    /// unchanged (the null space of the weighted fit matrix); for a free one its subspace.
+    fn allowed_set(&mut self, j: usize) {
+        let basis = &self.basis[j];
+        let (rows, d) = (basis.rows(), basis.cols());
+        let specs = &self.specs[j];
+        let par = &mut self.params[j];
+        if specs.is_empty() {
+            par.clone_from(basis);
+            return;
+        }
+        // The same fit matrix and rank tolerance as `fit_specified`.
+        self.proj.a.reset(d, specs.len());
+        for (r, s) in specs.iter().enumerate() {
+            for c in 0..d {
+                self.proj.a.set(c, r, s.weight * basis.get(s.coord, c));
+            }
+        }
+        self.proj.factor(1e-12);
+        self.proj.null_complement(&mut self.normal);
+        let z = self.normal.cols();
+        par.reset(rows, 1 + z);
+        par.col_mut(0).copy_from_slice(&self.x[j]);
+        for c in 0..z {
+            for k in 0..d {
+                let f = self.normal.get(k, c);
+                for (x, b) in par.col_mut(1 + c).iter_mut().zip(basis.col(k)) {
+                    *x += f * b;
+                }
+            }
+        }
+    }
+
+    /// 2-norm condition number of the unit-column eigenvector matrix (the quantity reported
+    /// as `condition_number`), from the current vectors.
+    fn unit_condition(&mut self, p: &Problem) -> f64 {
+        let (n, m) = (p.n, p.m);
+        self.svd.a.reset(n, n);
+        let mut c = 0;
+        for &j in &self.order {
+            let x = &self.x[j];
+            if p.eigenvalues[j].im == 0.0 {
+                let nv = norm(&x[..n]);
+                for i in 0..n {
+                    self.svd.a.set(i, c, x[i] / nv);
+                }
+                c += 1;
+            } else {
+                let nv = norm(&x[..n]).hypot(norm(&x[n + m..2 * n + m]));
+                let f = std::f64::consts::SQRT_2 / nv;
+                for i in 0..n {
+                    self.svd.a.set(i, c, x[i] * f);
+                    self.svd.a.set(i, c + 1, x[n + m + i] * f);
+                }
+                c += 2;
+            }
+        }
+        self.svd.condition_number()
+    }
+
+    /// One step of the sweep for governing column `j`: the vector of its allowed set that
+    /// best complements the other columns, if it does better than the current one.
+    fn improve_column(&mut self, p: &Problem, j: usize) {
+        let (n, m) = (p.n, p.m);
+        let complex = p.eigenvalues[j].im != 0.0;
+        let width = if complex { 2 } else { 1 };
+        let v_len = width * n;
+        // Normal(s) of the span of the other columns.
+        self.qr.a.reset(n, n - width);
+        let mut c = 0;
+        for &k in &self.order {
+            if k == j {
+                continue;
+            }
+            let x = &self.x[k];
+            self.qr.a.col_mut(c).copy_from_slice(&x[..n]);
+            c += 1;
+            if p.eigenvalues[k].im != 0.0 {
+                self.qr.a.col_mut(c).copy_from_slice(&x[n + m..2 * n + m]);
+                c += 1;
+            }
+        }
+        self.qr.factor(RANK_RTOL);
+        self.qr.null_complement(&mut self.normal);
+        if complex && self.normal.cols() != 2 {
+            return; // the others are themselves dependent; nothing to complement
+        }
+
+        // Orthonormal basis Q of the v-parts of the allowed set.
+        let par = &self.params[j];
+        let k = par.cols();
+        self.ls.qr.a.reset(v_len, k);
+        for (r, i) in Self::v_rows(p, complex).enumerate() {
+            for c in 0..k {
+                self.ls.qr.a.set(r, c, par.get(i, c));
+            }
+        }
+        let r = self.ls.factor(RANK_RTOL);
+        if r == 0 {
+            return;
+        }
+        self.iter_v.reset(v_len, r);
+        for c in 0..r {
+            let col = self.iter_v.col_mut(c);
+            col[c] = 1.0;
+            self.ls.qr.apply_q(col);
+        }
+        // The objective as a symmetric form in Q's coordinates: |y^T v|^2 summed over the
+        // normals y for a real column; for a pair (a, b) = (Re v, Im v) its volume
+        // det([q1 q2]^T [a b]) against the normals q1, q2.
+        self.sym.clear();
+        self.sym.resize(r * r, 0.0);
+        let q = &self.iter_v;
+        if complex {
+            let proj = |c: usize, half: usize, normal: usize| {
+                dot(&q.col(c)[half * n..(half + 1) * n], self.normal.col(normal))
+            };
+            for a in 0..r {
+                for b in 0..r {
+                    let x_ab = proj(a, 0, 0) * proj(b, 1, 1) - proj(a, 0, 1) * proj(b, 1, 0);
+                    self.sym[a + b * r] += 0.5 * x_ab;
+                    self.sym[b + a * r] += 0.5 * x_ab;
+                }
+            }
+        } else {
+            for l in 0..self.normal.cols() {
+                self.rhs.clear();
+                self.rhs
+                    .extend((0..r).map(|c| dot(q.col(c), self.normal.col(l))));
+                for a in 0..r {
+                    for b in 0..r {
+                        self.sym[a + b * r] += self.rhs[a] * self.rhs[b];
+                    }
+                }
+            }
+        }
+        let top = sym_top_eigvec(&mut self.sym, r, &mut self.sym_vecs);
+        self.work.clear();
+        self.work.resize(v_len, 0.0);
+        for c in 0..r {
+            let u = self.sym_vecs[c + top * r];
+            for (w, qc) in self.work.iter_mut().zip(self.iter_v.col(c)) {
+                *w += u * qc;
+            }
+        }
+        // Coefficients of that v in the allowed set, then the full [v; w].
+        self.coef.clear();
+        self.coef.resize(k, 0.0);
+        self.ls.solve(&self.work, &mut self.coef);
+        let rows = par.rows();
+        self.trial.clear();
+        self.trial.resize(rows, 0.0);
+        let specified = !self.specs[j].is_empty();
+        if specified {
+            // Back on the affine set (coefficient 1 on the fit), within MAX_GROWTH.
+            let fit = par.col(0);
+            let t0 = self.coef[0];
+            for c in 1..k {
+                for (x, pc) in self.trial.iter_mut().zip(par.col(c)) {
+                    *x += self.coef[c] * pc;
+                }
+            }
+            let fit_norm = v_norm(p, complex, fit);
+            let dir_norm = v_norm(p, complex, &self.trial);
+            if dir_norm == 0.0 {
+                return;
+            }
+            // v(s) = fit + s * dir / |dir|: the optimum is s = |dir| / t0; cap |v(s)|.
+            let mut s = if t0 != 0.0 {
+                dir_norm / t0
+            } else {
+                f64::INFINITY
+            };
+            let limit = MAX_GROWTH * fit_norm;
+            let along = Self::v_rows(p, complex)
+                .map(|i| fit[i] * self.trial[i])
+                .sum::<f64>()
+                / dir_norm;
+            // |fit + s u|^2 = limit^2 with u the unit direction, on the side of s's sign.
+            let disc = (along * along - fit_norm * fit_norm + limit * limit)
+                .max(0.0)
+                .sqrt();
+            let s_max = if s >= 0.0 {
+                -along + disc
+            } else {
+                -along - disc
+            };
+            if !s.is_finite() || s.abs() > s_max.abs() {
+                s = s_max;
+            }
+            let f = s / dir_norm;
+            for (x, fc) in self.trial.iter_mut().zip(fit) {
+                *x = fc + f * *x;
+            }
+        } else {
+            for c in 0..k {
+                for (x, pc) in self.trial.iter_mut().zip(par.col(c)) {
+                    *x += self.coef[c] * pc;
+                }
+            }
+            normalise_eigvec(&mut self.trial, n, m, complex);
+        }
+        if self.objective(p, complex, &self.trial) > self.objective(p, complex, &self.x[j]) {
+            self.x[j].clone_from(&self.trial);
+        }
+    }
+
+    /// The quantity a sweep step maximises for column vector `x` against `self.normal`.
+    fn objective(&self, p: &Problem, complex: bool, x: &[f64]) -> f64 {
+        let (n, m) = (p.n, p.m);
+        let nv2 = v_norm(p, complex, x).powi(2);
+        if nv2 == 0.0 {
+            return 0.0;
+        }
+        if complex {
+            let (a, b) = (&x[..n], &x[n + m..2 * n + m]);
+            let (q1, q2) = (self.normal.col(0), self.normal.col(1));
+            (dot(q1, a) * dot(q2, b) - dot(q1, b) * dot(q2, a)).abs() / nv2
+        } else {
+            (0..self.normal.cols())
+                .map(|l| dot(self.normal.col(l), &x[..n]).powi(2))
+                .sum::<f64>()
+                / nv2
+        }
+    }
+
     /// Real `V` (n x n) and `W` (m x n) with pairs split into real and imaginary parts.
     fn assemble(&mut self, p: &Problem) {
         let (n, m) = (p.n, p.m);
@@ -1232,6 +1575,113 @@ impl Designer {
             }
         }
     }
+}
+
+/// Norm of the `v` part of a full `[v; w]` vector (`[Re v, Re w, Im v, Im w]` if complex).
+fn v_norm(p: &Problem, complex: bool, x: &[f64]) -> f64 {
+    let (n, m) = (p.n, p.m);
+    if complex {
+        norm(&x[..n]).hypot(norm(&x[n + m..2 * n + m]))
+    } else {
+        norm(&x[..n])
+    }
+}
+
+/// [`normalise_phase`] for a full `[v; w]` vector: the scale and phase that make `v` unit
+/// norm with its largest entry real positive, applied to `w` too.
+fn normalise_eigvec(x: &mut [f64], n: usize, m: usize, complex: bool) {
+    let nv = if complex {
+        norm(&x[..n]).hypot(norm(&x[n + m..2 * n + m]))
+    } else {
+        norm(&x[..n])
+    };
+    if nv == 0.0 {
+        return;
+    }
+    x.iter_mut().for_each(|v| *v /= nv);
+    if !complex {
+        let big = (0..n)
+            .max_by(|&a, &b| x[a].abs().total_cmp(&x[b].abs()))
+            .unwrap_or(0);
+        if x[big] < 0.0 {
+            x.iter_mut().for_each(|v| *v = -*v);
+        }
+        return;
+    }
+    let mag = |x: &[f64], i: usize| x[i].hypot(x[n + m + i]);
+    let big = (0..n)
+        .max_by(|&a, &b| mag(x, a).total_cmp(&mag(x, b)))
+        .unwrap_or(0);
+    let (c, s) = (x[big] / mag(x, big), -x[n + m + big] / mag(x, big));
+    if !(c.is_finite() && s.is_finite()) {
+        return;
+    }
+    for i in 0..n + m {
+        let (re, im) = (x[i], x[n + m + i]);
+        x[i] = re * c - im * s;
+        x[n + m + i] = re * s + im * c;
+    }
+}
+
+/// 2-norm of the fitted minus the specified entries.
+fn spec_residual(specs: &[Spec], x: &[f64]) -> f64 {
+    specs
+        .iter()
+        .map(|s| (x[s.coord] - s.target).powi(2))
+        .sum::<f64>()
+        .sqrt()
+}
+
+/// Eigen-decomposition of the symmetric `r x r` matrix `s` (column-major, destroyed) by
+/// cyclic Jacobi rotations; returns the index of the eigenvalue of largest magnitude, whose
+/// eigenvector is that column of `vecs`. (The forms maximised here have eigenvalues in
+/// `+-` pairs, which an SVD would mix.)
+fn sym_top_eigvec(s: &mut [f64], r: usize, vecs: &mut Vec<f64>) -> usize {
+    vecs.clear();
+    vecs.resize(r * r, 0.0);
+    for i in 0..r {
+        vecs[i + i * r] = 1.0;
+    }
+    for _ in 0..50 {
+        let off: f64 = (0..r)
+            .flat_map(|j| (0..j).map(move |i| (i, j)))
+            .map(|(i, j)| s[i + j * r].powi(2))
+            .sum();
+        let diag: f64 = (0..r).map(|i| s[i + i * r].powi(2)).sum();
+        if off <= 1e-30 * diag || off == 0.0 {
+            break;
+        }
+        for q in 1..r {
+            for p in 0..q {
+                let apq = s[p + q * r];
+                if apq == 0.0 {
+                    continue;
+                }
+                let theta = (s[q + q * r] - s[p + p * r]) / (2.0 * apq);
+                let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
+                let c = 1.0 / (t * t + 1.0).sqrt();
+                let sn = t * c;
+                for k in 0..r {
+                    let (skp, skq) = (s[k + p * r], s[k + q * r]);
+                    s[k + p * r] = c * skp - sn * skq;
+                    s[k + q * r] = sn * skp + c * skq;
+                }
+                for k in 0..r {
+                    let (spk, sqk) = (s[p + k * r], s[q + k * r]);
+                    s[p + k * r] = c * spk - sn * sqk;
+                    s[q + k * r] = sn * spk + c * sqk;
+                }
+                for k in 0..r {
+                    let (vkp, vkq) = (vecs[k + p * r], vecs[k + q * r]);
+                    vecs[k + p * r] = c * vkp - sn * vkq;
+                    vecs[k + q * r] = sn * vkp + c * vkq;
+                }
+            }
+        }
+    }
+    (0..r)
+        .max_by(|&a, &b| s[a + a * r].abs().total_cmp(&s[b + b * r].abs()))
+        .unwrap_or(0)
 }
 
 /// Deterministic scale and phase for a free column: unit norm, largest entry real positive.
@@ -1439,6 +1889,7 @@ mod tests {
                     desired: Some(&desired),
                     weights: None,
                     method,
+                    free: Free::MinNorm,
                     state_names: &[],
                 })
                 .unwrap();
@@ -1473,6 +1924,7 @@ mod tests {
                 desired: None,
                 weights: None,
                 method: Method::Cls,
+                free: Free::MinNorm,
                 state_names: &[],
             })
             .unwrap();
@@ -1500,6 +1952,7 @@ mod tests {
                 desired: None,
                 weights: None,
                 method: Method::Cls,
+                free: Free::MinNorm,
                 state_names: &[],
             })
             .unwrap_err();
@@ -1520,6 +1973,7 @@ mod tests {
             desired: None,
             weights: None,
             method: Method::Cls,
+            free: Free::MinNorm,
             state_names: &[],
         };
         let e = Designer::new().design(&p).unwrap_err();
@@ -1589,33 +2043,37 @@ mod tests {
         let orders = permutations(&[0.0, -1.5, -2.0, -2.5, -3.0, -3.5]);
         assert_eq!(orders.len(), 720);
         let mut designer = Designer::new();
-        let mut first: Option<Vec<f64>> = None;
-        for order in orders {
-            let lams = real(&order);
-            let d = designer
-                .design(&Problem {
-                    n: 6,
-                    m: 1,
-                    a: &a,
-                    b: &b,
-                    eigenvalues: &lams,
-                    desired: None,
-                    weights: None,
-                    method: Method::Cls,
-                    state_names: &names,
-                })
-                .unwrap_or_else(|e| panic!("{order:?}: {e}"));
-            for (got, want) in d.eigenvalues.iter().zip(&lams) {
-                assert!(got.dist(*want) < 1e-9 * want.abs().max(1.0), "{order:?}");
-            }
-            let k0 = first.get_or_insert_with(|| d.k.clone());
-            let scale = k0.iter().fold(0.0f64, |s, v| s.max(v.abs()));
-            for (x, y) in d.k.iter().zip(k0.iter()) {
-                assert!(
-                    (x - y).abs() <= 1e-9 * scale,
-                    "{order:?}: {:?} vs {k0:?}",
-                    d.k
-                );
+        for free in [Free::MinNorm, Free::Robust] {
+            let mut first: Option<Vec<f64>> = None;
+            for order in &orders {
+                let order = order.as_slice();
+                let lams = real(order);
+                let d = designer
+                    .design(&Problem {
+                        n: 6,
+                        m: 1,
+                        a: &a,
+                        b: &b,
+                        eigenvalues: &lams,
+                        desired: None,
+                        weights: None,
+                        method: Method::Cls,
+                        free,
+                        state_names: &names,
+                    })
+                    .unwrap_or_else(|e| panic!("{order:?}: {e}"));
+                for (got, want) in d.eigenvalues.iter().zip(&lams) {
+                    assert!(got.dist(*want) < 1e-9 * want.abs().max(1.0), "{order:?}");
+                }
+                let k0 = first.get_or_insert_with(|| d.k.clone());
+                let scale = k0.iter().fold(0.0f64, |s, v| s.max(v.abs()));
+                for (x, y) in d.k.iter().zip(k0.iter()) {
+                    assert!(
+                        (x - y).abs() <= 1e-9 * scale,
+                        "{order:?}: {:?} vs {k0:?}",
+                        d.k
+                    );
+                }
             }
         }
     }
@@ -1636,6 +2094,7 @@ mod tests {
                 desired: None,
                 weights: None,
                 method: Method::Cls,
+                free: Free::MinNorm,
                 state_names: &names,
             })
             .unwrap_err();
@@ -1661,6 +2120,7 @@ mod tests {
             desired: None,
             weights: None,
             method: Method::Cls,
+            free: Free::MinNorm,
             state_names: &[],
         };
         let lams = real(&[0.0, -1.0, 0.0]);
@@ -1685,6 +2145,7 @@ mod tests {
                 desired: None,
                 weights: None,
                 method: Method::Cls,
+                free: Free::MinNorm,
                 state_names: &[],
             })
             .unwrap_err();
@@ -1712,6 +2173,7 @@ mod tests {
                 desired: Some(&desired),
                 weights: None,
                 method: Method::Cls,
+                free: Free::MinNorm,
                 state_names: &[],
             })
             .unwrap();
@@ -1781,6 +2243,11 @@ mod tests {
             for (jp, &j) in perm.iter().enumerate() {
                 desired_p[jp * n..(jp + 1) * n].copy_from_slice(&desired[j * n..(j + 1) * n]);
             }
+            let free = if rng.next() < 0.5 {
+                Free::MinNorm
+            } else {
+                Free::Robust
+            };
             let problem = |eigenvalues, desired| Problem {
                 n,
                 m,
@@ -1790,6 +2257,7 @@ mod tests {
                 desired: Some(desired),
                 weights: None,
                 method: Method::Cls,
+                free,
                 state_names: &[],
             };
             let one = designer.design(&problem(&lams, &desired));
@@ -1814,6 +2282,14 @@ mod tests {
             let abs_max = |v: &[f64]| v.iter().fold(0.0f64, |s, x| s.max(x.abs()));
             let acl = n as f64 * (abs_max(&a) + m as f64 * abs_max(&b) * scale);
             assert!(rel(one.condition_number, two.condition_number));
+            assert!(rel(
+                one.initial_condition_number,
+                two.initial_condition_number
+            ));
+            assert_eq!(
+                (one.iterations, one.converged),
+                (two.iterations, two.converged)
+            );
             for (jp, &j) in perm.iter().enumerate() {
                 assert!(rel(one.residuals[j], two.residuals[jp]));
                 assert!(rel(
@@ -1843,5 +2319,77 @@ mod tests {
             assert_eq!(kinds(&one, &|j| j), kinds(&two, &|jp| perm[jp]));
         }
         assert!(compared > 150, "{compared}");
+    }
+
+    #[test]
+    fn robust_keeps_the_fit_and_never_conditions_worse() {
+        let mut rng = Rng(0x2545_f491_4f6c_dd1d);
+        let mut designer = Designer::new();
+        let (mut better, mut total) = (0, 0);
+        for _ in 0..150 {
+            let n = 3 + rng.below(7);
+            let m = 1 + rng.below(4.min(n - 1));
+            let a: Vec<f64> = (0..n * n).map(|_| rng.normal()).collect();
+            let b: Vec<f64> = (0..n * m).map(|_| rng.normal()).collect();
+            let mut lams = Vec::new();
+            while lams.len() < n {
+                if n - lams.len() >= 2 && rng.next() < 0.4 {
+                    let (re, im) = (-0.5 - 4.5 * rng.next(), 0.2 + 2.8 * rng.next());
+                    lams.push(Complex::new(re, im));
+                    lams.push(Complex::new(re, -im));
+                } else {
+                    lams.push(Complex::new(-0.5 - 5.5 * rng.next(), 0.0));
+                }
+            }
+            let nan = Complex::new(f64::NAN, 0.0);
+            let mut desired = vec![nan; n * n];
+            for (j, lam) in lams.iter().enumerate() {
+                if lam.im >= 0.0 && rng.next() < 0.5 {
+                    desired[rng.below(n) + j * n] = Complex::new(1.0, 0.0);
+                    if rng.next() < 0.5 {
+                        desired[rng.below(n) + j * n] = Complex::new(0.0, 0.0);
+                    }
+                }
+            }
+            let run = |designer: &mut Designer, free| {
+                designer.design(&Problem {
+                    n,
+                    m,
+                    a: &a,
+                    b: &b,
+                    eigenvalues: &lams,
+                    desired: Some(&desired),
+                    weights: None,
+                    method: Method::Cls,
+                    free,
+                    state_names: &[],
+                })
+            };
+            let Ok(base) = run(&mut designer, Free::MinNorm) else {
+                continue;
+            };
+            let robust = run(&mut designer, Free::Robust).unwrap();
+            total += 1;
+            assert!(
+                robust.condition_number <= base.condition_number * (1.0 + 1e-9),
+                "{} > {}",
+                robust.condition_number,
+                base.condition_number
+            );
+            assert!(
+                // The same matrix, columns in another order: equal to ~eps * cond.
+                (robust.initial_condition_number - base.condition_number).abs()
+                    <= (1e-9 + 1e-15 * base.condition_number) * base.condition_number,
+                "{} vs {}",
+                robust.initial_condition_number,
+                base.condition_number
+            );
+            for (r, b) in robust.residuals.iter().zip(&base.residuals) {
+                assert!((r - b).abs() <= 1e-9 * b.max(1.0), "{r} vs {b}");
+            }
+            assert!(closed_loop_residual(&a, &b, n, m, &robust) < 1e-7 * robust.condition_number);
+            better += usize::from(robust.condition_number < 0.9 * base.condition_number);
+        }
+        assert!(total > 100 && better > total / 4, "{better} of {total}");
     }
 }

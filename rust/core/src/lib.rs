@@ -17,6 +17,6 @@ pub mod reference;
 pub mod simulate;
 pub mod spectrum;
 
-pub use eigenstructure::{Design, DesignWarning, Designer, Method, Problem, WarningKind};
+pub use eigenstructure::{Design, DesignWarning, Designer, Free, Method, Problem, WarningKind};
 pub use error::{CoreError, ErrorKind};
 pub use spectrum::Complex;

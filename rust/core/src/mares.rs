@@ -135,6 +135,8 @@ pub fn paper_closed_loop(saturation: crate::simulate::Saturation) -> crate::simu
             desired: Some(&desired),
             weights: None,
             method: crate::Method::Cls,
+            // The paper's own method: least squares, no conditioning step.
+            free: crate::Free::MinNorm,
             state_names: &[],
         })
         .expect("the paper's design is achievable");

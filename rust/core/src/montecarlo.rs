@@ -14,7 +14,7 @@ use rayon::prelude::*;
 
 use crate::bottom::follow::{DIVERGED as FOLLOW_DIVERGED, METRIC_NAMES as FOLLOW_METRICS};
 use crate::bottom::{follow, Follow, Seabed};
-use crate::eigenstructure::{Design, Designer, Method, Problem};
+use crate::eigenstructure::{Design, Designer, Free, Method, Problem};
 use crate::error::{CoreError, ErrorKind};
 use crate::mares;
 use crate::metrics::{Metrics, MetricsAccumulator, INPUT_METRICS, OUTPUT_METRICS};
@@ -178,6 +178,7 @@ pub enum GainMode {
         desired: Option<Vec<Complex>>,
         weights: Option<Vec<f64>>,
         method: Method,
+        free: Free,
     },
 }
 
@@ -474,6 +475,7 @@ impl Worker {
                 desired,
                 weights,
                 method,
+                free,
             } => {
                 let problem = Problem {
                     n: na,
@@ -484,6 +486,7 @@ impl Worker {
                     desired: desired.as_deref(),
                     weights: weights.as_deref(),
                     method: *method,
+                    free: *free,
                     state_names: &[],
                 };
                 if self

@@ -4,7 +4,7 @@ use numpy::{Complex64, IntoPyArray, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use mares_ea_core::{Designer, Method, Problem, WarningKind};
+use mares_ea_core::{Designer, Free, Method, Problem, WarningKind};
 
 use crate::convert::{
     col_major, col_major_complex, complex_to_numpy, complex_vec, to_numpy, to_numpy_complex,
@@ -21,6 +21,16 @@ pub fn parse_method(method: &str) -> PyResult<Method> {
     }
 }
 
+pub fn parse_free(free: &str) -> PyResult<Free> {
+    match free {
+        "robust" => Ok(Free::Robust),
+        "min_norm" => Ok(Free::MinNorm),
+        other => Err(EigenstructureError::new_err(format!(
+            "unknown free {other:?}: use 'robust' (conditioning) or 'min_norm' (the paper's choice)"
+        ))),
+    }
+}
+
 fn warning_kind(kind: WarningKind) -> &'static str {
     match kind {
         WarningKind::NotMet => "not_met",
@@ -32,7 +42,7 @@ fn warning_kind(kind: WarningKind) -> &'static str {
 
 /// Assign eigenvalues and eigenvectors; returns a dict of the raw results.
 #[pyfunction]
-#[pyo3(signature = (a, b, eigenvalues, desired=None, weights=None, method="cls", state_names=Vec::new()))]
+#[pyo3(signature = (a, b, eigenvalues, desired=None, weights=None, method="cls", state_names=Vec::new(), free="robust"))]
 #[allow(clippy::too_many_arguments)]
 pub fn assign_eigenstructure<'py>(
     py: Python<'py>,
@@ -43,8 +53,10 @@ pub fn assign_eigenstructure<'py>(
     weights: Option<PyReadonlyArray2<'py, f64>>,
     method: &str,
     state_names: Vec<String>,
+    free: &str,
 ) -> PyResult<Bound<'py, PyDict>> {
     let method = parse_method(method)?;
+    let free = parse_free(free)?;
     let (n, na, a) = col_major(&a)?;
     let (nb, m, b) = col_major(&b)?;
     if n != na || nb != n {
@@ -76,6 +88,7 @@ pub fn assign_eigenstructure<'py>(
         desired: desired.as_ref().map(|d| d.2.as_slice()),
         weights: weights.as_ref().map(|w| w.2.as_slice()),
         method,
+        free,
         state_names: &state_names,
     };
     let design = Designer::new().design(&problem).map_err(to_py_err)?;
@@ -88,6 +101,9 @@ pub fn assign_eigenstructure<'py>(
     )?;
     out.set_item("residuals", design.residuals.clone().into_pyarray(py))?;
     out.set_item("condition_number", design.condition_number)?;
+    out.set_item("initial_condition_number", design.initial_condition_number)?;
+    out.set_item("iterations", design.iterations)?;
+    out.set_item("converged", design.converged)?;
     out.set_item(
         "eigenvalue_condition_numbers",
         design.eigenvalue_condition_numbers.clone().into_pyarray(py),

@@ -11,7 +11,7 @@ use mares_ea_core::simulate::Saturation;
 
 use crate::bottom;
 use crate::convert::{col_major, col_major_complex, complex_vec, count};
-use crate::eigenstructure::parse_method;
+use crate::eigenstructure::{parse_free, parse_method};
 use crate::simulate::{signal, Component};
 use crate::{to_py_err, SweepError};
 
@@ -87,7 +87,7 @@ impl SweepPlan {
     #[pyo3(signature = (
         distributions, seed, a_aug, g, e, *, model="mares", model_a=None, model_b=None,
         entries=Vec::new(), k=None, eigenvalues=None, desired=None, weights=None, method="cls",
-        references=None, dt=0.01, n_steps=None, follow=None, saturation=None, divergence_limit=1e10
+        free="min_norm", references=None, dt=0.01, n_steps=None, follow=None, saturation=None, divergence_limit=1e10
     ))]
     #[allow(clippy::too_many_arguments)]
     fn new(
@@ -105,6 +105,7 @@ impl SweepPlan {
         desired: Option<PyReadonlyArray2<'_, Complex64>>,
         weights: Option<PyReadonlyArray2<'_, f64>>,
         method: &str,
+        free: &str,
         references: Option<Vec<Vec<Component>>>,
         dt: f64,
         n_steps: Option<&Bound<'_, PyAny>>,
@@ -152,6 +153,7 @@ impl SweepPlan {
                     .transpose()?,
                 weights: weights.map(|w| col_major(&w).map(|x| x.2)).transpose()?,
                 method: parse_method(method)?,
+                free: parse_free(free)?,
             },
             _ => {
                 return Err(SweepError::new_err(
