@@ -29,10 +29,12 @@ const SINGULAR: f64 = 1e13;
 const MODE_CLUSTER_RTOL: f64 = 1e-4;
 /// A requested eigenvalue this close (same scale) to an uncontrollable mode requests it.
 const MODE_MATCH_RTOL: f64 = 1e-8;
-/// Conditioning sweeps stop when a sweep changes the condition number by less than this
-/// fraction, or after `MAX_SWEEPS` (scipy's `place_poles` defaults: 1e-3 on `|det|`, 30).
-const SWEEP_RTOL: f64 = 1e-3;
-const MAX_SWEEPS: usize = 50;
+/// Conditioning sweeps stop when a sweep raises `|det|` of the unit-column eigenvector
+/// matrix (what each step maximises, so it never falls) by less than this fraction, or after
+/// `MAX_SWEEPS` (scipy's `place_poles` defaults: 1e-3 and 30). The condition number is no
+/// stopping signal: it can stall for a few sweeps while `|det|` still grows.
+const SWEEP_RTOL: f64 = 1e-5;
+const MAX_SWEEPS: usize = 100;
 /// A specified column's eigenvector may grow at most this much over its minimum-norm fit:
 /// far out in the least-squares-optimal set its specified entries, though still met, would
 /// be negligible in the direction the closed loop actually has.
@@ -1136,10 +1138,9 @@ impl Designer {
         if self.movable.is_empty() {
             return;
         }
-        let mut best = self.unit_condition(p);
+        let (mut best, mut previous) = self.unit_condition(p);
         out.initial_condition_number = best;
         self.keep_best();
-        let mut previous = best;
         out.converged = false;
         for sweep in 0..MAX_SWEEPS {
             for t in 0..self.movable.len() {
@@ -1147,16 +1148,16 @@ impl Designer {
                 self.improve_column(p, j);
             }
             out.iterations = sweep + 1;
-            let cond = self.unit_condition(p);
+            let (cond, log_det) = self.unit_condition(p);
             if cond < best {
                 best = cond;
                 self.keep_best();
             }
-            if (previous - cond).abs() <= SWEEP_RTOL * cond {
+            if log_det - previous <= SWEEP_RTOL {
                 out.converged = true;
                 break;
             }
-            previous = cond;
+            previous = log_det;
         }
         for t in 0..self.order.len() {
             let j = self.order[t];
@@ -1205,8 +1206,8 @@ impl Designer {
     }
 
     /// 2-norm condition number of the unit-column eigenvector matrix (the quantity reported
-    /// as `condition_number`), from the current vectors.
-    fn unit_condition(&mut self, p: &Problem) -> f64 {
+    /// as `condition_number`) and the log of its `|det|`, from the current vectors.
+    fn unit_condition(&mut self, p: &Problem) -> (f64, f64) {
         let (n, m) = (p.n, p.m);
         self.svd.a.reset(n, n);
         let mut c = 0;
@@ -1228,7 +1229,12 @@ impl Designer {
                 c += 2;
             }
         }
-        self.svd.condition_number()
+        let sigma = self.svd.compute(false);
+        let (lo, hi) = sigma.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), &v| {
+            (lo.min(v), hi.max(v))
+        });
+        let log_det = sigma.iter().map(|v| v.ln()).sum();
+        (if lo > 0.0 { hi / lo } else { f64::INFINITY }, log_det)
     }
 
     /// One step of the sweep for governing column `j`: the vector of its allowed set that
