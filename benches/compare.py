@@ -159,12 +159,13 @@ def main() -> None:
     plant = mares.paper_plant()
     A, B = plant.A, plant.B
     lams, D = mares.PAPER_EIGENVALUES, mares.PAPER_EIGENVECTORS
-    ours = ea.assign_eigenstructure(plant, eigenvalues=lams, desired=D)
+    # The straightforward numpy EA makes the minimum-norm choice, as free="min_norm" does.
+    ours = ea.assign_eigenstructure(plant, eigenvalues=lams, desired=D, free="min_norm")
     ref_K = numpy_ea(A, B, lams, D)
     assert np.allclose(ours.K, ref_K, rtol=1e-7, atol=1e-7), "EA results disagree"
     compare(
-        "EA design, MARES 7-state (Table 2 + Table 3)",
-        lambda: ea.assign_eigenstructure(plant, eigenvalues=lams, desired=D),
+        "EA design, MARES 7-state (Table 2 + Table 3), free='min_norm'",
+        lambda: ea.assign_eigenstructure(plant, eigenvalues=lams, desired=D, free="min_norm"),
         {"numpy/scipy EA (null_space + lstsq)": lambda: numpy_ea(A, B, lams, D)},
     )
     poles = lams.real
@@ -177,8 +178,9 @@ def main() -> None:
         theirs["python-control place"] = lambda: control.place(A, B, poles)
     except ImportError:
         pass
+    # Both sides optimise the conditioning of the eigenvector matrix (free="robust").
     compare(
-        "pole placement only, MARES 7-state",
+        "pole placement only, MARES 7-state, free='robust'",
         lambda: ea.assign_eigenstructure(plant, eigenvalues=lams),
         theirs,
     )

@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import itertools
+import subprocess
+import sys
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -568,3 +571,14 @@ def test_unknown_free_mode():
     A, B = DOUBLE_INTEGRATOR
     with pytest.raises(EigenstructureError, match="unknown free 'best'"):
         assign_eigenstructure(A, B, eigenvalues=[-1, -2], free="best")  # type: ignore[arg-type]
+
+
+def test_conditioning_benchmark_quick_mode():
+    """benches/robust_ea.py in its short mode: residuals at the least-squares optimum and
+    cond(V) never above min_norm's (the ratio targets need the full run's 300 systems)."""
+    script = Path(__file__).parent.parent / "benches" / "robust_ea.py"
+    done = subprocess.run(
+        [sys.executable, str(script), "--quick"], capture_output=True, text=True, check=False
+    )
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert "targets met" in done.stdout

@@ -61,8 +61,9 @@ pub enum Free {
     /// for a specified one) to make the eigenvector matrix well conditioned, by sweeps in the
     /// manner of Kautsky, Nichols & Van Dooren's method 0: each column in turn is turned
     /// towards the normal of the span of the others (for a complex pair, the pair's 2-D
-    /// volume against the others is maximised). The best matrix seen is kept, so its
-    /// condition number is never above `MinNorm`'s.
+    /// volume against the others is maximised), until `|det|` of the unit-column matrix
+    /// settles. If the result's condition number is above `MinNorm`'s, `MinNorm`'s vectors
+    /// are kept instead, so it never is.
     Robust,
 }
 
@@ -193,7 +194,7 @@ pub struct Designer {
     /// fit and the fit-preserving directions for a specified column, the subspace basis
     /// for a free one.
     params: Vec<Dense>,
-    best_x: Vec<Vec<f64>>,
+    initial_x: Vec<Vec<f64>>,
     /// Governing columns whose allowed set leaves a choice, in canonical order.
     movable: Vec<usize>,
     iter_v: Dense,
@@ -1116,7 +1117,7 @@ impl Designer {
     fn robustify(&mut self, p: &Problem, out: &mut Design) {
         let n = p.n;
         self.params.resize_with(n, Dense::default);
-        self.best_x.resize_with(n, Vec::new);
+        self.initial_x.resize_with(n, Vec::new);
         for t in 0..self.order.len() {
             let j = self.order[t];
             self.allowed_set(j);
@@ -1138,9 +1139,12 @@ impl Designer {
         if self.movable.is_empty() {
             return;
         }
-        let (mut best, mut previous) = self.unit_condition(p);
-        out.initial_condition_number = best;
-        self.keep_best();
+        // The sweeps follow |det| (a QR per sweep); the condition number (an SVD) is
+        // compared only at the ends.
+        let initial = self.unit_condition(p);
+        out.initial_condition_number = initial;
+        self.keep_initial();
+        let mut previous = self.unit_log_det(p);
         out.converged = false;
         for sweep in 0..MAX_SWEEPS {
             for t in 0..self.movable.len() {
@@ -1148,26 +1152,25 @@ impl Designer {
                 self.improve_column(p, j);
             }
             out.iterations = sweep + 1;
-            let (cond, log_det) = self.unit_condition(p);
-            if cond < best {
-                best = cond;
-                self.keep_best();
-            }
+            let log_det = self.unit_log_det(p);
             if log_det - previous <= SWEEP_RTOL {
                 out.converged = true;
                 break;
             }
             previous = log_det;
         }
-        for t in 0..self.order.len() {
-            let j = self.order[t];
-            self.x[j].clone_from(&self.best_x[j]);
+        let last = self.unit_condition(p);
+        if last.is_nan() || last > initial {
+            for t in 0..self.order.len() {
+                let j = self.order[t];
+                self.x[j].clone_from(&self.initial_x[j]);
+            }
         }
     }
 
-    fn keep_best(&mut self) {
+    fn keep_initial(&mut self) {
         for &j in &self.order {
-            self.best_x[j].clone_from(&self.x[j]);
+            self.initial_x[j].clone_from(&self.x[j]);
         }
     }
 
@@ -1205,36 +1208,47 @@ impl Designer {
         }
     }
 
-    /// 2-norm condition number of the unit-column eigenvector matrix (the quantity reported
-    /// as `condition_number`) and the log of its `|det|`, from the current vectors.
-    fn unit_condition(&mut self, p: &Problem) -> (f64, f64) {
+    /// The unit-column real-form eigenvector matrix (as for `condition_number`) of the
+    /// current vectors, in canonical column order.
+    fn unit_matrix(&self, p: &Problem, out: &mut Dense) {
         let (n, m) = (p.n, p.m);
-        self.svd.a.reset(n, n);
+        out.reset(n, n);
         let mut c = 0;
         for &j in &self.order {
             let x = &self.x[j];
             if p.eigenvalues[j].im == 0.0 {
                 let nv = norm(&x[..n]);
                 for i in 0..n {
-                    self.svd.a.set(i, c, x[i] / nv);
+                    out.set(i, c, x[i] / nv);
                 }
                 c += 1;
             } else {
                 let nv = norm(&x[..n]).hypot(norm(&x[n + m..2 * n + m]));
                 let f = std::f64::consts::SQRT_2 / nv;
                 for i in 0..n {
-                    self.svd.a.set(i, c, x[i] * f);
-                    self.svd.a.set(i, c + 1, x[n + m + i] * f);
+                    out.set(i, c, x[i] * f);
+                    out.set(i, c + 1, x[n + m + i] * f);
                 }
                 c += 2;
             }
         }
-        let sigma = self.svd.compute(false);
-        let (lo, hi) = sigma.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), &v| {
-            (lo.min(v), hi.max(v))
-        });
-        let log_det = sigma.iter().map(|v| v.ln()).sum();
-        (if lo > 0.0 { hi / lo } else { f64::INFINITY }, log_det)
+    }
+
+    /// 2-norm condition number of the unit-column eigenvector matrix.
+    fn unit_condition(&mut self, p: &Problem) -> f64 {
+        let mut a = std::mem::take(&mut self.svd.a);
+        self.unit_matrix(p, &mut a);
+        self.svd.a = a;
+        self.svd.condition_number()
+    }
+
+    /// `log |det|` of the unit-column eigenvector matrix, from the diagonal of its QR.
+    fn unit_log_det(&mut self, p: &Problem) -> f64 {
+        let mut a = std::mem::take(&mut self.qr.a);
+        self.unit_matrix(p, &mut a);
+        self.qr.a = a;
+        self.qr.factor(0.0);
+        (0..p.n).map(|i| self.qr.a.get(i, i).abs().ln()).sum()
     }
 
     /// One step of the sweep for governing column `j`: the vector of its allowed set that
