@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
+import itertools
+import subprocess
+import sys
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,7 +20,41 @@ from mares_ea import (
     EigenstructureWarning,
     LinearPlant,
     assign_eigenstructure,
+    augment_integrators,
     mares,
+)
+
+# mares.paper_design().K as computed before issue 11 (minimum-norm CLS, the paper's method).
+PAPER_K = np.array(
+    [
+        [
+            111.78589133072238,
+            9.4109060105335178,
+            47.433644644525749,
+            206.75142085844203,
+            61.115865292699873,
+            -189.32967582167979,
+            -74.616924704612003,
+        ],
+        [
+            -0.051547679785164779,
+            300.58247876613387,
+            11.603730259109353,
+            120.39538374058543,
+            795.87230963458694,
+            209.55962312131896,
+            -514.03813572124579,
+        ],
+        [
+            0.045788046738609749,
+            6.7418017479747849,
+            51.662556081611783,
+            176.92625660869672,
+            36.390015068867527,
+            -137.74635710745633,
+            -41.359536215032961,
+        ],
+    ]
 )
 
 DOUBLE_INTEGRATOR = (np.array([[0.0, 1.0], [0.0, 0.0]]), np.array([[0.0], [1.0]]))
@@ -307,7 +345,7 @@ def test_multiplicity_above_rank_b():
 def test_uncontrollable_mode_is_named():
     A = np.diag([-1.0, 3.0])
     B = np.array([[1.0], [0.0]])
-    with pytest.raises(EigenstructureError, match=r"mode 3 .* uncontrollable"):
+    with pytest.raises(EigenstructureError, match=r"the mode at 3 \(x1\) cannot be moved"):
         assign_eigenstructure(A, B, eigenvalues=[-2, -4])
     d = assign_eigenstructure(A, B, eigenvalues=[-2, 3])
     assert np.allclose(sorted(d.eigenvalues.real), [-2, 3])
@@ -369,3 +407,178 @@ def test_ill_conditioned_warning():
     with pytest.warns(EigenstructureWarning, match="ill-conditioned"):
         d = assign_eigenstructure(A, B, eigenvalues=[-1.0, -1.0 - 1e-7])
     assert d.condition_number > 1e6
+
+
+# -- controllability first, order independence, true warnings (issue 11) --------------------
+
+
+def one_fin_plant():
+    """A depth-plane plant with one fin and integrators on theta and z: one input cannot hold
+    both integrals, so the mode at 0 is uncontrollable."""
+    A = [[-0.7819, 0.5888, 0.0207, 0], [4.5029, -0.4966, -0.7083, 0], [0, 1, 0, 0]]
+    A.append([1, 0, -1.5, 0])
+    B = [[-0.2821], [-1.5958], [0], [0]]
+    plant = LinearPlant(A, B, ["w", "q", "theta", "z"], ["ds"])
+    return augment_integrators(plant, ["theta", "z"])
+
+
+@pytest.mark.parametrize("free", ["robust", "min_norm"])
+def test_requested_uncontrollable_mode_works_in_every_order(free):
+    plant = one_fin_plant()
+    gains = []
+    for order in itertools.permutations([0.0, -1.5, -2.0, -2.5, -3.0, -3.5]):
+        d = assign_eigenstructure(plant, eigenvalues=order, free=free)
+        assert np.allclose(d.eigenvalues, order, rtol=1e-9, atol=1e-9)
+        gains.append(d.K)
+    gains = np.array(gains)
+    assert np.abs(gains - gains[0]).max() <= 1e-9 * np.abs(gains[0]).max()
+
+
+def test_unrequested_uncontrollable_mode_is_named_with_its_states():
+    """The mode at 0 is defective in A (z feeds xi_z): its computed eigenvalues are spread by
+    ~2e-8, where a PBH test finds full rank; the staircase isolates it exactly. Its left
+    eigenvector (the combination no input changes) is mostly xi_theta and z."""
+    with pytest.raises(
+        EigenstructureError,
+        match=r"^the mode at 0 \(xi_theta, z\) cannot be moved by any input.*request it",
+    ):
+        assign_eigenstructure(one_fin_plant(), eigenvalues=[-1, -1.5, -2, -2.5, -3, -3.5])
+
+
+def test_met_column_with_more_entries_than_inputs_does_not_warn():
+    A = np.array([[-1.0, 0, 0], [0, -2, 0], [0, 1, 0]])
+    B = np.array([[1.0, 0], [0, 1], [0, 0]])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        d = assign_eigenstructure(
+            A, B, eigenvalues=[-3, -4, -5], desired={0: {"x0": 1, "x1": 0, "x2": 0}}
+        )
+    assert d.residuals[0] < 1e-14
+    assert d.warnings == []
+
+
+def test_over_specification_counts_entries_as_written():
+    """A real value in a complex column is one entry (its imaginary part fixed to 0)."""
+    rng = np.random.default_rng(5)
+    A, B = rng.normal(size=(3, 3)), rng.normal(size=(3, 1))
+    with pytest.warns(EigenstructureWarning, match=r"specifies 2 entries \(4 real and imaginary"):
+        d = assign_eigenstructure(
+            A, B, eigenvalues=[-1 + 2j, -1 - 2j, -3], desired={0: {"x0": 1.0, "x1": 1.0}}
+        )
+    assert [kind for kind, _ in d.warning_kinds] == ["over_specified"]
+
+
+def test_same_pairs_in_any_order_give_the_same_design():
+    rng = np.random.default_rng(11)
+    compared = 0
+    for _ in range(60):
+        n = int(rng.integers(3, 9))
+        m = int(rng.integers(1, min(4, n)))
+        A, B = rng.normal(size=(n, n)), rng.normal(size=(n, m))
+        lams: list[complex] = []
+        while len(lams) < n:
+            if n - len(lams) >= 2 and rng.random() < 0.4:
+                re, im = -rng.uniform(0.5, 5), rng.uniform(0.2, 3)
+                lams += [complex(re, im), complex(re, -im)]
+            else:
+                lams.append(complex(-rng.uniform(0.5, 6), 0))
+        lams_arr = np.array(lams)
+        D = np.full((n, n), complex(np.nan, 0.0))
+        for j, lam in enumerate(lams_arr):
+            if lam.imag >= 0 and rng.random() < 0.5:
+                D[rng.integers(n), j] = 1.0
+        for free in ("robust", "min_norm"):
+            perm = rng.permutation(n)
+            one = assign_quiet(A, B, eigenvalues=lams_arr, desired=D, free=free)
+            two = assign_quiet(A, B, eigenvalues=lams_arr[perm], desired=D[:, perm], free=free)
+            if one.condition_number > 1e6:
+                continue
+            compared += 1
+            np.testing.assert_allclose(two.K, one.K, rtol=0, atol=1e-9 * np.abs(one.K).max())
+            np.testing.assert_allclose(two.residuals, one.residuals[perm], rtol=1e-9, atol=1e-12)
+            assert two.condition_number == pytest.approx(one.condition_number, rel=1e-9)
+            assert two.initial_condition_number == pytest.approx(
+                one.initial_condition_number, rel=1e-9
+            )
+            assert (two.iterations, two.converged) == (one.iterations, one.converged)
+            np.testing.assert_allclose(
+                two.eigenvalue_condition_numbers, one.eigenvalue_condition_numbers[perm], rtol=1e-9
+            )
+            inverse = np.argsort(perm)
+            kinds = sorted(
+                (k, None if c is None else int(inverse[c])) for k, c in one.warning_kinds
+            )
+            assert sorted(two.warning_kinds, key=str) == sorted(kinds, key=str)
+    assert compared > 80
+
+
+def test_paper_design_gain_is_unchanged():
+    """The reproduction keeps the paper's method: the gain to 1e-12 of the original code."""
+    np.testing.assert_allclose(mares.paper_design().K, PAPER_K, rtol=1e-12, atol=0)
+
+
+# -- robust use of the remaining freedom ---------------------------------------------------
+
+
+def test_robust_is_the_default_and_reports_what_it_did():
+    rng = np.random.default_rng(2)
+    A, B = rng.normal(size=(6, 6)), rng.normal(size=(6, 2))
+    lams = [-1, -2, -3, -4, -1 + 1j, -1 - 1j]
+    robust = assign_eigenstructure(A, B, eigenvalues=lams)
+    base = assign_eigenstructure(A, B, eigenvalues=lams, free="min_norm")
+    assert robust.free == "robust" and base.free == "min_norm"
+    assert robust.initial_condition_number == pytest.approx(base.condition_number, rel=1e-9)
+    assert robust.condition_number < 0.5 * base.condition_number
+    assert robust.iterations > 0 and robust.converged
+    assert (base.iterations, base.converged) == (0, True)
+    assert base.initial_condition_number == base.condition_number
+    assert np.allclose(match(lams, np.linalg.eigvals(robust.closed_loop)), lams, atol=1e-9)
+    assert "conditioning sweeps" in robust.report()
+    assert robust.redesign(LinearPlant(A, B)).free == "robust"
+
+
+def test_robust_keeps_least_squares_residuals_and_never_conditions_worse():
+    rng = np.random.default_rng(4)
+    for _ in range(40):
+        n = int(rng.integers(3, 9))
+        m = int(rng.integers(1, min(4, n)))
+        A, B = rng.normal(size=(n, n)), rng.normal(size=(n, m))
+        lams = -rng.uniform(0.5, 6, size=n)
+        D = np.full((n, n), complex(np.nan, 0.0))
+        for j in range(n):
+            if rng.random() < 0.6:
+                D[rng.choice(n, size=min(m, 2), replace=False), j] = [1.0, 0.0][: min(m, 2)]
+        try:
+            base = assign_quiet(A, B, eigenvalues=lams, desired=D, free="min_norm")
+        except EigenstructureError:
+            continue
+        robust = assign_quiet(A, B, eigenvalues=lams, desired=D)
+        assert robust.condition_number <= base.condition_number * (1 + 1e-9)
+        np.testing.assert_allclose(robust.residuals, base.residuals, rtol=1e-9, atol=1e-12)
+        spec = ~np.isnan(D.real)
+        np.testing.assert_allclose(robust.eigenvectors[spec], base.eigenvectors[spec], atol=1e-9)
+
+
+def test_paper_design_keeps_min_norm_and_robust_is_available():
+    paper = mares.paper_design()
+    robust = mares.paper_design(free="robust")
+    assert paper.free == "min_norm"
+    np.testing.assert_allclose(robust.residuals, paper.residuals, rtol=1e-9, atol=1e-12)
+    assert robust.condition_number <= paper.condition_number
+
+
+def test_unknown_free_mode():
+    A, B = DOUBLE_INTEGRATOR
+    with pytest.raises(EigenstructureError, match="unknown free 'best'"):
+        assign_eigenstructure(A, B, eigenvalues=[-1, -2], free="best")  # type: ignore[arg-type]
+
+
+def test_conditioning_benchmark_quick_mode():
+    """benches/robust_ea.py in its short mode: residuals at the least-squares optimum and
+    cond(V) never above min_norm's (the ratio targets need the full run's 300 systems)."""
+    script = Path(__file__).parent.parent / "benches" / "robust_ea.py"
+    done = subprocess.run(
+        [sys.executable, str(script), "--quick"], capture_output=True, text=True, check=False
+    )
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert "targets met" in done.stdout
