@@ -6,7 +6,10 @@ import json
 import subprocess
 import sys
 
+import numpy as np
+
 from mares_ea.cli import main
+from mares_ea.report import reproduce
 
 
 def test_reproduce_writes_report_metrics_and_figures(tmp_path):
@@ -53,3 +56,23 @@ def test_cli_quiet_on_closed_pipe():
     err = proc.stderr.read().decode()
     assert proc.wait(timeout=60) == 141
     assert "Broken pipe" not in err and "Traceback" not in err
+
+
+def test_reproduce_shows_the_robust_variant_beside_the_paper_design(tmp_path):
+    metrics = reproduce(tmp_path)
+    paper, robust = metrics["design"], metrics["robust_design"]
+    assert paper["free"] == "min_norm" and robust["free"] == "robust"
+    assert robust["condition_number"] <= paper["condition_number"]
+    assert robust["gain_norm"] > 0 and robust["converged"]
+    np.testing.assert_allclose(robust["residuals"], paper["residuals"], rtol=0, atol=1e-9)
+    for scenario in ("depth_step", "slope"):
+        run = metrics["runs"][scenario]["robust"]
+        for key in ("overshoot_z", "settling_time_z", "peak_X", "peak_Z", "peak_M"):
+            assert key in run, (scenario, key)
+    assert "ramp_end_error_z" in metrics["runs"]["slope"]["robust"]
+    text = (tmp_path / "report.md").read_text()
+    assert "## Beside the paper: the remaining freedom spent on conditioning" in text
+    assert (
+        f"| `cond(V)` | {paper['condition_number']:.3g} | {robust['condition_number']:.3g} |"
+        in text
+    )

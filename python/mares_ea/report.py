@@ -1,8 +1,9 @@
 """The paper reproduction: ``mares-ea reproduce --out DIR``.
 
 Designs the paper's controller, simulates its Section 5 scenarios, checks its claims with
-numbers, goes beyond it (a second depth integrator, the paper's future work; the 10 N
-thruster limits) and writes ``report.md``, ``metrics.json`` and PNG figures.
+numbers, shows beside it the robust variant (``free="robust"``: the freedom left by the fit
+spent on conditioning), goes beyond it (a second depth integrator, the paper's future work;
+the 10 N thruster limits) and writes ``report.md``, ``metrics.json`` and PNG figures.
 """
 
 from __future__ import annotations
@@ -10,6 +11,7 @@ from __future__ import annotations
 import json
 import math
 import warnings
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -48,6 +50,19 @@ def second_integrator_design() -> EigenstructureDesign:
             desired=desired,
             free="min_norm",
         )
+
+
+def _design_summary(design: EigenstructureDesign) -> dict[str, Any]:
+    """What the report compares between designs: gain size, conditioning, fit."""
+    return {
+        "free": design.free,
+        "gain_norm": float(np.linalg.norm(design.K, 2)),
+        "condition_number": design.condition_number,
+        "initial_condition_number": design.initial_condition_number,
+        "iterations": design.iterations,
+        "converged": design.converged,
+        "residuals": design.residuals.tolist(),
+    }
 
 
 def _json_safe(value: Any) -> Any:
@@ -148,6 +163,7 @@ def reproduce(out: str | Path) -> dict[str, Any]:
     out.mkdir(parents=True, exist_ok=True)
 
     design = mares.paper_design()
+    robust = mares.paper_design(free="robust")
     design2 = second_integrator_design()
     sat = mares.thruster_saturation()
     runs: dict[str, dict[str, Trajectory]] = {}
@@ -155,6 +171,7 @@ def reproduce(out: str | Path) -> dict[str, Any]:
         sc = mares.scenario(name)
         runs[name] = {
             "paper": simulate(design, None, sc.reference, sc.t_final),
+            "robust": simulate(robust, None, sc.reference, sc.t_final),
             "second_integrator": simulate(design2, None, sc.reference, sc.t_final),
             "saturated": simulate(design, None, sc.reference, sc.t_final, saturation=sat),
         }
@@ -188,17 +205,17 @@ def reproduce(out: str | Path) -> dict[str, Any]:
     )
 
     metrics = {
-        "design": {
+        "design": _design_summary(design)
+        | {
             "requested_eigenvalues": design.requested_eigenvalues.real.tolist(),
             "achieved_eigenvalues": design.eigenvalues.real.tolist(),
             "max_eigenvalue_error": float(
                 np.max(np.abs(design.eigenvalues - design.requested_eigenvalues))
             ),
             "paper_obtained_eigenvalues": mares.PAPER_OBTAINED_EIGENVALUES.tolist(),
-            "residuals": design.residuals.tolist(),
-            "condition_number": design.condition_number,
             "K": design.K.tolist(),
         },
+        "robust_design": _design_summary(robust) | {"K": robust.K.tolist()},
         "second_integrator_design": {
             "eigenvalues": design2.eigenvalues.real.tolist(),
             "condition_number": design2.condition_number,
@@ -211,19 +228,42 @@ def reproduce(out: str | Path) -> dict[str, Any]:
         },
     }
     (out / "metrics.json").write_text(json.dumps(_json_safe(metrics), indent=2) + "\n")
-    (out / "report.md").write_text(_report_text(design, design2, runs))
+    (out / "report.md").write_text(_report_text(design, robust, design2, runs))
     return metrics
+
+
+def _table(
+    header: str,
+    columns: Mapping[str, str],
+    rows: Sequence[tuple[str, Callable[[str], str]]],
+) -> list[str]:
+    """A markdown table with ``columns`` (key: heading); one row per ``(name, cell)``, where
+    ``cell(key)`` gives the row's entry in that column."""
+    return [
+        f"| {header} | " + " | ".join(columns.values()) + " |",
+        "|---|" + "---|" * len(columns),
+        *(f"| {name} | " + " | ".join(cell(c) for c in columns) + " |" for name, cell in rows),
+    ]
 
 
 def _report_text(
     design: EigenstructureDesign,
+    robust: EigenstructureDesign,
     design2: EigenstructureDesign,
     runs: dict[str, dict[str, Trajectory]],
 ) -> str:
     tol = NO_OVERSHOOT_TOLERANCE
     m = {sc: {k: tr.metrics() for k, tr in trs.items()} for sc, trs in runs.items()}
     step, slope = m["depth_step"]["paper"], m["slope"]["paper"]
-    step2, slope2 = m["depth_step"]["second_integrator"], m["slope"]["second_integrator"]
+
+    def out(sc: str, name: str, key: str, unit: str) -> Callable[[str], str]:
+        return lambda run: f"{_fmt(m[sc][run].outputs[name][key])}{unit}"
+
+    designs = {"paper": design, "robust": robust}
+
+    def peak(sc: str, name: str) -> Callable[[str], str]:
+        return lambda run: _fmt(m[sc][run].inputs[name]["peak"])
+
     ok = lambda cond: "**holds**" if cond else "**does not hold**"  # noqa: E731
     tr_slope = runs["slope"]["paper"]
     ramp = (tr_slope.t > 10.0) & (tr_slope.t <= 20.0)
@@ -289,20 +329,58 @@ def _report_text(
         "both errors are larger than the paper shows. The qualitative claims (bounded errors "
         "during the ramp that vanish when it ends, no overshoot) hold.",
         "",
+        "## Beside the paper: the remaining freedom spent on conditioning",
+        "",
+        '`mares.paper_design(free="robust")`: the same eigenvalues and the same '
+        "least-squares fit of Table 3 (residuals equal to the paper design's within "
+        f"{float(np.max(np.abs(robust.residuals - design.residuals))):.0e}); where the fit "
+        "leaves freedom (see docs/paper-design.md) the columns are chosen to make the "
+        f"eigenvector matrix well conditioned, {robust.iterations} sweeps, "
+        f"{'converged' if robust.converged else 'not converged'}. `cond(V)` measures how "
+        "far perturbations of the model move the eigenvalues, not actuator effort: compare "
+        "the gains and the peak forces with the 10 N thrusters.",
+        "",
+        *_table(
+            "design",
+            {"paper": 'paper (`free="min_norm"`)', "robust": '`free="robust"`'},
+            [
+                ("gain, 2-norm of K", lambda run: _fmt(float(np.linalg.norm(designs[run].K, 2)))),
+                ("`cond(V)`", lambda run: _fmt(designs[run].condition_number)),
+                ("depth step: depth overshoot", out("depth_step", "z", "overshoot", " %")),
+                ("depth step: depth settling (2 %)", out("depth_step", "z", "settling_time", " s")),
+                (
+                    "depth step: max pitch (coupling)",
+                    out("depth_step", "theta", "max_error", " rad"),
+                ),
+                ("slope: depth overshoot", out("slope", "z", "overshoot", " %")),
+                ("slope: pitch overshoot", out("slope", "theta", "overshoot", " %")),
+                ("slope: pitch settling (2 %)", out("slope", "theta", "settling_time", " s")),
+                ("slope: depth error at the ramp end", out("slope", "z", "ramp_end_error", " m")),
+                *(
+                    (f"{sc_label}: peak {name} [{unit}]", peak(sc, name))
+                    for sc, sc_label in (("depth_step", "depth step"), ("slope", "slope"))
+                    for name, unit in (("X", "N"), ("Z", "N"), ("M", "N m"))
+                ),
+            ],
+        ),
+        "",
         "## Beyond the paper: a second depth integrator (its future work)",
         "",
         f"States `[u, w, q, theta, z, xi_theta, xi_z, xi2_z]`, `xi2_z' = xi_z`; eigenvalues "
         f"Table 2 plus {SECOND_INTEGRATOR_EIGENVALUE}, Table 3 eigenvectors (new entries free), "
         f"condition number {design2.condition_number:.0f}.",
         "",
-        "| slope scenario | one integrator (paper) | two integrators |",
-        "|---|---|---|",
-        f"| depth error at the ramp end | {_fmt(slope.outputs['z']['ramp_end_error'])} m | "
-        f"{_fmt(slope2.outputs['z']['ramp_end_error'])} m |",
-        f"| max depth error | {_fmt(slope.outputs['z']['max_error'])} m | {_fmt(slope2.outputs['z']['max_error'])} m |",
-        f"| depth overshoot | {_fmt(slope.outputs['z']['overshoot'])} % | {_fmt(slope2.outputs['z']['overshoot'])} % |",
-        f"| pitch overshoot | {_fmt(slope.outputs['theta']['overshoot'])} % | {_fmt(slope2.outputs['theta']['overshoot'])} % |",
-        f"| depth-step overshoot | {_fmt(step.outputs['z']['overshoot'])} % | {_fmt(step2.outputs['z']['overshoot'])} % |",
+        *_table(
+            "slope scenario",
+            {"paper": "one integrator (paper)", "second_integrator": "two integrators"},
+            [
+                ("depth error at the ramp end", out("slope", "z", "ramp_end_error", " m")),
+                ("max depth error", out("slope", "z", "max_error", " m")),
+                ("depth overshoot", out("slope", "z", "overshoot", " %")),
+                ("pitch overshoot", out("slope", "theta", "overshoot", " %")),
+                ("depth-step overshoot", out("depth_step", "z", "overshoot", " %")),
+            ],
+        ),
         "",
         "The second integrator removes the ramp error, but it **cannot** keep the no-overshoot "
         "property, whatever the eigenstructure: at equilibrium `xi2_z' = xi_z = 0`, so "
