@@ -33,6 +33,7 @@ along track ``x' = u0 + u``.
 from __future__ import annotations
 
 import csv
+import functools
 import math
 import warnings
 from collections.abc import Mapping
@@ -45,6 +46,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import _core
 from ._core import BottomFollowingError
+from .plant import _to_float
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -64,6 +66,16 @@ __all__ = [
     "Seabed",
     "follow",
 ]
+
+
+_real = functools.partial(_to_float, error=BottomFollowingError)
+
+
+def _seed(seed: Any) -> int:
+    """``seed`` as a Python int, checked to be an integer in ``[0, 2**64)``."""
+    if not (isinstance(seed, (int, np.integer)) and 0 <= seed < 2**64):
+        raise BottomFollowingError(f"seed must be an integer in [0, 2**64), got {seed!r}")
+    return int(seed)
 
 
 @dataclass(frozen=True)
@@ -86,7 +98,7 @@ class Seabed:
     @classmethod
     def flat(cls, depth: float = 20.0) -> Seabed:
         """A level bottom at ``depth`` (m)."""
-        return cls("flat", {"depth": float(depth)})
+        return cls("flat", {"depth": _real(depth, "depth")})
 
     @classmethod
     def slope(cls, angle_deg: float, *, depth: float = 20.0, start: float = 10.0) -> Seabed:
@@ -94,7 +106,11 @@ class Seabed:
         (> 0 rises ahead; within +/-80 degrees)."""
         return cls(
             "slope",
-            {"depth": float(depth), "angle": math.radians(angle_deg), "start": float(start)},
+            {
+                "depth": _real(depth, "depth"),
+                "angle": math.radians(_real(angle_deg, "angle_deg")),
+                "start": _real(start, "start"),
+            },
         )
 
     @classmethod
@@ -105,7 +121,12 @@ class Seabed:
         ``x = at``."""
         return cls(
             "step",
-            {"depth": float(depth), "height": float(height), "at": float(at), "width": width},
+            {
+                "depth": _real(depth, "depth"),
+                "height": _real(height, "height"),
+                "at": _real(at, "at"),
+                "width": _real(width, "width"),
+            },
         )
 
     @classmethod
@@ -116,10 +137,10 @@ class Seabed:
         return cls(
             "sinusoid",
             {
-                "depth": float(depth),
-                "amplitude": float(amplitude),
-                "wavelength": float(wavelength),
-                "phase": math.radians(phase_deg),
+                "depth": _real(depth, "depth"),
+                "amplitude": _real(amplitude, "amplitude"),
+                "wavelength": _real(wavelength, "wavelength"),
+                "phase": math.radians(_real(phase_deg, "phase_deg")),
             },
         )
 
@@ -135,24 +156,25 @@ class Seabed:
     ) -> Seabed:
         """Band-limited random terrain of RMS height ``rms`` (m): 64 sinusoids with
         wavelengths uniform in ``[wavelength_min, wavelength_max]`` and random phases, drawn
-        from the terrain stream of ``seed``, which is independent of the sensor stream of the
-        same seed in :func:`follow` (key scheme: :mod:`mares_ea.montecarlo`)."""
+        from the terrain stream of ``seed`` (an integer in ``[0, 2**64)``), which is
+        independent of the sensor stream of the same seed in :func:`follow` (key scheme:
+        :mod:`mares_ea.montecarlo`)."""
         return cls(
             "random",
             {
-                "depth": float(depth),
-                "rms": float(rms),
-                "wavelength_min": float(wavelength_min),
-                "wavelength_max": float(wavelength_max),
-                "seed": int(seed),
+                "depth": _real(depth, "depth"),
+                "rms": _real(rms, "rms"),
+                "wavelength_min": _real(wavelength_min, "wavelength_min"),
+                "wavelength_max": _real(wavelength_max, "wavelength_max"),
+                "seed": _seed(seed),
             },
         )
 
     @classmethod
     def sampled(cls, x: ArrayLike, depth: ArrayLike) -> Seabed:
         """A measured profile: depths (m) at strictly increasing ``x`` (m), linear between."""
-        xs = np.asarray(x, dtype=float)
-        hs = np.asarray(depth, dtype=float)
+        xs = _real(x, "x", array=True)
+        hs = _real(depth, "depth", array=True)
         if xs.ndim != 1 or hs.ndim != 1:
             raise BottomFollowingError(
                 f"x and depth must be 1-D arrays, got shapes {xs.shape} and {hs.shape}"
@@ -213,17 +235,17 @@ class Seabed:
         """The same terrain statistics with another seed (random terrain only)."""
         if self.kind != "random":
             raise BottomFollowingError(f"a {self.kind} seabed has no seed")
-        return Seabed(self.kind, {**self.params, "seed": int(seed)})
+        return Seabed(self.kind, {**self.params, "seed": _seed(seed)})
 
     def points(self, x_min: float, x_max: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """The profile's polyline ``(x, depth)`` over ``[x_min, x_max]`` (a sampled profile
         returns its own points)."""
-        x, h = _core.seabed_points(self._config(), float(x_min), float(x_max))
+        x, h = _core.seabed_points(self._config(), _real(x_min, "x_min"), _real(x_max, "x_max"))
         return np.asarray(x), np.asarray(h)
 
     def depth(self, x: ArrayLike) -> NDArray[np.float64]:
         """Bottom depth (m) at along-track positions ``x`` (m)."""
-        xs = np.asarray(x, dtype=float)
+        xs = _real(x, "x", array=True)
         if xs.size == 0 or not np.all(np.isfinite(xs)):
             raise BottomFollowingError("x must be a non-empty array of finite positions")
         lo, hi = float(np.min(xs)), float(np.max(xs))
@@ -263,20 +285,20 @@ class Altimeter:
     outlier: float = 0.0
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "tilts_deg", tuple(float(t) for t in self.tilts_deg))
+        object.__setattr__(self, "tilts_deg", tuple(_real(t, "tilts_deg") for t in self.tilts_deg))
         # Checked where it is set; `follow` checks the whole run again in the core.
         _core.check_config("altimeter", self._config())
 
     def _config(self) -> dict[str, Any]:
         return {
             "tilts": [math.radians(t) for t in self.tilts_deg],
-            "beam_width": math.radians(self.beam_width_deg),
-            "range_min": float(self.range_min),
-            "range_max": float(self.range_max),
-            "noise_std": float(self.noise_std),
-            "rate": float(self.rate),
-            "dropout": float(self.dropout),
-            "outlier": float(self.outlier),
+            "beam_width": math.radians(_real(self.beam_width_deg, "beam_width_deg")),
+            "range_min": _real(self.range_min, "range_min"),
+            "range_max": _real(self.range_max, "range_max"),
+            "noise_std": _real(self.noise_std, "noise_std"),
+            "rate": _real(self.rate, "rate"),
+            "dropout": _real(self.dropout, "dropout"),
+            "outlier": _real(self.outlier, "outlier"),
         }
 
 
@@ -354,18 +376,18 @@ class ReferenceGenerator:
     rate: float = 10.0
 
     def __post_init__(self) -> None:
-        _core.check_config("guidance", self._config(self.min_altitude + 1.0))
+        _core.check_config("guidance", self._config(_real(self.min_altitude, "min_altitude") + 1))
 
     def _config(self, altitude: float) -> dict[str, Any]:
         return {
-            "altitude": float(altitude),
-            "min_altitude": float(self.min_altitude),
-            "look_ahead": float(self.look_ahead),
-            "max_pitch": math.radians(self.max_pitch_deg),
-            "max_pitch_rate": math.radians(self.max_pitch_rate_deg),
-            "max_depth_rate": float(self.max_depth_rate),
-            "time_constant": float(self.time_constant),
-            "rate": float(self.rate),
+            "altitude": _real(altitude, "altitude"),
+            "min_altitude": _real(self.min_altitude, "min_altitude"),
+            "look_ahead": _real(self.look_ahead, "look_ahead"),
+            "max_pitch": math.radians(_real(self.max_pitch_deg, "max_pitch_deg")),
+            "max_pitch_rate": math.radians(_real(self.max_pitch_rate_deg, "max_pitch_rate_deg")),
+            "max_depth_rate": _real(self.max_depth_rate, "max_depth_rate"),
+            "time_constant": _real(self.time_constant, "time_constant"),
+            "rate": _real(self.rate, "rate"),
         }
 
 
@@ -592,7 +614,12 @@ class FollowScenario:
             _index(plant.output_names, "z", "tracked output"),
         )
         init = self.altitude if self.initial_altitude is None else self.initial_altitude
-        timing = (float(self.speed), float(self.dt), float(self.duration), float(init))
+        timing = (
+            _real(self.speed, "speed"),
+            _real(self.dt, "dt"),
+            _real(self.duration, "duration"),
+            _real(init, "initial_altitude"),
+        )
         return (
             self.seabed._config(),
             self.altimeter._config(),
@@ -672,8 +699,7 @@ def follow(
     """
     from .simulate import _saturation_args
 
-    if not (isinstance(seed, (int, np.integer)) and 0 <= seed < 2**64):
-        raise BottomFollowingError(f"seed must be an integer in [0, 2**64), got {seed!r}")
+    seed = _seed(seed)
     scenario = FollowScenario(
         seabed,
         altitude,
@@ -700,11 +726,11 @@ def follow(
         gui,
         channels,
         timing,
-        int(seed),
+        seed,
         bounds,
         allocation,
         lag_v,
-        float(divergence_limit),
+        _real(divergence_limit, "divergence_limit"),
     )
     steps = raw["steps"]
     cols = {name: steps[:, j] for j, name in enumerate(_core.FOLLOW_COLUMNS)}

@@ -179,11 +179,16 @@ def _desired_matrix(spec: DesiredSpec, plant: LinearPlant) -> NDArray[np.complex
                     i = plant.index(state)
                 except ValueError as exc:
                     raise EigenstructureError(f"desired[{col}]: {exc}") from None
-                out[i, int(col)] = complex(value)
+                try:
+                    out[i, int(col)] = complex(value)
+                except (TypeError, ValueError, OverflowError) as exc:
+                    raise EigenstructureError(
+                        f"desired[{col}][{state!r}] must be a number: {exc}"
+                    ) from None
         return out
     try:
         arr = np.array(spec, dtype=np.complex128)
-    except (TypeError, ValueError) as exc:
+    except (TypeError, ValueError, OverflowError) as exc:
         raise EigenstructureError(f"desired must be numeric (NaN = free): {exc}") from None
     if arr.shape != (n, n):
         raise EigenstructureError(
@@ -299,12 +304,15 @@ def assign_eigenstructure(
         )
     try:
         lams = np.array(eigenvalues, dtype=np.complex128).reshape(-1)
-    except (TypeError, ValueError) as exc:
+    except (TypeError, ValueError, OverflowError) as exc:
         raise EigenstructureError(f"eigenvalues must be numbers: {exc}") from None
     D = _desired_matrix(desired, plant)
     W = None
     if weights is not None:
-        W = np.array(weights, dtype=np.float64)
+        try:
+            W = np.array(weights, dtype=np.float64)
+        except (TypeError, ValueError, OverflowError) as exc:
+            raise EigenstructureError(f"weights must be real numbers: {exc}") from None
         if W.shape != (plant.n_states, plant.n_states):
             raise EigenstructureError(
                 f"weights must be ({plant.n_states}, {plant.n_states}), got {W.shape}"

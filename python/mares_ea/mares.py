@@ -25,7 +25,7 @@ from numpy.typing import NDArray
 
 from . import _core
 from .eigenstructure import EigenstructureDesign, Free, Method, assign_eigenstructure
-from .plant import LinearPlant, augment_integrators
+from .plant import LinearPlant, _to_float, augment_integrators
 from .reference import Reference
 from .simulate import Saturation
 
@@ -136,25 +136,46 @@ def diving_model(params: MaresParameters | None = None) -> LinearPlant:
     LinearPlant
         States ``u, w, q, theta, z``; inputs ``X, Z, M``.
     """
-    p = params or MaresParameters()
+    p = _params(params)
     _check_physical(p)
     A, B = _core.mares_diving_model(list(p.as_array()))
     return LinearPlant(A, B, STATE_NAMES, INPUT_NAMES)
 
 
+def _params(params: MaresParameters | None) -> MaresParameters:
+    """``params``, or the nominal parameters for None."""
+    if params is None:
+        return MaresParameters()
+    if not isinstance(params, MaresParameters):
+        raise TypeError(f"params must be MaresParameters, got {type(params).__name__}")
+    return params
+
+
 def _check_physical(p: MaresParameters) -> None:
+    try:
+        values = dict(zip(PARAMETER_NAMES, p.as_array(), strict=True))
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise ValueError(f"MaresParameters must be real numbers: {exc}") from None
     for name in ("m11", "m33", "m55", "l_v"):
-        value = getattr(p, name)
-        if not value > 0:
-            raise ValueError(f"MaresParameters.{name} must be positive, got {value}")
-    if not np.all(np.isfinite(p.as_array())):
+        if not values[name] > 0:
+            raise ValueError(f"MaresParameters.{name} must be positive, got {values[name]}")
+    if not np.all(np.isfinite(list(values.values()))):
         raise ValueError("MaresParameters must be finite")
 
 
 def allocation_matrix(l_v: float = _NOMINAL["l_v"]) -> NDArray[np.float64]:
     """Thruster allocation ``tau = P f`` (3 x 4): ``X = F1 + F2``, ``Z = F3 + F4``,
-    ``M = l_v (F3 - F4)`` with F3 the rear and F4 the front vertical thruster."""
-    return _core.mares_allocation(float(l_v))
+    ``M = l_v (F3 - F4)`` with F3 the rear and F4 the front vertical thruster.
+
+    Raises
+    ------
+    ValueError
+        If the lever arm ``l_v`` (m) is not positive and finite.
+    """
+    lever = _to_float(l_v, "l_v")
+    if not (np.isfinite(lever) and lever > 0):
+        raise ValueError(f"the lever arm l_v must be positive and finite (m), got {lever}")
+    return _core.mares_allocation(lever)
 
 
 def paper_plant(params: MaresParameters | None = None) -> LinearPlant:
@@ -250,7 +271,7 @@ def thruster_saturation(
     limit: float = THRUSTER_LIMIT, params: MaresParameters | None = None
 ) -> Saturation:
     """The 4-thruster limits ``|F_i| <= limit`` (N) behind :func:`allocation_matrix`."""
-    p = params or MaresParameters()
+    p = _params(params)
     return Saturation.actuators(allocation_matrix(p.l_v), limit)
 
 
@@ -276,7 +297,7 @@ def scenario(name: str, params: MaresParameters | None = None) -> Scenario:
     reference 0 until 5 s, then a ramp of ``-u0 sin(15 deg)`` (-0.2588 m/s) until 20 s, then
     held; 40 s.
     """
-    u0 = (params or MaresParameters()).u0
+    u0 = _to_float(_params(params).u0, "u0")
     if name == "depth_step":
         return Scenario(
             name,
@@ -307,4 +328,4 @@ def uncertainty(relative: float = 0.2) -> Any:
     (:data:`PARAMETER_NAMES`), for :func:`mares_ea.monte_carlo`."""
     from .montecarlo import Uncertainty
 
-    return Uncertainty(dict.fromkeys(PARAMETER_NAMES, float(relative)))
+    return Uncertainty(dict.fromkeys(PARAMETER_NAMES, _to_float(relative, "relative")))

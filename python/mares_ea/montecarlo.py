@@ -25,6 +25,8 @@ from __future__ import annotations
 import json
 import math
 import os
+import zipfile
+import zlib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -36,7 +38,7 @@ from numpy.typing import ArrayLike, NDArray
 from . import _core
 from ._core import SweepError
 from .eigenstructure import EigenstructureDesign
-from .plant import LinearPlant
+from .plant import LinearPlant, _to_float
 from .simulate import Saturation
 
 __all__ = [
@@ -53,6 +55,8 @@ __all__ = [
 
 FORMAT_NAME = "mares-ea-sweep"
 FORMAT_VERSION = 1
+MAX_WORKERS = 4096
+"""Most threads (or Dask workers) a sweep starts."""
 MAX_TABLE_BYTES = 8 * 2**30
 """Largest result table a sweep allocates (about 17 million samples with a scenario)."""
 NO_OVERSHOOT_TOLERANCE = 0.1
@@ -233,7 +237,12 @@ class Uncertainty:
                 except ValueError:
                     raise SweepError(f"entry {key!r} must look like 'A[1,3]'") from None
             else:
-                mat, i, j = key
+                try:
+                    mat, i, j = key
+                except (TypeError, ValueError):
+                    raise SweepError(f"entry {key!r} must be ('A' or 'B', row, column)") from None
+            if not all(isinstance(v, (int, np.integer)) for v in (i, j)):
+                raise SweepError(f"entry {key!r}: row and column must be integers")
             if mat not in ("A", "B"):
                 raise SweepError(f"entry {key!r}: the matrix must be 'A' or 'B'")
             M = plant.A if mat == "A" else plant.B
@@ -357,17 +366,20 @@ def monte_carlo(
         raise SweepError(f"design must be an EigenstructureDesign, got {type(design).__name__}")
     if not isinstance(uncertainty, Uncertainty):
         raise SweepError(f"uncertainty must be an Uncertainty, got {type(uncertainty).__name__}")
-    if not isinstance(n_samples, (int, np.integer)) or n_samples <= 0:
-        raise SweepError(f"n_samples must be a positive integer, got {n_samples!r}")
+    if not isinstance(n_samples, (int, np.integer)) or not 0 < n_samples < 2**63:
+        raise SweepError(f"n_samples must be a positive integer below 2**63, got {n_samples!r}")
     if not isinstance(seed, (int, np.integer)) or not 0 <= seed < 2**64:
         raise SweepError(f"seed must be an integer in [0, 2**64), got {seed!r}")
     if mode not in ("fixed", "redesign"):
         raise SweepError(f"mode must be 'fixed' or 'redesign', got {mode!r}")
     if backend not in ("local", "dask"):
         raise SweepError(f"backend must be 'local' or 'dask', got {backend!r}")
-    workers = (os.cpu_count() or 1) if workers is None else int(workers)
-    if workers <= 0:
-        raise SweepError(f"workers must be positive, got {workers}")
+    if workers is None:
+        workers = os.cpu_count() or 1
+    elif not isinstance(workers, (int, np.integer)) or not 0 < workers <= MAX_WORKERS:
+        raise SweepError(
+            f"workers must be positive, an integer of at most {MAX_WORKERS}, got {workers!r}"
+        )
     if not (
         isinstance(divergence_limit, (int, float))
         and math.isfinite(divergence_limit)
@@ -412,6 +424,13 @@ def monte_carlo(
             raise SweepError(
                 f"scenario must be 'depth_step', 'slope' or a mares.Scenario, got {scenario!r}"
             )
+        t_final = sc.t_final
+        if not (
+            isinstance(t_final, (int, float))
+            and math.isfinite(_to_float(t_final, "t_final", SweepError))
+            and t_final > 0
+        ):
+            raise SweepError(f"scenario t_final must be positive and finite, got {t_final!r}")
         missing = set(plant.output_names) - set(sc.reference)
         if missing:
             raise SweepError(f"scenario {sc.name!r} has no reference for {sorted(missing)}")
@@ -955,27 +974,49 @@ class SweepResult:
 
     @classmethod
     def load(cls, path: str | Path) -> SweepResult:
-        """Read a file written by :meth:`save` (checks format and version)."""
-        with np.load(path, allow_pickle=False) as z:
-            try:
-                info = json.loads(str(z["info"]))
-            except KeyError:
-                raise SweepError(f"{path} is not a mares-ea sweep file (no 'info')") from None
-            if info.get("format") != FORMAT_NAME:
-                raise SweepError(f"{path} is not a mares-ea sweep file")
-            if info.get("version") != FORMAT_VERSION:
-                raise SweepError(
-                    f"{path} has format version {info.get('version')}; this mares-ea reads "
-                    f"version {FORMAT_VERSION}"
-                )
-            metrics = {k.removeprefix("metric/"): z[k] for k in z.files if k.startswith("metric/")}
-            return cls(
-                z["parameters"],
-                tuple(str(s) for s in z["parameter_names"]),
-                metrics,
-                z["eigenvalues"],
-                info,
+        """Read a file written by :meth:`save` (checks format, version and contents).
+
+        Raises ``SweepError`` for a file that is not a readable mares-ea sweep (damaged,
+        another format, missing or mistyped arrays) and ``OSError`` when it cannot be opened.
+        """
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                if not hasattr(z, "files"):
+                    raise SweepError(f"{path} is a single .npy array, not a mares-ea sweep file")
+                return cls._from_npz(path, z)
+        except (OSError, SweepError):
+            raise
+        except (ValueError, KeyError, TypeError, EOFError, zlib.error, zipfile.BadZipFile,
+                NotImplementedError) as exc:  # fmt: skip
+            raise SweepError(f"{path} is not a readable mares-ea sweep file: {exc!r}") from None
+
+    @classmethod
+    def _from_npz(cls, path: str | Path, z: Any) -> SweepResult:
+        info = json.loads(str(z["info"])) if "info" in z.files else None
+        if not isinstance(info, dict) or info.get("format") != FORMAT_NAME:
+            raise SweepError(f"{path} is not a mares-ea sweep file")
+        if info.get("version") != FORMAT_VERSION:
+            raise SweepError(
+                f"{path} has format version {info.get('version')}; this mares-ea reads "
+                f"version {FORMAT_VERSION}"
             )
+        metrics = {k.removeprefix("metric/"): z[k] for k in z.files if k.startswith("metric/")}
+        parameters, eigenvalues = z["parameters"], z["eigenvalues"]
+        missing = _FLAGS - set(metrics)
+        if missing:
+            raise SweepError(f"{path} lacks the per-sample flags {sorted(missing)}")
+        n = parameters.shape[0] if parameters.ndim == 2 else -1
+        if (
+            parameters.dtype != np.float64
+            or n < 0
+            or eigenvalues.dtype != np.complex128
+            or eigenvalues.shape[:1] != (n,)
+            or any(v.dtype != np.float64 or v.shape != (n,) for v in metrics.values())
+        ):
+            raise SweepError(f"{path} has arrays of the wrong type or length")
+        return cls(
+            parameters, tuple(str(s) for s in z["parameter_names"]), metrics, eigenvalues, info
+        )
 
     # -- plots ---------------------------------------------------------------------------------
     def plot_eigenvalues(self, ax: Any = None) -> Any:

@@ -26,7 +26,10 @@ Component = tuple[list[float], list[float], list[float], float]
 
 
 def _finite(values: ArrayLike, name: str) -> NDArray[np.float64]:
-    arr = np.asarray(values, dtype=np.float64).reshape(-1)
+    try:
+        arr = np.asarray(values, dtype=np.float64).reshape(-1)
+    except OverflowError:
+        raise ValueError(f"{name} must be finite (an integer too large for a float)") from None
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} must be finite (no NaN or Inf)")
     return arr
@@ -101,7 +104,7 @@ class Reference:
     # -- algebra ---------------------------------------------------------------------------
     def __add__(self, other: Reference | float) -> Reference:
         if isinstance(other, (int, float, np.floating, np.integer)):
-            other = Reference.constant(float(other))
+            other = Reference.constant(other)
         if not isinstance(other, Reference):
             return NotImplemented
         return Reference(self._parts + other._parts)
@@ -111,7 +114,8 @@ class Reference:
     def __mul__(self, factor: float) -> Reference:
         if not isinstance(factor, (int, float, np.floating, np.integer)):
             return NotImplemented
-        f = float(factor)
+        (f,) = _finite([factor], "factor")
+        f = float(f)
         return Reference(
             [(t, [f * x for x in lv], [f * x for x in rv], f * s) for t, lv, rv, s in self._parts]
         )

@@ -17,7 +17,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import _core
 from ._core import SimulationError
-from .plant import LinearPlant
+from .plant import LinearPlant, _to_float
 from .reference import Reference
 
 __all__ = [
@@ -27,6 +27,15 @@ __all__ = [
     "TrajectoryMetrics",
     "simulate",
 ]
+
+
+def _bounds(values: ArrayLike, name: str) -> NDArray[np.float64]:
+    """A non-empty 1-D float array of bounds (a scalar is one value)."""
+    arr = _to_float(values, name, SimulationError, array=True)
+    arr = np.atleast_1d(arr)
+    if arr.ndim != 1 or arr.size == 0:
+        raise SimulationError(f"{name} must be a number or a 1-D list of them, got {arr.shape}")
+    return arr
 
 
 @dataclass(frozen=True)
@@ -46,14 +55,17 @@ class Saturation:
     def box(cls, lower: ArrayLike, upper: ArrayLike) -> Saturation:
         """Per-input bounds ``lower <= u <= upper`` (each must contain 0; scalars apply to
         every input)."""
-        lo = np.atleast_1d(np.asarray(lower, dtype=float))
-        hi = np.atleast_1d(np.asarray(upper, dtype=float))
+        lo, hi = _bounds(lower, "lower"), _bounds(upper, "upper")
+        if lo.shape != hi.shape:
+            raise SimulationError(
+                f"lower and upper bounds differ in length ({lo.size} and {hi.size})"
+            )
         return cls(tuple(lo.tolist()), tuple(hi.tolist()))
 
     @classmethod
     def symmetric(cls, limit: ArrayLike) -> Saturation:
         """Per-input bounds ``|u| <= limit``."""
-        lim = np.atleast_1d(np.asarray(limit, dtype=float))
+        lim = _bounds(limit, "limit")
         return cls.box(-lim, lim)
 
     @classmethod
@@ -67,7 +79,7 @@ class Saturation:
         if not np.all(np.isfinite(P)):
             raise SimulationError("allocation contains NaN or Inf; pass finite values")
         try:
-            lim = np.broadcast_to(np.asarray(limit, dtype=float), (P.shape[1],))
+            lim = np.broadcast_to(_bounds(limit, "limit"), (P.shape[1],))
         except ValueError:
             raise SimulationError(
                 f"limit must be a number or one value per actuator ({P.shape[1]}), "
@@ -287,9 +299,16 @@ def simulate(
         raise SimulationError(f"K must be ({m}, {n}) for this plant, got {Kmat.shape}")
     for name, value in (("t_final", t_final), ("dt", dt), ("divergence_limit", divergence_limit)):
         if not (
-            isinstance(value, (int, float, np.floating)) and math.isfinite(value) and value > 0
+            isinstance(value, (int, float, np.floating))
+            and math.isfinite(_to_float(value, name, SimulationError))
+            and value > 0
         ):
             raise SimulationError(f"{name} must be a positive finite number, got {value!r}")
+    if saturation is not None and not isinstance(saturation, Saturation):
+        raise SimulationError(
+            f"saturation must be a Saturation (Saturation.box, .symmetric, .actuators) or "
+            f"None, got {type(saturation).__name__}"
+        )
     steps = t_final / dt  # inf when the ratio overflows
     if not steps <= 2**40:
         raise SimulationError(f"t_final / dt = {steps:.3g} steps is too many; increase dt")
