@@ -2221,6 +2221,24 @@ mod tests {
         }
     }
 
+    /// A random `n x n`, `n x m` system with stable requested eigenvalues, about 40 % of them
+    /// in complex pairs.
+    fn random_system(rng: &mut Rng, n: usize, m: usize) -> (Vec<f64>, Vec<f64>, Vec<Complex>) {
+        let a: Vec<f64> = (0..n * n).map(|_| rng.normal()).collect();
+        let b: Vec<f64> = (0..n * m).map(|_| rng.normal()).collect();
+        let mut lams = Vec::new();
+        while lams.len() < n {
+            if n - lams.len() >= 2 && rng.next() < 0.4 {
+                let (re, im) = (-0.5 - 4.5 * rng.next(), 0.2 + 2.8 * rng.next());
+                lams.push(Complex::new(re, im));
+                lams.push(Complex::new(re, -im));
+            } else {
+                lams.push(Complex::new(-0.5 - 5.5 * rng.next(), 0.0));
+            }
+        }
+        (a, b, lams)
+    }
+
     #[test]
     fn same_pairs_in_any_order_give_the_same_design() {
         let mut rng = Rng(0x9e37_79b9_7f4a_7c15);
@@ -2229,18 +2247,7 @@ mod tests {
         for _ in 0..200 {
             let n = 3 + rng.below(6);
             let m = 1 + rng.below(3.min(n - 1));
-            let a: Vec<f64> = (0..n * n).map(|_| rng.normal()).collect();
-            let b: Vec<f64> = (0..n * m).map(|_| rng.normal()).collect();
-            let mut lams = Vec::new();
-            while lams.len() < n {
-                if n - lams.len() >= 2 && rng.next() < 0.4 {
-                    let (re, im) = (-0.5 - 4.5 * rng.next(), 0.2 + 2.8 * rng.next());
-                    lams.push(Complex::new(re, im));
-                    lams.push(Complex::new(re, -im));
-                } else {
-                    lams.push(Complex::new(-0.5 - 5.5 * rng.next(), 0.0));
-                }
-            }
+            let (a, b, lams) = random_system(&mut rng, n, m);
             // Some columns partly specified (the governing member of a pair only), the rest free.
             let nan = Complex::new(f64::NAN, 0.0);
             let mut desired = vec![nan; n * n];
@@ -2349,18 +2356,7 @@ mod tests {
         for _ in 0..150 {
             let n = 3 + rng.below(7);
             let m = 1 + rng.below(4.min(n - 1));
-            let a: Vec<f64> = (0..n * n).map(|_| rng.normal()).collect();
-            let b: Vec<f64> = (0..n * m).map(|_| rng.normal()).collect();
-            let mut lams = Vec::new();
-            while lams.len() < n {
-                if n - lams.len() >= 2 && rng.next() < 0.4 {
-                    let (re, im) = (-0.5 - 4.5 * rng.next(), 0.2 + 2.8 * rng.next());
-                    lams.push(Complex::new(re, im));
-                    lams.push(Complex::new(re, -im));
-                } else {
-                    lams.push(Complex::new(-0.5 - 5.5 * rng.next(), 0.0));
-                }
-            }
+            let (a, b, lams) = random_system(&mut rng, n, m);
             let nan = Complex::new(f64::NAN, 0.0);
             let mut desired = vec![nan; n * n];
             for (j, lam) in lams.iter().enumerate() {
