@@ -45,7 +45,7 @@ pub struct Altimeter {
 }
 
 /// One beam's answer to one ping.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Echo {
     /// World angle of the beam axis from the vertical (rad, > 0 forward): [`beam_axis`].
     pub axis: f64,
@@ -188,15 +188,7 @@ mod tests {
         };
         let half = 0.5 * alt.beam_width;
         let mut rng = ChaCha8Rng::seed_from_u64(0);
-        let mut echoes = vec![
-            Echo {
-                axis: 0.0,
-                range: None,
-                true_range: None,
-                outlier: false,
-            };
-            alt.tilts.len()
-        ];
+        let mut echoes = vec![Echo::default(); alt.tilts.len()];
         for pitch in [12.35f64.to_radians(), alpha] {
             alt.ping(&seabed, 0.0, depth, pitch, &mut rng, &mut echoes);
             for (e, tilt) in echoes.iter().zip(&alt.tilts) {

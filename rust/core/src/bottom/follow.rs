@@ -323,15 +323,7 @@ impl Integration for Run<'_> {
         let mut rng = stream(spec.seed, Purpose::Sensor);
         let mut estimator = BottomEstimator::new(spec.estimator.clone());
         let mut guidance = ReferenceGenerator::new(spec.guidance.clone(), z0);
-        let mut echoes = vec![
-            Echo {
-                axis: 0.0,
-                range: None,
-                true_range: None,
-                outlier: false,
-            };
-            alt.tilts.len()
-        ];
+        let mut echoes = vec![Echo::default(); alt.tilts.len()];
         let mut r = vec![0.0; p];
         let mut x = 0.0;
         let (mut pings, mut updates) = (0u64, 0u64);
