@@ -1793,6 +1793,27 @@ PINNED = [
     _pin("load-no-parameters", "run_load", "npz", [("drop", "parameters", None)]),
     _pin("load-no-valid-metric", "run_load", "npz", [("drop", "metric/valid", None)]),
     _pin("load-text-parameters", "run_load", "npz", [("set", "parameters", np.array(["a", "b"]))]),
+    _pin("load-no-spectrum", "run_load", "npz", [("drop", "metric/spectral_abscissa", None)]),
+    _pin(
+        "follow-saturation-str",
+        "run_follow",
+        MARES,
+        FLAT,
+        {"altitude": 2.0, "duration": 1.0, "saturation": ("@raw", "abc")},
+    ),
+    _pin(
+        "follow-big-lag", "run_follow", MARES, FLAT, {"altitude": 2.0, "duration": 1.0, "lag": BIG}
+    ),
+    _pin("simulate-big-gain", "run_simulate", MARES, [[BIG] * 7] * 3, None, 1.0, {}),
+    _pin("actuators-big-matrix", "run_saturation", ("@sat", "actuators", ([[BIG]], 1.0)), "mares"),
+    _pin(
+        "truncnorm-big-sigma",
+        "run_uncertainty",
+        ("@uncertainty", {"m33": ("@dist", "truncnorm", (0.0, BIG, BIG, np.inf))}, {}),
+    ),
+    _pin(
+        "reference-raw-big-slope", "run_reference", ("@ref_init", [([], [], [], BIG)]), 0.0, "right"
+    ),
 ]
 
 

@@ -153,7 +153,10 @@ Distribution = Fixed | Uniform | Normal | TruncatedNormal
 
 
 def _validate(name: str, d: _Distribution) -> None:
-    vals = [float(v) for v in d.spec()[1:]]
+    try:
+        vals = [float(v) for v in d.spec()[1:]]
+    except (OverflowError, TypeError, ValueError):
+        raise SweepError(f"{name}: distribution parameters must be real numbers, got {d}") from None
     # A truncated normal may be open on one side (low=-inf or high=inf).
     finite_needed = vals[:2] if isinstance(d, TruncatedNormal) else vals
     if not all(math.isfinite(v) for v in finite_needed) or any(math.isnan(v) for v in vals):
@@ -1002,7 +1005,7 @@ class SweepResult:
             )
         metrics = {k.removeprefix("metric/"): z[k] for k in z.files if k.startswith("metric/")}
         parameters, eigenvalues = z["parameters"], z["eigenvalues"]
-        missing = _FLAGS - set(metrics)
+        missing = (_FLAGS | {"spectral_abscissa", "min_damping"}) - set(metrics)
         if missing:
             raise SweepError(f"{path} lacks the per-sample flags {sorted(missing)}")
         n = parameters.shape[0] if parameters.ndim == 2 else -1

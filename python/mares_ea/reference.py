@@ -35,6 +35,23 @@ def _finite(values: ArrayLike, name: str) -> NDArray[np.float64]:
     return arr
 
 
+def _component(part: Component) -> Component:
+    """A ``(times, left, right, tail_slope)`` piece as finite floats (the core checks order)."""
+    try:
+        times, left, right, slope = part
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"a reference component is (times, left, right, tail_slope), got {part!r}"
+        ) from None
+    (s,) = _finite([slope], "tail slope")
+    return (
+        _finite(times, "times").tolist(),
+        _finite(left, "left values").tolist(),
+        _finite(right, "right values").tolist(),
+        float(s),
+    )
+
+
 class Reference:
     """A scalar reference signal ``r(t)``, the sum of its components.
 
@@ -45,7 +62,7 @@ class Reference:
     __slots__ = ("_parts",)
 
     def __init__(self, parts: Sequence[Component] = ()) -> None:
-        self._parts: tuple[Component, ...] = tuple(parts)
+        self._parts: tuple[Component, ...] = tuple(_component(part) for part in parts)
 
     # -- constructors ----------------------------------------------------------------------
     @classmethod

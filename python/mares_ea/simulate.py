@@ -71,7 +71,7 @@ class Saturation:
     @classmethod
     def actuators(cls, allocation: ArrayLike, limit: ArrayLike) -> Saturation:
         """Bounds ``|f_a| <= limit`` on the actuators of ``u = allocation @ f``."""
-        P = np.array(allocation, dtype=float)
+        P = np.array(_to_float(allocation, "allocation", SimulationError, array=True))
         if P.ndim != 2 or P.size == 0:
             raise SimulationError(
                 f"allocation must be a non-empty 2-D array (inputs x actuators), got {P.shape}"
@@ -227,13 +227,22 @@ def _saturation_args(
 ) -> tuple[Any, Any, Any]:
     """Core arguments ``(bounds, allocation, lag)`` of a saturation and lag for m inputs."""
     bounds = allocation = None
+    if saturation is not None and not isinstance(saturation, Saturation):
+        raise SimulationError(
+            f"saturation must be a Saturation (Saturation.box, .symmetric, .actuators) or "
+            f"None, got {type(saturation).__name__}"
+        )
     if saturation is not None:
         allocation = saturation.allocation
         lo, hi = np.asarray(saturation.lower), np.asarray(saturation.upper)
         if allocation is None and lo.size == 1:
             lo, hi = np.repeat(lo, m), np.repeat(hi, m)
         bounds = (lo.tolist(), hi.tolist())
-    lag_v = None if lag is None else np.broadcast_to(np.asarray(lag, dtype=float), (m,)).tolist()
+    lag_v = (
+        None
+        if lag is None
+        else np.broadcast_to(_to_float(lag, "lag", SimulationError, array=True), (m,)).tolist()
+    )
     return bounds, allocation, lag_v
 
 
@@ -293,7 +302,7 @@ def simulate(
     plant = LinearPlant.coerce(plant)
     if K is None:
         raise SimulationError("give the gain K (or pass an EigenstructureDesign as plant)")
-    Kmat = np.array(K, dtype=np.float64)
+    Kmat = np.array(_to_float(K, "K", SimulationError, array=True))
     n, m = plant.n_states, plant.n_inputs
     if Kmat.shape != (m, n):
         raise SimulationError(f"K must be ({m}, {n}) for this plant, got {Kmat.shape}")
@@ -304,11 +313,6 @@ def simulate(
             and value > 0
         ):
             raise SimulationError(f"{name} must be a positive finite number, got {value!r}")
-    if saturation is not None and not isinstance(saturation, Saturation):
-        raise SimulationError(
-            f"saturation must be a Saturation (Saturation.box, .symmetric, .actuators) or "
-            f"None, got {type(saturation).__name__}"
-        )
     steps = t_final / dt  # inf when the ratio overflows
     if not steps <= 2**40:
         raise SimulationError(f"t_final / dt = {steps:.3g} steps is too many; increase dt")
