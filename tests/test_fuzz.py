@@ -874,7 +874,6 @@ def test_assign_eigenstructure(worker, data):
     run(worker, "run_assign", (A, B, eigenvalues, desired, weights, method), d.wrong)
 
 
-@OPEN_DEFECTS
 @FUZZ
 @given(data=st.data())
 def test_simulate(worker, data):
@@ -950,7 +949,6 @@ def test_saturation(worker, data):
     run(worker, "run_saturation", (sat, design), d.wrong)
 
 
-@OPEN_DEFECTS
 @FUZZ
 @given(data=st.data())
 def test_reference(worker, data):
@@ -1341,7 +1339,6 @@ def draw_sweep_scenario(d: Draws) -> Any:
     return ("@raw", d(st.sampled_from(WRONG_SCALARS), "scenario"))
 
 
-@OPEN_DEFECTS
 @FUZZ
 @given(data=st.data())
 def test_follow(worker, data):
@@ -1804,6 +1801,7 @@ PINNED = [
     _pin(
         "follow-big-lag", "run_follow", MARES, FLAT, {"altitude": 2.0, "duration": 1.0, "lag": BIG}
     ),
+    _pin("simulate-big-x0", "run_simulate", MARES, None, {}, 1.0, {"x0": [BIG] + [0.0] * 6}),
     _pin("simulate-big-gain", "run_simulate", MARES, [[BIG] * 7] * 3, None, 1.0, {}),
     _pin("actuators-big-matrix", "run_saturation", ("@sat", "actuators", ([[BIG]], 1.0)), "mares"),
     _pin(

@@ -108,6 +108,8 @@ class Uniform(_Distribution):
     @classmethod
     def relative(cls, nominal: float, fraction: float) -> Uniform:
         """``nominal * (1 +/- fraction)``."""
+        nominal = _to_float(nominal, "nominal", SweepError)
+        fraction = _to_float(fraction, "relative uncertainty", SweepError)
         if not fraction >= 0:
             raise SweepError(f"relative uncertainty must be >= 0, got {fraction}")
         a, b = nominal * (1 - fraction), nominal * (1 + fraction)
@@ -116,6 +118,8 @@ class Uniform(_Distribution):
     @classmethod
     def absolute(cls, nominal: float, delta: float) -> Uniform:
         """``nominal +/- delta``."""
+        nominal = _to_float(nominal, "nominal", SweepError)
+        delta = _to_float(delta, "absolute uncertainty", SweepError)
         if not delta >= 0:
             raise SweepError(f"absolute uncertainty must be >= 0, got {delta}")
         return cls(nominal - delta, nominal + delta)
@@ -213,7 +217,7 @@ class Uncertainty:
         for name, nom in zip(self.parameter_names, self.nominal, strict=True):
             d = given.get(name, Fixed(float(nom)))
             if isinstance(d, (int, float)):
-                d = Uniform.relative(float(nom), float(d))
+                d = Uniform.relative(float(nom), d)
             if not isinstance(d, (Fixed, Uniform, Normal, TruncatedNormal)):
                 raise SweepError(f"{name}: expected a distribution or a number, got {d!r}")
             _validate(name, d)

@@ -317,7 +317,11 @@ def simulate(
     if not steps <= 2**40:
         raise SimulationError(f"t_final / dt = {steps:.3g} steps is too many; increase dt")
     n_steps = math.ceil(steps - 1e-9)
-    x0v = np.zeros(n) if x0 is None else np.array(x0, dtype=np.float64).reshape(-1)
+    x0v = (
+        np.zeros(n)
+        if x0 is None
+        else np.array(_to_float(x0, "x0", SimulationError, array=True)).reshape(-1)
+    )
     if x0v.shape != (n,) or not np.all(np.isfinite(x0v)):
         raise SimulationError(f"x0 must be {n} finite values")
     refs = _references(reference, plant)
