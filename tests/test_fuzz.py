@@ -97,14 +97,6 @@ FUZZ = settings(
     print_blob=True,
 )
 
-OPEN_DEFECTS = pytest.mark.skipif(
-    not _LONG_EXAMPLES,
-    reason="this property still finds open input-validation defects (issue 10 stays open); "
-    "run the long mode to see them",
-)
-"""Properties whose short mode is not yet green: they run in the long mode only, until the
-defects they find are fixed (each fixed one is pinned in ``test_pinned``)."""
-
 # -- the worker (runs the calls) ------------------------------------------------------------
 
 _BOOT = """
@@ -1000,7 +992,8 @@ def draw_distribution(d: Draws, nominal: float) -> Any:
         sigma = d.param(spread, "sigma")
         lo = d.param(weighted((8, num(nominal - 10, nominal)), (2, st.just(-math.inf))), "low")
         hi = d.param(weighted((8, num(nominal, nominal + 10)), (2, st.just(math.inf))), "high")
-        if d(st.integers(0, 4), "a window far in a tail?") == 4 and not d.wrong:
+        exact = all(isinstance(v, float) and math.isfinite(v) for v in (mean, sigma))
+        if d(st.integers(0, 4), "a window far in a tail?") == 4 and not d.wrong and exact:
             # From a few to thousands of sigma away: the inverse CDF underflows out there.
             k = d(st.sampled_from([5.0, 20.0, 37.0, 38.0, 38.5, 40.0, 1e3]), "sigmas away")
             k *= d(st.sampled_from([1.0, -1.0]), "side")
@@ -1245,7 +1238,6 @@ def draw_follow_kwargs(d: Draws) -> dict[str, Any]:
     return kwargs
 
 
-@OPEN_DEFECTS
 @FUZZ
 @given(data=st.data())
 def test_uncertainty(worker, data):
@@ -1254,7 +1246,6 @@ def test_uncertainty(worker, data):
     run(worker, "run_uncertainty", (draw_uncertainty(d, design),), d.wrong)
 
 
-@OPEN_DEFECTS
 @FUZZ
 @given(data=st.data())
 def test_monte_carlo(worker, data):
@@ -1444,7 +1435,6 @@ SAVED_KEYS = [
 ]
 
 
-@OPEN_DEFECTS
 @FUZZ
 @given(data=st.data())
 def test_sweep_result_load(worker, data):
@@ -1790,6 +1780,10 @@ PINNED = [
     _pin("load-no-parameters", "run_load", "npz", [("drop", "parameters", None)]),
     _pin("load-no-valid-metric", "run_load", "npz", [("drop", "metric/valid", None)]),
     _pin("load-text-parameters", "run_load", "npz", [("set", "parameters", np.array(["a", "b"]))]),
+    _pin("load-parameter-columns", "run_load", "npz", [("set", "parameters", np.zeros((2, 1)))]),
+    _pin(
+        "uncertainty-big-relative", "run_uncertainty", ("@uncertainty", {"m33": ("@raw", BIG)}, {})
+    ),
     _pin("load-no-spectrum", "run_load", "npz", [("drop", "metric/spectral_abscissa", None)]),
     _pin(
         "follow-saturation-str",

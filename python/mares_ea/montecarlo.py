@@ -1012,7 +1012,12 @@ class SweepResult:
         missing = (_FLAGS | {"spectral_abscissa", "min_damping"}) - set(metrics)
         if missing:
             raise SweepError(f"{path} lacks the per-sample flags {sorted(missing)}")
+        names = tuple(str(s) for s in z["parameter_names"])
         n = parameters.shape[0] if parameters.ndim == 2 else -1
+        if n >= 0 and parameters.shape[1] != len(names):
+            raise SweepError(
+                f"{path} has {parameters.shape[1]} parameter columns for {len(names)} names"
+            )
         if (
             parameters.dtype != np.float64
             or n < 0
@@ -1021,9 +1026,7 @@ class SweepResult:
             or any(v.dtype != np.float64 or v.shape != (n,) for v in metrics.values())
         ):
             raise SweepError(f"{path} has arrays of the wrong type or length")
-        return cls(
-            parameters, tuple(str(s) for s in z["parameter_names"]), metrics, eigenvalues, info
-        )
+        return cls(parameters, names, metrics, eigenvalues, info)
 
     # -- plots ---------------------------------------------------------------------------------
     def plot_eigenvalues(self, ax: Any = None) -> Any:
