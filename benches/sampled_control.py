@@ -2,9 +2,9 @@
 
 For each control period ``Ts`` the sampled closed loop (the plant discretised exactly with a
 zero-order hold, the integrators by forward Euler, as :func:`mares_ea.simulate` with ``Ts``
-runs it) has the z-plane eigenvalues of ``Phi_cl``; ``log(z) / Ts`` maps them back to the
-s-plane for comparison with the continuous design. With a measurement delay of ``d``
-periods the loop state also holds the last ``d`` plant measurements. The scenario metrics
+runs it) has the z-plane poles of :func:`mares_ea.sampled_poles`; ``log(z) / Ts`` maps them
+back to the s-plane for comparison with the continuous design. With a measurement delay of
+``d`` periods the loop state also holds the last ``d`` plant measurements. The scenario metrics
 are those of the linear model run with ``Ts`` (RK4, dt = 0.01 s).
 """
 
@@ -13,37 +13,10 @@ from __future__ import annotations
 import warnings
 
 import numpy as np
-import scipy.linalg as sl
 
-from mares_ea import mares, simulate
+from mares_ea import mares, sampled_poles, simulate
 
 PERIODS = (0.01, 0.05, 0.1, 0.2, 0.5)
-
-
-def sampled_loop(design, Ts: float, delay: int = 0) -> np.ndarray:
-    """``Phi_cl`` of the sampled loop, state ``[x_p(k), .., x_p(k - delay), xi_k]``."""
-    P, K = design.plant, design.K
-    nb, n, m = P.base.n_states, P.n_states, P.n_inputs
-    ni = n - nb
-    M = np.zeros((nb + m, nb + m))
-    M[:nb, :nb], M[:nb, nb:] = P.A[:nb, :nb], P.B[:nb]
-    F = sl.expm(M * Ts)
-    Phi, Gam = F[:nb, :nb], F[:nb, nb:]
-    size = nb * (delay + 1) + ni
-    old = slice(nb * delay, nb * (delay + 1))  # x_p(k - delay), which the controller reads
-    xi = slice(nb * (delay + 1), size)
-    # The command u_k = -K [x_p(k - delay); xi_k] as a row block over the loop state.
-    U = np.zeros((m, size))
-    U[:, old], U[:, xi] = -K[:, :nb], -K[:, nb:]
-    cl = np.zeros((size, size))
-    cl[:nb, :nb] = Phi
-    cl[:nb] += Gam @ U
-    for j in range(1, delay + 1):
-        cl[nb * j : nb * (j + 1), nb * (j - 1) : nb * j] = np.eye(nb)
-    meas = np.zeros((n, size))
-    meas[:nb, old], meas[nb:, xi] = np.eye(nb), np.eye(ni)
-    cl[xi] = meas[nb:] + Ts * (P.A[nb:] @ meas + P.B[nb:] @ U)
-    return cl
 
 
 def main() -> None:
@@ -56,10 +29,10 @@ def main() -> None:
     )
     print(head)
     for Ts in PERIODS:
-        z = np.linalg.eigvals(sampled_loop(design, Ts))
-        rho = np.max(np.abs(z))
-        rho1 = np.max(np.abs(np.linalg.eigvals(sampled_loop(design, Ts, delay=1))))
-        s = np.sort_complex(np.log(z.astype(complex)) / Ts)
+        poles = sampled_poles(design, Ts=Ts)
+        rho = poles.spectral_radius
+        rho1 = sampled_poles(design, Ts=Ts, delay=1).spectral_radius
+        s = np.sort_complex(poles.s)
         sp = " ".join(
             f"{v.real:.3f}{v.imag:+.2f}j" if abs(v.imag) > 1e-9 else f"{v.real:.3f}" for v in s
         )

@@ -3,6 +3,7 @@ on a plant integrated by RK4 between samples."""
 
 from __future__ import annotations
 
+import itertools
 import warnings
 
 import numpy as np
@@ -143,10 +144,84 @@ def test_sweep_with_a_control_period_is_bit_identical_across_workers_and_chunks(
     b = ea.monte_carlo(design, unc, workers=2, chunk_size=7, **kw)
     for k in a.metrics:
         assert np.array_equal(a.metrics[k], b.metrics[k], equal_nan=True), k
+    assert np.array_equal(a.eigenvalues, b.eigenvalues)
     cont = ea.monte_carlo(design, unc, workers=2, scenario="depth_step", n_samples=60, seed=5)
     assert not np.array_equal(a.metrics["overshoot_z"], cont.metrics["overshoot_z"])
-    # The spectrum is the continuous loop's, as documented.
-    assert np.array_equal(a.eigenvalues, cont.eigenvalues)
+
+
+def transition(plant, K, Ts, delay):
+    """The sampled loop's one-period transition, built independently of the core: state
+    ``[x_p(k), xi_k, x_p(k-1), .., x_p(k-delay)]``, the plant by the exact ZOH."""
+    nb, n, m = plant.base.n_states, plant.n_states, plant.n_inputs
+    M = np.zeros((nb + m, nb + m))
+    M[:nb, :nb], M[:nb, nb:] = plant.A[:nb, :nb], plant.B[:nb]
+    F = sl.expm(M * Ts)
+    size = n + delay * nb
+    lagged = [np.arange(nb)] + [n + (j - 1) * nb + np.arange(nb) for j in range(1, delay + 1)]
+    # m_k = [x_p(k - delay); xi_k] as rows over the loop state.
+    meas = np.zeros((n, size))
+    meas[np.arange(nb), lagged[delay]] = 1.0
+    meas[np.arange(nb, n), np.arange(nb, n)] = 1.0
+    U = -K @ meas
+    T = np.zeros((size, size))
+    T[:nb, :nb] = F[:nb, :nb]
+    T[:nb] += F[:nb, nb:] @ U
+    T[nb:n] = meas[nb:] + Ts * (plant.A[nb:] @ meas + plant.B[nb:] @ U)
+    for j in range(1, delay + 1):
+        T[lagged[j], lagged[j - 1]] = 1.0
+    return T
+
+
+def same_spectrum(a, b):
+    """Equal multisets of eigenvalues (to 1e-9 relative), pairing each with its nearest. A
+    delay line makes a defective cluster at 0, whose eigenvalues move by about eps^(1/k)
+    for a block of size k: those are compared to 1e-6."""
+    b = list(b)
+    for z in a:
+        k = int(np.argmin(np.abs(np.array(b) - z)))
+        tol = 1e-9 * max(1.0, abs(z)) + (1e-6 if abs(z) < 1e-4 else 0.0)
+        assert abs(b.pop(k) - z) <= tol, (z, a)
+
+
+@pytest.mark.parametrize(("Ts", "delay"), [(0.1, 0), (0.2, 0), (0.5, 0), (0.1, 1), (0.2, 2)])
+def test_sampled_poles_are_those_of_the_sampled_loop(design, Ts, delay):
+    poles = ea.sampled_poles(design, Ts=Ts, delay=delay)
+    z = np.linalg.eigvals(transition(design.plant, design.K, Ts, delay))
+    assert poles.z.shape == z.shape == (design.plant.n_states + delay * 5,)
+    same_spectrum(poles.z, z)
+    assert np.allclose(np.exp(poles.s * Ts), poles.z, rtol=1e-12, atol=1e-15)
+    assert poles.stable == (np.max(np.abs(z)) < 1)
+
+
+def test_sampled_poles_converge_to_the_continuous_eigenvalues(design):
+    cont = np.linalg.eigvals(design.closed_loop)
+    gaps = []
+    for Ts in (0.02, 0.01, 0.005, 0.0025):
+        s = ea.sampled_poles(design, Ts=Ts).s
+        gaps.append(max(np.min(np.abs(s - c)) for c in cont))
+    # Forward-Euler integrators perturb the loop by O(Ts); the close pair -2, -1.7 of the
+    # design splits into a complex pair and converges more slowly, like sqrt(Ts).
+    assert all(b < 0.8 * a for a, b in itertools.pairwise(gaps)), gaps
+    assert gaps[-1] < 0.2
+
+
+def test_a_sampled_sweep_reports_the_sampled_spectrum(design):
+    unc = mares.uncertainty(0.2)
+    for Ts, delay in ((0.1, 0), (0.2, 1)):
+        r = ea.monte_carlo(
+            design, unc, scenario="depth_step", n_samples=6, seed=4, Ts=Ts, delay=delay
+        )
+        assert r.eigenvalues.shape == (6, 7 + delay * 5)
+        for i in range(6):
+            sample = design.plant.with_matrices(r.plant(i).A, r.plant(i).B)
+            z = np.linalg.eigvals(transition(sample, design.K, Ts, delay))
+            same_spectrum(np.exp(r.eigenvalues[i] * Ts), z)
+            radius = np.max(np.abs(z))
+            assert r.metrics["spectral_abscissa"][i] == pytest.approx(np.log(radius) / Ts)
+            assert bool(r.metrics["stable"][i]) == (radius < 1)
+    # One period of delay at 0.2 s destabilises the paper design (its continuous loop is
+    # stable): the summary says so.
+    assert r.summary().probability_stable < 0.5
 
 
 def test_kept_trajectories_of_a_sampled_sweep_match_its_metrics(design):

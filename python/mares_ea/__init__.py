@@ -37,7 +37,14 @@ from .montecarlo import (
 from .plant import LinearPlant, augment_integrators
 from .reference import Reference, ReferenceWarning
 from .scenario import Scenario
-from .simulate import Saturation, Trajectory, TrajectoryMetrics, simulate
+from .simulate import (
+    SampledPoles,
+    Saturation,
+    Trajectory,
+    TrajectoryMetrics,
+    sampled_poles,
+    simulate,
+)
 
 __all__ = [
     "BottomFollowingError",
@@ -52,6 +59,7 @@ __all__ = [
     "Reference",
     "ReferenceWarning",
     "SampledController",
+    "SampledPoles",
     "Saturation",
     "Scenario",
     "SimulationError",
@@ -69,6 +77,7 @@ __all__ = [
     "export",
     "mares",
     "monte_carlo",
+    "sampled_poles",
     "simulate",
     "vehicle",
     "vehicles",

@@ -33,6 +33,7 @@ __all__ = [
     "mares_allocation",
     "mares_diving_model",
     "reference_values",
+    "sampled_transition",
     "seabed_points",
     "simulate",
     "vehicle_model",
@@ -119,6 +120,12 @@ _Component = tuple[list[float], list[float], list[float], float]
 
 def reference_values(
     parts: list[_Component], t: NDArray[np.float64], side: str = "right"
+) -> NDArray[np.float64]: ...
+def sampled_transition(
+    a: NDArray[np.float64],
+    b: NDArray[np.float64],
+    k: NDArray[np.float64],
+    sampling: tuple[float, int, int],
 ) -> NDArray[np.float64]: ...
 def simulate(
     a: NDArray[np.float64],

@@ -631,8 +631,11 @@ def monte_carlo(
     Ts : float, optional
         Control period (s) of a sampled controller in every sample's scenario run (default
         None: continuous), as in :func:`~mares_ea.simulate`; the scenario's ``dt`` (0.01 s,
-        or the FollowScenario's) must divide it. Needs a scenario. The spectrum columns stay
-        those of the continuous closed loop.
+        or the FollowScenario's) must divide it. Needs a scenario. The spectrum columns
+        (``eigenvalues``, ``spectral_abscissa``, ``min_damping``, ``stable``) are then those
+        of the sampled loop, its z-plane poles mapped to ``log(z) / Ts``
+        (:func:`~mares_ea.sampled_poles`; with a delay of ``d`` periods, ``d`` times the plant
+        states more of them).
     delay : int, default 0
         Measurement delay in whole control periods (needs ``Ts``).
     anti_windup : {None, "back_calculation", "conditioning"}, optional
@@ -1039,8 +1042,9 @@ class SweepSummary:
         (``n_failed = n_design_failed + n_unstable + n_diverged``) counts as failing every
         criterion: not stable, not settled, overshooting, and (bottom following) a strike.
     ``probability_stable``
-        The closed-loop eigenvalues of the *linear* loop in the open left half-plane. With
-        saturation the loop is nonlinear and ``probability_settled`` is the meaningful check.
+        The closed-loop eigenvalues of the *linear* loop in the open left half-plane (of a
+        sampled loop: its poles inside the unit circle). With saturation the loop is
+        nonlinear and ``probability_settled`` is the meaningful check.
     ``probability_no_overshoot[overshoot_<o>]``
         Overshoot of output ``o`` below :data:`NO_OVERSHOOT_TOLERANCE` (% of the reference
         change of the final transition) *and* ``o`` settled by the end of the run (a

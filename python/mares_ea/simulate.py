@@ -26,10 +26,12 @@ if TYPE_CHECKING:
     from .vehicle import Trim, Vehicle
 
 __all__ = [
+    "SampledPoles",
     "Saturation",
     "SimulationError",
     "Trajectory",
     "TrajectoryMetrics",
+    "sampled_poles",
     "simulate",
 ]
 
@@ -431,6 +433,107 @@ def anti_windup_args(
     return kb, measured
 
 
+def _plant_and_gain(
+    plant: LinearPlant | Any, K: ArrayLike | None
+) -> tuple[LinearPlant, NDArray[np.float64]]:
+    """The plant and ``(m, n)`` gain of ``simulate(plant, K, ...)``: a design gives both
+    unless ``K`` overrides its gain."""
+    from .eigenstructure import EigenstructureDesign
+
+    if isinstance(plant, EigenstructureDesign):
+        if K is None:
+            K = plant.K
+        plant = plant.plant
+    plant = LinearPlant.coerce(plant)
+    if K is None:
+        raise SimulationError("give the gain K (or pass an EigenstructureDesign as plant)")
+    Kmat = np.array(to_float(K, "K", SimulationError, array=True))
+    if Kmat.shape != (plant.n_inputs, plant.n_states):
+        raise SimulationError(
+            f"K must be ({plant.n_inputs}, {plant.n_states}) for this plant, got {Kmat.shape}"
+        )
+    return plant, Kmat
+
+
+@dataclass(frozen=True)
+class SampledPoles:
+    """The poles of a sampled closed loop (see :func:`sampled_poles`).
+
+    Attributes
+    ----------
+    z : (N,) ndarray of complex
+        Eigenvalues of the one-period transition (z-plane), sorted by magnitude, largest
+        first. ``N = n + delay * n_plant``.
+    s : (N,) ndarray of complex
+        The same as ``log(z) / Ts`` (1/s, principal branch ``|Im| <= pi / Ts``), to compare
+        with the continuous design's eigenvalues.
+    Ts : float
+        Control period, s.
+    """
+
+    z: NDArray[np.complex128]
+    s: NDArray[np.complex128]
+    Ts: float
+
+    @property
+    def spectral_radius(self) -> float:
+        """``max |z|``; the sampled loop is asymptotically stable iff it is below 1."""
+        return float(np.max(np.abs(self.z))) if self.z.size else 0.0
+
+    @property
+    def stable(self) -> bool:
+        return self.spectral_radius < 1.0
+
+
+def sampled_poles(
+    plant: LinearPlant | Any, K: ArrayLike | None = None, *, Ts: float, delay: int = 0
+) -> SampledPoles:
+    """Poles of the loop that :func:`simulate` runs with ``Ts`` and ``delay``, unsaturated.
+
+    At the samples the loop is linear: the plant, discretised exactly with a zero-order hold
+    over ``Ts`` (matrix exponential), the integrators by forward Euler, the command from
+    measurements ``delay`` periods old, so its state holds the last ``delay`` plant
+    measurements too. :func:`monte_carlo` with ``Ts`` reports these poles (as ``s``) in its
+    spectrum columns.
+
+    Parameters
+    ----------
+    plant : LinearPlant or EigenstructureDesign
+        As in :func:`simulate`.
+    K : (m, n) array_like, optional
+        The gain; default the design's.
+    Ts : float
+        Control period, s.
+    delay : int, default 0
+        Measurement delay in whole periods.
+
+    Raises
+    ------
+    SimulationError
+        A bad gain, ``Ts`` or ``delay``.
+
+    Examples
+    --------
+    The paper design stays stable sampled at 0.2 s, not with one period of delay:
+
+    >>> from mares_ea import mares, sampled_poles
+    >>> d = mares.paper_design()
+    >>> [sampled_poles(d, Ts=0.2, delay=k).stable for k in (0, 1)]
+    [True, False]
+    """
+    plant, Kmat = _plant_and_gain(plant, K)
+    spec = None if Ts is None else sampling_args(Ts, delay, Ts, plant)
+    if spec is None:
+        raise SimulationError("sampled_poles needs the control period Ts (s)")
+    period, delay, measured = spec
+    phi = _core.sampled_transition(plant.A, plant.B, Kmat, (period, delay, measured))
+    z = np.linalg.eigvals(phi).astype(np.complex128)
+    z = z[np.argsort(-np.abs(z), kind="stable")]
+    with np.errstate(divide="ignore"):
+        s = np.log(z) / period
+    return SampledPoles(z=z, s=s, Ts=period)
+
+
 def simulate(
     plant: LinearPlant | Any,
     K: ArrayLike | None,
@@ -558,19 +661,8 @@ def simulate(
     >>> [round(tr.metrics().outputs["z"]["overshoot"], 1) for tr in runs]
     [58.6, 0.1]
     """
-    from .eigenstructure import EigenstructureDesign
-
-    if isinstance(plant, EigenstructureDesign):
-        if K is None:
-            K = plant.K
-        plant = plant.plant
-    plant = LinearPlant.coerce(plant)
-    if K is None:
-        raise SimulationError("give the gain K (or pass an EigenstructureDesign as plant)")
-    Kmat = np.array(to_float(K, "K", SimulationError, array=True))
+    plant, Kmat = _plant_and_gain(plant, K)
     n, m = plant.n_states, plant.n_inputs
-    if Kmat.shape != (m, n):
-        raise SimulationError(f"K must be ({m}, {n}) for this plant, got {Kmat.shape}")
     n_steps = time_grid(t_final, dt, SimulationError)
     positive_finite(divergence_limit, "divergence_limit", SimulationError)
     x0v = (

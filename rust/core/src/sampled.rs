@@ -20,6 +20,8 @@
 use crate::antiwindup::Windup;
 use crate::error::{CoreError, ErrorKind};
 use crate::simulate::ClosedLoop;
+use crate::spectrum::Complex;
+use nalgebra::DMatrix;
 
 /// The control period and measurement delay of a sampled controller.
 #[derive(Clone, Debug, PartialEq)]
@@ -35,7 +37,7 @@ pub struct Sampling {
 
 impl Sampling {
     /// Check the period and the split of the loop's `n` states.
-    pub(crate) fn validate(&self, n: usize) -> Result<(), CoreError> {
+    pub fn validate(&self, n: usize) -> Result<(), CoreError> {
         if !(self.period > 0.0 && self.period.is_finite()) {
             return Err(CoreError::simulation(format!(
                 "the control period Ts must be positive and finite, got {}",
@@ -196,6 +198,78 @@ impl SampledController {
     }
 }
 
+/// The one-period transition `w_{k+1} = Phi w_k` of a sampled loop (`n` states, of which
+/// `s.measured` are the plant's, `m` inputs, column-major `A`, `B`, `K`) with its command
+/// unclipped and no reference, at the sample instants, as [`SampledController`] runs it:
+/// `w_k = [x_p(t_k); xi_k; x_p(t_{k-1}); ..; x_p(t_{k-d})]`, so `Phi` is
+/// `(n + d measured)` square. The plant rows hold `u_k` and the integrators over the period
+/// (exactly, by the matrix exponential of `[[A_p, A_pi, B_p], [0, 0, 0], [0, 0, 0]] Ts`); the
+/// integrators advance by forward Euler. Its eigenvalues `z` are the loop's poles; `ln(z) / Ts`
+/// maps them to the `s`-plane ([`s_plane`]), so the loop is stable iff every `|z| < 1`.
+pub fn transition(
+    a: &[f64],
+    b: &[f64],
+    k: &[f64],
+    n: usize,
+    m: usize,
+    s: &Sampling,
+) -> DMatrix<f64> {
+    let (nb, d, ts) = (s.measured, s.delay, s.period);
+    // Plant rows only: the integrators are held between samples.
+    let aug = DMatrix::from_fn(n + m, n + m, |i, j| match (i < nb, j < n) {
+        (true, true) => a[i + j * n] * ts,
+        (true, false) => b[i + (j - n) * n] * ts,
+        _ => 0.0,
+    })
+    .exp();
+    // Entries of the measured vector m_k = [x_p(t_{k-d}); xi_k] within w_k.
+    let plant_at = |lag: usize, i: usize| if lag == 0 { i } else { n + (lag - 1) * nb + i };
+    let meas = |j: usize| if j < nb { plant_at(d, j) } else { j };
+    let dim = n + d * nb;
+    let mut phi = DMatrix::<f64>::zeros(dim, dim);
+    // u_k = -K m_k, as a row over w_k for each input.
+    let mut u = DMatrix::<f64>::zeros(m, dim);
+    for r in 0..m {
+        for j in 0..n {
+            u[(r, meas(j))] -= k[r + j * m];
+        }
+    }
+    for i in 0..nb {
+        for j in 0..n {
+            phi[(i, j)] += aug[(i, j)];
+        }
+        for r in 0..m {
+            for c in 0..dim {
+                phi[(i, c)] += aug[(i, n + r)] * u[(r, c)];
+            }
+        }
+    }
+    for i in nb..n {
+        phi[(i, i)] += 1.0;
+        for j in 0..n {
+            phi[(i, meas(j))] += ts * a[i + j * n];
+        }
+        for r in 0..m {
+            for c in 0..dim {
+                phi[(i, c)] += ts * b[i + r * n] * u[(r, c)];
+            }
+        }
+    }
+    // The delay line shifts by one period.
+    for lag in 1..=d {
+        for i in 0..nb {
+            phi[(plant_at(lag, i), plant_at(lag - 1, i))] = 1.0;
+        }
+    }
+    phi
+}
+
+/// A `z`-plane pole of a loop sampled every `period` seconds as the `s`-plane eigenvalue
+/// `ln(z) / Ts` (principal branch: `|Im| <= pi / Ts`; a pole at `z = 0` maps to `-inf`).
+pub fn s_plane(z: Complex, period: f64) -> Complex {
+    Complex::new(z.abs().ln() / period, z.im.atan2(z.re) / period)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -225,6 +299,38 @@ mod tests {
         assert!(every(0.005)
             .steps_per_period(0.01, ErrorKind::Sweep)
             .is_err());
+    }
+
+    #[test]
+    fn the_transition_of_a_scalar_loop_is_its_zoh_discretisation() {
+        // x' = a x + b u, u = -k x(t_{k-d}): phi = e^{aT}, gamma = (e^{aT} - 1) b / a.
+        let (a, b, k, ts): (f64, f64, f64, f64) = (-0.7, 2.0, 0.4, 0.3);
+        let (phi, gamma) = ((a * ts).exp(), ((a * ts).exp() - 1.0) * b / a);
+        let s = |delay| Sampling {
+            period: ts,
+            delay,
+            measured: 1,
+        };
+        let t0 = transition(&[a], &[b], &[k], 1, 1, &s(0));
+        assert!((t0[(0, 0)] - (phi - gamma * k)).abs() < 1e-14, "{t0}");
+        // With one period of delay the state is [x_k, x_{k-1}].
+        let t1 = transition(&[a], &[b], &[k], 1, 1, &s(1));
+        let want = [[phi, -gamma * k], [1.0, 0.0]];
+        for (i, row) in want.iter().enumerate() {
+            for (j, w) in row.iter().enumerate() {
+                assert!((t1[(i, j)] - w).abs() < 1e-14, "{t1}");
+            }
+        }
+        // An integrator xi' = -x (reference 0) advances by forward Euler of the measurement.
+        let a2 = [a, -1.0, 0.0, 0.0];
+        let t2 = transition(&a2, &[b, 0.0], &[k, 0.5], 2, 1, &s(0));
+        assert!((t2[(0, 1)] - (-gamma * 0.5)).abs() < 1e-14);
+        assert!(
+            (t2[(1, 0)] - (-ts)).abs() < 1e-15 && t2[(1, 1)] == 1.0,
+            "{t2}"
+        );
+        let z = s_plane(Complex::new(0.5, 0.0), ts);
+        assert!((z.re - 0.5f64.ln() / ts).abs() < 1e-15 && z.im == 0.0);
     }
 
     #[test]

@@ -344,7 +344,7 @@ impl SweepPlan {
     /// Eigenvalues per sample (their `re, im` pairs are the table's last columns).
     #[getter]
     fn n_eigenvalues(&self) -> usize {
-        self.plan.n_aug
+        self.plan.n_eigenvalues()
     }
 
     /// The actuator limits sample `index` runs with: `{"lower", "upper", "allocation"}`

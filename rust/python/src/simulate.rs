@@ -1,7 +1,7 @@
 //! Binding of the RK4 closed-loop simulator and of reference-signal evaluation.
 
 use numpy::ndarray::Array2;
-use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1, PyReadonlyArray2};
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
@@ -11,14 +11,14 @@ use mares_ea_core::metrics::{
     Metrics, MetricsAccumulator, INPUT_METRIC_NAMES, OUTPUT_METRIC_NAMES,
 };
 use mares_ea_core::reference::{GridReference, Side, Signal};
-use mares_ea_core::sampled::Sampling;
+use mares_ea_core::sampled::{transition, Sampling};
 use mares_ea_core::simulate::{
     recording_bytes, simulate as run, ClosedLoop, Recording, RunOptions, Saturation,
     MAX_RECORDING_BYTES,
 };
 use mares_ea_core::truth::{simulate_truth, Truth};
 
-use crate::convert::{col_major, count, vec_f64};
+use crate::convert::{col_major, count, to_numpy, vec_f64};
 use crate::vehicle::PyVehicle;
 use crate::{to_py_err, SimulationError};
 
@@ -161,6 +161,38 @@ pub fn truth_view<'a>(spec: &'a Option<TruthSpec<'_>>) -> Option<Truth<'a>> {
         u_trim,
         states,
     })
+}
+
+/// The one-period transition matrix of the sampled loop `(A, B, K)` with `sampling`
+/// ([`mares_ea_core::sampled::transition`]).
+#[pyfunction]
+pub fn sampled_transition<'py>(
+    py: Python<'py>,
+    a: PyReadonlyArray2<'py, f64>,
+    b: PyReadonlyArray2<'py, f64>,
+    k: PyReadonlyArray2<'py, f64>,
+    sampling: SamplingSpec,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let (n, na, a) = col_major(&a)?;
+    let (nb, m, b) = col_major(&b)?;
+    let (mk, nk, k) = col_major(&k)?;
+    if na != n || nb != n || mk != m || nk != n {
+        return Err(SimulationError::new_err(format!(
+            "A is {n} x {na}, B {nb} x {m} and K {mk} x {nk}: need n x n, n x m and m x n"
+        )));
+    }
+    if a.iter().chain(&b).chain(&k).any(|v| !v.is_finite()) {
+        return Err(SimulationError::new_err("A, B and K must be finite"));
+    }
+    let (period, delay, measured) = sampling;
+    let s = Sampling {
+        period,
+        delay,
+        measured,
+    };
+    s.validate(n).map_err(to_py_err)?;
+    let phi = transition(&a, &b, &k, n, m, &s);
+    Ok(to_numpy(py, phi.nrows(), phi.ncols(), phi.as_slice()))
 }
 
 /// Run one simulation (on the linear plant, or with `truth` on a vehicle); returns a dict

@@ -28,7 +28,7 @@ use crate::antiwindup::AntiWindup;
 use crate::eigenstructure::{Design, Designer, Free, Method, Problem};
 use crate::error::{CoreError, ErrorKind};
 use crate::random::{norm_ppf, stream, truncated_normal_ppf, uniform, Purpose, StreamKey};
-use crate::sampled::Sampling;
+use crate::sampled::{s_plane, transition, Sampling};
 use crate::simulate::{ClosedLoop, Saturation};
 use crate::spectrum::{min_damping, spectral_abscissa, Complex, Eigensolver};
 
@@ -280,6 +280,13 @@ impl Plan {
         Ok(plan)
     }
 
+    /// Closed-loop eigenvalues per sample: the augmented loop's `n_aug`, and with a
+    /// measurement delay of `d` periods the `d` delayed copies of the plant states too
+    /// ([`crate::sampled::transition`]).
+    pub fn n_eigenvalues(&self) -> usize {
+        self.n_aug + self.sampling.as_ref().map_or(0, |s| s.delay * s.measured)
+    }
+
     fn redesigns(&self) -> bool {
         matches!(self.gain, GainMode::Redesign { .. })
     }
@@ -306,7 +313,7 @@ impl Plan {
             metrics,
             n_metrics,
             eigenvalues,
-            width: eigenvalues + 2 * self.n_aug,
+            width: eigenvalues + 2 * self.n_eigenvalues(),
         }
     }
 
@@ -322,7 +329,7 @@ impl Plan {
             names.extend((1..=self.n_aug).map(|k| format!("residual_v{k}")));
         }
         names.extend(self.scenario.metric_names(self.family.input_names()));
-        for k in 1..=self.n_aug {
+        for k in 1..=self.n_eigenvalues() {
             names.push(format!("eigenvalue_re_{k}"));
             names.push(format!("eigenvalue_im_{k}"));
         }
@@ -431,19 +438,19 @@ struct Worker<'p> {
 impl<'p> Worker<'p> {
     fn new(plan: &'p Plan) -> Self {
         let (n, m) = plan.family.dims();
-        let na = plan.n_aug;
+        let (na, ne) = (plan.n_aug, plan.n_eigenvalues());
         Worker {
             layout: plan.layout(),
             plant: plan.family.sampler(),
             runner: plan.scenario.runner(na),
             a: vec![0.0; n * n],
             b: vec![0.0; n * m],
-            acl: vec![0.0; na * na],
+            acl: vec![0.0; ne * ne],
             cl: plan.closed_loop(),
             designer: Designer::new(),
             design: Design::default(),
-            eig: Eigensolver::new(na),
-            eigs: vec![Complex::default(); na],
+            eig: Eigensolver::new(ne),
+            eigs: vec![Complex::default(); ne],
         }
     }
 
@@ -511,13 +518,21 @@ impl<'p> Worker<'p> {
         }
         row[lay.design_ok] = 1.0;
 
-        // Closed-loop spectrum.
-        self.acl.copy_from_slice(&self.cl.a);
-        for j in 0..na {
-            for i in 0..na {
-                self.acl[i + j * na] -= (0..m)
-                    .map(|r| self.cl.b[i + r * na] * self.cl.k[r + j * m])
-                    .sum::<f64>();
+        // Closed-loop spectrum: of the continuous loop, or of the sampled one mapped to s.
+        match &plan.sampling {
+            None => {
+                self.acl.copy_from_slice(&self.cl.a);
+                for j in 0..na {
+                    for i in 0..na {
+                        self.acl[i + j * na] -= (0..m)
+                            .map(|r| self.cl.b[i + r * na] * self.cl.k[r + j * m])
+                            .sum::<f64>();
+                    }
+                }
+            }
+            Some(s) => {
+                let phi = transition(&self.cl.a, &self.cl.b, &self.cl.k, na, m, s);
+                self.acl.copy_from_slice(phi.as_slice());
             }
         }
         if self
@@ -526,6 +541,11 @@ impl<'p> Worker<'p> {
             .is_err()
         {
             return;
+        }
+        if let Some(s) = &plan.sampling {
+            self.eigs
+                .iter_mut()
+                .for_each(|z| *z = s_plane(*z, s.period));
         }
         row[lay.spectral_abscissa] = spectral_abscissa(&self.eigs);
         row[lay.min_damping] = min_damping(&self.eigs);
