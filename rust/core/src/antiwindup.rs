@@ -1,4 +1,4 @@
-//! Anti-windup by back-calculation: while the saturation (box or per-actuator allocation)
+//! Anti-windup by back-calculation or conditioning. Back-calculation: while the saturation (box or per-actuator allocation)
 //! changes the command, the integrators are driven back towards the state that would have
 //! commanded what is applied.
 //!
@@ -17,6 +17,35 @@
 //! model, not a limit.
 //!
 //! Default gain: [`DEFAULT_GAIN`].
+//!
+//! # Conditioning (realisable reference), sampled controllers only
+//!
+//! Hanus' conditioning replaces the reference by the realisable one, the reference that
+//! would have produced the applied command, `r^r = r + D^-1 (u_sat - u_cmd)` with `D` the
+//! direct feedthrough from `r` to `u`. This controller has none (`r` enters only the
+//! integrators), so the generalised form for strictly proper controllers (Walgama,
+//! Ronnback and Sternby 1992) uses the first non-zero Markov parameter from `r` to `u`.
+//! For the sampled controller `r_k` first reaches `u_{k+1}`, through
+//! `H = -K_xi G_i Ts`. The realisable `r_{k-1}` is the one that would have made the
+//! command of sample `k` the applied one: `r^r_{k-1} = r_{k-1} + pinv(H) (u_sat,k -
+//! u_cmd,k)`, which moves the integrators at sample `k` by
+//!
+//! `c_k = Ts G_i (r^r_{k-1} - r_{k-1}) = -G_i pinv(K_xi G_i) (u_sat,k - u_cmd,k)`,
+//!
+//! so the controller continues from `xi_k + c_k` (its update of the period uses the
+//! corrected state). When `K_xi G_i` is invertible, `-K_xi c_k = u_sat,k - u_cmd,k`: the
+//! corrected integrators command exactly what was applied (a deadbeat correction, least
+//! squares when `m != p`, zero when nothing is clipped). Unlike back-calculation it has no
+//! gain and moves the integrators only along `G_i`, the way the reference enters. For the
+//! usual integrators (`xi' = r - y`, `G_i = I`, integrators absent from the rates) with a
+//! square invertible `K_xi` it is back-calculation with `Kb = 1 / Ts` (up to rounding):
+//! both give `c_k = -K_xi^-1 (u_sat,k - u_cmd,k)`. They differ for integrators the
+//! reference does not drive (a second integrator of the error) or when `m != p`.
+//!
+//! A continuous controller has no realisable reference: the correction is a one-period
+//! deadbeat, its continuous limit is back-calculation with infinite gain (an algebraic
+//! constraint, not an ODE), so conditioning is rejected without a control period. A direct
+//! feedthrough of the reference (a feedforward `F0 r`) would define it continuously.
 
 use nalgebra::DMatrix;
 
@@ -32,23 +61,46 @@ use crate::simulate::ClosedLoop;
 /// `Kb dt` stays far inside RK4's stability interval for any `dt` up to 1 s.
 pub const DEFAULT_GAIN: f64 = 2.0;
 
-/// Back-calculation anti-windup of a closed loop.
+/// How the integrators are kept from winding up.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Law {
+    /// Back-calculation with gain `Kb`, 1/s (`>= 0`; 0 turns the correction off).
+    BackCalculation {
+        /// `Kb`, 1/s.
+        gain: f64,
+    },
+    /// Conditioning (realisable reference) of a sampled controller: no gain.
+    Conditioning,
+}
+
+/// Anti-windup of a closed loop.
 #[derive(Clone, Debug, PartialEq)]
 pub struct AntiWindup {
-    /// Back-calculation gain `Kb`, 1/s (`>= 0`; 0 turns the correction off).
-    pub gain: f64,
+    /// The law.
+    pub law: Law,
     /// How many leading controller states are the plant's; the rest are the integrators.
     pub measured: usize,
 }
 
 impl AntiWindup {
-    /// Check the gain and the split of the loop's `n` states.
-    pub(crate) fn validate(&self, n: usize) -> Result<(), CoreError> {
-        if !(self.gain >= 0.0 && self.gain.is_finite()) {
-            return Err(CoreError::simulation(format!(
-                "the anti-windup gain must be finite and >= 0 (1/s), got {}",
-                self.gain
-            )));
+    /// Check the law and the split of the loop's `n` states; `sampled` tells whether the
+    /// loop has a control period (conditioning needs one).
+    pub(crate) fn validate(&self, n: usize, sampled: bool) -> Result<(), CoreError> {
+        match self.law {
+            Law::BackCalculation { gain } if !(gain >= 0.0 && gain.is_finite()) => {
+                return Err(CoreError::simulation(format!(
+                    "the anti-windup gain must be finite and >= 0 (1/s), got {gain}"
+                )));
+            }
+            Law::Conditioning if !sampled => {
+                return Err(CoreError::simulation(
+                    "conditioning anti-windup needs a sampled controller (give a control \
+                     period Ts): without a direct feedthrough from the reference to the \
+                     command the realisable reference exists only per sample; use \
+                     back-calculation for a continuous controller",
+                ));
+            }
+            _ => {}
         }
         if self.measured > n {
             return Err(CoreError::simulation(format!(
@@ -60,33 +112,47 @@ impl AntiWindup {
     }
 }
 
-/// The correction of one loop's gain: `-Kb pinv(K_xi)` (`ni x m`, column-major).
+/// The correction of one loop's gain, `ni x m` column-major: back-calculation's rate
+/// `-Kb pinv(K_xi)` or conditioning's jump `-G_i pinv(K_xi G_i)`.
 pub(crate) struct Windup {
     map: Vec<f64>,
     ni: usize,
+    /// Conditioning: the map moves the sample's integrators instead of adding a rate.
+    pub(crate) jump: bool,
+}
+
+/// `pinv(a)`, treating singular values below `1e-12 max|a|` as zero: directions that do not
+/// reach the command cannot unwind it. `a` must be finite (the SVD then converges).
+fn pinv(a: DMatrix<f64>) -> DMatrix<f64> {
+    let (r, c) = a.shape();
+    let eps = 1e-12 * a.amax().max(f64::MIN_POSITIVE);
+    a.pseudo_inverse(eps)
+        .unwrap_or_else(|_| DMatrix::zeros(c, r))
 }
 
 impl Windup {
-    /// The correction for `cl`'s anti-windup and gain (`None` without anti-windup). `cl`
-    /// must be validated (a finite `K`, so the SVD behind the pseudo-inverse converges).
+    /// The correction for `cl`'s anti-windup (`None` without anti-windup). `cl` must be
+    /// validated (finite `K` and `G`).
     pub(crate) fn of(cl: &ClosedLoop) -> Option<Self> {
         let aw = cl.anti_windup.as_ref()?;
         let (m, nb) = (cl.m, aw.measured);
         let ni = cl.n - nb;
         let k_xi = DMatrix::from_fn(m, ni, |r, i| cl.k[r + (nb + i) * m]);
-        // Singular values below this are treated as zero: directions of the integrators
-        // that do not reach the command cannot unwind it.
-        let eps = 1e-12 * k_xi.amax().max(f64::MIN_POSITIVE);
-        let pinv = k_xi
-            .pseudo_inverse(eps)
-            .unwrap_or_else(|_| DMatrix::zeros(ni, m));
+        let map = match aw.law {
+            Law::BackCalculation { gain } => -gain * pinv(k_xi),
+            Law::Conditioning => {
+                let g_i = DMatrix::from_fn(ni, cl.p, |i, c| cl.g[nb + i + c * cl.n]);
+                -(&g_i * pinv(&k_xi * &g_i))
+            }
+        };
         Some(Windup {
-            map: pinv.iter().map(|v| -aw.gain * v).collect(),
+            map: map.iter().copied().collect(),
             ni,
+            jump: aw.law == Law::Conditioning,
         })
     }
 
-    /// `out[i] += (-Kb pinv(K_xi) (u_sat - u_cmd))_i` for the `ni` integrator rates `out`.
+    /// `out[i] += (map (u_sat - u_cmd))_i` for the `ni` integrator values `out`.
     #[inline]
     pub(crate) fn add(&self, u_cmd: &[f64], u_sat: &[f64], out: &mut [f64]) {
         for (r, (c, s)) in u_cmd.iter().zip(u_sat).enumerate() {
@@ -119,7 +185,7 @@ mod tests {
             lag: None,
             sampling: None,
             anti_windup: Some(AntiWindup {
-                gain: 3.0,
+                law: Law::BackCalculation { gain: 3.0 },
                 measured,
             }),
         }
@@ -146,21 +212,66 @@ mod tests {
     }
 
     #[test]
-    fn bad_gains_and_splits_are_errors() {
+    fn conditioning_makes_the_corrected_integrators_command_the_applied_input() {
+        // Two inputs, one plant state, three integrators of which the two references drive
+        // combinations (G_i of rank 2), so K_xi G_i is invertible but K_xi is not square.
+        let k = vec![5.0, -1.0, 2.0, 1.0, 0.5, 3.0, -1.5, 0.25];
+        let mut cl = loop_with(k.clone(), 2, 4, 1);
+        cl.p = 2;
+        cl.g = vec![0.0, 1.0, 0.0, 2.0, 0.0, -1.0, 1.0, 0.5];
+        cl.anti_windup.as_mut().unwrap().law = Law::Conditioning;
+        let w = Windup::of(&cl).unwrap();
+        assert!(w.jump);
+        let (cmd, sat) = ([4.0, -2.0], [1.0, -1.5]);
+        let mut c = [0.0; 3];
+        w.add(&cmd, &sat, &mut c);
+        for r in 0..2 {
+            let du: f64 = -(0..3).map(|i| k[r + (1 + i) * 2] * c[i]).sum::<f64>();
+            assert!((du - (sat[r] - cmd[r])).abs() < 1e-12, "{du}");
+        }
+        // The move lies in the range of G_i: c = G_i v for some v (its component off that
+        // plane, along the normal of G_i's columns, is zero).
+        let (g1, g2) = ([1.0, 0.0, 2.0], [-1.0, 1.0, 0.5]);
+        let normal = [
+            g1[1] * g2[2] - g1[2] * g2[1],
+            g1[2] * g2[0] - g1[0] * g2[2],
+            g1[0] * g2[1] - g1[1] * g2[0],
+        ];
+        let off: f64 = (0..3).map(|i| normal[i] * c[i]).sum();
+        assert!(off.abs() < 1e-12, "{off}");
+        let mut z = [0.0; 3];
+        w.add(&cmd, &cmd, &mut z);
+        assert_eq!(z, [0.0; 3]);
+    }
+
+    #[test]
+    fn bad_gains_splits_and_continuous_conditioning_are_errors() {
+        let back = |gain| Law::BackCalculation { gain };
         for gain in [-1.0, f64::NAN, f64::INFINITY] {
-            let aw = AntiWindup { gain, measured: 1 };
-            assert!(aw.validate(3).is_err());
+            let aw = AntiWindup {
+                law: back(gain),
+                measured: 1,
+            };
+            assert!(aw.validate(3, true).is_err());
         }
         let aw = AntiWindup {
-            gain: 0.0,
+            law: back(0.0),
             measured: 4,
         };
-        assert!(aw.validate(3).is_err());
-        assert!(AntiWindup {
-            gain: 0.0,
-            measured: 3
+        assert!(aw.validate(3, false).is_err());
+        for sampled in [false, true] {
+            let aw = AntiWindup {
+                law: back(0.0),
+                measured: 3,
+            };
+            assert!(aw.validate(3, sampled).is_ok());
         }
-        .validate(3)
-        .is_ok());
+        let cond = AntiWindup {
+            law: Law::Conditioning,
+            measured: 1,
+        };
+        let e = cond.validate(3, false).unwrap_err();
+        assert!(e.message.contains("Ts"), "{}", e.message);
+        assert!(cond.validate(3, true).is_ok());
     }
 }

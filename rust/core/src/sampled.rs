@@ -9,9 +9,11 @@
 //! over `[t_k, t_k + Ts)`. Its integrators advance by forward Euler of their rows of the
 //! augmented `(A, B, G)`: `xi_{k+1} = xi_k + Ts (A_i m_k + B_i (u_k - tau0) + G_i r(t_k))`,
 //! which for the usual first-order integrator `xi' = r - y` is exactly
-//! `xi_{k+1} = xi_k + Ts (r(t_k) - y_k)`, plus `Ts` times the anti-windup correction of the
-//! sample's command ([`crate::antiwindup`]) when the loop has one. They stay at `xi_k` until `t_{k+1}`, so a
-//! recording shows them as the controller holds them.
+//! `xi_{k+1} = xi_k + Ts (r(t_k) - y_k)`, plus `Ts` times the back-calculation correction of
+//! the sample's command ([`crate::antiwindup`]) when the loop has one. Conditioning instead
+//! moves `xi_k` by its correction `c_k` before this update (`m_k` then holds `xi_k + c_k`).
+//! The integrators stay at `xi_k` until `t_{k+1}`, so a recording shows them as the
+//! controller holds them (with conditioning: before the sample's `c_k`).
 //!
 //! The plant (and an actuator lag, driven by the held command) is integrated by the run's
 //! RK4 with `dt` dividing `Ts`; the linear and truth steppers hand their state to
@@ -167,10 +169,14 @@ impl SampledController {
         let n = cl.n;
         let nb = n - self.next.len();
         if self.phase == 0 {
-            // The rates start at the anti-windup correction, zero without one.
+            // The rates start at back-calculation's correction, zero without one;
+            // conditioning instead moves the sample's integrators, which the update then
+            // continues from.
             self.rates.fill(0.0);
-            if let Some(w) = &self.windup {
-                w.add(u_cmd, u_sat, &mut self.rates);
+            match &self.windup {
+                Some(w) if w.jump => w.add(u_cmd, u_sat, &mut self.meas[nb..]),
+                Some(w) => w.add(u_cmd, u_sat, &mut self.rates),
+                None => {}
             }
             for ((slot, i), &v0) in self.next.iter_mut().zip(nb..n).zip(&self.rates) {
                 let mut v = v0;

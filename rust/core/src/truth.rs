@@ -381,7 +381,7 @@ impl Step for TruthStepper<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::antiwindup::AntiWindup;
+    use crate::antiwindup::{AntiWindup, Law};
     use crate::metrics::Metrics;
     use crate::reference::Signal;
     use crate::sampled::Sampling;
@@ -547,20 +547,20 @@ mod tests {
     fn anti_windup_acts_alike_on_the_truth_and_the_linear_loop() {
         // Bounds that clip the step's command, shifted by the trim input 2 on the truth loop.
         let clip = |shift: f64| Saturation::boxed(vec![-3.0 + shift], vec![0.4 + shift]).unwrap();
-        let aw = Some(AntiWindup {
-            gain: 4.0,
-            measured: 2,
-        });
+        let law = |law| Some(AntiWindup { law, measured: 2 });
+        let back = law(Law::BackCalculation { gain: 4.0 });
         let sampled = Some(Sampling {
             period: 0.05,
             delay: 0,
             measured: 2,
         });
-        for (lag, smp) in [
-            (None, None),
-            (Some(vec![0.05]), None),
-            (None, sampled.clone()),
-            (Some(vec![0.05]), sampled),
+        for (lag, smp, aw) in [
+            (None, None, back.clone()),
+            (Some(vec![0.05]), None, back.clone()),
+            (None, sampled.clone(), back.clone()),
+            (Some(vec![0.05]), sampled.clone(), back),
+            (None, sampled.clone(), law(Law::Conditioning)),
+            (Some(vec![0.05]), sampled, law(Law::Conditioning)),
         ] {
             let with = check_equals_linear(
                 clip(0.0),
@@ -571,9 +571,9 @@ mod tests {
             );
             let without = check_equals_linear(clip(0.0), lag, smp, None, Some(clip(2.0)));
             assert!(with.inputs[0].saturated_fraction > 0.0);
-            // The wound-up loop overshoots more; back-calculation reduces it.
+            // The wound-up loop overshoots more; the anti-windup reduces it.
             let (o1, o0) = (with.outputs[0].overshoot, without.outputs[0].overshoot);
-            assert!(o1 < o0, "{o1} vs {o0}");
+            assert!(o1 < o0, "{aw:?}: {o1} vs {o0}");
         }
     }
 

@@ -22,7 +22,7 @@ use crate::convert::{
     check_aligned, col_major, col_major_complex, complex_vec, count, dict_item, to_numpy,
 };
 use crate::eigenstructure::{parse_free, parse_method};
-use crate::simulate::{signal, Component};
+use crate::simulate::{anti_windup_law, signal, Component};
 use crate::{to_py_err, SweepError};
 
 /// Largest buffer one call allocates.
@@ -299,7 +299,7 @@ impl SweepPlan {
         seed: u64,
         divergence_limit: f64,
         sampling: Option<(f64, usize)>,
-        anti_windup: Option<f64>,
+        anti_windup: Option<(String, f64)>,
     ) -> PyResult<Self> {
         let (family, distributions) = self::family(family)?;
         let c = self::controller(controller)?;
@@ -323,7 +323,11 @@ impl SweepPlan {
                 delay,
                 measured,
             }),
-            anti_windup: anti_windup.map(|gain| AntiWindup { gain, measured }),
+            anti_windup: anti_windup
+                .map(|(law, gain)| {
+                    anti_windup_law(&law, gain).map(|law| AntiWindup { law, measured })
+                })
+                .transpose()?,
         })
         .map_err(to_py_err)?;
         Ok(Self { plan })

@@ -5,7 +5,7 @@ use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use mares_ea_core::antiwindup::AntiWindup;
+use mares_ea_core::antiwindup::{AntiWindup, Law};
 use mares_ea_core::dynamics::Dynamics;
 use mares_ea_core::metrics::{
     Metrics, MetricsAccumulator, INPUT_METRIC_NAMES, OUTPUT_METRIC_NAMES,
@@ -95,8 +95,20 @@ pub fn saturation_from(
 /// A sampled controller's `(Ts, delay, measured states)` as the Python layer passes it.
 pub type SamplingSpec = (f64, usize, usize);
 
-/// Back-calculation anti-windup's `(gain, plant states)` as the Python layer passes it.
-pub type AntiWindupSpec = (f64, usize);
+/// Anti-windup's `(law, back-calculation gain, plant states)` as the Python layer passes it.
+pub type AntiWindupSpec = (String, f64, usize);
+
+/// The law named `name` (`"back_calculation"` with `gain`, or `"conditioning"`, which has
+/// none); the Python layer has checked it, so another name is its bug, still typed.
+pub fn anti_windup_law(name: &str, gain: f64) -> PyResult<Law> {
+    match name {
+        "back_calculation" => Ok(Law::BackCalculation { gain }),
+        "conditioning" => Ok(Law::Conditioning),
+        _ => Err(crate::SimulationError::new_err(format!(
+            "anti_windup must be 'back_calculation' or 'conditioning', got {name:?}"
+        ))),
+    }
+}
 
 /// The closed loop of `[A, B, G, E, K]` with its saturation, lag, sampling and anti-windup (shapes
 /// checked by [`ClosedLoop::validate`] where it runs).
@@ -130,7 +142,11 @@ pub fn closed_loop(
             delay,
             measured,
         }),
-        anti_windup: anti_windup.map(|(gain, measured)| AntiWindup { gain, measured }),
+        anti_windup: anti_windup
+            .map(|(law, gain, measured)| {
+                anti_windup_law(&law, gain).map(|law| AntiWindup { law, measured })
+            })
+            .transpose()?,
     })
 }
 

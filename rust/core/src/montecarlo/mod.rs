@@ -254,6 +254,8 @@ impl Plan {
                     aw.measured
                 )));
             }
+            aw.validate(plan.n_aug, plan.sampling.is_some())
+                .map_err(|e| CoreError::sweep(e.message))?;
         }
         plan.scenario.validate(&plan.closed_loop())?;
         match &plan.saturation {
