@@ -1,5 +1,7 @@
-"""Anti-windup (``anti_windup="back_calculation"``): while the saturation clips the command,
-the integrators are driven back by ``-Kb pinv(K_xi) (u_sat - u_cmd)``."""
+"""Anti-windup: while the saturation clips the command, back-calculation
+(``anti_windup="back_calculation"``) drives the integrators back by
+``-Kb pinv(K_xi) (u_sat - u_cmd)``; conditioning (``"conditioning"``, sampled only) moves
+them at each sample by ``-G_i pinv(K_xi G_i) (u_sat - u_cmd)``."""
 
 from __future__ import annotations
 
@@ -14,6 +16,7 @@ from mares_ea.bottom import Altimeter, Seabed, follow
 from mares_ea.report import consistent_design
 
 AW = {"anti_windup": "back_calculation"}
+COND = {"anti_windup": "conditioning", "Ts": 0.1}
 TARGET_OVERSHOOT, TARGET_SETTLING = 5.0, 20.0  # %, s: the issue's targets
 
 
@@ -74,6 +77,16 @@ def test_without_clipping_anti_windup_changes_nothing(design, truth, Ts):
         loose_aw = ea.simulate(design, None, sc.reference, sc.t_final, saturation=wide, **kw, **AW)
     assert same(plain, unlimited)
     assert same(loose, loose_aw)
+    if Ts is not None:
+        cond = {"anti_windup": "conditioning"}
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            unlimited = ea.simulate(design, None, sc.reference, sc.t_final, **kw, **cond)
+            loose_c = ea.simulate(
+                design, None, sc.reference, sc.t_final, saturation=wide, **kw, **cond
+            )
+        assert same(plain, unlimited)
+        assert same(loose, loose_c)
 
 
 def test_a_zero_gain_is_no_anti_windup(design):
@@ -109,6 +122,49 @@ def test_sampled_anti_windup_is_forward_euler_at_the_samples(design):
     assert np.any(tr.u[k] != tr.u_commanded[k])
 
 
+def test_conditioning_moves_the_sample_command_onto_the_applied_one(design):
+    # At a sample the integrators move by c_k, then by Ts (r - y); the recording holds
+    # them before the move, so c_k = xi_{k+1} - xi_k - Ts (r_k - y_k). The paper design has
+    # three inputs and two integrators, so c_k is the least-squares move: the command's
+    # remaining excess, -K_xi c_k - (u_sat - u_cmd), is orthogonal to what the integrators
+    # can reach (the exact case, K_xi G_i invertible, is a Rust unit test).
+    Ts = COND["Ts"]
+    tr, _ = depth(design, "depth_step", **COND)
+    nb = design.plant.base.n_states
+    k_xi = design.K[:, nb:]
+    k = np.arange(0, len(tr.t) - 10, 10)
+    c = tr.x[k + 10, nb:] - tr.x[k, nb:] - Ts * (tr.r[k] - tr.y[k])
+    clipped = tr.u[k] - tr.u_commanded[k]
+    hit = np.any(clipped != 0, axis=1)
+    assert np.count_nonzero(hit) > 10
+    residual = (-c @ k_xi.T - clipped) @ k_xi
+    scale = np.abs(clipped).max() * np.abs(k_xi).max()
+    np.testing.assert_allclose(residual / scale, 0.0, rtol=0, atol=1e-9)
+    # The move is not nothing where something was clipped, and nothing elsewhere.
+    assert np.all(np.linalg.norm(c[hit], axis=1) > 0)
+    assert np.all(np.abs(c[~hit]) < 1e-12)
+
+
+def test_conditioning_is_back_calculation_with_gain_one_over_ts_for_plain_integrators(design):
+    # The paper design's integrators are xi' = r - y (G_i = I) with a square invertible
+    # K_xi: -G_i pinv(K_xi G_i) = -pinv(K_xi) = -Ts (1/Ts) pinv(K_xi), the same law.
+    nb = design.plant.base.n_states
+    assert np.array_equal(design.plant.G[nb:], np.eye(design.plant.n_outputs))
+    cond, _ = depth(design, "depth_step", **COND)
+    back, _ = depth(design, "depth_step", Ts=0.1, anti_windup_gain=1 / 0.1, **AW)
+    wound, _ = depth(design, "depth_step", Ts=0.1)
+    np.testing.assert_allclose(cond.x, back.x, rtol=0, atol=1e-8)
+    assert np.max(np.abs(cond.x - wound.x)) > 0.1
+
+
+def test_conditioning_acts_alike_on_the_nonlinear_mares():
+    d = consistent_design()
+    _, wound = depth(d, "depth_step", truth=vehicles.mares(), Ts=0.1)
+    _, z = depth(d, "depth_step", truth=vehicles.mares(), **COND)
+    assert wound["overshoot"] > TARGET_OVERSHOOT
+    assert z["overshoot"] < wound["overshoot"]
+
+
 def test_sweep_with_anti_windup_is_deterministic_and_matches_its_kept_runs(design):
     unc = mares.uncertainty(0.2)
     kw = dict(scenario="depth_step", n_samples=40, seed=3, saturation=mares.thruster_saturation())
@@ -120,6 +176,20 @@ def test_sweep_with_anti_windup_is_deterministic_and_matches_its_kept_runs(desig
     for name in ("overshoot_z", "settling_time_z", "peak_Z"):
         assert flat[name] == a.metrics[name][4], name
     wound = ea.monte_carlo(design, unc, workers=2, **kw)
+    assert np.median(a.metrics["overshoot_z"]) < np.median(wound.metrics["overshoot_z"])
+
+
+def test_sweep_with_conditioning_is_deterministic_and_matches_its_kept_runs(design):
+    unc = mares.uncertainty(0.2)
+    kw = dict(scenario="depth_step", n_samples=24, seed=5, saturation=mares.thruster_saturation())
+    a = ea.monte_carlo(design, unc, workers=1, keep_trajectories=[3], **kw, **COND)
+    b = ea.monte_carlo(design, unc, workers=2, chunk_size=5, **kw, **COND)
+    for k in a.metrics:
+        assert np.array_equal(a.metrics[k], b.metrics[k], equal_nan=True), k
+    flat = a.trajectories[3].metrics().flat()
+    for name in ("overshoot_z", "settling_time_z", "peak_Z"):
+        assert flat[name] == a.metrics[name][3], name
+    wound = ea.monte_carlo(design, unc, workers=2, Ts=0.1, **kw)
     assert np.median(a.metrics["overshoot_z"]) < np.median(wound.metrics["overshoot_z"])
 
 
@@ -162,6 +232,10 @@ def test_bottom_following_with_anti_windup(design):
     free = {k: v for k, v in kw.items() if k != "saturation"}
     a, b = follow(design, bed, **free), follow(design, bed, **free, **AW)
     assert np.array_equal(a.u, b.u) and np.array_equal(a.altitude, b.altitude)
+    wound = follow(design, bed, **kw, Ts=0.1)
+    cond = follow(design, bed, **kw, **COND)
+    assert not cond.metrics.diverged
+    assert cond.metrics.altitude_error_rms < wound.metrics.altitude_error_rms
 
 
 @pytest.mark.parametrize(
@@ -169,7 +243,8 @@ def test_bottom_following_with_anti_windup(design):
     [
         ({"anti_windup": "clamp"}, "anti_windup must be None, 'back_calculation'"),
         ({"anti_windup": True}, "anti_windup must be None, 'back_calculation'"),
-        ({"anti_windup": "conditioning"}, "not implemented yet"),
+        ({"anti_windup": "conditioning"}, "'conditioning' needs a sampled controller: pass Ts="),
+        ({**COND, "anti_windup_gain": 2.0}, "'conditioning' has no gain"),
         ({**AW, "anti_windup_gain": -1.0}, "anti_windup_gain must be finite and >= 0"),
         ({**AW, "anti_windup_gain": float("nan")}, "anti_windup_gain must be finite"),
         ({**AW, "anti_windup_gain": float("inf")}, "anti_windup_gain must be finite"),
@@ -198,14 +273,19 @@ def test_anti_windup_needs_a_scenario_in_a_sweep(design):
 def test_the_core_rejects_bad_anti_windup_without_panicking(design):
     P = design.plant
     args = (P.A, P.B, P.G, P.E, design.K, [[], []], 0.01, 10, [0.0] * P.n_states)
+    bc = "back_calculation"
     with pytest.raises(ea.SimulationError, match="anti-windup gain must be finite"):
-        _core.simulate(*args, anti_windup=(-1.0, 5))
+        _core.simulate(*args, anti_windup=(bc, -1.0, 5))
     with pytest.raises(ea.SimulationError, match="plant states for a controller of 7 states"):
-        _core.simulate(*args, anti_windup=(1.0, 6 + P.n_states))
+        _core.simulate(*args, anti_windup=(bc, 1.0, 6 + P.n_states))
     with pytest.raises(ea.SimulationError, match="the sampled controller measures"):
-        _core.simulate(*args, sampling=(0.1, 0, 5), anti_windup=(1.0, 4))
+        _core.simulate(*args, sampling=(0.1, 0, 5), anti_windup=(bc, 1.0, 4))
+    with pytest.raises(ea.SimulationError, match="conditioning anti-windup needs a sampled"):
+        _core.simulate(*args, anti_windup=("conditioning", 0.0, 5))
+    with pytest.raises(ea.SimulationError, match="anti_windup must be 'back_calculation'"):
+        _core.simulate(*args, anti_windup=("clamp", 1.0, 5))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         truth = ea.vehicle.TruthMapping.of(P, vehicles.mares()).binding()
     with pytest.raises(ea.SimulationError, match="splits 4 plant states but 5 map"):
-        _core.simulate(*args, truth=truth, anti_windup=(1.0, 4))
+        _core.simulate(*args, truth=truth, anti_windup=(bc, 1.0, 4))

@@ -136,7 +136,7 @@ def simulate(
     divergence_limit: float = 1e10,
     truth: tuple[Vehicle, list[float], list[float], list[int]] | None = None,
     sampling: tuple[float, int, int] | None = None,
-    anti_windup: tuple[float, int] | None = None,
+    anti_windup: tuple[str, float, int] | None = None,
 ) -> _Run: ...
 
 _DistSpec = tuple[str, float, float, float, float]
@@ -247,7 +247,7 @@ class SweepPlan:
         seed: int,
         divergence_limit: float = 1e10,
         sampling: tuple[float, int] | None = None,
-        anti_windup: float | None = None,
+        anti_windup: tuple[str, float] | None = None,
     ) -> SweepPlan: ...
     @property
     def parameter_names(self) -> list[str]: ...
@@ -282,7 +282,7 @@ def follow(
     divergence_limit: float = 1e6,
     truth: tuple[Vehicle, list[float], list[float], list[int]] | None = None,
     sampling: tuple[float, int, int] | None = None,
-    anti_windup: tuple[float, int] | None = None,
+    anti_windup: tuple[str, float, int] | None = None,
 ) -> _FollowRun: ...
 
 @final

@@ -720,10 +720,11 @@ def follow(
         :func:`mares_ea.simulate`.
     anti_windup : {None, "back_calculation", "conditioning"}, optional
         Anti-windup of the integrators while the saturation clips the command, as in
-        :func:`mares_ea.simulate` (continuous or sampled, linear plant or ``truth``).
+        :func:`mares_ea.simulate` (continuous or sampled, linear plant or ``truth``;
+        ``"conditioning"`` needs ``Ts``).
     anti_windup_gain : float, optional
         The back-calculation gain ``Kb`` (1/s, >= 0; default
-        :data:`mares_ea.simulate.ANTI_WINDUP_GAIN`). Needs ``anti_windup``.
+        :data:`mares_ea.simulate.ANTI_WINDUP_GAIN`). Needs ``anti_windup="back_calculation"``.
 
     Returns
     -------
@@ -781,7 +782,9 @@ def follow(
     )
     bounds, allocation, lag_v = saturation_args(saturation, lag, plant.n_inputs)
     sampling = sampling_args(Ts, delay, scenario.dt, plant, BottomFollowingError)
-    aw = anti_windup_args(anti_windup, anti_windup_gain, plant, BottomFollowingError)
+    aw = anti_windup_args(
+        anti_windup, anti_windup_gain, plant, sampling is not None, BottomFollowingError
+    )
     bed, alt, est, gui, channels, timing = scenario.core_args(plant)
     raw = _core.follow(
         plant.A,

@@ -638,10 +638,10 @@ def monte_carlo(
     anti_windup : {None, "back_calculation", "conditioning"}, optional
         Anti-windup of every sample's integrators while its saturation clips the command,
         as in :func:`~mares_ea.simulate` (with its own ``K``, so a redesign gets its own
-        correction). Needs a scenario.
+        correction). Needs a scenario (``"conditioning"``: also ``Ts``).
     anti_windup_gain : float, optional
         The back-calculation gain ``Kb`` (1/s, >= 0; default
-        :data:`mares_ea.simulate.ANTI_WINDUP_GAIN`). Needs ``anti_windup``.
+        :data:`mares_ea.simulate.ANTI_WINDUP_GAIN`). Needs ``anti_windup="back_calculation"``.
 
     Returns
     -------
@@ -733,7 +733,7 @@ def monte_carlo(
     if (Ts is not None or delay) and sc is None:
         raise SweepError("Ts and delay need a scenario to simulate")
     sampling = None if sc is None else sampling_args(Ts, delay, sc.dt, plant, SweepError)
-    aw = anti_windup_args(anti_windup, anti_windup_gain, plant, SweepError)
+    aw = anti_windup_args(anti_windup, anti_windup_gain, plant, sampling is not None, SweepError)
     if aw is not None and sc is None:
         raise SweepError("anti_windup needs a scenario to simulate")
     if mode == "fixed":
@@ -776,7 +776,7 @@ def monte_carlo(
         "seed": int(seed),
         "divergence_limit": float(divergence_limit),
         "sampling": None if sampling is None else sampling[:2],
-        "anti_windup": None if aw is None else aw[0],
+        "anti_windup": None if aw is None else aw[:2],
     }
     plan = _plan(spec)  # validates before any work starts
     width = len(plan.columns)
@@ -870,8 +870,8 @@ def _resimulate(
 ):
     """Sample ``i``, whose plant is ``base`` (on a truth model its linearisation, and
     ``truth`` its vehicle and operating point), flown again with its recording
-    (``sampling``: the sweep's ``(Ts, delay, measured)``; ``aw``: its back-calculation
-    ``(gain, measured)``)."""
+    (``sampling``: the sweep's ``(Ts, delay, measured)``; ``aw``: its anti-windup
+    ``(law, gain, measured)``)."""
     plant = design.plant.with_matrices(base.A, base.B)
     K = design.K if mode == "fixed" else design.redesign(plant).K
     limits = plan.sample_saturation(i)
@@ -892,8 +892,8 @@ def _resimulate(
         trim=None if truth is None else truth[1],
         Ts=None if sampling is None else sampling[0],
         delay=0 if sampling is None else sampling[1],
-        anti_windup=None if aw is None else "back_calculation",
-        anti_windup_gain=None if aw is None else aw[0],
+        anti_windup=None if aw is None else aw[0],
+        anti_windup_gain=aw[1] if aw is not None and aw[0] == "back_calculation" else None,
     )
 
 

@@ -400,10 +400,12 @@ def anti_windup_args(
     anti_windup: str | None,
     gain: float | None,
     plant: LinearPlant,
+    sampled: bool,
     error: type[ValueError] = SimulationError,
-) -> tuple[float, int] | None:
-    """Core arguments ``(gain, plant states)`` of back-calculation anti-windup on ``plant``,
-    or None without anti-windup; bad values raise ``error``."""
+) -> tuple[str, float, int] | None:
+    """Core arguments ``(law, back-calculation gain, plant states)`` of anti-windup on
+    ``plant`` (``sampled``: whether the controller has a period ``Ts``), or None without
+    anti-windup; bad values raise ``error``."""
     if anti_windup is None:
         if gain is not None:
             raise error(
@@ -414,11 +416,21 @@ def anti_windup_args(
         raise error(
             f"anti_windup must be None, 'back_calculation' or 'conditioning', got {anti_windup!r}"
         )
+    measured = plant.n_states if plant.base is None else plant.base.n_states
     if anti_windup == "conditioning":
-        raise error(
-            "anti_windup='conditioning' (realisable reference) is not implemented yet; "
-            "use 'back_calculation'"
-        )
+        if gain is not None:
+            raise error(
+                "anti_windup='conditioning' has no gain (its correction is exact per sample); "
+                "drop anti_windup_gain or use anti_windup='back_calculation'"
+            )
+        if not sampled:
+            raise error(
+                "anti_windup='conditioning' needs a sampled controller: pass Ts= (the "
+                "reference has no direct feedthrough to the command, so the realisable "
+                "reference exists only per sample); a continuous controller can use "
+                "anti_windup='back_calculation'"
+            )
+        return "conditioning", 0.0, measured
     if gain is None:
         kb = float(ANTI_WINDUP_GAIN)
     else:
@@ -427,8 +439,7 @@ def anti_windup_args(
         kb = to_float(gain, "anti_windup_gain", error)
         if not (math.isfinite(kb) and kb >= 0):
             raise error(f"anti_windup_gain must be finite and >= 0 (1/s), got {gain!r}")
-    measured = plant.n_states if plant.base is None else plant.base.n_states
-    return kb, measured
+    return "back_calculation", kb, measured
 
 
 def simulate(
@@ -513,12 +524,21 @@ def simulate(
         zero whenever nothing is clipped, so a run without saturation (or that never
         saturates) is the same as without anti-windup, bit for bit; it is allowed there. A
         sampled controller applies it at each sample by the forward Euler of its
-        integrators. ``"conditioning"`` is not implemented yet (raises).
+        integrators. ``"conditioning"`` (needs ``Ts``; no gain) uses the realisable
+        reference: the reference has no direct feedthrough to the command, so the first
+        Markov parameter from ``r`` to ``u``, ``-K_xi G_i Ts``, takes its place; at each
+        sample the integrators move by ``-G_i pinv(K_xi G_i) (u_sat - u_cmd)``, so that
+        (with ``K_xi G_i`` invertible) they command exactly what is applied, and the
+        period's update continues from them. It moves the integrators only along ``G_i``,
+        the way the reference enters; for the usual integrators (``G_i = I``) it equals
+        sampled back-calculation with ``Kb = 1 / Ts`` (up to rounding). A recording shows
+        a period's integrators before its sample's correction. Continuous conditioning is
+        not defined (its limit is back-calculation with infinite gain) and raises.
     anti_windup_gain : float, optional
         ``Kb`` (1/s, >= 0; default :data:`ANTI_WINDUP_GAIN` = 2: a 0.5 s tracking time
         constant, of the order of the paper design's slowest eigenvalue, -1.5 1/s; the
         fastest settling of the 10 N depth step among 1, 2, 5 and 20). Needs
-        ``anti_windup``.
+        ``anti_windup="back_calculation"``.
 
     Returns
     -------
@@ -531,8 +551,8 @@ def simulate(
         that exclude 0; with ``truth``, a plant state or input the vehicle does not have;
         a ``trim`` without ``truth``; ``Ts <= 0``, ``dt`` not dividing ``Ts`` (to 1e-9
         relative), a negative or non-integer ``delay``, or a delay without ``Ts``; an
-        unknown or unimplemented ``anti_windup``, a negative or non-finite
-        ``anti_windup_gain``, or a gain without ``anti_windup``.
+        unknown ``anti_windup``, a negative or non-finite ``anti_windup_gain``, a gain
+        without back-calculation, or conditioning without ``Ts``.
 
     Examples
     --------
@@ -584,7 +604,7 @@ def simulate(
     _warn_outside_run(refs, plant.output_names, n_steps * dt, dt)
     bounds, allocation, lag_v = saturation_args(saturation, lag, m)
     sampling = sampling_args(Ts, delay, float(dt), plant)
-    aw = anti_windup_args(anti_windup, anti_windup_gain, plant)
+    aw = anti_windup_args(anti_windup, anti_windup_gain, plant, sampling is not None)
     on_truth = TruthMapping.of(plant, truth, trim)
     raw = _core.simulate(
         plant.A,

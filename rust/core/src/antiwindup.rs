@@ -37,10 +37,12 @@
 //! corrected integrators command exactly what was applied (a deadbeat correction, least
 //! squares when `m != p`, zero when nothing is clipped). Unlike back-calculation it has no
 //! gain and moves the integrators only along `G_i`, the way the reference enters. For the
-//! usual integrators (`xi' = r - y`, `G_i = I`, integrators absent from the rates) with a
-//! square invertible `K_xi` it is back-calculation with `Kb = 1 / Ts` (up to rounding):
-//! both give `c_k = -K_xi^-1 (u_sat,k - u_cmd,k)`. They differ for integrators the
-//! reference does not drive (a second integrator of the error) or when `m != p`.
+//! usual integrators (`xi' = r - y`: `G_i = I`, integrators absent from their own rates) it
+//! is back-calculation with `Kb = 1 / Ts` for any `m` (up to rounding): both move the
+//! integrators by `-pinv(K_xi) (u_sat,k - u_cmd,k)` at sample `k`. They differ when the
+//! reference does not drive every integrator alike (`G_i != I`, e.g. a second integrator
+//! of the error), and when integrators enter the rates (conditioning's update continues
+//! from the corrected state).
 //!
 //! A continuous controller has no realisable reference: the correction is a one-period
 //! deadbeat, its continuous limit is back-calculation with infinite gain (an algebraic
