@@ -157,12 +157,21 @@ def test_conditioning_is_back_calculation_with_gain_one_over_ts_for_plain_integr
     assert np.max(np.abs(cond.x - wound.x)) > 0.1
 
 
-def test_conditioning_acts_alike_on_the_nonlinear_mares():
+@pytest.mark.parametrize("name", ["depth_step", "slope"])
+def test_conditioning_meets_the_targets_on_the_linear_model(design, name):
+    _, wound = depth(design, name, Ts=COND["Ts"])
+    tr, z = depth(design, name, **COND)
+    assert wound["overshoot"] > TARGET_OVERSHOOT and not wound["settling_time"] < TARGET_SETTLING
+    assert z["overshoot"] <= TARGET_OVERSHOOT and z["settling_time"] <= TARGET_SETTLING
+    assert np.any(tr.u != tr.u_commanded)
+
+
+def test_conditioning_meets_the_depth_step_targets_on_the_nonlinear_mares():
     d = consistent_design()
-    _, wound = depth(d, "depth_step", truth=vehicles.mares(), Ts=0.1)
+    _, wound = depth(d, "depth_step", truth=vehicles.mares(), Ts=COND["Ts"])
     _, z = depth(d, "depth_step", truth=vehicles.mares(), **COND)
     assert wound["overshoot"] > TARGET_OVERSHOOT
-    assert z["overshoot"] < wound["overshoot"]
+    assert z["overshoot"] <= TARGET_OVERSHOOT and z["settling_time"] <= TARGET_SETTLING
 
 
 def test_sweep_with_anti_windup_is_deterministic_and_matches_its_kept_runs(design):
