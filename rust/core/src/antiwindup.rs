@@ -1,6 +1,8 @@
-//! Anti-windup by back-calculation or conditioning. Back-calculation: while the saturation (box or per-actuator allocation)
-//! changes the command, the integrators are driven back towards the state that would have
-//! commanded what is applied.
+//! Anti-windup by back-calculation or conditioning.
+//!
+//! Back-calculation: while the saturation (box or per-actuator allocation) changes the
+//! command, the integrators are driven back towards the state that would have commanded what
+//! is applied.
 //!
 //! With `u_cmd = u0 - K_x x - K_xi xi`, moving the integrators by `d` moves the command by
 //! `-K_xi d`. The integrator change that best (least squares) turns `u_cmd` into
