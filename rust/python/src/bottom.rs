@@ -97,6 +97,8 @@ pub fn guidance(d: &Bound<'_, PyDict>) -> PyResult<GuidanceConfig> {
         max_depth_rate: item(d, "max_depth_rate")?,
         time_constant: item(d, "time_constant")?,
         rate: item(d, "rate")?,
+        max_pitch_acceleration: item(d, "max_pitch_acceleration")?,
+        max_depth_acceleration: item(d, "max_depth_acceleration")?,
     })
 }
 

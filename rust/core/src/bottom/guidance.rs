@@ -5,7 +5,10 @@
 //! altitude; pitch = the estimated slope angle `atan(-dh/dx)`, positive nose up (NED: positive
 //! for a rising bottom, as in the paper's slope scenario), limited to `max_pitch`. Each target
 //! passes through a first-order reference model (`time_constant`) and a rate limit, so the
-//! controller never sees a step. Safety: when the estimated altitude falls below
+//! controller never sees a step; optional acceleration limits make the shaping second order
+//! (the reference's rate then changes by at most `max_*_acceleration * period` per update and
+//! brakes in time to stop at the target), so that a commanded slope change asks the thrusters
+//! for a bounded force instead of a rate step. Safety: when the estimated altitude falls below
 //! `min_altitude` or the bottom is lost, the depth reference climbs at the rate limit and the
 //! pitch reference levels, until the altitude is back above halfway between the minimum and
 //! the desired altitude.
@@ -29,10 +32,15 @@ pub struct GuidanceConfig {
     pub time_constant: f64,
     /// Update rate (Hz).
     pub rate: f64,
+    /// Acceleration limits of the pitch (rad/s^2) and depth (m/s^2) references;
+    /// `f64::INFINITY` (the default) leaves the rate free to jump, as without shaping.
+    pub max_pitch_acceleration: f64,
+    pub max_depth_acceleration: f64,
 }
 
 impl Default for GuidanceConfig {
-    /// 2 m altitude, 1 m minimum, no look-ahead, +/-30 degrees at 10 deg/s, 0.5 m/s, 1 s, 10 Hz.
+    /// 2 m altitude, 1 m minimum, no look-ahead, +/-30 degrees at 10 deg/s, 0.5 m/s, 1 s, 10 Hz,
+    /// no acceleration limits.
     fn default() -> Self {
         Self {
             altitude: 2.0,
@@ -43,11 +51,14 @@ impl Default for GuidanceConfig {
             max_depth_rate: 0.5,
             time_constant: 1.0,
             rate: 10.0,
+            max_pitch_acceleration: f64::INFINITY,
+            max_depth_acceleration: f64::INFINITY,
         }
     }
 }
 
 impl GuidanceConfig {
+    /// Check every field's range; the message names the field and its unit.
     pub fn validate(&self) -> Result<(), CoreError> {
         let bad = |m: String| Err(CoreError::bottom(m));
         if !(self.min_altitude.is_finite() && self.min_altitude >= 0.0) {
@@ -83,6 +94,17 @@ impl GuidanceConfig {
                 return bad(format!("guidance {name} must be positive, got {v}"));
             }
         }
+        for (name, v) in [
+            ("max_pitch_acceleration", self.max_pitch_acceleration),
+            ("max_depth_acceleration", self.max_depth_acceleration),
+        ] {
+            // NaN fails too; infinity is the documented "no limit".
+            if !(v > 0.0) {
+                return bad(format!(
+                    "guidance {name} must be positive (inf for no limit), got {v}"
+                ));
+            }
+        }
         if !(self.time_constant.is_finite() && self.time_constant >= 0.0) {
             return bad(format!(
                 "time_constant must be >= 0 s, got {}",
@@ -104,12 +126,39 @@ pub struct BottomView {
     pub lost: bool,
 }
 
+/// The depth and pitch references and the safety state, updated by [`Self::update`].
 #[derive(Clone, Debug)]
 pub struct ReferenceGenerator {
     cfg: GuidanceConfig,
     depth: f64,
     pitch: f64,
+    /// Rates (m/s, rad/s) of the last update, which an acceleration limit starts from.
+    depth_rate: f64,
+    pitch_rate: f64,
     safety: bool,
+}
+
+/// One shaped update of a reference `value` by `wanted` (the first-order model's step, already
+/// rate limited), from the previous rate `rate` (units/s), with the acceleration limit `accel`
+/// over `period`, `distance` (>= 0, may be infinite) away from its target. Returns the new value.
+fn shape(value: f64, wanted: f64, distance: f64, rate: f64, accel: f64, period: f64) -> f64 {
+    if !accel.is_finite() {
+        return value + wanted;
+    }
+    // Brake so that the rate, falling by `dv = accel * period` per update, stops exactly at the
+    // target: from the rate (n + f) dv (integer n, 0 <= f < 1) the updates until rest cover
+    // at least period * dv * (n (n + 1) / 2 + (n + 1) f), and flying at the largest rate whose
+    // cover fits `distance` leaves the distance of the rate one `dv` lower, so it stays exact.
+    let dv = accel * period;
+    let brake = if distance.is_finite() {
+        let e = distance / (dv * period);
+        let n = ((1.0 + 8.0 * e).sqrt() * 0.5 - 0.5).floor();
+        (n + (e - 0.5 * n * (n + 1.0)) / (n + 1.0)) * dv
+    } else {
+        f64::INFINITY
+    };
+    let target_rate = (wanted / period).clamp(-brake, brake);
+    value + (rate + (target_rate - rate).clamp(-dv, dv)) * period
 }
 
 impl ReferenceGenerator {
@@ -119,6 +168,8 @@ impl ReferenceGenerator {
             cfg,
             depth,
             pitch: 0.0,
+            depth_rate: 0.0,
+            pitch_rate: 0.0,
             safety: false,
         }
     }
@@ -145,28 +196,55 @@ impl ReferenceGenerator {
         } else {
             1.0
         };
-        let follow = |value: f64, target: f64, rate: f64| {
-            let step = rate * period;
-            let wanted = if target.is_finite() {
-                (target - value) * blend
+        let follow = |value: f64, target: f64, max_rate: f64, rate: f64, accel: f64| {
+            let step = max_rate * period;
+            let (wanted, distance) = if target.is_finite() {
+                ((target - value) * blend, (target - value).abs())
             } else {
-                -step
+                (-step, f64::INFINITY)
             };
-            value + wanted.clamp(-step, step)
+            shape(
+                value,
+                wanted.clamp(-step, step),
+                distance,
+                rate,
+                accel,
+                period,
+            )
         };
+        let (depth, pitch) = (self.depth, self.pitch);
         // The surface bounds the depth reference.
-        self.depth = follow(self.depth, depth_target, c.max_depth_rate).max(0.0);
-        self.pitch = follow(self.pitch, pitch_target, c.max_pitch_rate);
+        self.depth = follow(
+            depth,
+            depth_target,
+            c.max_depth_rate,
+            self.depth_rate,
+            c.max_depth_acceleration,
+        )
+        .max(0.0);
+        self.pitch = follow(
+            pitch,
+            pitch_target,
+            c.max_pitch_rate,
+            self.pitch_rate,
+            c.max_pitch_acceleration,
+        );
+        // The realised rates (the surface may have stopped the depth) seed the next update.
+        self.depth_rate = (self.depth - depth) / period;
+        self.pitch_rate = (self.pitch - pitch) / period;
     }
 
+    /// Depth reference (m, positive down).
     pub fn depth(&self) -> f64 {
         self.depth
     }
 
+    /// Pitch reference (rad, positive nose up).
     pub fn pitch(&self) -> f64 {
         self.pitch
     }
 
+    /// Whether the safety climb is active.
     pub fn safety(&self) -> bool {
         self.safety
     }
@@ -221,5 +299,43 @@ mod tests {
         }
         assert!((g.depth() - 8.0).abs() < 1e-9);
         assert!((g.pitch() - cfg.max_pitch).abs() < 1e-9);
+    }
+
+    #[test]
+    fn acceleration_limits_bound_the_rate_changes_and_stop_at_the_target() {
+        let cfg = GuidanceConfig {
+            max_depth_acceleration: 0.05,
+            max_pitch_acceleration: 0.1,
+            time_constant: 0.0,
+            ..GuidanceConfig::default()
+        };
+        let steep = BottomView {
+            depth_ahead: 10.0,
+            slope: -1.0,
+            altitude: 10.0,
+            lost: false,
+        };
+        let mut g = ReferenceGenerator::new(cfg.clone(), 18.0);
+        let (mut dr, mut pr) = (0.0, 0.0);
+        let (mut peak_dr, mut peak_pr) = (0.0f64, 0.0f64);
+        for _ in 0..2000 {
+            let (d, p) = (g.depth(), g.pitch());
+            g.update(0.1, &steep);
+            let (ndr, npr) = ((g.depth() - d) / 0.1, (g.pitch() - p) / 0.1);
+            assert!((ndr - dr).abs() <= cfg.max_depth_acceleration * 0.1 + 1e-12);
+            assert!((npr - pr).abs() <= cfg.max_pitch_acceleration * 0.1 + 1e-12);
+            assert!(ndr.abs() <= cfg.max_depth_rate + 1e-12);
+            assert!(npr.abs() <= cfg.max_pitch_rate + 1e-12);
+            // Without the first-order model only the braking keeps the references short of
+            // their targets.
+            assert!(g.depth() >= 8.0 - 1e-9 && g.pitch() <= cfg.max_pitch + 1e-9);
+            (peak_dr, peak_pr) = (peak_dr.max(ndr.abs()), peak_pr.max(npr.abs()));
+            (dr, pr) = (ndr, npr);
+        }
+        assert!((g.depth() - 8.0).abs() < 1e-9);
+        assert!((g.pitch() - cfg.max_pitch).abs() < 1e-9);
+        // Long moves reach the rate limit.
+        assert!((peak_dr - cfg.max_depth_rate).abs() < 1e-9);
+        assert!((peak_pr - cfg.max_pitch_rate).abs() < 1e-9);
     }
 }
