@@ -408,3 +408,112 @@ def test_samples_that_cannot_fly_are_left_out(design):
     assert (r.metrics["valid"][u0 <= 0] == 0).all()
     usable = r.usable()
     assert usable.any() and np.isfinite(r.metrics["hit_bottom"][usable]).all()
+
+
+def _updates(r, gen):
+    """The references, their rates and accelerations at the generator's updates."""
+    k = round(1.0 / (gen.rate * float(r.t[1] - r.t[0])))
+    t = r.t[::k]
+    out = []
+    for ref in (r.depth_reference[::k], r.pitch_reference[::k]):
+        rate = np.diff(ref) / np.diff(t)
+        out.append((rate, np.diff(rate) / np.diff(t[1:])))
+    return out
+
+
+def test_shaped_references_respect_their_rate_and_acceleration_limits():
+    from mares_ea import report
+
+    d = report.consistent_design()
+    sat = mares.thruster_saturation()
+    shaped = ReferenceGenerator.from_limits(d.plant, sat, margin=0.9)
+    runs = {
+        g: follow(d, Seabed.slope(15.0), altitude=2.0, duration=40.0, saturation=sat, guidance=g)
+        for g in (shaped, ReferenceGenerator())
+    }
+    (zr, za), (pr, pa) = _updates(runs[shaped], shaped)
+    tol = 1e-9
+    assert np.abs(zr).max() <= shaped.max_depth_rate + tol
+    assert np.abs(za).max() <= shaped.max_depth_acceleration * (1 + tol)
+    assert np.abs(pr).max() <= math.radians(shaped.max_pitch_rate_deg) + tol
+    assert np.abs(pa).max() <= math.radians(shaped.max_pitch_acceleration_deg) * (1 + tol)
+    # The limits bind on this run: unshaped, the same slope change is sharper.
+    (_, za0), (_, pa0) = _updates(runs[ReferenceGenerator()], shaped)
+    assert np.abs(za0).max() > shaped.max_depth_acceleration
+    assert np.abs(pa0).max() > math.radians(shaped.max_pitch_acceleration_deg)
+
+
+def test_acceleration_limits_that_never_bind_change_nothing(design):
+    loose = ReferenceGenerator(max_depth_acceleration=1e9, max_pitch_acceleration_deg=1e9)
+    runs = [
+        follow(design, Seabed.slope(15.0), altitude=2.0, duration=30.0, guidance=g)
+        for g in (ReferenceGenerator(), loose)
+    ]
+    for name in ("depth_reference", "pitch_reference", "depth", "pitch"):
+        assert np.allclose(getattr(runs[0], name), getattr(runs[1], name), rtol=0, atol=1e-9)
+    assert np.allclose(runs[0].u, runs[1].u, rtol=0, atol=1e-6)
+
+
+def test_derived_limits_scale_with_the_force_limits():
+    from mares_ea.simulate import Saturation
+
+    plant = mares.paper_plant()
+    fields = ("max_depth_rate", "max_depth_acceleration")
+    fields += ("max_pitch_rate_deg", "max_pitch_acceleration_deg")
+    one, two = (
+        ReferenceGenerator.from_limits(plant, mares.thruster_saturation(f)) for f in (10.0, 20.0)
+    )
+    half = ReferenceGenerator.from_limits(plant, mares.thruster_saturation(10.0), margin=0.25)
+    for f in fields:
+        assert getattr(two, f) == pytest.approx(2 * getattr(one, f), rel=1e-12)
+        assert getattr(half, f) == pytest.approx(0.5 * getattr(one, f), rel=1e-12)
+    # The vertical acceleration bound is margin * Z / (m - Z_wdot) = margin * B[w, Z] * Z.
+    box = Saturation.symmetric([50.0, 7.0, 3.0])
+    g = ReferenceGenerator.from_limits(plant, box, margin=0.5, look_ahead=2.0)
+    w, q = plant.index("w"), plant.index("q")
+    assert g.max_depth_acceleration == pytest.approx(0.5 * plant.B[w, 1] * 7.0, rel=1e-12)
+    assert math.radians(g.max_pitch_acceleration_deg) == pytest.approx(
+        0.5 * plant.B[q, 2] * 3.0, rel=1e-12
+    )
+    assert g.look_ahead == 2.0
+    # Thrusters: the largest Z with zero M is both vertical thrusters at their limit.
+    alloc = ReferenceGenerator.from_limits(plant, mares.thruster_saturation(10.0), margin=0.5)
+    assert alloc.max_depth_acceleration == pytest.approx(0.5 * plant.B[w, 1] * 20.0, rel=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"margin": 0.0}, "margin"),
+        ({"margin": 1.5}, "margin"),
+        ({"margin": float("nan")}, "margin"),
+        ({"speed": 0.0}, "speed"),
+        ({"max_depth_rate": 0.3}, "derived"),
+        ({"saturation": None}, "Saturation"),
+        ({"plant": "mares"}, "LinearPlant"),
+        ({"saturation": "short"}, "inputs"),
+        ({"plant": "no_w"}, "'w'"),
+        ({"min_altitude": -1.0}, "min_altitude"),
+    ],
+)
+def test_bad_shaping_inputs_are_typed_errors(kwargs, match):
+    from mares_ea import LinearPlant
+    from mares_ea.simulate import Saturation
+
+    plant = mares.paper_plant()
+    args = {"plant": plant, "saturation": mares.thruster_saturation()}
+    named = {
+        "short": Saturation.symmetric([1.0, 1.0]),
+        "mares": "mares",
+        "no_w": LinearPlant(plant.A, plant.B, ["u", "heave", "q", "theta", "z", "a", "b"]),
+    }
+    args.update({k: named.get(v, v) if isinstance(v, str) else v for k, v in kwargs.items()})
+    with pytest.raises(BottomFollowingError, match=match):
+        ReferenceGenerator.from_limits(**args)
+
+
+@pytest.mark.parametrize("value", [0.0, -1.0, float("nan")])
+def test_bad_acceleration_limits_are_typed_errors(value):
+    for name in ("max_depth_acceleration", "max_pitch_acceleration_deg"):
+        with pytest.raises(BottomFollowingError, match="acceleration"):
+            ReferenceGenerator(**{name: value})

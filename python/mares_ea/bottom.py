@@ -353,6 +353,12 @@ class BottomEstimator:
 class ReferenceGenerator:
     """Depth and pitch references from the bottom estimate.
 
+    Each reference moves toward its target through a first-order model, a rate limit and,
+    if set, an acceleration limit (second-order shaping: the reference's rate changes by at
+    most ``acceleration / rate`` per update and brakes in time to stop exactly at a fixed
+    target). The limits hold at every update, except where the surface stops the depth
+    reference. :meth:`from_limits` derives the limits from the vehicle's force limits.
+
     Parameters
     ----------
     min_altitude : float
@@ -368,6 +374,29 @@ class ReferenceGenerator:
         First-order reference model (s) smoothing both references; 0 disables it.
     rate : float
         Update rate (Hz), at most the simulation rate.
+    max_pitch_acceleration_deg : float
+        Pitch reference acceleration limit (degrees/s^2); ``inf`` (default): none.
+    max_depth_acceleration : float
+        Depth reference acceleration limit (m/s^2), also on the safety climb; ``inf``
+        (default): none.
+
+    Raises
+    ------
+    BottomFollowingError
+        A limit that is not positive (the acceleration limits may be ``inf``), a negative
+        ``look_ahead`` or ``time_constant``, ``max_pitch_deg`` outside (0, 90).
+
+    Examples
+    --------
+    >>> from mares_ea.bottom import ReferenceGenerator
+    >>> ReferenceGenerator(max_depth_acceleration=0.1).max_depth_acceleration
+    0.1
+    >>> from mares_ea import BottomFollowingError
+    >>> try:
+    ...     ReferenceGenerator(max_depth_acceleration=0.0)
+    ... except BottomFollowingError as e:
+    ...     print(e)
+    guidance max_depth_acceleration must be positive (inf for no limit), got 0
     """
 
     min_altitude: float = 1.0
@@ -377,6 +406,8 @@ class ReferenceGenerator:
     max_depth_rate: float = 0.5
     time_constant: float = 1.0
     rate: float = 10.0
+    max_pitch_acceleration_deg: float = math.inf
+    max_depth_acceleration: float = math.inf
 
     def __post_init__(self) -> None:
         _core.check_config("guidance", self._config(_real(self.min_altitude, "min_altitude") + 1))
@@ -391,7 +422,185 @@ class ReferenceGenerator:
             "max_depth_rate": _real(self.max_depth_rate, "max_depth_rate"),
             "time_constant": _real(self.time_constant, "time_constant"),
             "rate": _real(self.rate, "rate"),
+            "max_pitch_acceleration": math.radians(
+                _real(self.max_pitch_acceleration_deg, "max_pitch_acceleration_deg")
+            ),
+            "max_depth_acceleration": _real(self.max_depth_acceleration, "max_depth_acceleration"),
         }
+
+    @classmethod
+    def from_limits(
+        cls,
+        plant: LinearPlant,
+        saturation: Saturation,
+        *,
+        margin: float = 0.5,
+        speed: float = 1.0,
+        **fields: Any,
+    ) -> ReferenceGenerator:
+        """A generator whose rate and acceleration limits keep the forces they ask for within
+        ``margin`` of what ``saturation`` lets the actuators realise.
+
+        Every limit is a generalised force ``tau`` the linear ``plant`` needs for a unit of
+        the manoeuvre, scaled to the largest multiple ``s tau`` the saturation passes
+        unclipped (its *reach*), times ``margin``. With ``B_d`` the rows of ``B`` of the
+        dynamic states (those the inputs drive: ``u, w, q`` for MARES; ``B_d`` is the inverse
+        of the mass and inertia matrix including added mass), a state ``x`` held with state
+        derivative ``d`` needs ``tau = B_d^-1 (d - A_d x)``:
+
+        * depth acceleration: ``d = e_w`` at rest, i.e. the heave force of a vertical
+          acceleration, ``Z / (m - Z_wdot)`` for a decoupled mass matrix, times the depth
+          row's ``dz'/dw``;
+        * pitch acceleration: ``d = e_q``, the moment ``M / (I_yy - M_qdot)``, times
+          ``dtheta'/dq``;
+        * pitch rate: a steady pitch rate ``q`` (``d = 0``), whose force is the pitch
+          damping's;
+        * depth rate: the steady state of a depth ramp ``z' = v`` with the pitch following
+          the slope, ``theta = -v / speed`` (the generator's ``atan(-dh/dx)``, small angle)
+          and ``w`` from the depth row: the heave force holding that attitude and the moment
+          of its restoring terms. It is a bound on the steady state only: the acceleration
+          limits are what keeps the transient of a slope change within the margin. A depth
+          rate below ``speed * tan(slope)`` cannot follow that slope: the vehicle falls
+          behind it and the safety climb (at the same rate) may not save it, so check the
+          derived ``max_depth_rate`` against the terrain (a larger ``margin``, or
+          ``dataclasses.replace``).
+
+        The reach of a direction ``tau``: with :meth:`Saturation.box` the smallest
+        ``bound_i / |tau_i|``; with :meth:`Saturation.actuators` the simulation's
+        minimum-norm allocation ``f = P^+ tau``, so ``1 / max_i |f_i| / limit_i`` (for MARES
+        the largest ``Z`` with zero ``M`` is both vertical thrusters at their limit, and the
+        largest ``M`` with zero ``Z`` is ``2 l_v`` times the limit). Both signs count, so
+        the smaller applies. The trim forces of a nonlinear vehicle (buoyancy, the surge
+        thrust) also use the actuators: leave room for them in ``margin``. A limit the
+        saturation does not bound (a force no actuator limits) keeps its default.
+
+        Parameters
+        ----------
+        plant : LinearPlant
+            The model the limits are computed on (e.g. ``design.plant``), with states
+            ``w``, ``q``, ``theta`` and ``z``, and as many driven states as inputs.
+        saturation : Saturation
+            The actuator limits, e.g. :func:`mares_ea.mares.thruster_saturation`.
+        margin : float, default 0.5
+            Fraction of the reach (0, 1] a limit may ask for.
+        speed : float, default 1.0
+            Forward speed ``u0`` (m/s) that turns a depth rate into a slope angle.
+        **fields
+            The other :class:`ReferenceGenerator` fields (``look_ahead``, ...).
+
+        Returns
+        -------
+        ReferenceGenerator
+            With ``max_depth_rate``, ``max_depth_acceleration``, ``max_pitch_rate_deg`` and
+            ``max_pitch_acceleration_deg`` derived.
+
+        Raises
+        ------
+        BottomFollowingError
+            A plant without the states named above or whose driven rows of ``B`` are not
+            square and invertible, a saturation of another length or type, ``margin``
+            outside (0, 1], a non-positive ``speed``, or a derived field also passed in
+            ``fields``.
+
+        Examples
+        --------
+        The paper's MARES with its 10 N thrusters:
+
+        >>> from mares_ea import mares
+        >>> from mares_ea.bottom import ReferenceGenerator
+        >>> g = ReferenceGenerator.from_limits(mares.paper_plant(), mares.thruster_saturation())
+        >>> round(g.max_depth_acceleration, 4), round(g.max_pitch_acceleration_deg, 2)
+        (0.1606, 38.6)
+        >>> twice = ReferenceGenerator.from_limits(mares.paper_plant(),
+        ...                                        mares.thruster_saturation(20.0))
+        >>> bool(abs(twice.max_depth_acceleration - 2 * g.max_depth_acceleration) < 1e-12)
+        True
+        """
+        from .plant import LinearPlant
+        from .simulate import Saturation
+
+        if not isinstance(plant, LinearPlant):
+            raise BottomFollowingError(
+                f"plant must be a LinearPlant (e.g. design.plant), got {type(plant).__name__}"
+            )
+        if not isinstance(saturation, Saturation):
+            raise BottomFollowingError(
+                "saturation must be a Saturation (e.g. mares.thruster_saturation()), got "
+                f"{type(saturation).__name__}"
+            )
+        margin = _real(margin, "margin")
+        if not 0 < margin <= 1:
+            raise BottomFollowingError(f"margin must be in (0, 1], got {margin!r}")
+        speed = _real(speed, "speed")
+        if not (math.isfinite(speed) and speed > 0):
+            raise BottomFollowingError(f"speed must be positive and finite (m/s), got {speed!r}")
+        derived = {
+            "max_depth_rate",
+            "max_depth_acceleration",
+            "max_pitch_rate_deg",
+            "max_pitch_acceleration_deg",
+        }
+        if clash := sorted(derived & set(fields)):
+            raise BottomFollowingError(
+                f"{', '.join(clash)} are derived by from_limits; construct ReferenceGenerator "
+                "directly to set them, or change margin"
+            )
+        w, q, theta, z = (_index(plant.state_names, n, "state") for n in ("w", "q", "theta", "z"))
+        A, B = plant.A, plant.B
+        driven = np.flatnonzero(np.any(B != 0, axis=1))
+        Bd = B[driven]
+        if Bd.shape[0] != Bd.shape[1] or not np.linalg.cond(Bd) < 1e12:
+            raise BottomFollowingError(
+                f"the plant's inputs drive the states {[plant.state_names[i] for i in driven]}: "
+                "from_limits needs as many driven states as inputs and an invertible B on them"
+            )
+        n = plant.n_states
+
+        def force(held: dict[int, float], rate_of: int | None) -> NDArray[np.float64]:
+            x = np.zeros(n)
+            for i, v in held.items():
+                x[i] = v
+            d = np.zeros(n)
+            if rate_of is not None:
+                d[rate_of] = 1.0
+            return np.asarray(np.linalg.solve(Bd, d[driven] - A[driven] @ x))
+
+        reach = _reach(saturation, plant.n_inputs)
+        dz_dw, dth_dq = A[z, w], A[theta, q]
+        slope_theta = -1.0 / speed
+        ramp_w = (1.0 - A[z, theta] * slope_theta) / dz_dw
+        limits = {
+            "max_depth_acceleration": margin * reach(force({}, w)) * abs(dz_dw),
+            "max_pitch_acceleration_deg": math.degrees(margin * reach(force({}, q)) * abs(dth_dq)),
+            "max_pitch_rate_deg": math.degrees(margin * reach(force({q: 1.0 / dth_dq}, None))),
+            "max_depth_rate": margin * reach(force({theta: slope_theta, w: ramp_w}, None)),
+        }
+        return cls(**{k: float(v) for k, v in limits.items() if math.isfinite(v)}, **fields)
+
+
+def _reach(saturation: Saturation, n_inputs: int) -> Any:
+    """``reach(tau)``: the largest ``s >= 0`` for which ``+/- s tau`` passes ``saturation``
+    unclipped (``inf`` for ``tau = 0`` or directions no bound limits)."""
+    lo, hi = np.asarray(saturation.lower), np.asarray(saturation.upper)
+    P = saturation.allocation
+    inputs = n_inputs if P is None else P.shape[0]
+    if inputs != n_inputs or (P is None and lo.size != n_inputs):
+        raise BottomFollowingError(
+            f"the saturation limits {lo.size if P is None else P.shape[0]} inputs, the plant "
+            f"has {n_inputs}"
+        )
+    to_limited = (lambda tau: tau) if P is None else (lambda tau: np.linalg.pinv(P) @ tau)
+
+    def reach(tau: NDArray[np.float64]) -> float:
+        f = to_limited(tau)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            # Both signs of the manoeuvre: the tighter side of each bound.
+            use = np.maximum(np.abs(f) / hi, np.abs(f) / -lo)
+        use = np.where(f == 0, 0.0, use)
+        worst = float(np.max(use))
+        return math.inf if worst == 0 else 1.0 / worst
+
+    return reach
 
 
 @dataclass(frozen=True)
