@@ -443,6 +443,22 @@ def test_shaped_references_respect_their_rate_and_acceleration_limits():
     assert np.abs(pa0).max() > math.radians(shaped.max_pitch_acceleration_deg)
 
 
+def test_derived_shaping_keeps_a_drop_of_the_bottom_within_the_thrusters():
+    from mares_ea import report
+
+    d = report.consistent_design()
+    sat = mares.thruster_saturation()
+    drop = Seabed.step(-2.0, at=10.0, width=0.5)
+    runs = [
+        follow(d, drop, altitude=2.0, duration=40.0, saturation=sat, guidance=g).metrics
+        for g in (ReferenceGenerator(), ReferenceGenerator.from_limits(d.plant, sat))
+    ]
+    assert runs[0].inputs["Z"]["saturated_fraction"] > 0.05
+    assert runs[1].inputs["Z"]["saturated_fraction"] == 0.0
+    # The thrusters keep the depth under control: no dip toward the bottom after the drop.
+    assert runs[1].min_altitude > runs[0].min_altitude
+
+
 def test_acceleration_limits_that_never_bind_change_nothing(design):
     loose = ReferenceGenerator(max_depth_acceleration=1e9, max_pitch_acceleration_deg=1e9)
     runs = [
@@ -461,7 +477,8 @@ def test_derived_limits_scale_with_the_force_limits():
     fields = ("max_depth_rate", "max_depth_acceleration")
     fields += ("max_pitch_rate_deg", "max_pitch_acceleration_deg")
     one, two = (
-        ReferenceGenerator.from_limits(plant, mares.thruster_saturation(f)) for f in (10.0, 20.0)
+        ReferenceGenerator.from_limits(plant, mares.thruster_saturation(f), margin=0.5)
+        for f in (10.0, 20.0)
     )
     half = ReferenceGenerator.from_limits(plant, mares.thruster_saturation(10.0), margin=0.25)
     for f in fields:

@@ -434,7 +434,7 @@ class ReferenceGenerator:
         plant: LinearPlant,
         saturation: Saturation,
         *,
-        margin: float = 0.5,
+        margin: float = 0.9,
         speed: float = 1.0,
         **fields: Any,
     ) -> ReferenceGenerator:
@@ -481,8 +481,11 @@ class ReferenceGenerator:
             ``w``, ``q``, ``theta`` and ``z``, and as many driven states as inputs.
         saturation : Saturation
             The actuator limits, e.g. :func:`mares_ea.mares.thruster_saturation`.
-        margin : float, default 0.5
-            Fraction of the reach (0, 1] a limit may ask for.
+        margin : float, default 0.9
+            Fraction of the reach (0, 1] a limit may ask for. The default is the round
+            value just above what the paper's 15 degree slope at 1 m/s needs: with the 10 N
+            thrusters the vehicle's linearisation holds that ramp (0.268 m/s) with 82 % of
+            the heave reach, so ``margin = 0.5`` (0.164 m/s) cannot follow it.
         speed : float, default 1.0
             Forward speed ``u0`` (m/s) that turns a depth rate into a slope angle.
         **fields
@@ -509,8 +512,8 @@ class ReferenceGenerator:
         >>> from mares_ea import mares
         >>> from mares_ea.bottom import ReferenceGenerator
         >>> g = ReferenceGenerator.from_limits(mares.paper_plant(), mares.thruster_saturation())
-        >>> round(g.max_depth_acceleration, 4), round(g.max_pitch_acceleration_deg, 2)
-        (0.1606, 38.6)
+        >>> round(g.max_depth_acceleration, 4), round(g.max_pitch_acceleration_deg, 1)
+        (0.2892, 69.5)
         >>> twice = ReferenceGenerator.from_limits(mares.paper_plant(),
         ...                                        mares.thruster_saturation(20.0))
         >>> bool(abs(twice.max_depth_acceleration - 2 * g.max_depth_acceleration) < 1e-12)

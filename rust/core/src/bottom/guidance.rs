@@ -98,8 +98,8 @@ impl GuidanceConfig {
             ("max_pitch_acceleration", self.max_pitch_acceleration),
             ("max_depth_acceleration", self.max_depth_acceleration),
         ] {
-            // NaN fails too; infinity is the documented "no limit".
-            if !(v > 0.0) {
+            // Infinity is the documented "no limit"; NaN fails.
+            if v.is_nan() || v <= 0.0 {
                 return bad(format!(
                     "guidance {name} must be positive (inf for no limit), got {v}"
                 ));
