@@ -38,7 +38,7 @@ import csv
 import functools
 import math
 import warnings
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -581,7 +581,7 @@ class ReferenceGenerator:
         return cls(**{k: float(v) for k, v in limits.items() if math.isfinite(v)}, **fields)
 
 
-def _reach(saturation: Saturation, n_inputs: int) -> Any:
+def _reach(saturation: Saturation, n_inputs: int) -> Callable[[NDArray[np.float64]], float]:
     """``reach(tau)``: the largest ``s >= 0`` for which ``+/- s tau`` passes ``saturation``
     unclipped (``inf`` for ``tau = 0`` or directions no bound limits)."""
     lo, hi = np.asarray(saturation.lower), np.asarray(saturation.upper)
@@ -592,10 +592,11 @@ def _reach(saturation: Saturation, n_inputs: int) -> Any:
             f"the saturation limits {lo.size if P is None else P.shape[0]} inputs, the plant "
             f"has {n_inputs}"
         )
-    to_limited = (lambda tau: tau) if P is None else (lambda tau: np.linalg.pinv(P) @ tau)
+    # The limited quantities: the inputs themselves, or the actuators' minimum-norm share.
+    to_limited = np.eye(n_inputs) if P is None else np.linalg.pinv(P)
 
     def reach(tau: NDArray[np.float64]) -> float:
-        f = to_limited(tau)
+        f = to_limited @ tau
         with np.errstate(divide="ignore", invalid="ignore"):
             # Both signs of the manoeuvre: the tighter side of each bound.
             use = np.maximum(np.abs(f) / hi, np.abs(f) / -lo)
