@@ -196,6 +196,7 @@ fn slope_sweep(
         saturation: SweepSaturation::None,
         sampling: None,
         anti_windup: None,
+        feedforward: None,
     })
     .unwrap()
 }
@@ -333,6 +334,7 @@ fn bench_scaling(c: &mut Criterion) {
             lag: None,
             sampling: None,
             anti_windup: None,
+            feedforward: None,
         };
         let step = Signal::new(vec![1.0], vec![0.0], vec![1.0], 0.0).unwrap();
         let refs = GridReference::sample(&[step], 0.01, 4000).0;

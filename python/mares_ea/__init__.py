@@ -37,7 +37,7 @@ from .montecarlo import (
 from .plant import LinearPlant, augment_integrators
 from .reference import Reference, ReferenceWarning
 from .scenario import Scenario
-from .simulate import Saturation, Trajectory, TrajectoryMetrics, simulate
+from .simulate import Feedforward, Saturation, Trajectory, TrajectoryMetrics, feedforward, simulate
 
 __all__ = [
     "BottomFollowingError",
@@ -45,6 +45,7 @@ __all__ = [
     "EigenstructureError",
     "EigenstructureWarning",
     "ExportError",
+    "Feedforward",
     "Fixed",
     "LinearPlant",
     "MaresEaError",
@@ -67,6 +68,7 @@ __all__ = [
     "augment_integrators",
     "bottom",
     "export",
+    "feedforward",
     "mares",
     "monte_carlo",
     "simulate",

@@ -20,6 +20,7 @@ __all__ = [
     "VEHICLE_STATE_NAMES",
     "BottomFollowingError",
     "EigenstructureError",
+    "Feedforward",
     "MaresEaError",
     "SimulationError",
     "SweepError",
@@ -137,6 +138,7 @@ def simulate(
     truth: tuple[Vehicle, list[float], list[float], list[int]] | None = None,
     sampling: tuple[float, int, int] | None = None,
     anti_windup: tuple[float, int] | None = None,
+    feedforward: Feedforward | None = None,
 ) -> _Run: ...
 
 _DistSpec = tuple[str, float, float, float, float]
@@ -234,6 +236,33 @@ class _SampleSaturation(TypedDict):
     allocation: NDArray[np.float64] | None
 
 @final
+class Feedforward:
+    """The two-degree-of-freedom ramp feedforward of a loop (see ``mares_ea.feedforward``)."""
+
+    def __new__(
+        cls,
+        a: NDArray[np.float64],
+        b: NDArray[np.float64],
+        e: NDArray[np.float64],
+        k: NDArray[np.float64],
+        measured: int,
+    ) -> Feedforward: ...
+    @property
+    def measured(self) -> int: ...
+    @property
+    def N_x0(self) -> NDArray[np.float64]: ...
+    @property
+    def N_x1(self) -> NDArray[np.float64]: ...
+    @property
+    def N_u0(self) -> NDArray[np.float64]: ...
+    @property
+    def N_u1(self) -> NDArray[np.float64]: ...
+    @property
+    def F0(self) -> NDArray[np.float64]: ...
+    @property
+    def F1(self) -> NDArray[np.float64]: ...
+
+@final
 class SweepPlan:
     """A validated Monte Carlo sweep; ``run`` computes the rows of an index range."""
 
@@ -248,6 +277,7 @@ class SweepPlan:
         divergence_limit: float = 1e10,
         sampling: tuple[float, int] | None = None,
         anti_windup: float | None = None,
+        feedforward: Feedforward | None = None,
     ) -> SweepPlan: ...
     @property
     def parameter_names(self) -> list[str]: ...
@@ -283,6 +313,7 @@ def follow(
     truth: tuple[Vehicle, list[float], list[float], list[int]] | None = None,
     sampling: tuple[float, int, int] | None = None,
     anti_windup: tuple[float, int] | None = None,
+    feedforward: Feedforward | None = None,
 ) -> _FollowRun: ...
 
 @final

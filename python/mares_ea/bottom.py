@@ -664,6 +664,7 @@ def follow(
     delay: int = 0,
     anti_windup: str | None = None,
     anti_windup_gain: float | None = None,
+    feedforward: bool = False,
 ) -> FollowResult:
     """Fly ``design`` over ``seabed`` at ``altitude`` for ``duration`` seconds.
 
@@ -724,6 +725,10 @@ def follow(
     anti_windup_gain : float, optional
         The back-calculation gain ``Kb`` (1/s, >= 0; default
         :data:`mares_ea.simulate.ANTI_WINDUP_GAIN`). Needs ``anti_windup``.
+    feedforward : bool, default False
+        Two-degree-of-freedom ramp feedforward (:func:`mares_ea.feedforward`), as in
+        :func:`mares_ea.simulate`. The references are held between the generator's updates,
+        so their rate is the generator's: its change over its last update per second.
 
     Returns
     -------
@@ -738,7 +743,8 @@ def follow(
         other than the trim's; a ``trim`` without ``truth``; ``Ts <= 0``, ``dt`` not
         dividing ``Ts``, a negative or non-integer ``delay``, or a delay without ``Ts``; an
         unknown or unimplemented ``anti_windup``, a negative or non-finite
-        ``anti_windup_gain``, or a gain without ``anti_windup``. A lost bottom is not an
+        ``anti_windup_gain``, or a gain without ``anti_windup``; ``feedforward`` on a plant
+        whose steady state cannot hold pitch or depth. A lost bottom is not an
         error: it shows in ``lost`` and ``metrics.lost_time``.
 
     Examples
@@ -753,7 +759,7 @@ def follow(
     >>> bool(abs(r.altitude - 2.0).max() < 1e-9), round(float(r.x[-1]), 6)
     (True, 10.0)
     """
-    from .simulate import anti_windup_args, sampling_args, saturation_args
+    from .simulate import anti_windup_args, feedforward_args, sampling_args, saturation_args
     from .vehicle import TruthMapping
 
     seed = _seed(seed)
@@ -782,6 +788,7 @@ def follow(
     bounds, allocation, lag_v = saturation_args(saturation, lag, plant.n_inputs)
     sampling = sampling_args(Ts, delay, scenario.dt, plant, BottomFollowingError)
     aw = anti_windup_args(anti_windup, anti_windup_gain, plant, BottomFollowingError)
+    ff = feedforward_args(feedforward, plant, design.K, BottomFollowingError)
     bed, alt, est, gui, channels, timing = scenario.core_args(plant)
     raw = _core.follow(
         plant.A,
@@ -803,6 +810,7 @@ def follow(
         None if mapping is None else mapping.binding(),
         sampling,
         aw,
+        ff,
     )
     steps = raw["steps"]
     cols: dict[str, Any] = {name: steps[:, j] for j, name in enumerate(_core.FOLLOW_COLUMNS)}

@@ -42,7 +42,14 @@ from .bottom import FollowScenario
 from .eigenstructure import EigenstructureDesign
 from .plant import LinearPlant
 from .scenario import Scenario, paper_scenario
-from .simulate import Saturation, anti_windup_args, sampling_args, saturation_args, simulate
+from .simulate import (
+    Saturation,
+    anti_windup_args,
+    feedforward_args,
+    sampling_args,
+    saturation_args,
+    simulate,
+)
 from .vehicle import LINEAR_STATE_NAMES, TruthMapping
 
 if TYPE_CHECKING:
@@ -442,6 +449,7 @@ def _plan(spec: dict[str, Any]) -> _core.SweepPlan:
         divergence_limit=s["divergence_limit"],
         sampling=s["sampling"],
         anti_windup=s["anti_windup"],
+        feedforward=None if s["feedforward"] is None else _core.Feedforward(*s["feedforward"]),
     )
 
 
@@ -557,6 +565,7 @@ def monte_carlo(
     delay: int = 0,
     anti_windup: str | None = None,
     anti_windup_gain: float | None = None,
+    feedforward: bool = False,
 ) -> SweepResult:
     """Sweep ``n_samples`` perturbed plants through ``design``.
 
@@ -642,6 +651,13 @@ def monte_carlo(
     anti_windup_gain : float, optional
         The back-calculation gain ``Kb`` (1/s, >= 0; default
         :data:`mares_ea.simulate.ANTI_WINDUP_GAIN`). Needs ``anti_windup``.
+    feedforward : bool, default False
+        Two-degree-of-freedom ramp feedforward in every sample's scenario run, as in
+        :func:`~mares_ea.simulate` (:func:`~mares_ea.feedforward`). ``mode='fixed'``: the
+        design model's (nominal) feedforward on every sample, as a vehicle would fly it (the
+        integrators absorb the sample's mismatch); ``mode='redesign'``: recomputed per sample
+        from its model and gain (a sample whose steady state does not exist counts as a
+        failed design). Needs a scenario.
 
     Returns
     -------
@@ -736,6 +752,9 @@ def monte_carlo(
     aw = anti_windup_args(anti_windup, anti_windup_gain, plant, SweepError)
     if aw is not None and sc is None:
         raise SweepError("anti_windup needs a scenario to simulate")
+    ff = feedforward_args(feedforward, plant, design.K, SweepError)
+    if ff is not None and sc is None:
+        raise SweepError("feedforward needs a scenario to simulate")
     if mode == "fixed":
         gain: dict[str, Any] = {"mode": "fixed", "k": design.K}
     else:
@@ -777,6 +796,10 @@ def monte_carlo(
         "divergence_limit": float(divergence_limit),
         "sampling": None if sampling is None else sampling[:2],
         "anti_windup": None if aw is None else aw[0],
+        # The core object is rebuilt from its inputs on each worker (it does not pickle).
+        "feedforward": None
+        if ff is None
+        else (plant.A, plant.B, plant.E, np.asarray(design.K, dtype=float), ff.measured),
     }
     plan = _plan(spec)  # validates before any work starts
     width = len(plan.columns)
@@ -833,7 +856,7 @@ def monte_carlo(
         )
         on = None if truth is None else (result.vehicle(i), result.operating_point(i))
         result.trajectories[i] = _resimulate(
-            sample, i, plan, design, mode, sc, divergence_limit, on, sampling, aw
+            sample, i, plan, design, mode, sc, divergence_limit, on, sampling, aw, ff
         )
     return result
 
@@ -866,12 +889,12 @@ def _truth_trim(
 
 
 def _resimulate(
-    base, i, plan, design, mode, sc, divergence_limit, truth=None, sampling=None, aw=None
+    base, i, plan, design, mode, sc, divergence_limit, truth=None, sampling=None, aw=None, ff=None
 ):
     """Sample ``i``, whose plant is ``base`` (on a truth model its linearisation, and
     ``truth`` its vehicle and operating point), flown again with its recording
     (``sampling``: the sweep's ``(Ts, delay, measured)``; ``aw``: its back-calculation
-    ``(gain, measured)``)."""
+    ``(gain, measured)``; ``ff``: the design's feedforward, recomputed for a redesign)."""
     plant = design.plant.with_matrices(base.A, base.B)
     K = design.K if mode == "fixed" else design.redesign(plant).K
     limits = plan.sample_saturation(i)
@@ -894,6 +917,7 @@ def _resimulate(
         delay=0 if sampling is None else sampling[1],
         anti_windup=None if aw is None else "back_calculation",
         anti_windup_gain=None if aw is None else aw[0],
+        feedforward=False if ff is None else (ff if mode == "fixed" else True),
     )
 
 

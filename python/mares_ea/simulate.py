@@ -26,12 +26,16 @@ if TYPE_CHECKING:
     from .vehicle import Trim, Vehicle
 
 __all__ = [
+    "Feedforward",
     "Saturation",
     "SimulationError",
     "Trajectory",
     "TrajectoryMetrics",
+    "feedforward",
     "simulate",
 ]
+
+Feedforward = _core.Feedforward
 
 
 def _bounds(values: ArrayLike, name: str) -> NDArray[np.float64]:
@@ -389,6 +393,110 @@ def sampling_args(
     return period, int(delay), measured
 
 
+def feedforward(
+    plant: LinearPlant | Any,
+    K: ArrayLike | None = None,
+    *,
+    error: type[ValueError] = SimulationError,
+) -> Feedforward:
+    """The two-degree-of-freedom ramp feedforward of a tracking design.
+
+    For the plant part ``(A_p, B_p, C_p)`` of ``plant`` (the states of ``plant.base``, the
+    tracked outputs ``E`` on them) a ramp reference ``r(t) = r + t v`` is held by the
+    steady state ``x_ff = N_x0 r + N_x1 v`` and input ``u_ff = N_u0 r + N_u1 v``, from
+    ``[A_p B_p; C_p 0] [N_x0; N_u0] = [0; I]`` and
+    ``[A_p B_p; C_p 0] [N_x1; N_u1] = [N_x0; 0]``. With ``feedforward=True`` the controller
+    feeds back the deviation from it: ``u = u_ff - K_x (x - x_ff) - K_xi xi``, i.e.
+    ``u = -K x + F0 r + F1 r'`` with ``F0 = N_u0 + K_x N_x0`` and ``F1 = N_u1 + K_x N_x1``.
+    The error ``x - x_ff`` and the integrators then follow the closed loop ``A - B K``
+    unforced on a ramp: ramps are tracked without steady error and the feedback keeps its
+    eigenstructure. With more inputs than outputs (MARES: three inputs, pitch and depth
+    tracked) the minimum-norm steady state is taken (for MARES it leaves the surge channel
+    at rest).
+
+    Parameters
+    ----------
+    plant : EigenstructureDesign or LinearPlant
+        A design (its plant and gain), or a plant with the gain ``K``.
+    K : (m, n) array_like, optional
+        The gain, when ``plant`` is a :class:`~mares_ea.LinearPlant`.
+    error : type, default SimulationError
+        The exception raised on failure.
+
+    Returns
+    -------
+    Feedforward
+        Attributes ``N_x0``, ``N_x1`` (plant states x outputs: state per unit reference,
+        m per m/s), ``N_u0``, ``N_u1`` (inputs x outputs) and ``F0``, ``F1`` (inputs x
+        outputs, the command per unit reference and per unit reference rate), numpy
+        arrays, and ``measured`` (the plant states).
+
+    Raises
+    ------
+    SimulationError (or ``error``)
+        A tracked output that no steady state can hold at a constant value or rate (the
+        steady-state system is singular in it; the message names it), outputs that involve
+        integrator states, or bad shapes.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from mares_ea import feedforward, mares
+    >>> ff = feedforward(mares.paper_design())
+    >>> ff.N_x0.shape, ff.F1.shape
+    ((5, 2), (3, 2))
+    >>> np.round(ff.N_x1[:, 1], 6) + 0.0  # a 1 m/s depth ramp: heave 1 m/s, no pitch, no surge
+    array([0., 1., 0., 0., 0.])
+    """
+    from .eigenstructure import EigenstructureDesign
+
+    if isinstance(plant, EigenstructureDesign):
+        if K is None:
+            K = plant.K
+        plant = plant.plant
+    plant = LinearPlant.coerce(plant)
+    if K is None:
+        raise error("give the gain K (or pass an EigenstructureDesign as plant)")
+    Kmat = np.array(to_float(K, "K", error, array=True), dtype=float)
+    if Kmat.shape != (plant.n_inputs, plant.n_states):
+        raise error(
+            f"K must be ({plant.n_inputs}, {plant.n_states}) for this plant, got {Kmat.shape}"
+        )
+    measured = plant.n_states if plant.base is None else plant.base.n_states
+    try:
+        return _core.Feedforward(plant.A, plant.B, plant.E, Kmat, measured)
+    except SimulationError as e:
+        names = plant.output_names
+        message = str(e)
+        for i, name in enumerate(names):
+            message = message.replace(f"tracked output {i} ", f"tracked output {i} ({name}) ")
+        raise error(message) from None
+
+
+def feedforward_args(
+    enabled: bool | Feedforward,
+    plant: LinearPlant,
+    K: ArrayLike,
+    error: type[ValueError] = SimulationError,
+) -> Feedforward | None:
+    """The core's feedforward for ``plant`` with gain ``K``: computed if ``enabled`` is
+    True, None if False, or a given :class:`Feedforward` checked against the plant;
+    failures raise ``error``."""
+    if isinstance(enabled, Feedforward):
+        measured = plant.n_states if plant.base is None else plant.base.n_states
+        want = (plant.n_inputs, len(plant.output_names))
+        if enabled.measured != measured or enabled.F0.shape != want:
+            raise error(
+                f"the feedforward is for {enabled.measured} plant states and "
+                f"{enabled.F0.shape[0]} inputs x {enabled.F0.shape[1]} outputs; this plant "
+                f"has {measured} plant states and {want[0]} inputs x {want[1]} outputs"
+            )
+        return enabled
+    if not isinstance(enabled, (bool, np.bool_)):
+        raise error(f"feedforward must be True, False or a Feedforward, got {enabled!r}")
+    return feedforward(plant, K, error=error) if enabled else None
+
+
 #: Default back-calculation gain ``Kb`` (1/s) of ``anti_windup="back_calculation"``: a
 #: tracking time constant of 0.5 s (see :func:`simulate`).
 ANTI_WINDUP_GAIN = _core.ANTI_WINDUP_GAIN
@@ -448,6 +556,7 @@ def simulate(
     delay: int = 0,
     anti_windup: str | None = None,
     anti_windup_gain: float | None = None,
+    feedforward: bool | Feedforward = False,
 ) -> Trajectory:
     """Simulate the closed loop ``x' = A x + B u + G r``, ``u = -K x`` with classic RK4, or
     the same controller on a nonlinear vehicle (``truth``), continuous or sampled (``Ts``).
@@ -519,6 +628,14 @@ def simulate(
         constant, of the order of the paper design's slowest eigenvalue, -1.5 1/s; the
         fastest settling of the 10 N depth step among 1, 2, 5 and 20). Needs
         ``anti_windup``.
+    feedforward : bool or Feedforward, default False
+        Two-degree-of-freedom ramp feedforward (True: :func:`feedforward` of ``plant`` and
+        ``K``; or a given :class:`Feedforward`, e.g. a nominal design's): the command becomes
+        ``u = -K x + F0 r + F1 r'`` (with ``truth``: plus ``tau0``), ``r'`` the references'
+        rate over each RK4 step (they are linear inside a step); a sampled controller adds
+        ``F0 r(t_k) + F1 r'`` of the step starting at ``t_k``. Ramps are then tracked
+        without steady error and the feedback keeps its eigenstructure. The collapsed
+        linear form of RK4 includes it exactly.
 
     Returns
     -------
@@ -532,7 +649,8 @@ def simulate(
         a ``trim`` without ``truth``; ``Ts <= 0``, ``dt`` not dividing ``Ts`` (to 1e-9
         relative), a negative or non-integer ``delay``, or a delay without ``Ts``; an
         unknown or unimplemented ``anti_windup``, a negative or non-finite
-        ``anti_windup_gain``, or a gain without ``anti_windup``.
+        ``anti_windup_gain``, or a gain without ``anti_windup``; ``feedforward`` on a plant
+        whose steady state cannot hold an output (named), or not a bool.
 
     Examples
     --------
@@ -557,6 +675,17 @@ def simulate(
     ... ]
     >>> [round(tr.metrics().outputs["z"]["overshoot"], 1) for tr in runs]
     [58.6, 0.1]
+
+    The slope scenario's depth ramp: the paper design lags it, with feedforward the depth
+    error at the ramp's end is gone.
+
+    >>> sc = mares.scenario("slope")
+    >>> runs = [
+    ...     simulate(mares.paper_design(), None, sc.reference, sc.t_final, feedforward=ff)
+    ...     for ff in (False, True)
+    ... ]
+    >>> [bool(abs(tr.error[2000, 1]) < 0.01) for tr in runs]  # depth error at t = 20 s
+    [False, True]
     """
     from .eigenstructure import EigenstructureDesign
 
@@ -585,6 +714,7 @@ def simulate(
     bounds, allocation, lag_v = saturation_args(saturation, lag, m)
     sampling = sampling_args(Ts, delay, float(dt), plant)
     aw = anti_windup_args(anti_windup, anti_windup_gain, plant)
+    ff = feedforward_args(feedforward, plant, Kmat)
     on_truth = TruthMapping.of(plant, truth, trim)
     raw = _core.simulate(
         plant.A,
@@ -603,6 +733,7 @@ def simulate(
         None if on_truth is None else on_truth.binding(),
         sampling,
         aw,
+        ff,
     )
     if raw["snapped"]:
         warnings.warn(

@@ -122,6 +122,7 @@ mod tests {
                 gain: 3.0,
                 measured,
             }),
+            feedforward: None,
         }
     }
 

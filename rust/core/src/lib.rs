@@ -13,6 +13,7 @@ pub mod dense;
 pub mod dynamics;
 pub mod eigenstructure;
 pub mod error;
+pub mod feedforward;
 pub mod mares;
 pub mod metrics;
 pub mod montecarlo;

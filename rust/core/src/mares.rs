@@ -160,6 +160,7 @@ pub fn paper_closed_loop(saturation: crate::simulate::Saturation) -> crate::simu
         lag: None,
         sampling: None,
         anti_windup: None,
+        feedforward: None,
     }
 }
 

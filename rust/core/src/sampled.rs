@@ -5,7 +5,8 @@
 //! truth model), optionally `d` periods old, and with its own integrators `xi_k` forms the
 //! measured state `m_k = [x_p(t_{k-d}); xi_k]` (before the start the delayed measurement is
 //! the initial state). It commands `tau_k = tau0 - K m_k` (`tau0` the trim input, zero on a
-//! linear plant), which the saturation or allocation limits and a zero-order hold applies
+//! linear plant; plus `F0 r(t_k) + F1 r'` with feedforward, `r'` the rate of the grid step
+//! starting at `t_k`, [`crate::feedforward`]), which the saturation or allocation limits and a zero-order hold applies
 //! over `[t_k, t_k + Ts)`. Its integrators advance by forward Euler of their rows of the
 //! augmented `(A, B, G)`: `xi_{k+1} = xi_k + Ts (A_i m_k + B_i (u_k - tau0) + G_i r(t_k))`,
 //! which for the usual first-order integrator `xi' = r - y` is exactly
@@ -119,13 +120,17 @@ impl SampledController {
     }
 
     /// Take the sample of the current period if it is due and not taken: the controller's
-    /// state `x` (plant part, then integrators) gives the command `u_cmd` and, through the
-    /// saturation, the applied `u_sat`. Outside a sample instant the buffers keep the held
-    /// command.
+    /// state `x` (plant part, then integrators), with the feedforward of the reference `r`
+    /// and rate `rate` at the sample if the loop has one, gives the command `u_cmd` and,
+    /// through the saturation, the applied `u_sat`. Outside a sample instant the buffers keep
+    /// the held command.
+    #[allow(clippy::too_many_arguments)]
     pub(crate) fn sample(
         &mut self,
         cl: &ClosedLoop,
         x: &[f64],
+        r: &[f64],
+        rate: &[f64],
         u_cmd: &mut [f64],
         u_sat: &mut [f64],
         saturated: &mut [bool],
@@ -148,6 +153,9 @@ impl SampledController {
                 - (0..cl.n)
                     .map(|j| cl.k[r + j * cl.m] * self.meas[j])
                     .sum::<f64>();
+        }
+        if let Some(ff) = &cl.feedforward {
+            ff.add(r, rate, u_cmd);
         }
         cl.saturation.apply(u_cmd, u_sat, saturated, scratch);
         self.fresh = true;

@@ -21,6 +21,7 @@ use nalgebra::{Const, DMatrix, DVector, DefaultAllocator, Dim, Dyn, OMatrix, OVe
 
 use crate::antiwindup::{AntiWindup, Windup};
 use crate::error::CoreError;
+use crate::feedforward::Feedforward;
 use crate::metrics::MetricsAccumulator;
 use crate::reference::GridReference;
 use crate::sampled::{SampledController, Sampling};
@@ -195,8 +196,9 @@ fn check_bounds(lo: &[f64], hi: &[f64], what: &str) -> Result<(), CoreError> {
 
 /// A closed loop to simulate (column-major matrices): plant `(A, B)`, reference entry `G`,
 /// tracked outputs `E`, gain `K`, saturation, optional per-input lag time constants and
-/// optional sampled control ([`crate::sampled`]; `None`: continuous `u = -K x`) and optional
-/// anti-windup ([`crate::antiwindup`]).
+/// optional sampled control ([`crate::sampled`]; `None`: continuous `u = -K x`), optional
+/// anti-windup ([`crate::antiwindup`]) and optional reference feedforward
+/// ([`crate::feedforward`]: `u = -K x + F0 r + F1 r'`).
 #[derive(Clone, Debug)]
 pub struct ClosedLoop {
     pub n: usize,
@@ -211,6 +213,7 @@ pub struct ClosedLoop {
     pub lag: Option<Vec<f64>>,
     pub sampling: Option<Sampling>,
     pub anti_windup: Option<AntiWindup>,
+    pub feedforward: Option<Feedforward>,
 }
 
 impl ClosedLoop {
@@ -266,6 +269,9 @@ impl ClosedLoop {
                     aw.measured, s.measured
                 )));
             }
+        }
+        if let Some(ff) = &self.feedforward {
+            ff.validate(n, m, p)?;
         }
         Ok(())
     }
@@ -456,7 +462,8 @@ where
     e_rows: Vec<OVector<f64, D>>,
     /// When every output is a single state (the usual `E`), its index: a copy, not a dot.
     e_select: Option<Vec<usize>>,
-    /// Collapsed LTI form `(P, [G0 G1 G2])`, when there is no saturation.
+    /// Collapsed LTI form `(P, [G0 G1 G2 G3])`, when there is no saturation (`G3`, the
+    /// reference rate's column block, only with feedforward).
     lti: Option<Collapsed<D>>,
     dim: D,
 }
@@ -513,10 +520,28 @@ where
             let eye = OMatrix::<f64, D, D>::identity_generic(dim, dim);
             let pm = &eye + &hm + &h2 * 0.5 + &h3 * (1.0 / 6.0) + &h4 * (1.0 / 24.0);
             let c = h / 6.0;
-            let g0 = (&eye + &hm + &h2 * 0.5 + &h3 * 0.25) * &gz * c;
-            let g1 = (&eye * 4.0 + &hm * 2.0 + &h2 * 0.5) * &gz * c;
-            let g2 = &gz * c;
-            let gall = [g0, g1, g2].iter().flat_map(columns).collect();
+            let m0 = &eye + &hm + &h2 * 0.5 + &h3 * 0.25;
+            let m1 = &eye * 4.0 + &hm * 2.0 + &h2 * 0.5;
+            let gall = match &cl.feedforward {
+                None => [&m0 * &gz * c, &m1 * &gz * c, &gz * c]
+                    .iter()
+                    .flat_map(columns)
+                    .collect(),
+                Some(ff) => {
+                    // The command's `F0 r` is a reference entry `Bz F0` beside `Gz`; `F1 r'`
+                    // is constant over the step, so RK4 integrates it with the stage
+                    // weights' sum `h (I + H/2 + H^2/6 + H^3/24)`.
+                    let f0 = OMatrix::<f64, Dyn, Dyn>::from_column_slice(m, p, &ff.f0);
+                    let f1 = OMatrix::<f64, Dyn, Dyn>::from_column_slice(m, p, &ff.f1);
+                    let gf = &gz + &bz * f0;
+                    let sum = &eye + &hm * 0.5 + &h2 * (1.0 / 6.0) + &h3 * (1.0 / 24.0);
+                    let g3 = sum * (&bz * f1) * h;
+                    [&m0 * &gf * c, &m1 * &gf * c, &gf * c, g3]
+                        .iter()
+                        .flat_map(columns)
+                        .collect()
+                }
+            };
             (pm, gall)
         });
         Self {
@@ -557,6 +582,8 @@ where
     saturated: Vec<bool>,
     y: DVector<f64>,
     r: DVector<f64>,
+    /// The reference rate `r'` of the current step (feedforward).
+    rate: DVector<f64>,
     scratch: Vec<f64>,
     /// The sampled controller, whose command `u_cmd`, `u_sat` hold between samples.
     sampled: Option<SampledController>,
@@ -585,6 +612,7 @@ where
             saturated: vec![false; m],
             y: DVector::zeros(p),
             r: DVector::zeros(p),
+            rate: DVector::zeros(p),
             scratch: vec![0.0; cl.saturation.actuators()],
             sampled: cl
                 .sampling
@@ -610,11 +638,19 @@ where
         s
     }
 
-    /// `acc = Az stage + Bz sat(-Kz stage) + Gz r` (a sampled loop: its held `u_sat`).
+    /// `acc = Az stage + Bz sat(-Kz stage + F0 r + F1 r') + Gz r` (a sampled loop: its held
+    /// `u_sat`).
     fn deriv(&mut self) {
         let k = self.kernel;
         if self.sampled.is_none() {
             mul_rows(&k.k_rows, &self.stage, -1.0, self.u_cmd.as_mut_slice());
+            if let Some(ff) = &self.cl.feedforward {
+                ff.add(
+                    self.r.as_slice(),
+                    self.rate.as_slice(),
+                    self.u_cmd.as_mut_slice(),
+                );
+            }
             self.cl.saturation.apply(
                 self.u_cmd.as_slice(),
                 self.u_sat.as_mut_slice(),
@@ -631,12 +667,15 @@ where
         }
     }
 
-    /// Take the sampled controller's sample at the current state if it is due.
-    fn sample(&mut self) {
+    /// Take the sampled controller's sample at the current state and reference `r` if it is
+    /// due.
+    fn sample(&mut self, r: &[f64]) {
         if let Some(c) = self.sampled.as_mut() {
             c.sample(
                 self.cl,
                 self.z.as_slice(),
+                r,
+                self.rate.as_slice(),
                 self.u_cmd.as_mut_slice(),
                 self.u_sat.as_mut_slice(),
                 &mut self.saturated,
@@ -667,8 +706,9 @@ pub(crate) fn rk4_stages<'r>(
 /// (whose references are computed online) are written once against it; the linear kernel
 /// ([`Stepper`]) and the truth-model loop ([`crate::truth`]) implement it.
 pub(crate) trait Step {
-    /// Evaluate the commanded and applied inputs and the tracked outputs at the current state.
-    fn observe(&mut self);
+    /// Evaluate the commanded and applied inputs and the tracked outputs at the current state,
+    /// with the reference `r` and the rate `rate` of the step that starts here.
+    fn observe(&mut self, r: &[f64], rate: &[f64]);
     /// The controller's state (plant deviations, then integrators), as `K` multiplies it.
     fn state(&self) -> &[f64];
     /// The state written to a recording (the truth model records its own physical state).
@@ -683,8 +723,9 @@ pub(crate) trait Step {
     fn inputs(&self) -> usize;
     fn references(&self) -> usize;
     /// One RK4 step of length `h` with references `r0`, `rh`, `r1` at its start, middle and
-    /// end; returns `false` if the new state is NaN or beyond `limit`.
-    fn step(&mut self, h: f64, r0: &[f64], rh: &[f64], r1: &[f64], limit: f64) -> bool;
+    /// end and the reference rate `rate` over it (the feedforward's `r'`: `(r1 - r0) / h` on
+    /// a grid); returns `false` if the new state is NaN or beyond `limit`.
+    fn step(&mut self, h: f64, refs: [&[f64]; 3], rate: &[f64], limit: f64) -> bool;
     /// The physical value of the controller's plant state `i`: a truth model's own
     /// (absolute) state; the linear kernel's states are already the plant's coordinates.
     fn plant_value(&self, i: usize) -> f64 {
@@ -702,12 +743,18 @@ where
     DefaultAllocator: KernelAlloc<D>,
 {
     #[inline(always)]
-    fn observe(&mut self) {
+    fn observe(&mut self, r: &[f64], rate: &[f64]) {
         let k = self.kernel;
+        if self.cl.feedforward.is_some() {
+            self.rate.as_mut_slice().copy_from_slice(rate);
+        }
         if self.sampled.is_some() {
-            self.sample();
+            self.sample(r);
         } else {
             mul_rows(&k.k_rows, &self.z, -1.0, self.u_cmd.as_mut_slice());
+            if let Some(ff) = &self.cl.feedforward {
+                ff.add(r, rate, self.u_cmd.as_mut_slice());
+            }
         }
         if k.lti.is_none() && self.sampled.is_none() {
             self.cl.saturation.apply(
@@ -769,18 +816,23 @@ where
     }
 
     #[inline(always)]
-    fn step(&mut self, h: f64, r0: &[f64], rh: &[f64], r1: &[f64], limit: f64) -> bool {
+    fn step(&mut self, h: f64, refs: [&[f64]; 3], rate: &[f64], limit: f64) -> bool {
+        let [r0, rh, r1] = refs;
         let k = self.kernel;
         let p = self.cl.p;
+        if self.cl.feedforward.is_some() {
+            self.rate.as_mut_slice().copy_from_slice(rate);
+        }
         match &k.lti {
             Some((pm, gall)) => {
                 self.z_next.gemv(1.0, pm, &self.z, 0.0);
                 add_cols(&gall[..p], r0, &mut self.z_next);
                 add_cols(&gall[p..2 * p], rh, &mut self.z_next);
-                add_cols(&gall[2 * p..], r1, &mut self.z_next);
+                add_cols(&gall[2 * p..3 * p], r1, &mut self.z_next);
+                add_cols(&gall[3 * p..], rate, &mut self.z_next);
             }
             None => {
-                self.sample();
+                self.sample(r0);
                 self.z_next.fill(0.0);
                 for (s, (c, b, rs)) in rk4_stages(r0, rh, r1).into_iter().enumerate() {
                     self.stage.copy_from(&self.z);
@@ -854,9 +906,18 @@ impl GridRun<'_, '_> {
     pub(crate) fn run<S: Step>(mut self, mut s: S) -> RunSummary {
         let refs = self.refs;
         let (m, p) = (s.inputs(), s.references());
+        // The references are linear inside a step: its rate, once per step (the last sample
+        // keeps the last step's).
+        let mut rate = vec![0.0; p];
         for k in 0..=refs.n_steps {
-            s.observe();
             let r_k = &refs.start[k * p..(k + 1) * p];
+            if k < refs.n_steps {
+                let r_end = &refs.end[k * p..(k + 1) * p];
+                for ((v, a), b) in rate.iter_mut().zip(r_k).zip(r_end) {
+                    *v = (b - a) / refs.h;
+                }
+            }
+            s.observe(r_k, &rate);
             self.metrics
                 .push(k, s.outputs(), r_k, s.applied(), s.saturated());
             if let Some(rec) = self.rec.as_mut() {
@@ -871,9 +932,12 @@ impl GridRun<'_, '_> {
             }
             let ok = s.step(
                 refs.h,
-                r_k,
-                &refs.mid[k * p..(k + 1) * p],
-                &refs.end[k * p..(k + 1) * p],
+                [
+                    r_k,
+                    &refs.mid[k * p..(k + 1) * p],
+                    &refs.end[k * p..(k + 1) * p],
+                ],
+                &rate,
                 self.limit,
             );
             if !ok {
@@ -914,6 +978,7 @@ mod tests {
             lag: None,
             sampling: None,
             anti_windup: None,
+            feedforward: None,
         }
     }
 
@@ -962,6 +1027,84 @@ mod tests {
             .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
         assert!(diff < 1e-13, "{diff}");
         assert!(m1.outputs[0].steady_state_error.abs() < 1e-3);
+    }
+
+    /// `cl` with the feedforward of its two plant states, on the ramp `r = 0.5 t` from
+    /// `x0`; returns the recorded states.
+    fn ramp_with_feedforward(cl: &ClosedLoop, x0: &[f64], sampling: Option<Sampling>) -> Vec<f64> {
+        let ff = Feedforward::new(cl, 2, crate::ErrorKind::Simulation).unwrap();
+        let cl = ClosedLoop {
+            feedforward: Some(ff),
+            sampling,
+            ..cl.clone()
+        };
+        let ramp = Signal::new(vec![0.0], vec![0.0], vec![0.0], 0.5).unwrap();
+        let n_steps = 1000;
+        let (refs, _) = GridReference::sample(&[ramp], 0.01, n_steps);
+        let rows = n_steps + 1;
+        let (mut x, mut u, mut uc) = (vec![0.0; rows * 3], vec![0.0; rows], vec![0.0; rows]);
+        let opts = RunOptions {
+            x0,
+            divergence_limit: 1e10,
+        };
+        let rec = Recording {
+            x: &mut x,
+            u: &mut u,
+            u_commanded: &mut uc,
+        };
+        simulate(
+            &cl,
+            &refs,
+            &opts,
+            Some(rec),
+            &mut MetricsAccumulator::default(),
+        )
+        .unwrap();
+        x
+    }
+
+    #[test]
+    fn feedforward_collapsed_equals_four_stage_and_holds_a_ramp_exactly() {
+        let lti = tracking_loop(Saturation::None);
+        let wide = tracking_loop(Saturation::boxed(vec![-1e9], vec![1e9]).unwrap());
+        // Starting on the ramp's steady state (x0 = 0, x1 = v), the error stays zero.
+        let x1 = ramp_with_feedforward(&lti, &[0.0, 0.5, 0.0], None);
+        let x2 = ramp_with_feedforward(&wide, &[0.0, 0.5, 0.0], None);
+        let diff = x1
+            .iter()
+            .zip(&x2)
+            .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+        assert!(diff < 1e-12, "{diff}");
+        for (k, row) in x1.chunks(3).enumerate() {
+            let t = k as f64 * 0.01;
+            let err = [row[0] - 0.5 * t, row[1] - 0.5, row[2]];
+            assert!(err.iter().all(|e| e.abs() < 1e-11), "t = {t}: {err:?}");
+        }
+        // A sampled controller with the same feedforward holds it too.
+        let sampled = Sampling {
+            period: 0.1,
+            delay: 0,
+            measured: 2,
+        };
+        let xs = ramp_with_feedforward(&lti, &[0.0, 0.5, 0.0], Some(sampled));
+        for (k, row) in xs.chunks(3).enumerate() {
+            let err = row[0] - 0.5 * k as f64 * 0.01;
+            assert!(err.abs() < 1e-11, "{err}");
+        }
+    }
+
+    #[test]
+    fn feedforward_error_decays_with_the_closed_loop_eigenvalues() {
+        // From an error e(0) = (1, 0, 0) off the ramp's steady state, the error is that of
+        // the autonomous loop's: poles -1, -2, -3 with e0(0) = 1, e0'(0) = 0 and
+        // e0''(0) = -K e(0) = -11 give e0(t) = -2.5 e^-t + 8 e^-2t - 4.5 e^-3t.
+        let lti = tracking_loop(Saturation::None);
+        let x = ramp_with_feedforward(&lti, &[1.0, 0.5, 0.0], None);
+        for (k, row) in x.chunks(3).enumerate() {
+            let t = k as f64 * 0.01;
+            let want = -2.5 * (-t).exp() + 8.0 * (-2.0 * t).exp() - 4.5 * (-3.0 * t).exp();
+            assert!((row[0] - 0.5 * t - want).abs() < 1e-8, "t = {t}");
+        }
     }
 
     #[test]

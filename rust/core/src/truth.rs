@@ -6,7 +6,7 @@
 //!
 //! The controller sees deviations from the trim: its first `states.len()` states are truth
 //! states minus their trim values, the rest are its integrators, and it commands
-//! `u = u_trim - K x_dev`. Saturation and lag act on that absolute command, as the actuators
+//! `u = u_trim - K x_dev` (plus `F0 r + F1 r'` with feedforward, [`crate::feedforward`]). Saturation and lag act on that absolute command, as the actuators
 //! do, and the integrator rows of `(A, B, G)` are driven by the deviations `x_dev` and
 //! `u - u_trim`. Recordings hold the truth state (absolute) followed by the integrators;
 //! applied and commanded inputs, and the input metrics, are absolute too.
@@ -87,6 +87,17 @@ impl Truth<'_> {
                 self.states.len()
             )));
         }
+        if let Some(ff) = cl
+            .feedforward
+            .as_ref()
+            .filter(|ff| ff.measured != self.states.len())
+        {
+            return Err(CoreError::simulation(format!(
+                "the feedforward holds {} plant states but {} map to the truth model",
+                ff.measured,
+                self.states.len()
+            )));
+        }
         for (i, &s) in self.states.iter().enumerate() {
             if s >= nt || self.states[..i].contains(&s) {
                 return Err(CoreError::simulation(format!(
@@ -137,6 +148,8 @@ pub(crate) struct TruthStepper<'a> {
     saturated: Vec<bool>,
     y: Vec<f64>,
     r: Vec<f64>,
+    /// The reference rate `r'` of the current step (feedforward).
+    rate: Vec<f64>,
     scratch: Vec<f64>,
     /// The sampled controller, whose command `u_cmd`, `u_sat` hold between samples.
     sampled: Option<SampledController>,
@@ -171,6 +184,7 @@ impl<'a> TruthStepper<'a> {
             saturated: vec![false; m],
             y: vec![0.0; cl.p],
             r: vec![0.0; cl.p],
+            rate: vec![0.0; cl.p],
             scratch: vec![0.0; cl.saturation.actuators()],
             sampled: cl
                 .sampling
@@ -198,7 +212,7 @@ impl<'a> TruthStepper<'a> {
         self.xc[self.nb..].copy_from_slice(&self.stage[self.nt..lag]);
     }
 
-    /// The controller's state and its saturated command at `stage`.
+    /// The controller's state and its saturated command at `stage` and the reference `r`.
     fn command(&mut self) {
         let (cl, t) = (self.cl, self.truth);
         self.measure();
@@ -207,6 +221,9 @@ impl<'a> TruthStepper<'a> {
                 - (0..cl.n)
                     .map(|j| cl.k[r + j * cl.m] * self.xc[j])
                     .sum::<f64>();
+        }
+        if let Some(ff) = &cl.feedforward {
+            ff.add(&self.r, &self.rate, &mut self.u_cmd);
         }
         cl.saturation.apply(
             &self.u_cmd,
@@ -221,12 +238,14 @@ impl<'a> TruthStepper<'a> {
         self.nt + self.cl.n - self.nb
     }
 
-    /// A sampled controller's sample at `stage`, if it is due.
+    /// A sampled controller's sample at `stage` and the reference `r`, if it is due.
     fn sample(&mut self) {
         if let Some(c) = self.sampled.as_mut() {
             c.sample(
                 self.cl,
                 &self.xc,
+                &self.r,
+                &self.rate,
                 &mut self.u_cmd,
                 &mut self.u_sat,
                 &mut self.saturated,
@@ -278,7 +297,9 @@ impl<'a> TruthStepper<'a> {
 }
 
 impl Step for TruthStepper<'_> {
-    fn observe(&mut self) {
+    fn observe(&mut self, r: &[f64], rate: &[f64]) {
+        self.r.copy_from_slice(r);
+        self.rate.copy_from_slice(rate);
         self.stage.copy_from_slice(&self.z);
         if self.sampled.is_some() {
             self.measure();
@@ -327,8 +348,11 @@ impl Step for TruthStepper<'_> {
         self.cl.p
     }
 
-    fn step(&mut self, h: f64, r0: &[f64], rh: &[f64], r1: &[f64], limit: f64) -> bool {
+    fn step(&mut self, h: f64, refs: [&[f64]; 3], rate: &[f64], limit: f64) -> bool {
+        let [r0, rh, r1] = refs;
+        self.rate.copy_from_slice(rate);
         if self.sampled.is_some() {
+            self.r.copy_from_slice(r0);
             self.stage.copy_from_slice(&self.z);
             self.measure();
             self.sample();
@@ -432,6 +456,7 @@ mod tests {
             lag,
             sampling: None,
             anti_windup: None,
+            feedforward: None,
         }
     }
 

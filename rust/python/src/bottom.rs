@@ -14,7 +14,9 @@ use mares_ea_core::bottom::{
 use mares_ea_core::simulate::MAX_RECORDING_BYTES;
 
 use crate::convert::dict_item;
-use crate::simulate::{closed_loop, truth_view, AntiWindupSpec, SamplingSpec, TruthSpec};
+use crate::simulate::{
+    closed_loop, truth_view, AntiWindupSpec, PyFeedforward, SamplingSpec, TruthSpec,
+};
 use crate::{to_py_err, BottomFollowingError};
 
 fn item<'py, T: FromPyObjectOwned<'py>>(d: &Bound<'py, PyDict>, key: &str) -> PyResult<T> {
@@ -168,7 +170,7 @@ pub fn seabed_points(
 /// One bottom-following run (on the linear plant, or with `truth` on a vehicle); returns
 /// `steps` and `echoes` tables and the metric values.
 #[pyfunction]
-#[pyo3(signature = (a, b, g, e, k, seabed, altimeter, estimator, guidance, channels, timing, seed, bounds=None, allocation=None, lag=None, divergence_limit=1e6, truth=None, sampling=None, anti_windup=None))]
+#[pyo3(signature = (a, b, g, e, k, seabed, altimeter, estimator, guidance, channels, timing, seed, bounds=None, allocation=None, lag=None, divergence_limit=1e6, truth=None, sampling=None, anti_windup=None, feedforward=None))]
 #[allow(clippy::too_many_arguments)]
 pub fn follow<'py>(
     py: Python<'py>,
@@ -191,6 +193,7 @@ pub fn follow<'py>(
     truth: Option<TruthSpec<'py>>,
     sampling: Option<SamplingSpec>,
     anti_windup: Option<AntiWindupSpec>,
+    feedforward: Option<Bound<'py, PyFeedforward>>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let cl = closed_loop(
         [&a, &b, &g, &e, &k],
@@ -199,6 +202,7 @@ pub fn follow<'py>(
         lag,
         sampling,
         anti_windup,
+        feedforward,
     )?;
     let m = cl.m;
     let spec = spec(

@@ -90,6 +90,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     )?;
     m.add("ANTI_WINDUP_GAIN", mares_ea_core::antiwindup::DEFAULT_GAIN)?;
     m.add_class::<montecarlo::SweepPlan>()?;
+    m.add_class::<simulate::PyFeedforward>()?;
     m.add_function(wrap_pyfunction!(montecarlo::distribution_ppf, m)?)?;
     m.add_function(wrap_pyfunction!(simulate::reference_values, m)?)?;
     bottom::register(m)?;

@@ -22,7 +22,7 @@ use crate::convert::{
     check_aligned, col_major, col_major_complex, complex_vec, count, dict_item, to_numpy,
 };
 use crate::eigenstructure::{parse_free, parse_method};
-use crate::simulate::{signal, Component};
+use crate::simulate::{signal, Component, PyFeedforward};
 use crate::{to_py_err, SweepError};
 
 /// Largest buffer one call allocates.
@@ -289,7 +289,7 @@ pub struct SweepPlan {
 #[pymethods]
 impl SweepPlan {
     #[new]
-    #[pyo3(signature = (family, controller, scenario=None, saturation=None, *, seed, divergence_limit=1e10, sampling=None, anti_windup=None))]
+    #[pyo3(signature = (family, controller, scenario=None, saturation=None, *, seed, divergence_limit=1e10, sampling=None, anti_windup=None, feedforward=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         family: &Bound<'_, PyDict>,
@@ -300,6 +300,7 @@ impl SweepPlan {
         divergence_limit: f64,
         sampling: Option<(f64, usize)>,
         anti_windup: Option<f64>,
+        feedforward: Option<Bound<'_, PyFeedforward>>,
     ) -> PyResult<Self> {
         let (family, distributions) = self::family(family)?;
         let c = self::controller(controller)?;
@@ -324,6 +325,7 @@ impl SweepPlan {
                 measured,
             }),
             anti_windup: anti_windup.map(|gain| AntiWindup { gain, measured }),
+            feedforward: feedforward.map(|f| f.get().inner.clone()),
         })
         .map_err(to_py_err)?;
         Ok(Self { plan })

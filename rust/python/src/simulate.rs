@@ -1,12 +1,13 @@
 //! Binding of the RK4 closed-loop simulator and of reference-signal evaluation.
 
 use numpy::ndarray::Array2;
-use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1, PyReadonlyArray2};
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 use mares_ea_core::antiwindup::AntiWindup;
 use mares_ea_core::dynamics::Dynamics;
+use mares_ea_core::feedforward::Feedforward;
 use mares_ea_core::metrics::{
     Metrics, MetricsAccumulator, INPUT_METRIC_NAMES, OUTPUT_METRIC_NAMES,
 };
@@ -17,8 +18,9 @@ use mares_ea_core::simulate::{
     MAX_RECORDING_BYTES,
 };
 use mares_ea_core::truth::{simulate_truth, Truth};
+use mares_ea_core::ErrorKind;
 
-use crate::convert::{col_major, count, vec_f64};
+use crate::convert::{col_major, count, to_numpy, vec_f64};
 use crate::vehicle::PyVehicle;
 use crate::{to_py_err, SimulationError};
 
@@ -98,8 +100,96 @@ pub type SamplingSpec = (f64, usize, usize);
 /// Back-calculation anti-windup's `(gain, plant states)` as the Python layer passes it.
 pub type AntiWindupSpec = (f64, usize);
 
-/// The closed loop of `[A, B, G, E, K]` with its saturation, lag, sampling and anti-windup (shapes
-/// checked by [`ClosedLoop::validate`] where it runs).
+/// The reference feedforward of a loop `(A, B, E, K)` whose first `measured` states are the
+/// plant's (see `mares_ea.feedforward`): `N_x0, N_x1, N_u0, N_u1` and the command gains
+/// `F0, F1` of `u = -K x + F0 r + F1 r'`.
+#[pyclass(frozen, name = "Feedforward", module = "mares_ea._core")]
+pub struct PyFeedforward {
+    pub inner: Feedforward,
+    m: usize,
+    p: usize,
+}
+
+#[pymethods]
+impl PyFeedforward {
+    #[new]
+    fn new(
+        a: PyReadonlyArray2<'_, f64>,
+        b: PyReadonlyArray2<'_, f64>,
+        e: PyReadonlyArray2<'_, f64>,
+        k: PyReadonlyArray2<'_, f64>,
+        measured: usize,
+    ) -> PyResult<Self> {
+        let (n, _, a) = col_major(&a)?;
+        let (_, m, b) = col_major(&b)?;
+        let (p, _, e) = col_major(&e)?;
+        let (_, _, k) = col_major(&k)?;
+        let cl = ClosedLoop {
+            n,
+            m,
+            p,
+            a,
+            b,
+            g: vec![0.0; n * p],
+            e,
+            k,
+            saturation: Saturation::None,
+            lag: None,
+            sampling: None,
+            anti_windup: None,
+            feedforward: None,
+        };
+        cl.validate().map_err(to_py_err)?;
+        let inner = Feedforward::new(&cl, measured, ErrorKind::Simulation).map_err(to_py_err)?;
+        Ok(Self { inner, m, p })
+    }
+
+    /// Plant states the feedforward holds.
+    #[getter]
+    fn measured(&self) -> usize {
+        self.inner.measured
+    }
+
+    #[getter]
+    #[allow(non_snake_case)]
+    fn N_x0<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        to_numpy(py, self.inner.measured, self.p, &self.inner.nx0)
+    }
+
+    #[getter]
+    #[allow(non_snake_case)]
+    fn N_x1<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        to_numpy(py, self.inner.measured, self.p, &self.inner.nx1)
+    }
+
+    #[getter]
+    #[allow(non_snake_case)]
+    fn N_u0<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        to_numpy(py, self.m, self.p, &self.inner.nu0)
+    }
+
+    #[getter]
+    #[allow(non_snake_case)]
+    fn N_u1<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        to_numpy(py, self.m, self.p, &self.inner.nu1)
+    }
+
+    #[getter]
+    #[allow(non_snake_case)]
+    fn F0<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        to_numpy(py, self.m, self.p, &self.inner.f0)
+    }
+
+    #[getter]
+    #[allow(non_snake_case)]
+    fn F1<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        to_numpy(py, self.m, self.p, &self.inner.f1)
+    }
+}
+
+/// The closed loop of `[A, B, G, E, K]` with its saturation, lag, sampling, anti-windup and
+/// feedforward (shapes checked by [`ClosedLoop::validate`] where it runs).
+#[allow(clippy::too_many_arguments)]
 pub fn closed_loop(
     matrices: [&PyReadonlyArray2<'_, f64>; 5],
     bounds: Option<(Vec<f64>, Vec<f64>)>,
@@ -107,6 +197,7 @@ pub fn closed_loop(
     lag: Option<Vec<f64>>,
     sampling: Option<SamplingSpec>,
     anti_windup: Option<AntiWindupSpec>,
+    feedforward: Option<Bound<'_, PyFeedforward>>,
 ) -> PyResult<ClosedLoop> {
     let [a, b, g, e, k] = matrices;
     let (n, _, a) = col_major(a)?;
@@ -131,6 +222,7 @@ pub fn closed_loop(
             measured,
         }),
         anti_windup: anti_windup.map(|(gain, measured)| AntiWindup { gain, measured }),
+        feedforward: feedforward.map(|f| f.get().inner.clone()),
     })
 }
 
@@ -166,7 +258,7 @@ pub fn truth_view<'a>(spec: &'a Option<TruthSpec<'_>>) -> Option<Truth<'a>> {
 /// Run one simulation (on the linear plant, or with `truth` on a vehicle); returns a dict
 /// of arrays, metrics and flags.
 #[pyfunction]
-#[pyo3(signature = (a, b, g, e, k, references, dt, n_steps, x0, bounds=None, allocation=None, lag=None, divergence_limit=1e10, truth=None, sampling=None, anti_windup=None))]
+#[pyo3(signature = (a, b, g, e, k, references, dt, n_steps, x0, bounds=None, allocation=None, lag=None, divergence_limit=1e10, truth=None, sampling=None, anti_windup=None, feedforward=None))]
 #[allow(clippy::too_many_arguments)]
 pub fn simulate<'py>(
     py: Python<'py>,
@@ -186,6 +278,7 @@ pub fn simulate<'py>(
     truth: Option<TruthSpec<'py>>,
     sampling: Option<SamplingSpec>,
     anti_windup: Option<AntiWindupSpec>,
+    feedforward: Option<Bound<'py, PyFeedforward>>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let n_steps = count(n_steps, "n_steps", SimulationError::new_err)?;
     let cl = closed_loop(
@@ -195,6 +288,7 @@ pub fn simulate<'py>(
         lag,
         sampling,
         anti_windup,
+        feedforward,
     )?;
     let (n, m, p) = (cl.n, cl.m, cl.p);
     cl.validate().map_err(to_py_err)?;

@@ -1,6 +1,9 @@
 //! The bottom-following loop: the tracking closed loop integrated with RK4 at the simulation
 //! step, the altimeter pinging, the estimator fusing and the reference generator updating at
-//! their own rates, with the references held between updates (sample-and-hold).
+//! their own rates, with the references held between updates (sample-and-hold). A
+//! feedforward ([`crate::feedforward`]) takes the generator's rate over its last update as the
+//! references' rate; the observation at `t_k` (and so a sampled controller's sample) sees the
+//! references held over the previous step, before the generator's update at `t_k`.
 //!
 //! The plant is linear about a depth `z0` (the vehicle starts at rest at `initial_altitude`
 //! above the bottom below it): absolute depth `z0 + z`, references passed as `r - z0`.
@@ -396,7 +399,7 @@ impl Run<'_> {
         let mut estimator = BottomEstimator::new(spec.estimator.clone());
         let mut guidance = ReferenceGenerator::new(spec.guidance.clone(), z0);
         let mut echoes = vec![Echo::default(); alt.tilts.len()];
-        let mut r = vec![0.0; p];
+        let (mut r, mut rate) = (vec![0.0; p], vec![0.0; p]);
         let mut x = s.along_track().unwrap_or(0.0);
         let (mut pings, mut updates) = (0u64, 0u64);
         let mut last_update = 0.0;
@@ -415,7 +418,7 @@ impl Run<'_> {
         let mut diverged = false;
         for k in 0..=n_steps {
             let t = k as f64 * h;
-            s.observe();
+            s.observe(&r, &rate);
             let depth = z0 + s.state()[c.depth];
             let pitch = s.plant_value(c.pitch);
             let bottom = seabed.depth(x);
@@ -541,8 +544,11 @@ impl Run<'_> {
             }
             r[c.depth_reference] = guidance.depth() - z0;
             r[c.pitch_reference] = guidance.pitch();
+            // The references are held between updates, so the step's own difference is no
+            // rate: the feedforward takes the generator's.
+            [rate[c.depth_reference], rate[c.pitch_reference]] = guidance.rates();
             let u_before = surge(&s);
-            if !s.step(h, &r, &r, &r, spec.divergence_limit) {
+            if !s.step(h, [&r, &r, &r], &rate, spec.divergence_limit) {
                 diverged = true;
                 break;
             }

@@ -109,6 +109,9 @@ pub struct ReferenceGenerator {
     cfg: GuidanceConfig,
     depth: f64,
     pitch: f64,
+    /// Change of the references over the last update per second (the rate the held
+    /// references stand for, for the controller's feedforward).
+    rates: [f64; 2],
     safety: bool,
 }
 
@@ -119,6 +122,7 @@ impl ReferenceGenerator {
             cfg,
             depth,
             pitch: 0.0,
+            rates: [0.0; 2],
             safety: false,
         }
     }
@@ -155,8 +159,15 @@ impl ReferenceGenerator {
             value + wanted.clamp(-step, step)
         };
         // The surface bounds the depth reference.
+        let (depth, pitch) = (self.depth, self.pitch);
         self.depth = follow(self.depth, depth_target, c.max_depth_rate).max(0.0);
         self.pitch = follow(self.pitch, pitch_target, c.max_pitch_rate);
+        self.rates = [(self.depth - depth) / period, (self.pitch - pitch) / period];
+    }
+
+    /// Rates of the depth (m/s) and pitch (rad/s) references over the last update.
+    pub fn rates(&self) -> [f64; 2] {
+        self.rates
     }
 
     pub fn depth(&self) -> f64 {

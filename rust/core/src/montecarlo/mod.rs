@@ -27,6 +27,7 @@ pub use scenario::{Following, Outcome, Runner, Sample, Scenario, Spectrum, Track
 use crate::antiwindup::AntiWindup;
 use crate::eigenstructure::{Design, Designer, Free, Method, Problem};
 use crate::error::{CoreError, ErrorKind};
+use crate::feedforward::Feedforward;
 use crate::random::{norm_ppf, stream, truncated_normal_ppf, uniform, Purpose, StreamKey};
 use crate::sampled::Sampling;
 use crate::simulate::{ClosedLoop, Saturation};
@@ -153,6 +154,11 @@ pub struct Plan {
     /// Anti-windup of every sample's loop (`None`: none); its plant states are the
     /// family's.
     pub anti_windup: Option<AntiWindup>,
+    /// Reference feedforward of every sample's loop (`None`: none); its plant states are the
+    /// family's. A fixed gain flies the given one (the design model's: the integrators absorb
+    /// the sample's mismatch); a redesign recomputes it per sample from the sample's model
+    /// and gain (a sample whose steady state does not exist then counts as a failed design).
+    pub feedforward: Option<Feedforward>,
 }
 
 /// Column offsets of one sample's row in the output table: the parameters, the flags and
@@ -255,6 +261,21 @@ impl Plan {
                 )));
             }
         }
+        if let Some(ff) = &plan.feedforward {
+            if !plan.scenario.simulates() {
+                return Err(CoreError::sweep(
+                    "feedforward only matters with a scenario to simulate",
+                ));
+            }
+            if ff.measured != n {
+                return Err(CoreError::sweep(format!(
+                    "the feedforward holds {} plant states but the family's plant has {n}",
+                    ff.measured
+                )));
+            }
+            ff.validate(na, m, plan.p)
+                .map_err(|e| CoreError::sweep(e.message))?;
+        }
         plan.scenario.validate(&plan.closed_loop())?;
         match &plan.saturation {
             SweepSaturation::None => {}
@@ -346,6 +367,7 @@ impl Plan {
             lag: None,
             sampling: self.sampling.clone(),
             anti_windup: self.anti_windup.clone(),
+            feedforward: self.feedforward.clone(),
         }
     }
 
@@ -507,6 +529,12 @@ impl<'p> Worker<'p> {
                 let at = lay.redesign.expect("redesign columns in redesign mode");
                 row[at] = self.design.condition_number;
                 row[at + 1..at + 1 + na].copy_from_slice(&self.design.residuals);
+                if plan.feedforward.is_some() {
+                    match Feedforward::new(&self.cl, n, ErrorKind::Sweep) {
+                        Ok(ff) => self.cl.feedforward = Some(ff),
+                        Err(_) => return,
+                    }
+                }
             }
         }
         row[lay.design_ok] = 1.0;
@@ -590,6 +618,7 @@ mod tests {
             saturation: SweepSaturation::None,
             sampling: None,
             anti_windup: None,
+            feedforward: None,
         }
     }
 
@@ -734,6 +763,7 @@ mod tests {
             saturation: SweepSaturation::None,
             sampling: None,
             anti_windup: None,
+            feedforward: None,
         })
         .unwrap()
     }
@@ -885,6 +915,7 @@ mod tests {
             saturation,
             sampling: None,
             anti_windup: None,
+            feedforward: None,
         };
         let err = |p: Plan| Plan::new(p).unwrap_err().message;
         assert!(
@@ -931,6 +962,7 @@ mod tests {
             saturation: SweepSaturation::None,
             sampling: None,
             anti_windup: None,
+            feedforward: None,
         })
         .unwrap();
         let lay = plan.layout();

@@ -1,0 +1,208 @@
+"""Two-degree-of-freedom ramp feedforward (``feedforward=True``): ``u = -K x + F0 r + F1 r'``
+with the plant's steady state ``x_ff = N_x0 r + N_x1 r'`` for a reference and its rate."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+import mares_ea as ea
+from mares_ea import mares, vehicles
+from mares_ea.bottom import Altimeter, Seabed, follow
+from mares_ea.report import consistent_design
+
+FF = {"feedforward": True}
+# The issue's targets on the slope scenario, unsaturated.
+RAMP_END, RAMP_AFTER_3S, OVERSHOOT = 0.01, 0.05, 0.5  # m, m, %
+RAMP = (5.0, 20.0)  # s, the slope scenario's depth ramp
+
+
+@pytest.fixture(scope="module")
+def design() -> ea.EigenstructureDesign:
+    return mares.paper_design()
+
+
+def slope(design, **kw) -> ea.Trajectory:
+    sc = mares.scenario("slope")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return ea.simulate(design, None, sc.reference, sc.t_final, **kw)
+
+
+def depth_errors(tr: ea.Trajectory) -> tuple[float, float]:
+    """The depth error at the ramp's end and its largest size on the ramp from 3 s in."""
+    z = tr.output_names.index("z")
+    end = int(np.argmin(abs(tr.t - RAMP[1])))
+    on_ramp = (tr.t >= RAMP[0] + 3.0) & (tr.t <= RAMP[1])
+    return abs(tr.error[end, z]), float(abs(tr.error[on_ramp, z]).max())
+
+
+def test_the_steady_state_holds_a_ramp_of_the_plant(design):
+    ff = ea.feedforward(design)
+    base = design.plant.base
+    A, B, C = base.A, base.B, design.plant.E[:, : base.n_states]
+    # A_p x_ff + B_p u_ff = x_ff' and C_p x_ff = r, for r and r' independently.
+    assert np.allclose(A @ ff.N_x0 + B @ ff.N_u0, 0.0, atol=1e-12)
+    assert np.allclose(C @ ff.N_x0, np.eye(2), atol=1e-12)
+    assert np.allclose(A @ ff.N_x1 + B @ ff.N_u1, ff.N_x0, atol=1e-12)
+    assert np.allclose(C @ ff.N_x1, 0.0, atol=1e-12)
+    Kx = design.K[:, : base.n_states]
+    assert np.allclose(ff.F0, ff.N_u0 + Kx @ ff.N_x0)
+    assert np.allclose(ff.F1, ff.N_u1 + Kx @ ff.N_x1)
+
+
+def test_collapsed_and_four_stage_agree_with_feedforward(design):
+    # Bounds never reached take the four-stage path on the same linear loop.
+    wide = ea.Saturation.symmetric(1e9)
+    a, b = slope(design, **FF), slope(design, saturation=wide, **FF)
+    assert np.max(abs(a.x - b.x)) < 1e-9
+    assert np.max(abs(a.u_commanded - b.u_commanded)) < 1e-9
+    # ... and the feedforward changed the run.
+    assert np.max(abs(a.x - slope(design).x)) > 0.1
+
+
+def test_no_reference_no_feedforward(design):
+    # F0 r + F1 r' is zero without references: the run is the feedback's, bit for bit.
+    x0 = np.linspace(0.1, 0.7, 7)
+    runs = [
+        ea.simulate(design, None, [0.0, 0.0], 10.0, x0=x0, feedforward=f) for f in (False, True)
+    ]
+    assert all(np.array_equal(getattr(runs[0], k), getattr(runs[1], k)) for k in ("x", "u"))
+
+
+def _closed_loop_flow(design, t):
+    """``exp((A - B K) t)`` for each time, by the eigendecomposition (the paper's
+    eigenvalues are real and distinct)."""
+    lam, V = np.linalg.eig(design.plant.A - design.plant.B @ design.K)
+    Vi = np.linalg.inv(V)
+    return np.real(np.einsum("ij,tj,jk->tik", V, np.exp(np.outer(t, lam)), Vi))
+
+
+@pytest.mark.parametrize("offset", [0.0, 1.0])
+def test_the_error_from_the_ramp_steady_state_decays_with_the_closed_loop(design, offset):
+    ff = ea.feedforward(design)
+    v = np.array([0.0, 0.3])  # a 0.3 m/s depth ramp from t = 0, pitch 0
+    ref = {"theta": 0.0, "z": ea.Reference.ramp(0.0, v[1])}
+    e0 = offset * np.array([0.0, 0.2, -0.1, 0.05, 0.3, 0.1, -0.2])
+    x0 = np.concatenate([ff.N_x1 @ v, np.zeros(2)]) + e0
+    tr = ea.simulate(design, None, ref, 8.0, x0=x0, **FF)
+    x_ff = np.hstack([(ff.N_x0 @ (np.outer(tr.t, v)).T).T + ff.N_x1 @ v, np.zeros((len(tr.t), 2))])
+    err = tr.x - x_ff
+    want = _closed_loop_flow(design, tr.t) @ e0
+    # RK4's own error (h = 0.01 s) is below 1e-7 here; a wrong feedforward leaves O(0.1).
+    assert np.max(abs(err - want)) < 1e-6
+    if offset == 0.0:
+        # On the steady state: no tracking error, and the integrators see none.
+        assert np.max(abs(tr.error)) < 1e-9 and np.max(abs(tr.x[:, 5:])) < 1e-9
+
+
+@pytest.mark.parametrize("Ts", [None, 0.1])
+def test_the_ramp_targets_are_met(design, Ts):
+    assert min(depth_errors(slope(design, Ts=Ts))) > RAMP_AFTER_3S  # the paper's lag
+    end, ramp = depth_errors(slope(design, Ts=Ts, **FF))
+    assert end <= RAMP_END and ramp <= RAMP_AFTER_3S
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="measured: +F0 r on the 15-degree pitch step and the depth ramp's rate jumps "
+    "overshoot (pitch 21.5 %, depth 0.72 %); a loop with zero ramp error in a channel "
+    "overshoots a step in it (integral of the step error is -T'(0) = 0)",
+)
+def test_the_overshoot_target_is_met(design):
+    m = slope(design, **FF).metrics().outputs
+    assert m["z"]["overshoot"] <= OVERSHOOT and m["theta"]["overshoot"] <= OVERSHOOT
+
+
+def test_an_output_the_plant_cannot_hold_is_named():
+    # x1' = 0 whatever the input: x1 can sit at a constant, never follow a ramp.
+    plant = ea.LinearPlant([[-1.0, 0.0], [0.0, 0.0]], [[1.0], [0.0]], ["a", "b"], ["F"])
+    aug = ea.augment_integrators(plant, ["b"])
+    K = np.zeros((1, 3))
+    with pytest.raises(
+        ea.SimulationError, match=r"output 0 \(b\) cannot be held at a constant rate"
+    ):
+        ea.feedforward(aug, K)
+    with pytest.raises(ea.SimulationError, match=r"\(b\) cannot be held"):
+        ea.simulate(aug, K, [1.0], 1.0, feedforward=True)
+    # One input for two outputs: no steady state holds the first alone.
+    two = ea.augment_integrators(
+        ea.LinearPlant(-np.eye(2), [[1.0], [1.0]], ["a", "b"], ["F"]), ["a", "b"]
+    )
+    with pytest.raises(
+        ea.SimulationError, match=r"output 0 \(a\) cannot be held at a constant value"
+    ):
+        ea.feedforward(two, np.zeros((1, 4)))
+
+
+def test_bad_feedforward_arguments_are_typed_errors(design):
+    with pytest.raises(ea.SimulationError, match="True, False or a Feedforward"):
+        ea.simulate(design, None, [0.0, 0.0], 1.0, feedforward="yes")
+    other = ea.feedforward(mares.surge_hold_design())
+    with pytest.raises(ea.SimulationError, match="this plant has 5 plant states"):
+        ea.simulate(design, None, [0.0, 0.0], 1.0, feedforward=other)
+    with pytest.raises(ea.SweepError, match="True, False or a Feedforward"):
+        ea.monte_carlo(
+            design, mares.uncertainty(0.1), scenario="slope", n_samples=2, seed=1, feedforward=1
+        )
+    with pytest.raises(ea.BottomFollowingError, match="True, False or a Feedforward"):
+        follow(design, Seabed.flat(), altitude=2.0, duration=1.0, feedforward=None)
+
+
+@pytest.mark.parametrize("Ts", [None, 0.1])
+def test_the_nonlinear_mares_flies_the_feedforward(Ts):
+    d = consistent_design()
+    plain = slope(d, truth=vehicles.mares(), Ts=Ts)
+    tr = slope(d, truth=vehicles.mares(), Ts=Ts, **FF)
+    assert not tr.diverged and np.all(np.isfinite(tr.x))
+    # The vehicle is not its linearisation, but the ramp lag is mostly gone.
+    assert depth_errors(tr)[0] < 0.2 * depth_errors(plain)[0]
+
+
+def test_a_given_feedforward_is_flown_as_given(design):
+    # The nominal feedforward on a perturbed plant (what a fixed-gain sweep flies) differs
+    # from the perturbed plant's own.
+    params = mares.MaresParameters.from_array(mares.MaresParameters().as_array() * 1.1)
+    plant = design.plant.with_matrices(mares.diving_model(params).A, mares.diving_model(params).B)
+    nominal = ea.feedforward(design)
+    sc = mares.scenario("slope")
+    a = ea.simulate(plant, design.K, sc.reference, sc.t_final, feedforward=nominal)
+    b = ea.simulate(plant, design.K, sc.reference, sc.t_final, feedforward=True)
+    assert not np.array_equal(a.x, b.x)
+    # Either way the integrators remove the ramp error at its end.
+    assert depth_errors(a)[0] < 0.02 and depth_errors(b)[0] < 1e-3
+
+
+@pytest.mark.parametrize("mode", ["fixed", "redesign"])
+def test_sweeps_with_feedforward_are_deterministic(design, mode):
+    kw = {"scenario": "slope", "n_samples": 24, "seed": 5, "mode": mode, **FF}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        a = ea.monte_carlo(design, mares.uncertainty(0.2), workers=1, **kw).to_pandas()
+        b = ea.monte_carlo(design, mares.uncertainty(0.2), workers=2, chunk_size=5, **kw)
+        plain = ea.monte_carlo(
+            design, mares.uncertainty(0.2), workers=2, **{**kw, **{"feedforward": False}}
+        )
+    assert a.equals(b.to_pandas())
+    ramp_end = "ramp_end_error_z"
+    assert abs(a[ramp_end]).median() < 0.1 * abs(plain.to_pandas()[ramp_end]).median()
+    # A kept trajectory is the sample's run, flown again with the same feedforward.
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        k = ea.monte_carlo(design, mares.uncertainty(0.2), keep_trajectories=[3], **kw)
+    tr = k.trajectories[3]
+    assert tr.metrics().outputs["z"]["ramp_end_error"] == pytest.approx(a[ramp_end][3], abs=1e-12)
+
+
+def test_bottom_following_takes_the_generators_rate(design):
+    quiet = Altimeter(noise_std=0.0)
+    bed = Seabed.slope(10.0, depth=20.0, start=10.0)
+    runs = [
+        follow(design, bed, altitude=3.0, duration=60.0, altimeter=quiet, feedforward=f)
+        for f in (False, True)
+    ]
+    # On the slope the references ramp: the feedforward removes most of the depth lag.
+    lag = [np.mean(abs(r.depth - r.depth_reference)[r.t > 30]) for r in runs]
+    assert lag[1] < 0.5 * lag[0]
