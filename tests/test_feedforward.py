@@ -196,13 +196,15 @@ def test_sweeps_with_feedforward_are_deterministic(design, mode):
     assert tr.metrics().outputs["z"]["ramp_end_error"] == pytest.approx(a[ramp_end][3], abs=1e-12)
 
 
-def test_bottom_following_takes_the_generators_rate(design):
+def test_bottom_following_flies_the_feedforward(design):
     quiet = Altimeter(noise_std=0.0)
     bed = Seabed.slope(10.0, depth=20.0, start=10.0)
     runs = [
         follow(design, bed, altitude=3.0, duration=60.0, altimeter=quiet, feedforward=f)
         for f in (False, True)
     ]
-    # On the slope the references ramp: the feedforward removes most of the depth lag.
+    # On the slope the references ramp: the feedforward removes most of the depth lag (what
+    # is left is mostly the staircase of the 10 Hz held references) and the pitch lag.
     lag = [np.mean(abs(r.depth - r.depth_reference)[r.t > 30]) for r in runs]
-    assert lag[1] < 0.5 * lag[0]
+    pitch = [np.mean(abs(r.pitch - r.pitch_reference)[r.t > 30]) for r in runs]
+    assert lag[1] < 0.1 * lag[0] and pitch[1] < 0.01 * pitch[0]

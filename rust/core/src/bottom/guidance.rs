@@ -229,6 +229,10 @@ mod tests {
             g.update(0.1, &steep);
             assert!((g.depth() - d).abs() <= cfg.max_depth_rate * 0.1 + 1e-12);
             assert!((g.pitch() - p).abs() <= cfg.max_pitch_rate * 0.1 + 1e-12);
+            // The rates are the last update's changes per second.
+            let [dr, pr] = g.rates();
+            assert!((dr * 0.1 - (g.depth() - d)).abs() < 1e-12);
+            assert!((pr * 0.1 - (g.pitch() - p)).abs() < 1e-12);
         }
         assert!((g.depth() - 8.0).abs() < 1e-9);
         assert!((g.pitch() - cfg.max_pitch).abs() < 1e-9);

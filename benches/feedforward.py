@@ -1,0 +1,85 @@
+"""The two-degree-of-freedom ramp feedforward against the issue's targets:
+``python benches/feedforward.py [n_samples]``.
+
+The slope scenario (unsaturated, linear model, dt = 0.01 s) for the paper design, the paper
+design with ``feedforward=True`` and the second-integrator design, continuous and with
+``Ts = 0.1`` s: depth error at the ramp's end (t = 20 s), the largest depth error on the ramp
+from 3 s in (8 to 20 s), depth and pitch overshoot. Then a fixed-gain Monte Carlo over
+``mares.uncertainty(0.2)`` (seed 2026) with and without feedforward (the nominal one on every
+sample): P(no overshoot) per output (below ``NO_OVERSHOOT_TOLERANCE``) and the quantiles of
+the depth ramp-end error.
+"""
+
+from __future__ import annotations
+
+import sys
+import warnings
+
+import numpy as np
+
+import mares_ea as ea
+from mares_ea import mares
+from mares_ea.montecarlo import NO_OVERSHOOT_TOLERANCE
+from mares_ea.report import second_integrator_design
+
+RAMP = (5.0, 20.0)  # s
+
+
+def slope_row(design, **kw) -> tuple[float, float, float, float]:
+    sc = mares.scenario("slope")
+    tr = ea.simulate(design, None, sc.reference, sc.t_final, **kw)
+    z = tr.output_names.index("z")
+    end = int(np.argmin(abs(tr.t - RAMP[1])))
+    on_ramp = (tr.t >= RAMP[0] + 3.0) & (tr.t <= RAMP[1])
+    m = tr.metrics().outputs
+    return (
+        abs(tr.error[end, z]),
+        float(abs(tr.error[on_ramp, z]).max()),
+        m["z"]["overshoot"],
+        m["theta"]["overshoot"],
+    )
+
+
+def main() -> None:
+    n_samples = int(sys.argv[1]) if len(sys.argv) > 1 else 1000
+    warnings.simplefilter("ignore")
+    paper, second = mares.paper_design(), second_integrator_design()
+    print(
+        f"{'design':<28} {'Ts':>5} {'|e_z(20 s)| m':>13} {'max|e_z| 8-20 s':>15} "
+        f"{'OS z %':>7} {'OS theta %':>10}"
+    )
+    for name, design, kw in (
+        ("paper", paper, {}),
+        ("paper + feedforward", paper, {"feedforward": True}),
+        ("second depth integrator", second, {}),
+    ):
+        for Ts in (None, 0.1):
+            end, ramp, os_z, os_th = slope_row(design, Ts=Ts, **kw)
+            print(f"{name:<28} {Ts or '-':>5} {end:13.5f} {ramp:15.5f} {os_z:7.3f} {os_th:10.3f}")
+    print(
+        f"\nMonte Carlo: {n_samples} samples, mares.uncertainty(0.2), seed 2026, fixed gain, "
+        f"slope scenario (no overshoot: below {NO_OVERSHOOT_TOLERANCE} %)"
+    )
+    print(f"{'':<22} {'P(no OS z)':>10} {'P(no OS th)':>11} {'|e_z(20 s)| q05 / q50 / q95 m':>32}")
+    for ff in (False, True):
+        r = ea.monte_carlo(
+            paper,
+            mares.uncertainty(0.2),
+            scenario="slope",
+            n_samples=n_samples,
+            seed=2026,
+            feedforward=ff,
+        )
+        s = r.summary()
+        usable = r.usable()
+        q = np.quantile(abs(r.metrics["ramp_end_error_z"][usable]), [0.05, 0.5, 0.95])
+        print(
+            f"{'feedforward' if ff else 'paper':<22} "
+            f"{s.probability_no_overshoot['overshoot_z']:10.3f} "
+            f"{s.probability_no_overshoot['overshoot_theta']:11.3f} "
+            f"{q[0]:10.5f} / {q[1]:.5f} / {q[2]:.5f}  ({int(usable.sum())} usable)"
+        )
+
+
+if __name__ == "__main__":
+    main()
