@@ -53,10 +53,11 @@ def test_the_steady_state_holds_a_ramp_of_the_plant(design):
     assert np.allclose(ff.F1, ff.N_u1 + Kx @ ff.N_x1)
 
 
-def test_collapsed_and_four_stage_agree_with_feedforward(design):
+@pytest.mark.parametrize("lag", [None, 0.2])
+def test_collapsed_and_four_stage_agree_with_feedforward(design, lag):
     # Bounds never reached take the four-stage path on the same linear loop.
     wide = ea.Saturation.symmetric(1e9)
-    a, b = slope(design, **FF), slope(design, saturation=wide, **FF)
+    a, b = slope(design, lag=lag, **FF), slope(design, saturation=wide, lag=lag, **FF)
     assert np.max(abs(a.x - b.x)) < 1e-9
     assert np.max(abs(a.u_commanded - b.u_commanded)) < 1e-9
     # ... and the feedforward changed the run.
@@ -208,3 +209,16 @@ def test_bottom_following_flies_the_feedforward(design):
     lag = [np.mean(abs(r.depth - r.depth_reference)[r.t > 30]) for r in runs]
     pitch = [np.mean(abs(r.pitch - r.pitch_reference)[r.t > 30]) for r in runs]
     assert lag[1] < 0.1 * lag[0] and pitch[1] < 0.01 * pitch[0]
+
+
+def test_a_sweep_on_the_nonlinear_mares_flies_the_feedforward():
+    v = vehicles.mares()
+    kw = {"truth": v, "scenario": "slope", "n_samples": 6, "seed": 1, "workers": 2}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        runs = [
+            ea.monte_carlo(consistent_design(), v.uncertainty(relative=0.1), feedforward=f, **kw)
+            for f in (False, True)
+        ]
+    plain, ff = (abs(r.metrics["ramp_end_error_z"][r.usable()]) for r in runs)
+    assert len(ff) == 6 and np.all(ff < 0.05 * plain.min())

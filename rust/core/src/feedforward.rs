@@ -33,14 +33,17 @@ use crate::simulate::ClosedLoop;
 pub struct Feedforward {
     /// Plant states (the leading `measured` of the loop's `n`).
     pub measured: usize,
-    /// `N_x0`, `N_x1`: `measured x p`.
+    /// `N_x0`, the steady state per unit reference: `measured x p`.
     pub nx0: Vec<f64>,
+    /// `N_x1`, the steady state per unit reference rate: `measured x p`.
     pub nx1: Vec<f64>,
-    /// `N_u0`, `N_u1`: `m x p`.
+    /// `N_u0`, the steady input per unit reference: `m x p`.
     pub nu0: Vec<f64>,
+    /// `N_u1`, the steady input per unit reference rate: `m x p`.
     pub nu1: Vec<f64>,
-    /// `F0 = N_u0 + K_x N_x0`, `F1 = N_u1 + K_x N_x1`: `m x p`.
+    /// `F0 = N_u0 + K_x N_x0`, the command per unit reference: `m x p`.
     pub f0: Vec<f64>,
+    /// `F1 = N_u1 + K_x N_x1`, the command per unit reference rate: `m x p`.
     pub f1: Vec<f64>,
 }
 
