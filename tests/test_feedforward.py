@@ -144,7 +144,7 @@ def test_bad_feedforward_arguments_are_typed_errors(design):
     other = ea.feedforward(mares.surge_hold_design())
     with pytest.raises(ea.SimulationError, match="this plant has 5 plant states"):
         ea.simulate(design, None, [0.0, 0.0], 1.0, feedforward=other)
-    with pytest.raises(ea.SweepError, match="True, False or a Feedforward"):
+    with pytest.raises(ea.SweepError, match="True or False"):
         ea.monte_carlo(
             design, mares.uncertainty(0.1), scenario="slope", n_samples=2, seed=1, feedforward=1
         )

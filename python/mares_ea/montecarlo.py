@@ -752,6 +752,9 @@ def monte_carlo(
     aw = anti_windup_args(anti_windup, anti_windup_gain, plant, SweepError)
     if aw is not None and sc is None:
         raise SweepError("anti_windup needs a scenario to simulate")
+    if not isinstance(feedforward, (bool, np.bool_)):
+        # A sweep computes its own (the design's, or each redesign's): no given one.
+        raise SweepError(f"feedforward must be True or False, got {feedforward!r}")
     ff = feedforward_args(feedforward, plant, design.K, SweepError)
     if ff is not None and sc is None:
         raise SweepError("feedforward needs a scenario to simulate")
