@@ -38,10 +38,12 @@ from .plant import LinearPlant, augment_integrators
 from .reference import Reference, ReferenceWarning
 from .scenario import Scenario
 from .simulate import (
+    Feedforward,
     SampledPoles,
     Saturation,
     Trajectory,
     TrajectoryMetrics,
+    feedforward,
     sampled_poles,
     simulate,
 )
@@ -52,6 +54,7 @@ __all__ = [
     "EigenstructureError",
     "EigenstructureWarning",
     "ExportError",
+    "Feedforward",
     "Fixed",
     "LinearPlant",
     "MaresEaError",
@@ -75,6 +78,7 @@ __all__ = [
     "augment_integrators",
     "bottom",
     "export",
+    "feedforward",
     "mares",
     "monte_carlo",
     "sampled_poles",

@@ -192,6 +192,7 @@ mod tests {
                 law: Law::BackCalculation { gain: 3.0 },
                 measured,
             }),
+            feedforward: None,
         }
     }
 

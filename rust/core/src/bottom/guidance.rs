@@ -234,6 +234,12 @@ impl ReferenceGenerator {
         self.pitch_rate = (self.pitch - pitch) / period;
     }
 
+    /// Rates of the depth (m/s) and pitch (rad/s) references over the last update (the rate
+    /// the held references stand for, for the controller's feedforward).
+    pub fn rates(&self) -> [f64; 2] {
+        [self.depth_rate, self.pitch_rate]
+    }
+
     /// Depth reference (m, positive down).
     pub fn depth(&self) -> f64 {
         self.depth
@@ -296,6 +302,10 @@ mod tests {
             g.update(0.1, &steep);
             assert!((g.depth() - d).abs() <= cfg.max_depth_rate * 0.1 + 1e-12);
             assert!((g.pitch() - p).abs() <= cfg.max_pitch_rate * 0.1 + 1e-12);
+            // The rates are the last update's changes per second.
+            let [dr, pr] = g.rates();
+            assert!((dr * 0.1 - (g.depth() - d)).abs() < 1e-12);
+            assert!((pr * 0.1 - (g.pitch() - p)).abs() < 1e-12);
         }
         assert!((g.depth() - 8.0).abs() < 1e-9);
         assert!((g.pitch() - cfg.max_pitch).abs() < 1e-9);

@@ -27,6 +27,7 @@ pub use scenario::{Following, Outcome, Runner, Sample, Scenario, Spectrum, Track
 use crate::antiwindup::AntiWindup;
 use crate::eigenstructure::{Design, Designer, Free, Method, Problem};
 use crate::error::{CoreError, ErrorKind};
+use crate::feedforward::Feedforward;
 use crate::random::{norm_ppf, stream, truncated_normal_ppf, uniform, Purpose, StreamKey};
 use crate::sampled::{s_plane, transition, Sampling};
 use crate::simulate::{ClosedLoop, Saturation};
@@ -153,6 +154,11 @@ pub struct Plan {
     /// Anti-windup of every sample's loop (`None`: none); its plant states are the
     /// family's.
     pub anti_windup: Option<AntiWindup>,
+    /// Reference feedforward of every sample's loop (`None`: none); its plant states are the
+    /// family's. A fixed gain flies the given one (the design model's: the integrators absorb
+    /// the sample's mismatch); a redesign recomputes it per sample from the sample's model
+    /// and gain (a sample whose steady state does not exist then counts as a failed design).
+    pub feedforward: Option<Feedforward>,
 }
 
 /// Column offsets of one sample's row in the output table: the parameters, the flags and
@@ -257,6 +263,21 @@ impl Plan {
             aw.validate(plan.n_aug, plan.sampling.is_some())
                 .map_err(|e| CoreError::sweep(e.message))?;
         }
+        if let Some(ff) = &plan.feedforward {
+            if !plan.scenario.simulates() {
+                return Err(CoreError::sweep(
+                    "feedforward only matters with a scenario to simulate",
+                ));
+            }
+            if ff.measured != n {
+                return Err(CoreError::sweep(format!(
+                    "the feedforward holds {} plant states but the family's plant has {n}",
+                    ff.measured
+                )));
+            }
+            ff.validate(na, m, plan.p)
+                .map_err(|e| CoreError::sweep(e.message))?;
+        }
         plan.scenario.validate(&plan.closed_loop())?;
         match &plan.saturation {
             SweepSaturation::None => {}
@@ -355,6 +376,7 @@ impl Plan {
             lag: None,
             sampling: self.sampling.clone(),
             anti_windup: self.anti_windup.clone(),
+            feedforward: self.feedforward.clone(),
         }
     }
 
@@ -516,6 +538,12 @@ impl<'p> Worker<'p> {
                 let at = lay.redesign.expect("redesign columns in redesign mode");
                 row[at] = self.design.condition_number;
                 row[at + 1..at + 1 + na].copy_from_slice(&self.design.residuals);
+                if plan.feedforward.is_some() {
+                    match Feedforward::new(&self.cl, n, ErrorKind::Sweep) {
+                        Ok(ff) => self.cl.feedforward = Some(ff),
+                        Err(_) => return,
+                    }
+                }
             }
         }
         row[lay.design_ok] = 1.0;
@@ -612,6 +640,7 @@ mod tests {
             saturation: SweepSaturation::None,
             sampling: None,
             anti_windup: None,
+            feedforward: None,
         }
     }
 
@@ -756,6 +785,7 @@ mod tests {
             saturation: SweepSaturation::None,
             sampling: None,
             anti_windup: None,
+            feedforward: None,
         })
         .unwrap()
     }
@@ -907,6 +937,7 @@ mod tests {
             saturation,
             sampling: None,
             anti_windup: None,
+            feedforward: None,
         };
         let err = |p: Plan| Plan::new(p).unwrap_err().message;
         assert!(
@@ -953,6 +984,7 @@ mod tests {
             saturation: SweepSaturation::None,
             sampling: None,
             anti_windup: None,
+            feedforward: None,
         })
         .unwrap();
         let lay = plan.layout();
