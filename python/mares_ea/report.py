@@ -277,6 +277,7 @@ def reproduce(out: str | Path, samples: int = MONTE_CARLO_SAMPLES) -> dict[str, 
         "nonlinear_monte_carlo": _nonlinear_monte_carlo(
             {"paper": design, "consistent": consistent}, vehicle, samples
         ),
+        "towards_vehicle": _towards_vehicle(design, consistent, vehicle, sat),
         "consistent_design": _design_summary(consistent) | {"K": consistent.K.tolist()},
         "runs": {
             sc: {
@@ -290,6 +291,7 @@ def reproduce(out: str | Path, samples: int = MONTE_CARLO_SAMPLES) -> dict[str, 
         _report_text(design, robust, design2, runs)
         + _nonlinear_text(metrics["sign"], consistent, runs, metrics["step_amplitudes"])
         + _monte_carlo_text(metrics["nonlinear_monte_carlo"], samples)
+        + _towards_vehicle_text(metrics["towards_vehicle"])
     )
     return metrics
 
@@ -486,6 +488,154 @@ def _report_text(
         "(The estimate of `B` matters here: a heavier vehicle asks for more force.) Figures "
         "`saturated_depth_step.png`, `saturated_slope.png`. Anti-windup or slower "
         "eigenvalues are needed before this controller meets the real thrusters.",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+#: Control period of the on-board controller in "Towards the vehicle", s.
+ON_BOARD_PERIOD = 0.1
+
+#: The controller variants of "Towards the vehicle": keyword arguments of :func:`simulate`.
+ON_BOARD_VARIANTS: dict[str, dict[str, Any]] = {
+    "paper": {},
+    "anti_windup": {"anti_windup": "back_calculation"},
+    "feedforward": {"feedforward": True},
+    "both": {"anti_windup": "back_calculation", "feedforward": True},
+}
+
+
+def _ramp_error(tr: Trajectory, after: float = 3.0) -> float:
+    """Largest depth error (m) during the slope's ramp, from ``after`` s into it to its end."""
+    start, end = 5.0, 20.0
+    during = (tr.t >= start + after) & (tr.t <= end)
+    return float(np.max(np.abs(tr.error[during, tr.output_names.index("z")])))
+
+
+def _towards_vehicle(
+    design: EigenstructureDesign,
+    consistent: EigenstructureDesign,
+    vehicle: Any,
+    sat: Any,
+) -> dict[str, Any]:
+    """Every :data:`ON_BOARD_VARIANTS` of the controller, sampled at :data:`ON_BOARD_PERIOD`,
+    on the depth step and the slope, unlimited and with the 10 N thrusters: the paper design
+    on the linear model and on the vehicle, the redesign on the vehicle."""
+    flights = {
+        "linear/paper": (design, {}),
+        "nonlinear/paper": (design, {"truth": vehicle}),
+        "nonlinear/redesign": (consistent, {"truth": vehicle}),
+    }
+    facts: dict[str, Any] = {}
+    for flight, (d, where) in flights.items():
+        for limits, saturation in (("unlimited", None), ("10 N", sat)):
+            for sc_name in mares.SCENARIOS:
+                sc = mares.scenario(sc_name)
+                for variant, kw in ON_BOARD_VARIANTS.items():
+                    with warnings.catch_warnings():
+                        # A run that leaves its envelope is reported as such below.
+                        warnings.simplefilter("ignore")
+                        tr = simulate(
+                            d,
+                            None,
+                            sc.reference,
+                            sc.t_final,
+                            Ts=ON_BOARD_PERIOD,
+                            saturation=saturation,
+                            **where,
+                            **kw,
+                        )
+                    out = tr.metrics().outputs
+                    cell = {
+                        "diverged": tr.diverged,
+                        "overshoot_z": out["z"]["overshoot"],
+                        "overshoot_theta": out["theta"]["overshoot"],
+                        "settling_time_z": out["z"]["settling_time"],
+                    }
+                    if sc_name == "slope" and not tr.diverged:
+                        cell |= {
+                            "ramp_end_error_z": out["z"]["ramp_end_error"],
+                            "ramp_error_z": _ramp_error(tr),
+                        }
+                    facts[f"{flight}/{limits}/{sc_name}/{variant}"] = cell
+    return facts
+
+
+def _towards_vehicle_text(facts: Mapping[str, Mapping[str, Any]]) -> str:
+    columns = {
+        "paper": "paper design",
+        "anti_windup": "+ anti-windup",
+        "feedforward": "+ feedforward",
+        "both": "+ both",
+    }
+    flights = {
+        "linear/paper": "linear model, paper design",
+        "nonlinear/paper": "nonlinear MARES, paper design",
+        "nonlinear/redesign": "nonlinear MARES, redesign",
+    }
+
+    def step(key: str) -> Callable[[str], str]:
+        def cell(variant: str) -> str:
+            f = facts[f"{key}/depth_step/{variant}"]
+            if f["diverged"]:
+                return "diverged"
+            ts = f["settling_time_z"]
+            settled = "not settled" if math.isinf(ts) else _with_unit(ts, " s")
+            return f"{_pct(f['overshoot_z'])} / {settled}"
+
+        return cell
+
+    def slope(key: str) -> Callable[[str], str]:
+        def cell(variant: str) -> str:
+            f = facts[f"{key}/slope/{variant}"]
+            if f["diverged"]:
+                return "diverged"
+            unsettled = " (not settled)" if math.isinf(f["settling_time_z"]) else ""
+            return (
+                f"{_pct(f['overshoot_z'])}{unsettled} / {_pct(f['overshoot_theta'])} / "
+                f"{_fmt(abs(f['ramp_end_error_z']))} m / {_fmt(f['ramp_error_z'])} m"
+            )
+
+        return cell
+
+    rows = [
+        (f"{label}, {limits}", f"{key}/{limits}")
+        for key, label in flights.items()
+        for limits in ("unlimited", "10 N")
+    ]
+    lin = {v: facts[f"linear/paper/unlimited/slope/{v}"] for v in columns}
+    lin_sat = {v: facts[f"linear/paper/10 N/depth_step/{v}"] for v in columns}
+    lines = [
+        "",
+        "## Towards the vehicle",
+        "",
+        "The controller as the vehicle's computer would run it: sampled at "
+        f"`Ts` = {ON_BOARD_PERIOD} s (zero-order hold, forward-Euler integrators), with "
+        "back-calculation anti-windup (`anti_windup='back_calculation'`, gain "
+        "`ANTI_WINDUP_GAIN`), with the two-degree-of-freedom ramp feedforward "
+        "(`feedforward=True`: the steady state and input of the design model for the "
+        "reference and its rate), and with both; unlimited and with the 10 N thrusters. The "
+        "nonlinear rows fly the same controllers on `vehicles.mares()`; the paper design's "
+        "depth-row sign makes it leave the vehicle's operating point whatever is added "
+        "(see above), so the redesign on the consistent linearisation is flown beside it.",
+        "",
+        "Depth step, depth overshoot / 2 % settling time:",
+        "",
+        *_table("model, limits", columns, [(name, step(key)) for name, key in rows]),
+        "",
+        "Slope, depth overshoot / pitch overshoot / depth error at the ramp end / largest "
+        "depth error during the ramp from 3 s after its start:",
+        "",
+        *_table("model, limits", columns, [(name, slope(key)) for name, key in rows]),
+        "",
+        "On the linear model, unlimited, the feedforward takes the ramp error at the ramp's "
+        f"end from {_fmt(abs(lin['paper']['ramp_end_error_z']))} m to "
+        f"{_fmt(abs(lin['feedforward']['ramp_end_error_z']))} m (largest during the ramp "
+        f"{_fmt(lin['paper']['ramp_error_z'])} m to {_fmt(lin['feedforward']['ramp_error_z'])} "
+        f"m) with depth and pitch overshoot {_pct(lin['feedforward']['overshoot_z'])} and "
+        f"{_pct(lin['feedforward']['overshoot_theta'])}; with the 10 N thrusters anti-windup "
+        f"takes the depth step's overshoot from {_pct(lin_sat['paper']['overshoot_z'])} to "
+        f"{_pct(lin_sat['anti_windup']['overshoot_z'])}.",
         "",
     ]
     return "\n".join(lines)
