@@ -47,6 +47,7 @@ from .vehicle import LINEAR_STATE_NAMES, TruthMapping
 
 if TYPE_CHECKING:
     from ._core import _Family, _Saturation
+    from .store import StoredSweep
     from .vehicle import Trim, Vehicle
 
 __all__ = [
@@ -67,7 +68,10 @@ FORMAT_VERSION = 1
 MAX_WORKERS = 4096
 """Most threads (or Dask workers) a sweep starts."""
 MAX_TABLE_BYTES = 8 * 2**30
-"""Largest result table a sweep allocates (about 17 million samples with a scenario)."""
+"""Largest result table a sweep allocates (about 17 million samples with a scenario); with a
+``store``, the largest chunk."""
+STORE_CHUNK_SAMPLES = 32768
+"""Fewest samples per chunk, and so per file, of a sweep streamed to a ``store`` by default."""
 NO_OVERSHOOT_TOLERANCE = 0.1
 """Overshoot below this (% of the reference change) counts as none in summaries."""
 _FLAGS = frozenset({"stable", "valid", "design_ok", "diverged"})
@@ -557,7 +561,9 @@ def monte_carlo(
     delay: int = 0,
     anti_windup: str | None = None,
     anti_windup_gain: float | None = None,
-) -> SweepResult:
+    store: str | Path | None = None,
+    overwrite: bool = False,
+) -> SweepResult | StoredSweep:
     """Sweep ``n_samples`` perturbed plants through ``design``.
 
     Parameters
@@ -645,10 +651,23 @@ def monte_carlo(
     anti_windup_gain : float, optional
         The back-calculation gain ``Kb`` (1/s, >= 0; default
         :data:`mares_ea.simulate.ANTI_WINDUP_GAIN`). Needs ``anti_windup``.
+    store : str or Path, optional
+        Stream the per-sample results to a Parquet dataset in this directory, one file per
+        chunk written where the chunk runs (on the Dask backend by the worker: the directory
+        must be on a file system the workers share), instead of holding them in memory; the
+        in-memory limit then bounds a chunk, not the sweep (layout:
+        :mod:`mares_ea.store`). Needs pyarrow (``pip install 'mares-ea[store]'``). The rows
+        are bit-identical to the sweep's without a store. Default chunk: at least
+        :data:`STORE_CHUNK_SAMPLES` samples.
+    overwrite : bool, default False
+        Replace the sweep dataset already in ``store``. A store that is a file, or a
+        directory holding other files, is refused either way (nothing but a dataset of
+        mares-ea's is ever deleted).
 
     Returns
     -------
-    SweepResult
+    SweepResult, or StoredSweep with ``store``
+        The store's :class:`~mares_ea.store.StoredSweep` (as :meth:`SweepResult.open`).
 
     Notes
     -----
@@ -785,35 +804,27 @@ def monte_carlo(
     width = len(plan.columns)
     if chunk_size is None:
         chunk_size = 1024 * workers if sc is not None else 16384 * workers
+        if store is not None:
+            # One file per chunk: fewer, larger files read faster and still bound memory.
+            chunk_size = max(chunk_size, STORE_CHUNK_SAMPLES)
     if chunk_size <= 0:
         raise SweepError(f"chunk_size must be positive, got {chunk_size}")
-    table_bytes = int(n_samples) * width * 8
+    # With a store only one chunk per worker is in memory at a time.
+    held = int(n_samples) if store is None else min(int(chunk_size), int(n_samples))
+    table_bytes = held * width * 8
     if table_bytes > MAX_TABLE_BYTES:
         raise SweepError(
             f"{n_samples} samples need {table_bytes / 2**30:.1f} GiB of results "
-            f"(limit {MAX_TABLE_BYTES / 2**30:.0f} GiB); split the sweep into runs with "
-            "different seeds, or fewer samples"
+            f"(limit {MAX_TABLE_BYTES / 2**30:.0f} GiB); stream them to a Parquet dataset "
+            "with store='DIR', split the sweep into runs with different seeds, or take fewer "
+            "samples"
+            if store is None
+            else f"chunk_size = {chunk_size} needs {table_bytes / 2**30:.1f} GiB per chunk "
+            f"(limit {MAX_TABLE_BYTES / 2**30:.0f} GiB); give a smaller chunk_size"
         )
-    table = np.empty((int(n_samples), width))
-    chunks = [(s, min(chunk_size, n_samples - s)) for s in range(0, int(n_samples), chunk_size)]
-
-    from tqdm.auto import tqdm
-
-    bar = tqdm(total=int(n_samples), disable=not progress, unit="sample", desc="sweep")
-    try:
-        if backend == "local":
-            for start, count in chunks:
-                table[start : start + count] = plan.run(start, count, workers)
-                bar.update(count)
-        else:
-            _run_dask(spec, chunks, table, client, workers, bar)
-    finally:
-        bar.close()
-    result = SweepResult._from_table(
-        table, plan, design, uncertainty, sc, mode, int(seed), saturation
-    )
+    info = _sweep_info(design, uncertainty, sc, mode, int(seed), saturation)
     if trim is not None:
-        result.info.update(
+        info.update(
             {
                 "vehicle": truth.name,
                 "u0": trim.u0,
@@ -824,10 +835,25 @@ def monte_carlo(
         )
     if run is not None and run["kind"] == "tracking":
         grid = np.arange(run["n_steps"] + 1) * run["dt"]
-        result.info["reference_changes"] = {
+        info["reference_changes"] = {
             name: bool(np.ptp(np.append(sc.reference[name](grid), sc.reference[name](0.0, "left"))))
             for name in plant.output_names
         }
+    chunks = [(s, min(chunk_size, n_samples - s)) for s in range(0, int(n_samples), chunk_size)]
+    if store is not None:
+        if keep:
+            raise SweepError(
+                "keep_trajectories is not available with store=; fly a sample again with "
+                "simulate on SweepResult.open(store).to_result(...)"
+            )
+        from . import store as stored
+
+        writer = stored.Writer(store, overwrite, plan, info, int(n_samples), int(chunk_size))
+        _run_chunks(spec, chunks, None, backend, client, workers, progress, writer.directory)
+        return writer.finish()
+    table = np.empty((int(n_samples), width))
+    _run_chunks(spec, chunks, table, backend, client, workers, progress, None)
+    result = SweepResult._from_table(table, plan, info)
     for i in keep:
         sample = (
             result.plant(i)
@@ -900,7 +926,38 @@ def _resimulate(
     )
 
 
-def _run_dask(spec, chunks, table, client, workers, bar) -> None:
+def _run_chunks(spec, chunks, table, backend, client, workers, progress, directory) -> None:
+    """Run ``chunks`` on ``backend``, each into its rows of ``table`` or, with a store
+    ``directory``, into its own file there (written where the chunk runs)."""
+    from tqdm.auto import tqdm
+
+    bar = tqdm(total=sum(c for _, c in chunks), disable=not progress, unit="sample", desc="sweep")
+    try:
+        if backend == "local":
+            plan = _plan(spec)
+            for start, count in chunks:
+                if directory is None:
+                    table[start : start + count] = plan.run(start, count, workers)
+                else:
+                    _store_chunk(spec, start, count, workers, directory, plan)
+                bar.update(count)
+        else:
+            _run_dask(spec, chunks, table, client, workers, bar, directory)
+    finally:
+        bar.close()
+
+
+def _store_chunk(spec, start, count, workers, directory, plan=None) -> int:
+    """One index range written to its file in the store ``directory``; module-level so Dask
+    runs it on the worker, which then sends back only the count."""
+    from .store import write_chunk
+
+    plan = _plan(spec) if plan is None else plan
+    write_chunk(directory, plan, start, plan.run(start, count, workers))
+    return count
+
+
+def _run_dask(spec, chunks, table, client, workers, bar, directory) -> None:
     try:
         from dask.distributed import Client, LocalCluster, as_completed
     except ImportError:
@@ -915,10 +972,21 @@ def _run_dask(spec, chunks, table, client, workers, bar) -> None:
         )
         client = Client(cluster)
     try:
-        futures = {client.submit(_run_chunk, spec, s, c, 1, pure=False): (s, c) for s, c in chunks}
+        if directory is None:
+            futures = {
+                client.submit(_run_chunk, spec, s, c, 1, pure=False): (s, c) for s, c in chunks
+            }
+        else:
+            futures = {
+                client.submit(_store_chunk, spec, s, c, 1, directory, pure=False): (s, c)
+                for s, c in chunks
+            }
         for fut in as_completed(futures):
             s, c = futures[fut]
-            table[s : s + c] = fut.result()
+            if directory is None:
+                table[s : s + c] = fut.result()
+            else:
+                fut.result()  # raises the worker's error, if any
             bar.update(c)
     finally:
         if own:
@@ -1127,6 +1195,139 @@ class SweepSummary:
         return "\n".join(lines)
 
 
+def _table_columns(
+    table: NDArray[np.float64], plan: Any
+) -> tuple[dict[str, NDArray[np.float64]], NDArray[np.complex128]]:
+    """The metrics (derived flags included, next to the columns they come from) and the
+    eigenvalues of rows of the core's table: what a :class:`SweepResult` holds and what a
+    store writes per chunk."""
+    columns = plan.columns
+    p, n_eig = len(plan.parameter_names), plan.n_eigenvalues
+    e0 = len(columns) - 2 * n_eig
+    metrics: dict[str, NDArray[np.float64]] = {}
+    for k in range(p, e0):
+        name = columns[k]
+        metrics[name] = table[:, k].copy()
+        if name == "spectral_abscissa":
+            metrics["stable"] = (table[:, k] < 0).astype(float)
+        elif name == "condition_number":
+            r0 = columns.index("residual_v1")
+            metrics["max_residual"] = table[:, r0 : r0 + n_eig].max(axis=1)
+    eig = table[:, e0 : e0 + 2 * n_eig : 2] + 1j * table[:, e0 + 1 : e0 + 2 * n_eig : 2]
+    return metrics, eig
+
+
+def _sweep_info(design, uncertainty, sc, mode, seed, saturation) -> dict[str, Any]:
+    """What a sweep records about itself (:attr:`SweepResult.info`)."""
+    base = design.plant.base or design.plant
+    return {
+        "format": FORMAT_NAME,
+        "version": FORMAT_VERSION,
+        "seed": seed,
+        "mode": mode,
+        "scenario": None if sc is None else sc.name,
+        "saturation": saturation if isinstance(saturation, str) or saturation is None else "custom",
+        "model": "plants" if uncertainty is None else uncertainty.model,
+        "entries": [] if uncertainty is None else [list(e) for e in uncertainty.entries],
+        "distributions": {}
+        if uncertainty is None
+        else {n: list(d.spec()) for n, d in uncertainty.distributions.items()},
+        "base_A": base.A.tolist(),
+        "base_B": base.B.tolist(),
+        "state_names": list(base.state_names),
+        "input_names": list(base.input_names),
+        "K": design.K.tolist(),
+        "requested_eigenvalues": [[z.real, z.imag] for z in design.requested_eigenvalues],
+    }
+
+
+def _reference_changes(
+    info: Mapping[str, Any], metrics: Mapping[str, NDArray[np.float64]], metric: str
+) -> bool:
+    """Whether the reference of ``metric``'s output changes (its relative metrics exist)."""
+    output = metric.removeprefix("overshoot_").removeprefix("settling_time_")
+    known = info.get("reference_changes", {})
+    if output in known:
+        return bool(known[output])
+    # Files saved before the flag: judge by the values.
+    return bool((~np.isnan(metrics[metric])).any())
+
+
+@dataclass(frozen=True)
+class _Masks:
+    """The sample classes a summary counts over (see :class:`SweepSummary`)."""
+
+    physical: NDArray[np.bool_]
+    designed: NDArray[np.bool_]
+    stable: NDArray[np.bool_]
+    usable: NDArray[np.bool_]
+
+    @classmethod
+    def of(cls, valid, design_ok, stable, diverged) -> _Masks:
+        """From the per-sample flag columns (1.0 or 0.0, NaN where not evaluated)."""
+        physical = valid == 1
+        designed = physical & (design_ok == 1)
+        stable_ = designed & (stable == 1)
+        return cls(physical, designed, stable_, stable_ & (diverged == 0))
+
+
+def _summarize(
+    masks: _Masks,
+    names: Sequence[str],
+    read: Any,
+    changes: Any,
+) -> SweepSummary:
+    """The summary of a sweep whose metric columns ``names`` are read one at a time:
+    ``read(name, where)`` returns the values of column ``name`` at the samples of the boolean
+    mask ``where``, so only the selected values of one column are in memory at once;
+    ``changes(name)`` says whether the reference of ``name``'s output changes."""
+    physical, designed, stable, usable = masks.physical, masks.designed, masks.stable, masks.usable
+    n_physical = int(physical.sum())
+
+    def probability(ok_on_usable: NDArray[np.bool_]) -> float:
+        # ok is judged on the usable samples; every other physical sample failed.
+        return float(ok_on_usable.sum() / n_physical) if n_physical else math.nan
+
+    stats: dict[str, dict[str, float]] = {}
+    no_os: dict[str, float] = {}
+    settled: dict[str, float] = {}
+    for name in names:
+        if name in _FLAGS:
+            continue
+        over = designed if name in ("spectral_abscissa", "min_damping") else usable
+        st = _statistics(read(name, over), np.flatnonzero(over), worse(name))
+        if st is not None:
+            stats[name] = st
+    for name in names:
+        if name.startswith("overshoot_") and changes(name):
+            # A run that never reaches its reference (one that ran away, say) has no
+            # overshoot but is no overshoot-free response.
+            settling = "settling_time_" + name[len("overshoot_") :]
+            reached = np.isfinite(read(settling if settling in names else name, usable))
+            no_os[name] = probability((read(name, usable) < NO_OVERSHOOT_TOLERANCE) & reached)
+        if name.startswith("settling_time_") and changes(name):
+            settled[name] = probability(np.isfinite(read(name, usable)))
+    strike = None
+    if "hit_bottom" in names:
+        # A failed physical run counts as a strike: it did not stay clear of the bottom.
+        strike = 1.0 - probability(read("hit_bottom", usable) == 0)
+    n_stable = int(stable.sum())
+    return SweepSummary(
+        n_samples=int(physical.size),
+        n_physical=n_physical,
+        n_usable=int(usable.sum()),
+        n_invalid=int((~physical).sum()),
+        n_design_failed=int((physical & ~designed).sum()),
+        n_unstable=int((designed & ~stable).sum()),
+        n_diverged=n_stable - int(usable.sum()),
+        probability_stable=float(n_stable / n_physical) if n_physical else math.nan,
+        probability_no_overshoot=no_os,
+        probability_settled=settled,
+        statistics=stats,
+        probability_strike=strike,
+    )
+
+
 def _statistics(values: NDArray[np.float64], index: NDArray[np.intp], direction: Worse):
     """Statistics of one metric over the samples ``index`` (NaN left out), or None."""
     defined = ~np.isnan(values)
@@ -1181,43 +1382,9 @@ class SweepResult:
     trajectories: dict[int, Any] = field(default_factory=dict, repr=False)
 
     @classmethod
-    def _from_table(cls, table, plan, design, uncertainty, sc, mode, seed, saturation):
-        columns = plan.columns
-        p, n_eig = len(plan.parameter_names), plan.n_eigenvalues
-        e0 = len(columns) - 2 * n_eig
-        metrics: dict[str, NDArray[np.float64]] = {}
-        for k in range(p, e0):
-            name = columns[k]
-            metrics[name] = table[:, k].copy()
-            # Derived columns, next to the ones they come from.
-            if name == "spectral_abscissa":
-                metrics["stable"] = (table[:, k] < 0).astype(float)
-            elif name == "condition_number":
-                r0 = columns.index("residual_v1")
-                metrics["max_residual"] = table[:, r0 : r0 + n_eig].max(axis=1)
-        eig = table[:, e0 : e0 + 2 * n_eig : 2] + 1j * table[:, e0 + 1 : e0 + 2 * n_eig : 2]
-        base = design.plant.base or design.plant
-        info = {
-            "format": FORMAT_NAME,
-            "version": FORMAT_VERSION,
-            "seed": seed,
-            "mode": mode,
-            "scenario": None if sc is None else sc.name,
-            "saturation": saturation
-            if isinstance(saturation, str) or saturation is None
-            else "custom",
-            "model": "plants" if uncertainty is None else uncertainty.model,
-            "entries": [] if uncertainty is None else [list(e) for e in uncertainty.entries],
-            "distributions": {}
-            if uncertainty is None
-            else {n: list(d.spec()) for n, d in uncertainty.distributions.items()},
-            "base_A": base.A.tolist(),
-            "base_B": base.B.tolist(),
-            "state_names": list(base.state_names),
-            "input_names": list(base.input_names),
-            "K": design.K.tolist(),
-            "requested_eigenvalues": [[z.real, z.imag] for z in design.requested_eigenvalues],
-        }
+    def _from_table(cls, table: NDArray[np.float64], plan: Any, info: dict[str, Any]):
+        p = len(plan.parameter_names)
+        metrics, eig = _table_columns(table, plan)
         return cls(table[:, :p].copy(), tuple(plan.parameter_names), metrics, eig, info)
 
     @property
@@ -1293,63 +1460,14 @@ class SweepResult:
         df.attrs["worse"] = {name: worse(name) for name in self.metrics if name not in _FLAGS}
         return df
 
-    def _changes(self, metric: str) -> bool:
-        """Whether the reference of ``metric``'s output changes (its relative metrics exist)."""
-        output = metric.removeprefix("overshoot_").removeprefix("settling_time_")
-        known = self.info.get("reference_changes", {})
-        if output in known:
-            return bool(known[output])
-        # Files saved before the flag: judge by the values.
-        return bool((~np.isnan(self.metrics[metric])).any())
-
     def summary(self) -> SweepSummary:
         """Probabilities, counts and per-metric statistics; see :class:`SweepSummary`."""
         m = self.metrics
-        physical = m["valid"] == 1
-        designed = physical & (m["design_ok"] == 1)
-        stable = designed & (m["stable"] == 1)
-        usable = self.usable()
-        n_physical = int(physical.sum())
-
-        def probability(ok: NDArray[np.bool_]) -> float:
-            # ok is judged on the usable samples; every other physical sample failed.
-            return float((ok & usable).sum() / n_physical) if n_physical else math.nan
-
-        stats: dict[str, dict[str, float]] = {}
-        for name, values in m.items():
-            if name in _FLAGS:
-                continue
-            over = designed if name in ("spectral_abscissa", "min_damping") else usable
-            st = _statistics(values[over], np.flatnonzero(over), worse(name))
-            if st is not None:
-                stats[name] = st
-        no_os: dict[str, float] = {}
-        settled: dict[str, float] = {}
-        for name, values in m.items():
-            if name.startswith("overshoot_") and self._changes(name):
-                # A run that never reaches its reference (one that ran away, say) has no
-                # overshoot but is no overshoot-free response.
-                reached = np.isfinite(m.get("settling_time_" + name[len("overshoot_") :], values))
-                no_os[name] = probability((values < NO_OVERSHOOT_TOLERANCE) & reached)
-            if name.startswith("settling_time_") and self._changes(name):
-                settled[name] = probability(np.isfinite(values))
-        strike = None
-        if "hit_bottom" in m:
-            # A failed physical run counts as a strike: it did not stay clear of the bottom.
-            strike = 1.0 - probability(m["hit_bottom"] == 0)
-        return SweepSummary(
-            n_samples=self.n_samples,
-            n_physical=n_physical,
-            n_usable=int(usable.sum()),
-            n_invalid=int((~physical).sum()),
-            n_design_failed=int((physical & ~designed).sum()),
-            n_unstable=int((designed & ~stable).sum()),
-            n_diverged=int((stable & (m["diverged"] == 1)).sum()),
-            probability_stable=float(stable.sum() / n_physical) if n_physical else math.nan,
-            probability_no_overshoot=no_os,
-            probability_settled=settled,
-            statistics=stats,
-            probability_strike=strike,
+        return _summarize(
+            _Masks.of(m["valid"], m["design_ok"], m["stable"], m["diverged"]),
+            list(m),
+            lambda name, where: m[name][where],
+            lambda name: _reference_changes(self.info, m, name),
         )
 
     # -- persistence ---------------------------------------------------------------------------
@@ -1366,6 +1484,21 @@ class SweepResult:
         arrays.update({f"metric/{k}": v for k, v in self.metrics.items()})
         with open(path, "wb") as fh:
             np.savez_compressed(fh, **arrays)
+
+    @classmethod
+    def open(cls, path: str | Path) -> StoredSweep:
+        """The sweep a ``monte_carlo(..., store=path)`` wrote, read lazily: columns on
+        demand, the summary by streaming over the chunks (see
+        :class:`~mares_ea.store.StoredSweep`, whose docstring shows pandas, polars and Dask
+        reading the dataset directly).
+
+        Raises ``SweepError`` for a directory that is not a complete mares-ea sweep dataset
+        of this format version, and when pyarrow is missing (the ``store`` extra).
+        """
+        from .store import StoredSweep, _pyarrow
+
+        _pyarrow()
+        return StoredSweep(path)
 
     @classmethod
     def load(cls, path: str | Path) -> SweepResult:
