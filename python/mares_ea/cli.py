@@ -57,6 +57,10 @@ def _sweep(args: argparse.Namespace) -> int:
         _usage_error("sweep", f"--out {args.out}: directory {Path(args.out).parent} does not exist")
     if args.out and Path(args.out).is_dir():
         _usage_error("sweep", f"--out {args.out} is a directory; give a file name in it")
+    if args.out and args.store:
+        _usage_error("sweep", "--out and --store both write the result; give one of them")
+    if args.overwrite and not args.store:
+        _usage_error("sweep", "--overwrite replaces a --store dataset; give --store DIR")
     truth = None if args.truth is None else Vehicle(args.truth)
     if args.design:
         design = EigenstructureDesign.load(args.design)
@@ -106,12 +110,16 @@ def _sweep(args: argparse.Namespace) -> int:
         progress=not args.quiet,
         saturation=saturation,
         truth=truth,
+        store=args.store,
+        overwrite=args.overwrite,
     )
     elapsed = time.perf_counter() - start
     flown = "" if truth is None else f", flown on the nonlinear {truth.name}"
     if args.out:
         result.save(args.out)
         print(f"wrote {args.out}", file=sys.stderr)
+    if args.store:
+        print(f"wrote the Parquet dataset {args.store} (SweepResult.open)", file=sys.stderr)
     print(
         f"{args.samples} samples, +/-{100 * args.relative:g} % on {what}, "
         f"mode {args.mode}, scenario {args.scenario or 'none'}, seed {args.seed}{flown}: "
@@ -297,6 +305,16 @@ def build_parser() -> argparse.ArgumentParser:
         help="apply the 10 N thruster limits (--truth remus100: its thrust and stern-plane limits)",
     )
     p.add_argument("--out", metavar="FILE", help="write the result (.npz, SweepResult.load)")
+    p.add_argument(
+        "--store",
+        metavar="DIR",
+        help="stream the results to a Parquet dataset in DIR instead of holding them in "
+        "memory (for sweeps larger than memory; SweepResult.open, pandas, polars or Dask read "
+        "it; needs pip install 'mares-ea[store]')",
+    )
+    p.add_argument(
+        "--overwrite", action="store_true", help="replace the sweep dataset already in --store"
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_sweep)
 
