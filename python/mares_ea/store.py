@@ -124,8 +124,9 @@ def _write_manifest(directory: Path, manifest: dict[str, Any]) -> None:
 
 def _prepare(path: str | Path, overwrite: bool) -> Path:
     """The store directory, created or emptied; never deletes anything but a dataset of
-    ours."""
-    directory = Path(path)
+    ours. Absolute, because Dask workers resolve a relative path against their own working
+    directory."""
+    directory = Path(path).absolute()
     if directory.exists() and not directory.is_dir():
         raise SweepError(f"store {directory} is a file; give a new or empty directory")
     if not directory.exists():
@@ -144,7 +145,7 @@ def _prepare(path: str | Path, overwrite: bool) -> Path:
             f"store {directory} already holds a sweep dataset; pass overwrite=True to replace "
             "it, or give another directory"
         )
-    ours = {MANIFEST}
+    ours = {MANIFEST, f".{MANIFEST}.tmp"}
     foreign = [
         e.name
         for e in entries
