@@ -146,6 +146,10 @@ def test_existing_paths_are_refused_unless_ours_and_overwrite(tmp_path, design):
         monte_carlo(design, wide(), store=foreign, overwrite=True, **kw)
     assert (foreign / "notes.txt").read_text() == "keep me"
 
+    with pytest.raises(SweepError, match="needs a store"):
+        monte_carlo(design, wide(), overwrite=True, **kw)
+    with pytest.raises(SweepError, match="directory path"):
+        monte_carlo(design, wide(), store=3, **kw)
     ours = tmp_path / "ours"
     monte_carlo(design, wide(), store=ours, chunk_size=50, **kw)
     with pytest.raises(SweepError, match="overwrite=True"):

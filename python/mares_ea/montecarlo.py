@@ -809,7 +809,7 @@ def monte_carlo(
             chunk_size = max(chunk_size, STORE_CHUNK_SAMPLES)
     if chunk_size <= 0:
         raise SweepError(f"chunk_size must be positive, got {chunk_size}")
-    # With a store only one chunk per worker is in memory at a time.
+    # With a store a process holds one chunk at a time (each Dask worker its own).
     held = int(n_samples) if store is None else min(int(chunk_size), int(n_samples))
     table_bytes = held * width * 8
     if table_bytes > MAX_TABLE_BYTES:
@@ -840,7 +840,11 @@ def monte_carlo(
             for name in plant.output_names
         }
     chunks = [(s, min(chunk_size, n_samples - s)) for s in range(0, int(n_samples), chunk_size)]
+    if not isinstance(overwrite, bool) or (overwrite and store is None):
+        raise SweepError(f"overwrite must be True or False and needs a store, got {overwrite!r}")
     if store is not None:
+        if not isinstance(store, (str, os.PathLike)):
+            raise SweepError(f"store must be a directory path, got {store!r}")
         if keep:
             raise SweepError(
                 "keep_trajectories is not available with store=; fly a sample again with "
