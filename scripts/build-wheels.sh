@@ -24,7 +24,7 @@ venv="${MARES_EA_BUILD_VENV:-$PWD/.build-venv}"
 if [ ! -x "$venv/bin/python" ]; then
     python3 -m venv "$venv"
 fi
-"$venv/bin/python" -m pip install --quiet "maturin>=1.9,<2" "ziglang>=0.13" "auditwheel>=6"
+"$venv/bin/python" -m pip install --quiet "maturin>=1.9,<2" "ziglang>=0.13,<1" "auditwheel>=6"
 # maturin finds zig through the ziglang module of the Python that runs it.
 export PATH="$venv/bin:$PATH"
 

@@ -1,9 +1,11 @@
-"""The built wheel installs and works where no Rust toolchain exists.
+"""The release artefacts install into a fresh environment and work: the wheel where no
+Rust toolchain exists, the sdist by building from source.
 
-Runs only when asked, because the release build it needs takes minutes:
+Run only when asked, because the release build they need takes minutes:
 
     bash scripts/build-wheels.sh dist
-    MARES_EA_WHEEL=$(ls dist/*_x86_64.whl) python -m pytest tests/test_wheel.py
+    MARES_EA_WHEEL=$(ls dist/*_x86_64.whl) MARES_EA_SDIST=$(ls dist/*.tar.gz) \\
+        python -m pytest tests/test_wheel.py
 """
 
 from __future__ import annotations
@@ -17,11 +19,9 @@ from pathlib import Path
 
 import pytest
 
+ROOT = Path(__file__).resolve().parent.parent
 WHEEL = os.environ.get("MARES_EA_WHEEL")
-
-pytestmark = pytest.mark.skipif(
-    not WHEEL, reason="set MARES_EA_WHEEL to a built wheel (scripts/build-wheels.sh)"
-)
+SDIST = os.environ.get("MARES_EA_SDIST")
 
 # Run in the fresh environment: the design and a sweep exercise the compiled core end to end.
 SMOKE = textwrap.dedent(
@@ -47,10 +47,24 @@ SMOKE = textwrap.dedent(
 )
 
 
+def install_and_smoke(artefact: Path, venv: Path, env: dict[str, str], *pip: str) -> str:
+    """Install ``artefact`` into a new venv and run the smoke test from outside the
+    repository (whose python/ must not shadow the installed package); its version."""
+    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True, env=env)
+    python = str(venv / "bin" / "python")
+    subprocess.run(
+        [python, "-m", "pip", "install", "--quiet", *pip, str(artefact)], check=True, env=env
+    )
+    run = subprocess.run([python, "-c", SMOKE], cwd=venv, env=env, capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+    return run.stdout.split()[0]
+
+
+@pytest.mark.skipif(not WHEEL, reason="set MARES_EA_WHEEL to a built wheel")
 def test_wheel_installs_and_runs_without_cargo(tmp_path: Path):
     wheel = Path(WHEEL or "").resolve()
     assert wheel.is_file(), f"MARES_EA_WHEEL={WHEEL} is not a file"
-    # Keep only the directories of the interpreter and the system tools: no cargo, no rustc.
+    # Keep only the directories without cargo or rustc.
     path = os.pathsep.join(
         d
         for d in os.environ["PATH"].split(os.pathsep)
@@ -59,23 +73,21 @@ def test_wheel_installs_and_runs_without_cargo(tmp_path: Path):
     assert shutil.which("cargo", path=path) is None
     env = {k: v for k, v in os.environ.items() if not k.startswith(("CARGO", "RUSTUP"))}
     env["PATH"] = path
-
-    venv = tmp_path / "venv"
-    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True, env=env)
-    python = str(venv / "bin" / "python")
     # --only-binary: the dependencies as wheels too, so nothing can fall back to a build.
-    subprocess.run(
-        [python, "-m", "pip", "install", "--quiet", "--only-binary", ":all:", str(wheel)],
-        check=True,
-        env=env,
-    )
-    run = subprocess.run(
-        [python, "-c", SMOKE],
-        cwd=tmp_path,  # not the repository, whose python/ must not shadow the installed package
-        env=env,
-        capture_output=True,
-        text=True,
-    )
-    assert run.returncode == 0, run.stderr
-    version = run.stdout.split()[0]
+    version = install_and_smoke(wheel, tmp_path / "venv", env, "--only-binary", ":all:")
     assert wheel.name.startswith(f"mares_ea-{version}-")
+
+
+@pytest.mark.skipif(not SDIST, reason="set MARES_EA_SDIST to a built sdist")
+def test_sdist_builds_from_source_and_runs(tmp_path: Path):
+    sdist = Path(SDIST or "").resolve()
+    assert sdist.is_file(), f"MARES_EA_SDIST={SDIST} is not a file"
+    # The dev profile and this repository's target/ keep the build to the two crates: the
+    # sources come from the sdist all the same.
+    env = {
+        **os.environ,
+        "MATURIN_PEP517_ARGS": "--profile dev",
+        "CARGO_TARGET_DIR": str(ROOT / "target"),
+    }
+    version = install_and_smoke(sdist, tmp_path / "venv", env)
+    assert sdist.name == f"mares_ea-{version}.tar.gz"
