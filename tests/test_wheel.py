@@ -82,12 +82,13 @@ def test_wheel_installs_and_runs_without_cargo(tmp_path: Path):
 def test_sdist_builds_from_source_and_runs(tmp_path: Path):
     sdist = Path(SDIST or "").resolve()
     assert sdist.is_file(), f"MARES_EA_SDIST={SDIST} is not a file"
-    # The dev profile and this repository's target/ keep the build to the two crates: the
-    # sources come from the sdist all the same.
+    # A target directory of its own: the repository's would count its artefacts as fresh for
+    # the sdist's (older) sources and compile nothing. The dev profile only saves LTO time.
     env = {
         **os.environ,
         "MATURIN_PEP517_ARGS": "--profile dev",
-        "CARGO_TARGET_DIR": str(ROOT / "target"),
+        "CARGO_TARGET_DIR": str(tmp_path / "target"),
     }
-    version = install_and_smoke(sdist, tmp_path / "venv", env)
+    # --no-cache-dir: a wheel pip built from this sdist before would be reused.
+    version = install_and_smoke(sdist, tmp_path / "venv", env, "--no-cache-dir")
     assert sdist.name == f"mares_ea-{version}.tar.gz"
