@@ -23,6 +23,7 @@ MODULES = [
     "mares_ea.vehicles",
     "mares_ea.bottom",
     "mares_ea.export",
+    "mares_ea.store",
 ]
 
 

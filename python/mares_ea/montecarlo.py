@@ -674,7 +674,7 @@ def monte_carlo(
         in-memory limit then bounds a chunk, not the sweep (layout:
         :mod:`mares_ea.store`). Needs pyarrow (``pip install 'mares-ea[store]'``). The rows
         are bit-identical to the sweep's without a store. Default chunk: at least
-        :data:`STORE_CHUNK_SAMPLES` samples.
+        :data:`~mares_ea.montecarlo.STORE_CHUNK_SAMPLES` samples.
     overwrite : bool, default False
         Replace the sweep dataset already in ``store``. A store that is a file, or a
         directory holding other files, is refused either way (nothing but a dataset of

@@ -601,6 +601,7 @@ class SampledPoles:
 
     @property
     def stable(self) -> bool:
+        """Whether every pole lies inside the unit circle (asymptotic stability)."""
         return self.spectral_radius < 1.0
 
 

@@ -54,7 +54,9 @@ from .montecarlo import (
 __all__ = ["STORE_FORMAT", "STORE_VERSION", "StoredSweep"]
 
 STORE_FORMAT = "mares-ea-sweep-parquet"
+"""Format name in a stored sweep's side file."""
 STORE_VERSION = 1
+"""Format version in a stored sweep's side file; :meth:`SweepResult.open` reads only it."""
 MANIFEST = "_mares_ea_sweep.json"
 """The dataset's side file (format, version, completeness, the sweep's info)."""
 _PART = re.compile(r"part-(\d{19})-(\d{19})\.parquet")
