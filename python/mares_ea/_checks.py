@@ -52,20 +52,26 @@ def time_grid(t_final: Any, dt: Any, error: type[ValueError] = ValueError) -> in
 
 
 def read_format(
-    path: str | Path, name: str, version: int, what: str, error: type[ValueError]
+    path: str | Path,
+    name: str,
+    version: int | tuple[int, ...],
+    what: str,
+    error: type[ValueError],
 ) -> dict[str, Any]:
     """The JSON object of the file ``path`` written in format ``name``, ``version`` (a
-    mares-ea ``what`` file), else ``error`` saying which of the three it is not. An
-    unreadable file raises OSError."""
+    mares-ea ``what`` file; a tuple: any of these versions), else ``error`` saying which of
+    the three it is not. An unreadable file raises OSError."""
+    versions = version if isinstance(version, tuple) else (version,)
     try:
         data = json.loads(Path(path).read_text())
     except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
         raise error(f"{path} is not a mares-ea {what} file: {exc!r}") from None
     if not isinstance(data, dict) or data.get("format") != name:
         raise error(f'{path} is not a mares-ea {what} file (no "format": "{name}")')
-    if data.get("version") != version:
+    found = data.get("version")
+    if type(found) is not int or found not in versions:
         raise error(
-            f"{path} has {what} format version {data.get('version')!r}; this mares-ea reads "
-            f"version {version}"
+            f"{path} has {what} format version {found!r}; this mares-ea reads "
+            f"version {' or '.join(map(str, versions))}"
         )
     return data

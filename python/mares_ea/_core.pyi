@@ -27,6 +27,7 @@ __all__ = [
     "SweepPlan",
     "Vehicle",
     "__version__",
+    "anti_windup_map",
     "assign_eigenstructure",
     "check_config",
     "distribution_ppf",
@@ -121,6 +122,15 @@ _Component = tuple[list[float], list[float], list[float], float]
 
 def reference_values(
     parts: list[_Component], t: NDArray[np.float64], side: str = "right"
+) -> NDArray[np.float64]: ...
+def anti_windup_map(
+    a: NDArray[np.float64],
+    b: NDArray[np.float64],
+    g: NDArray[np.float64],
+    e: NDArray[np.float64],
+    k: NDArray[np.float64],
+    sampling: tuple[float, int, int] | None,
+    anti_windup: tuple[str, float, int],
 ) -> NDArray[np.float64]: ...
 def sampled_transition(
     a: NDArray[np.float64],

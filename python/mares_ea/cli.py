@@ -212,7 +212,15 @@ def _export(args: argparse.Namespace) -> int:
 
     design = EigenstructureDesign.load(args.design)
     saturation = mares.thruster_saturation() if args.thrusters else None
-    written = design.export(args.out, args.format, Ts=args.Ts, saturation=saturation)
+    written = design.export(
+        args.out,
+        args.format,
+        Ts=args.Ts,
+        saturation=saturation,
+        anti_windup=args.anti_windup,
+        anti_windup_gain=args.anti_windup_gain,
+        feedforward=args.feedforward,
+    )
     print(f"wrote {', '.join(str(p) for p in written)}", file=sys.stderr)
     return 0
 
@@ -371,6 +379,24 @@ def build_parser() -> argparse.ArgumentParser:
         "--thrusters",
         action="store_true",
         help="limit to MARES's 10 N thrusters behind its allocation",
+    )
+    p.add_argument(
+        "--anti-windup",
+        choices=("back_calculation", "conditioning"),
+        default=None,
+        help="keep the integrators from winding up while the limits clip the command",
+    )
+    p.add_argument(
+        "--anti-windup-gain",
+        type=float,
+        default=None,
+        metavar="KB",
+        help="back-calculation gain Kb, 1/s (default: mares_ea.simulate.ANTI_WINDUP_GAIN)",
+    )
+    p.add_argument(
+        "--feedforward",
+        action="store_true",
+        help="two-degree-of-freedom ramp feedforward (step then reads references and rates)",
     )
     p.set_defaults(func=_export)
     return parser

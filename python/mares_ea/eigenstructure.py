@@ -240,12 +240,16 @@ class EigenstructureDesign:
         saturation: Any = None,
         trim: Any = None,
         delay: int = 0,
+        anti_windup: str | None = None,
+        anti_windup_gain: float | None = None,
+        feedforward: Any = False,
     ) -> list[Path]:
         """Write the sampled controller of this design for a vehicle's computer.
 
         The controller is the one ``simulate(design, ..., Ts=Ts, delay=delay,
-        saturation=saturation)`` runs (with ``truth=vehicle``: pass ``trim=vehicle.trim()``);
-        its law is in :mod:`mares_ea.export`.
+        saturation=saturation, anti_windup=anti_windup, anti_windup_gain=anti_windup_gain,
+        feedforward=feedforward)`` runs (with ``truth=vehicle``: pass
+        ``trim=vehicle.trim()``); its law is in :mod:`mares_ea.export`.
 
         Parameters
         ----------
@@ -268,6 +272,14 @@ class EigenstructureDesign:
             :meth:`Vehicle.linearize <mares_ea.vehicle.Vehicle.linearize>`, else zero.
         delay : int, default 0
             Measurement delay in whole control periods.
+        anti_windup : {None, "back_calculation", "conditioning"}, optional
+            The anti-windup law, with ``anti_windup_gain`` (``Kb``, 1/s) for
+            back-calculation (as in :func:`~mares_ea.simulate`).
+        anti_windup_gain : float, optional
+            Back-calculation's gain, 1/s.
+        feedforward : bool or Feedforward, default False
+            The two-degree-of-freedom ramp feedforward; the C ``step`` then reads the
+            references followed by their rates.
 
         Returns
         -------
@@ -279,7 +291,8 @@ class EigenstructureDesign:
         ExportError
             (a :class:`MaresEaError`) No ``Ts`` (no sampled controller to export), a ``Ts``
             not positive and finite, an unknown ``format``, a bad ``delay``, limits that do
-            not fit the design, a trim that does not, or a C name that is not an identifier.
+            not fit the design, a trim that does not, a bad anti-windup law or gain, a
+            feedforward the plant cannot hold, or a C name that is not an identifier.
 
         Examples
         --------
@@ -297,7 +310,18 @@ class EigenstructureDesign:
         """
         from .export import export
 
-        return export(self, path, format, Ts=Ts, saturation=saturation, trim=trim, delay=delay)
+        return export(
+            self,
+            path,
+            format,
+            Ts=Ts,
+            saturation=saturation,
+            trim=trim,
+            delay=delay,
+            anti_windup=anti_windup,
+            anti_windup_gain=anti_windup_gain,
+            feedforward=feedforward,
+        )
 
     def report(self) -> str:
         """A plain-text table of the design: eigenvalues, residuals, conditioning, warnings."""

@@ -8,17 +8,25 @@ The exported law is the one :func:`mares_ea.simulate` runs with ``Ts`` (see
    forms the deviations ``x_dev = x - x_trim``; with a measurement delay of ``d`` periods
    it uses ``x_dev(t_{k-d})`` (before the start: the first measurement);
 2. commands ``tau_k = tau0 - K m_k`` with ``m_k = [x_dev; xi_k]`` and its integrators
-   ``xi_k``;
+   ``xi_k``; with the two-degree-of-freedom feedforward (:func:`mares_ea.feedforward`)
+   ``tau_k = tau0 - K m_k + F0 r_k + F1 r'_k``, ``r'_k`` the references' rate over the
+   coming interval (for a ramp its slope);
 3. limits it: per-input bounds (box), or through the allocation ``tau = P f``: ``f = P^+
    tau`` (minimum norm), each actuator clipped to its bounds and, if any was clipped,
    ``u_k = P f`` applied (else ``u_k = tau_k``); the vehicle holds ``u_k`` until ``t_{k+1}``;
-4. advances its integrators by forward Euler of their rows of the design's augmented model:
+4. with conditioning anti-windup, moves its integrators first by ``W (u_k - tau_k)``,
+   ``W = -G_i pinv(K_xi G_i)`` (``m_k`` then holds the moved ones; see
+   ``rust/core/src/antiwindup.rs``);
+5. advances its integrators by forward Euler of their rows of the design's augmented model:
    ``xi_{k+1} = xi_k + Ts (A_i m_k + B_i (u_k - tau0) + G_i r_k)``, for the usual integrator
-   ``xi' = r - y`` exactly ``xi_k + Ts (r_k - y_k)``.
+   ``xi' = r - y`` exactly ``xi_k + Ts (r_k - y_k)``; with back-calculation anti-windup the
+   rate gains ``W (u_k - tau_k)``, ``W = -Kb pinv(K_xi)``.
 
 Every sum is formed left to right in the order of the design's states, inputs, outputs and
-actuators, as the Rust core forms it, so the C controller's commands are the simulation's
-bit for bit (for an allocation other than MARES's, see :func:`_minimum_norm_inverse`).
+actuators, as the Rust core forms it, and the feedforward gains and anti-windup map are the
+core's own numbers (its SVD pseudo-inverses, not numpy's), so the C controller's commands
+are the simulation's bit for bit (for an allocation other than MARES's, see
+:func:`_minimum_norm_inverse`).
 """
 
 from __future__ import annotations
@@ -32,10 +40,17 @@ from typing import TYPE_CHECKING, Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from . import _core
 from ._checks import positive_finite, read_format
 from ._core import MaresEaError
 from .plant import LinearPlant
-from .simulate import Saturation, saturation_args
+from .simulate import (
+    Feedforward,
+    Saturation,
+    anti_windup_args,
+    feedforward_args,
+    saturation_args,
+)
 from .vehicle import STATE_NAMES, Trim
 
 if TYPE_CHECKING:
@@ -44,7 +59,8 @@ if TYPE_CHECKING:
 __all__ = ["ExportError", "SampledController", "export"]
 
 FORMAT_NAME = "mares-ea-controller"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+"""Version 2 added the anti-windup law and the feedforward; version 1 files have neither."""
 Format = Literal["json", "c"]
 _IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
 
@@ -80,6 +96,17 @@ class SampledController:
     allocation, pinv : (m, q) and (q, m) ndarray or None
         ``P`` of ``tau = P f`` and its minimum-norm inverse ``P^T (P P^T)^-1``, formed with
         the simulation's operations (see :func:`_minimum_norm_inverse`).
+    anti_windup : {None, "back_calculation", "conditioning"}
+        The anti-windup law.
+    anti_windup_gain : float or None
+        Back-calculation's gain ``Kb``, 1/s (None for the other laws).
+    windup : (n - nb, m) ndarray or None
+        The anti-windup map ``W`` per unit of ``u_k - tau_k``: back-calculation's rate
+        ``-Kb pinv(K_xi)`` or conditioning's jump ``-G_i pinv(K_xi G_i)``, as the core
+        computes it.
+    F0, F1 : (m, p) ndarray or None
+        The feedforward's command per unit reference and per unit reference rate (None
+        without feedforward).
     plant : LinearPlant
         The model the design was made on.
     eigenvalues, requested_eigenvalues : (n,) ndarray of complex
@@ -98,6 +125,11 @@ class SampledController:
     upper: NDArray[np.float64] | None
     allocation: NDArray[np.float64] | None
     pinv: NDArray[np.float64] | None
+    anti_windup: str | None
+    anti_windup_gain: float | None
+    windup: NDArray[np.float64] | None
+    F0: NDArray[np.float64] | None
+    F1: NDArray[np.float64] | None
     plant: LinearPlant
     eigenvalues: NDArray[np.complex128]
     requested_eigenvalues: NDArray[np.complex128]
@@ -110,6 +142,12 @@ class SampledController:
     @property
     def integrator_names(self) -> tuple[str, ...]:
         return self.plant.state_names[self.x_trim.size :]
+
+    @property
+    def n_reference_inputs(self) -> int:
+        """Values of ``step``'s ``reference``: the references, then (with feedforward) their
+        rates."""
+        return self.plant.n_outputs * (1 if self.F0 is None else 2)
 
     @property
     def n_actuators(self) -> int:
@@ -125,6 +163,9 @@ class SampledController:
         saturation: Saturation | None = None,
         trim: Trim | None = None,
         delay: int = 0,
+        anti_windup: str | None = None,
+        anti_windup_gain: float | None = None,
+        feedforward: bool | Feedforward = False,
     ) -> SampledController:
         """The sampled controller of ``design`` with period ``Ts`` (s).
 
@@ -142,13 +183,38 @@ class SampledController:
             design flown on a vehicle (``simulate(..., truth=v)``) pass ``v.trim()``.
         delay : int, default 0
             Measurement delay in whole periods.
+        anti_windup : {None, "back_calculation", "conditioning"}, optional
+            The anti-windup law (as ``simulate(..., anti_windup=)``).
+        anti_windup_gain : float, optional
+            Back-calculation's gain ``Kb``, 1/s; default
+            :data:`mares_ea.simulate.ANTI_WINDUP_GAIN`.
+        feedforward : bool or Feedforward, default False
+            The two-degree-of-freedom ramp feedforward (as ``simulate(..., feedforward=)``).
+            With it the controller also reads the references' rates.
 
         Raises
         ------
         ExportError
             ``Ts`` missing, not positive or not finite; a negative or non-integer ``delay``;
             limits that do not fit the design's inputs, exclude zero, or an allocation
-            without full row rank; a trim for a plant whose states are not a vehicle's.
+            without full row rank; a trim for a plant whose states are not a vehicle's; an
+            unknown anti-windup law, a bad gain or a gain without back-calculation; a
+            feedforward that is not a bool or a Feedforward of this plant, or that the plant
+            cannot hold (the message names the output).
+
+        Examples
+        --------
+        >>> from mares_ea import mares
+        >>> from mares_ea.export import SampledController
+        >>> c = SampledController.of(
+        ...     mares.paper_design(),
+        ...     Ts=0.1,
+        ...     saturation=mares.thruster_saturation(),
+        ...     anti_windup="conditioning",
+        ...     feedforward=True,
+        ... )
+        >>> c.windup.shape, c.F1.shape, c.n_reference_inputs
+        ((2, 3), (3, 2), 4)
         """
         if Ts is None:
             raise ExportError(
@@ -202,10 +268,20 @@ class SampledController:
                     "the allocation matrix must have full row rank (every input reachable by "
                     "the actuators)"
                 )
+        K = np.array(design.K, dtype=np.float64)
+        aw = anti_windup_args(anti_windup, anti_windup_gain, plant, True, ExportError)
+        ff = feedforward_args(feedforward, plant, K, ExportError)
+        windup = (
+            None
+            if aw is None
+            else _core.anti_windup_map(
+                plant.A, plant.B, plant.G, plant.E, K, (period, int(delay), nb), aw
+            )
+        )
         return cls(
             Ts=period,
             delay=int(delay),
-            K=np.array(design.K, dtype=np.float64),
+            K=K,
             tau0=tau0,
             x_trim=x_trim,
             A_int=plant.A[nb:].copy(),
@@ -215,6 +291,11 @@ class SampledController:
             upper=upper,
             allocation=allocation,
             pinv=pinv,
+            anti_windup=None if aw is None else aw[0],
+            anti_windup_gain=aw[1] if aw is not None and aw[0] == "back_calculation" else None,
+            windup=windup,
+            F0=None if ff is None else np.array(ff.F0, dtype=np.float64),
+            F1=None if ff is None else np.array(ff.F1, dtype=np.float64),
             plant=plant,
             eigenvalues=np.array(design.eigenvalues, dtype=np.complex128),
             requested_eigenvalues=np.array(design.requested_eigenvalues, dtype=np.complex128),
@@ -231,11 +312,18 @@ class SampledController:
             limits |= {"lower": _encode(self.lower), "upper": _encode(self.upper)}
         if self.allocation is not None and self.pinv is not None:
             limits |= {"allocation": _encode(self.allocation), "pinv": _encode(self.pinv)}
+        windup: dict[str, Any] = {"law": self.anti_windup or "none"}
+        if self.anti_windup_gain is not None:
+            windup["gain"] = self.anti_windup_gain
+        if self.windup is not None:
+            windup["map"] = _encode(self.windup)
+        feedforward: dict[str, Any] = {"kind": "none"}
+        if self.F0 is not None and self.F1 is not None:
+            feedforward = {"kind": "ramp", "F0": _encode(self.F0), "F1": _encode(self.F1)}
         return {
             "format": FORMAT_NAME,
             "version": FORMAT_VERSION,
-            "law": "tau_k = tau0 - K [x_k - x_trim; xi_k]; u_k = limits(tau_k), held over "
-            "[t_k, t_k + Ts); xi_{k+1} = xi_k + Ts (A_int m_k + B_int (u_k - tau0) + G_int r_k)",
+            "law": self.law,
             "Ts": self.Ts,
             "delay": self.delay,
             "state_names": list(self.state_names),
@@ -252,6 +340,8 @@ class SampledController:
                 "G": _encode(self.G_int),
             },
             "limits": limits,
+            "anti_windup": windup,
+            "feedforward": feedforward,
             "model": {
                 "plant": self.plant.to_dict(),
                 "eigenvalues": _encode(self.eigenvalues),
@@ -259,18 +349,39 @@ class SampledController:
             },
         }
 
+    @property
+    def law(self) -> str:
+        """The control law in words (``m_k = [x_k - x_trim; xi_k]``), as the JSON form
+        states it."""
+        ff = " + F0 r_k + F1 r'_k" if self.F0 is not None else ""
+        jump = (
+            "xi_k += map (u_k - tau_k) (conditioning); " if self.anti_windup == "conditioning" else ""
+        )
+        rate = (
+            " + map (u_k - tau_k)" if self.anti_windup == "back_calculation" else ""
+        )
+        return (
+            f"tau_k = tau0 - K m_k{ff}; u_k = limits(tau_k), held over [t_k, t_k + Ts); "
+            f"{jump}xi_{{k+1}} = xi_k + Ts (A_int m_k + B_int (u_k - tau0) + G_int r_k{rate})"
+        )
+
     def save(self, path: str | Path) -> None:
         """Write the controller as JSON (read back by :meth:`load`).
 
-        One object: ``format = "mares-ea-controller"``, ``version`` (1), ``law`` (the text
+        One object: ``format = "mares-ea-controller"``, ``version`` (2), ``law`` (the text
         of the law), ``Ts`` (s), ``delay`` (periods), the names (``state_names`` measured,
         ``integrator_names``, ``input_names``, ``reference_names``), ``K``, ``tau0``,
         ``x_trim``, ``integrator`` (``law = "forward_euler"``, its rows ``A``, ``B``, ``G``),
         ``limits`` (``kind`` ``"none"``, ``"box"`` with ``lower``/``upper`` per input, or
         ``"allocation"`` with ``lower``/``upper`` per actuator, ``allocation`` ``P`` and
-        ``pinv``) and ``model`` (the design's ``plant`` as :meth:`LinearPlant.to_dict`, its
-        achieved and ``requested_eigenvalues`` as ``[re, im]`` pairs). Matrices are lists of
-        rows; every float is written exactly.
+        ``pinv``), ``anti_windup`` (``law`` ``"none"``, ``"back_calculation"`` with its
+        ``gain`` ``Kb`` (1/s) and ``map``, or ``"conditioning"`` with its ``map``; the map
+        is integrators x inputs), ``feedforward`` (``kind`` ``"none"`` or ``"ramp"`` with
+        ``F0`` and ``F1``, inputs x references) and ``model`` (the design's ``plant`` as
+        :meth:`LinearPlant.to_dict`, its achieved and ``requested_eigenvalues`` as
+        ``[re, im]`` pairs). Matrices are lists of rows; every float is written exactly.
+        Version 1 files (without ``anti_windup`` and ``feedforward``) load as a controller
+        with neither.
         """
         from .eigenstructure import _layout
 
@@ -283,13 +394,13 @@ class SampledController:
         Raises
         ------
         ExportError
-            The file is not a mares-ea controller of this version, or is malformed.
+            The file is not a mares-ea controller of version 1 or 2, or is malformed.
         OSError
             The file cannot be read.
         """
         from .eigenstructure import _decode
 
-        data = read_format(path, FORMAT_NAME, FORMAT_VERSION, "controller", ExportError)
+        data = read_format(path, FORMAT_NAME, (1, FORMAT_VERSION), "controller", ExportError)
         try:
             plant = LinearPlant.from_dict(data["model"]["plant"])
             base = plant.base if plant.base is not None else plant
@@ -312,6 +423,27 @@ class SampledController:
             delay = data["delay"]
             if type(delay) is not int or delay < 0 or integ["law"] != "forward_euler":
                 raise ValueError("delay must be a whole number >= 0 and the law forward_euler")
+            # Version 1 had neither anti-windup nor feedforward.
+            v1 = data["version"] == 1
+            aw = {"law": "none"} if v1 else data["anti_windup"]
+            ffd = {"kind": "none"} if v1 else data["feedforward"]
+            law, gain, windup = aw["law"], None, None
+            if law == "back_calculation":
+                gain = aw["gain"]
+                if isinstance(gain, bool) or not isinstance(gain, (int, float)):
+                    raise ValueError(f"the anti-windup gain must be a number, got {gain!r}")
+                if not (math.isfinite(gain) and gain >= 0):
+                    raise ValueError(f"the anti-windup gain must be finite and >= 0, got {gain}")
+                gain = float(gain)
+            elif law not in ("none", "conditioning"):
+                raise ValueError(f"unknown anti-windup law {law!r}")
+            if law != "none":
+                windup = _decode(aw, "map", real, (ni, m))
+            F0 = F1 = None
+            if ffd["kind"] == "ramp":
+                F0, F1 = _decode(ffd, "F0", real, (m, p)), _decode(ffd, "F1", real, (m, p))
+            elif ffd["kind"] != "none":
+                raise ValueError(f"unknown feedforward kind {ffd['kind']!r}")
             return cls(
                 Ts=positive_finite(data["Ts"], "Ts", ExportError),
                 delay=delay,
@@ -325,6 +457,11 @@ class SampledController:
                 upper=upper,
                 allocation=allocation,
                 pinv=pinv,
+                anti_windup=None if law == "none" else law,
+                anti_windup_gain=gain,
+                windup=windup,
+                F0=F0,
+                F1=F1,
                 plant=plant,
                 eigenvalues=_decode(data["model"], "eigenvalues", cplx, (n,)),
                 requested_eigenvalues=_decode(data["model"], "requested_eigenvalues", cplx, (n,)),
@@ -341,7 +478,9 @@ class SampledController:
         integrators' initial values, or zeros for NULL) and ``void name_step(const double
         *state, const double *reference, double *out)``, called once per period at ``t_k``:
         ``state`` holds the ``NAME_N_STATES`` measured plant states (absolute, in
-        ``state_names`` order), ``reference`` the ``NAME_N_REFERENCES`` references, and
+        ``state_names`` order), ``reference`` the ``NAME_N_REFERENCE_INPUTS`` values: the
+        ``NAME_N_REFERENCES`` references and, with feedforward, their rates over the coming
+        interval (per second, same order; for a ramp its slope), and
         ``out`` receives the ``NAME_N_INPUTS`` inputs to apply and hold, followed by the
         ``NAME_N_ACTUATORS`` actuator commands (allocation only; 0 otherwise). The storage
         is static (one controller per program, not reentrant); no malloc and no libm.
@@ -428,6 +567,14 @@ def _c_header(c: SampledController, name: str) -> str:
     states = ", ".join(c.state_names)
     inputs = ", ".join(c.plant.input_names)
     refs = ", ".join(c.plant.output_names)
+    if c.F0 is not None:
+        refs += ", then their rates (per s) over the coming interval"
+    windup = {
+        None: "none",
+        "back_calculation": f"back-calculation, Kb = {c.anti_windup_gain!r} 1/s",
+        "conditioning": "conditioning (realisable reference)",
+    }[c.anti_windup]
+    feedforward = "two-degree-of-freedom ramp feedforward" if c.F0 is not None else "none"
     return f"""\
 /* {name}: sampled eigenstructure-assignment controller exported by mares-ea
  * ({FORMAT_NAME} version {FORMAT_VERSION}). Dependency-free C99, static storage only.
@@ -435,8 +582,9 @@ def _c_header(c: SampledController, name: str) -> str:
  * Call {name}_init once, then {name}_step once per control period {up}_TS, at the
  * sample instant, and apply out[0 .. {up}_N_INPUTS) until the next call.
  *   state:     {up}_N_STATES measured plant states, absolute: {states}
- *   reference: {up}_N_REFERENCES references: {refs}
+ *   reference: {up}_N_REFERENCE_INPUTS values: {refs}
  *   out:       {up}_N_INPUTS inputs ({inputs}), then {up}_N_ACTUATORS actuator commands
+ * Anti-windup: {windup}. Feedforward: {feedforward}.
  * Compile without floating-point contraction (GCC/Clang: -std=c99 or -ffp-contract=off).
  */
 #ifndef {guard}
@@ -447,6 +595,7 @@ def _c_header(c: SampledController, name: str) -> str:
 #define {up}_N_STATES {c.x_trim.size}
 #define {up}_N_INTEGRATORS {len(c.integrator_names)}
 #define {up}_N_REFERENCES {c.plant.n_outputs}
+#define {up}_N_REFERENCE_INPUTS {c.n_reference_inputs}
 #define {up}_N_INPUTS {c.plant.n_inputs}
 #define {up}_N_ACTUATORS {c.n_actuators}
 #define {up}_N_OUT ({up}_N_INPUTS + {up}_N_ACTUATORS)
@@ -454,7 +603,7 @@ def _c_header(c: SampledController, name: str) -> str:
 /* Reset: integrators from `integrators` ({up}_N_INTEGRATORS values), or zero for NULL. */
 void {name}_init(const double *integrators);
 
-/* One sample: state[{up}_N_STATES], reference[{up}_N_REFERENCES] -> out[{up}_N_OUT]. */
+/* One sample: state[{up}_N_STATES], reference[{up}_N_REFERENCE_INPUTS] -> out[{up}_N_OUT]. */
 void {name}_step(const double *state, const double *reference, double *out);
 
 #endif /* {guard} */
@@ -479,6 +628,41 @@ def _c_source(c: SampledController, name: str) -> str:
         ]
     if c.allocation is not None and c.pinv is not None:
         tables += [_c_array("ALLOC", c.allocation, (m, q)), _c_array("PINV", c.pinv, (q, m))]
+    if c.windup is not None:
+        tables.append(_c_array("WINDUP", c.windup, (ni, m)))
+    if c.F0 is not None and c.F1 is not None:
+        tables += [_c_array("F0", c.F0, (m, p)), _c_array("F1", c.F1, (m, p))]
+    feedforward = (
+        ""
+        if c.F0 is None
+        else """
+    /* Feedforward F0 r + F1 r', added per reference as the simulation adds it. */
+    for (r = 0; r < N_IN; ++r)
+        for (j = 0; j < N_REF; ++j)
+            tau[r] += F0[r][j] * reference[j] + F1[r][j] * reference[N_REF + j];
+"""
+    )
+    # Both laws act on what the limits removed, u - tau; an unclipped input adds nothing
+    # (skipped, as in the simulation, so no -0.0 or NaN product can enter).
+    correct = """\
+    for (r = 0; r < N_IN; ++r) {{
+        double d = u[r] - tau[r];
+        if (d != 0.0)
+            for (i = 0; i < N_INT; ++i) {target} += WINDUP[i][r] * d;
+    }}
+"""
+    rate0, rate_decl, windup = "0.0", "", ""
+    if c.anti_windup == "back_calculation":
+        rate0, rate_decl = "rate[i]", "    double rate[N_INT > 0 ? N_INT : 1];\n"
+        windup = (
+            "\n    /* Back-calculation: the integrators' rates start at W (u - tau). */\n"
+            "    for (i = 0; i < N_INT; ++i) rate[i] = 0.0;\n" + correct.format(target="rate[i]")
+        )
+    elif c.anti_windup == "conditioning":
+        windup = (
+            "\n    /* Conditioning: the integrators jump by W (u - tau) before their update. */\n"
+            + correct.format(target="meas[N_MEAS + i]")
+        )
     if q:
         limit = """\
     {
@@ -549,7 +733,7 @@ void {name}_init(const double *integrators)
 void {name}_step(const double *state, const double *reference, double *out)
 {{
     double meas[N_ALL], tau[N_IN];
-    double *u = out;
+{rate_decl}    double *u = out;
 {act}    int i, j, r, s;
     unsigned long now = samples % SLOTS, old = (samples + 1) % SLOTS;
 
@@ -568,12 +752,12 @@ void {name}_step(const double *state, const double *reference, double *out)
         for (j = 0; j < N_ALL; ++j) v += K[r][j] * meas[j];
         tau[r] = TAU0[r] - v;
     }}
-
+{feedforward}
 {limit}
-
+{windup}
     /* Forward Euler of the integrator rows, driven by the applied inputs. */
     for (i = 0; i < N_INT; ++i) {{
-        double v = 0.0;
+        double v = {rate0};
         for (j = 0; j < N_ALL; ++j) v += A_INT[i][j] * meas[j];
         for (r = 0; r < N_IN; ++r) v += B_INT[i][r] * (u[r] - TAU0[r]);
         for (r = 0; r < N_REF; ++r) v += G_INT[i][r] * reference[r];
@@ -592,11 +776,23 @@ def export(
     saturation: Saturation | None = None,
     trim: Trim | None = None,
     delay: int = 0,
+    anti_windup: str | None = None,
+    anti_windup_gain: float | None = None,
+    feedforward: bool | Feedforward = False,
 ) -> list[Path]:
     """Write the sampled controller of ``design``; see :meth:`EigenstructureDesign.export`."""
     if format not in ("json", "c"):
         raise ExportError(f"unknown export format {format!r}: use 'json' or 'c'")
-    controller = SampledController.of(design, Ts=Ts, saturation=saturation, trim=trim, delay=delay)
+    controller = SampledController.of(
+        design,
+        Ts=Ts,
+        saturation=saturation,
+        trim=trim,
+        delay=delay,
+        anti_windup=anti_windup,
+        anti_windup_gain=anti_windup_gain,
+        feedforward=feedforward,
+    )
     out = Path(path)
     if format == "json":
         controller.save(out)

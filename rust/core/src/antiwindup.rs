@@ -118,7 +118,7 @@ impl AntiWindup {
 
 /// The correction of one loop's gain, `ni x m` column-major: back-calculation's rate
 /// `-Kb pinv(K_xi)` or conditioning's jump `-G_i pinv(K_xi G_i)`.
-pub(crate) struct Windup {
+pub struct Windup {
     map: Vec<f64>,
     ni: usize,
     /// Conditioning: the map moves the sample's integrators instead of adding a rate.
@@ -137,7 +137,7 @@ fn pinv(a: DMatrix<f64>) -> DMatrix<f64> {
 impl Windup {
     /// The correction for `cl`'s anti-windup (`None` without anti-windup). `cl` must be
     /// validated (finite `K` and `G`).
-    pub(crate) fn of(cl: &ClosedLoop) -> Option<Self> {
+    pub fn of(cl: &ClosedLoop) -> Option<Self> {
         let aw = cl.anti_windup.as_ref()?;
         let (m, nb) = (cl.m, aw.measured);
         let ni = cl.n - nb;
@@ -154,6 +154,12 @@ impl Windup {
             ni,
             jump: aw.law == Law::Conditioning,
         })
+    }
+
+    /// The map, `ni x m` column-major (an exported controller applies these numbers, so
+    /// that it corrects its integrators exactly as the simulation does).
+    pub fn map(&self) -> &[f64] {
+        &self.map
     }
 
     /// `out[i] += (map (u_sat - u_cmd))_i` for the `ni` integrator values `out`.

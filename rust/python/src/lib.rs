@@ -81,6 +81,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     mares::register(m)?;
     m.add_function(wrap_pyfunction!(simulate::simulate, m)?)?;
     m.add_function(wrap_pyfunction!(simulate::sampled_transition, m)?)?;
+    m.add_function(wrap_pyfunction!(simulate::anti_windup_map, m)?)?;
     m.add(
         "OUTPUT_METRIC_NAMES",
         mares_ea_core::metrics::OUTPUT_METRIC_NAMES.to_vec(),

@@ -5,7 +5,7 @@ use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2}
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use mares_ea_core::antiwindup::{AntiWindup, Law};
+use mares_ea_core::antiwindup::{AntiWindup, Law, Windup};
 use mares_ea_core::dynamics::Dynamics;
 use mares_ea_core::feedforward::Feedforward;
 use mares_ea_core::metrics::{
@@ -301,6 +301,37 @@ pub fn sampled_transition<'py>(
     s.validate(n).map_err(to_py_err)?;
     let phi = transition(&a, &b, &k, n, m, &s);
     Ok(to_numpy(py, phi.nrows(), phi.ncols(), phi.as_slice()))
+}
+
+/// The anti-windup map of the loop `(A, B, G, E, K)` with `sampling` and `anti_windup`, as
+/// the simulation applies it (`n - measured` x `m`): back-calculation's rate `-Kb pinv(K_xi)`
+/// or conditioning's jump `-G_i pinv(K_xi G_i)` per unit of `u_sat - u_cmd`.
+#[pyfunction]
+#[allow(clippy::too_many_arguments)]
+pub fn anti_windup_map<'py>(
+    py: Python<'py>,
+    a: PyReadonlyArray2<'py, f64>,
+    b: PyReadonlyArray2<'py, f64>,
+    g: PyReadonlyArray2<'py, f64>,
+    e: PyReadonlyArray2<'py, f64>,
+    k: PyReadonlyArray2<'py, f64>,
+    sampling: Option<SamplingSpec>,
+    anti_windup: AntiWindupSpec,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let measured = anti_windup.2;
+    let cl = closed_loop(
+        [&a, &b, &g, &e, &k],
+        None,
+        None,
+        None,
+        sampling,
+        Some(anti_windup),
+        None,
+    )?;
+    cl.validate().map_err(to_py_err)?;
+    let windup = Windup::of(&cl)
+        .ok_or_else(|| SimulationError::new_err("the loop has no anti-windup"))?;
+    Ok(to_numpy(py, cl.n - measured, cl.m, windup.map()))
 }
 
 /// Run one simulation (on the linear plant, or with `truth` on a vehicle); returns a dict
