@@ -4,6 +4,8 @@ simulation applies, and the JSON form reads back as written."""
 from __future__ import annotations
 
 import ctypes
+import dataclasses
+import json
 import shutil
 import subprocess
 
@@ -13,6 +15,7 @@ import pytest
 import mares_ea as ea
 from mares_ea import cli, mares, vehicles
 from mares_ea.export import ExportError, SampledController
+from mares_ea.simulate import ANTI_WINDUP_GAIN
 from mares_ea.vehicle import STATE_NAMES
 
 TS, DT, T_FINAL = 0.1, 0.01, 40.0
@@ -96,6 +99,50 @@ def test_the_c_controller_commands_what_the_simulation_applies(
         np.testing.assert_allclose(forces @ P.T, tr.u[k], rtol=0, atol=1e-12)
 
 
+def grid_references(reference, tr, k, with_rates):
+    """The references at the samples ``k`` as the simulation reads them and, with
+    ``with_rates``, followed by the rate of the grid step starting there: ``(r(t_k + dt^-) -
+    r(t_k^+)) / dt``, the feedforward's ``r'_k``."""
+    t = np.arange(len(tr.t)) * DT
+    start = np.column_stack([reference[name](t[k]) for name in tr.output_names])
+    assert np.array_equal(start, tr.r[k])
+    if not with_rates:
+        return start
+    end = np.column_stack([reference[name](t[k + 1], side="left") for name in tr.output_names])
+    return np.hstack([start, (end - start) / DT])
+
+
+@needs_cc
+@pytest.mark.parametrize("law", ["back_calculation", "conditioning"])
+@pytest.mark.parametrize("scenario", ["slope", "depth_step"])
+def test_the_c_controller_with_anti_windup_and_feedforward_commands_what_the_simulation_applies(
+    design, tmp_path, law, scenario
+):
+    saturation = mares.thruster_saturation()
+    reference = mares.scenario(scenario).reference
+    options = {"Ts": TS, "saturation": saturation, "anti_windup": law, "feedforward": True}
+    tr = ea.simulate(design, None, reference, T_FINAL, dt=DT, **options)
+    assert not tr.diverged
+    init, step = compiled(design.export(tmp_path / "awff", "c", **options), tmp_path)
+    k = np.arange(0, len(tr.t) - 1, round(TS / DT))
+    m, q = design.plant.n_inputs, 4
+    out = run_c(init, step, tr.x[k], grid_references(reference, tr, k, True), m + q)
+    u, forces = out[:, :m], out[:, m:]
+    # The limits acted, so the anti-windup correction is part of what was compared.
+    assert np.any(tr.u[k] != tr.u_commanded[k])
+    # The core's own map and gains, summed in its order: bit for bit, beyond the 1e-12 asked.
+    assert np.array_equal(u, tr.u[k])
+    ctl = SampledController.of(design, **options)
+    lim = mares.THRUSTER_LIMIT
+    wanted = np.clip(tr.u_commanded[k] @ ctl.pinv.T, -lim, lim)
+    assert np.abs(forces - wanted).max() <= 1e-12
+    assert np.abs(forces @ mares.allocation_matrix().T - tr.u[k]).max() <= 1e-12
+    # The law and the feedforward change the run, so the comparison checks both.
+    for other in ({"anti_windup": None}, {"feedforward": False}):
+        changed = ea.simulate(design, None, reference, T_FINAL, dt=DT, **(options | other))
+        assert np.abs(changed.u[k] - tr.u[k]).max() > 1e-3
+
+
 @needs_cc
 def test_a_design_without_integrators_or_references_exports_too(tmp_path):
     plant = ea.LinearPlant([[0.0, 1.0], [-1.0, -0.2]], [[0.0], [1.0]])
@@ -125,8 +172,16 @@ def test_the_c_controller_restarts_from_given_integrators(design, tmp_path):
     assert np.array_equal(o, tr.u[0]) and np.any(o != 0)
 
 
-@pytest.mark.parametrize("limits", [None, "box", "thrusters"])
-def test_the_json_export_reads_back_as_written(design, tmp_path, limits):
+@pytest.mark.parametrize(
+    ("limits", "law", "gain", "feedforward"),
+    [
+        (None, None, None, False),
+        ("box", "back_calculation", 0.75, True),
+        ("thrusters", "conditioning", None, True),
+        ("thrusters", "back_calculation", None, False),
+    ],
+)
+def test_the_json_export_reads_back_as_written(design, tmp_path, limits, law, gain, feedforward):
     saturation = {
         "thrusters": mares.thruster_saturation(),
         "box": ea.Saturation.symmetric(30.0),
@@ -134,9 +189,23 @@ def test_the_json_export_reads_back_as_written(design, tmp_path, limits):
     }[limits]
     v = vehicles.mares()
     path = tmp_path / "controller.json"
-    design.export(path, Ts=0.05, saturation=saturation, trim=v.trim(), delay=2)
-    a = SampledController.of(design, Ts=0.05, saturation=saturation, trim=v.trim(), delay=2)
+    options = {
+        "Ts": 0.05,
+        "saturation": saturation,
+        "trim": v.trim(),
+        "delay": 2,
+        "anti_windup": law,
+        "anti_windup_gain": gain,
+        "feedforward": feedforward,
+    }
+    design.export(path, **options)
+    a = SampledController.of(design, **options)
     b = SampledController.load(path)
+    assert (b.anti_windup, b.anti_windup_gain) == (a.anti_windup, a.anti_windup_gain)
+    if law == "back_calculation":
+        assert b.anti_windup_gain == (ANTI_WINDUP_GAIN if gain is None else gain)
+    assert (b.windup is None) == (law is None) and (b.F0 is None) == (not feedforward)
+    assert b.n_reference_inputs == 2 * (2 if feedforward else 1)
     for name in (
         "K",
         "tau0",
@@ -148,6 +217,9 @@ def test_the_json_export_reads_back_as_written(design, tmp_path, limits):
         "upper",
         "allocation",
         "pinv",
+        "windup",
+        "F0",
+        "F1",
         "eigenvalues",
         "requested_eigenvalues",
     ):
@@ -163,6 +235,89 @@ def test_the_json_export_reads_back_as_written(design, tmp_path, limits):
     assert np.array_equal(b.K, design.K) and np.any(b.tau0 != 0)
     # The file carries everything the C controller is generated from.
     assert b.c_sources("ctl") == a.c_sources("ctl")
+
+
+def test_the_exported_maps_are_the_laws(design):
+    nb = design.plant.base.n_states
+    K_xi, G_i = design.K[:, nb:], design.plant.G[nb:]
+    back = SampledController.of(
+        design, Ts=0.1, anti_windup="back_calculation", anti_windup_gain=3.0, feedforward=True
+    )
+    cond = SampledController.of(design, Ts=0.1, anti_windup="conditioning")
+    # The core's SVD may differ from numpy's in the last bits only.
+    np.testing.assert_allclose(back.windup, -3.0 * np.linalg.pinv(K_xi), rtol=1e-12, atol=0)
+    np.testing.assert_allclose(
+        cond.windup, -G_i @ np.linalg.pinv(K_xi @ G_i), rtol=1e-12, atol=1e-18
+    )
+    ff = ea.feedforward(design)
+    assert np.array_equal(back.F0, ff.F0) and np.array_equal(back.F1, ff.F1)
+    assert cond.F0 is None and cond.anti_windup_gain is None
+
+
+def test_a_version_1_file_loads_as_no_anti_windup_and_no_feedforward(design, tmp_path):
+    saturation = mares.thruster_saturation()
+    a = SampledController.of(design, Ts=0.1, saturation=saturation)
+    data = a.to_dict()
+    # What version 1 wrote: the same object without the two sections.
+    del data["anti_windup"], data["feedforward"]
+    (tmp_path / "v1.json").write_text(json.dumps(data | {"version": 1}))
+    b = SampledController.load(tmp_path / "v1.json")
+    assert (b.anti_windup, b.windup, b.F0, b.F1) == (None, None, None, None)
+    assert b.c_sources("ctl") == a.c_sources("ctl")
+    # Version 2 requires them.
+    (tmp_path / "v2.json").write_text(json.dumps(data))
+    with pytest.raises(ExportError, match="malformed mares-ea controller: missing 'anti_windup'"):
+        SampledController.load(tmp_path / "v2.json")
+    (tmp_path / "v3.json").write_text(json.dumps(data | {"version": 3}))
+    with pytest.raises(ExportError, match="version 3; this mares-ea reads version 1 or 2"):
+        SampledController.load(tmp_path / "v3.json")
+
+
+def test_bad_anti_windup_and_feedforward_are_typed_errors(design, tmp_path):
+    path = tmp_path / "c"
+    bad = [
+        ({"anti_windup": "clamp"}, "anti_windup must be None, 'back_calculation' or"),
+        ({"anti_windup_gain": 1.0}, "anti_windup_gain needs an anti-windup law"),
+        ({"anti_windup": "back_calculation", "anti_windup_gain": -1.0}, "finite and >= 0"),
+        ({"anti_windup": "back_calculation", "anti_windup_gain": "2"}, "must be a number"),
+        ({"anti_windup": "conditioning", "anti_windup_gain": 1.0}, "conditioning' has no gain"),
+        ({"feedforward": "yes"}, "feedforward must be True, False or a Feedforward"),
+    ]
+    for options, message in bad:
+        with pytest.raises(ExportError, match=message):
+            design.export(path, "c", Ts=0.1, **options)
+    # A feedforward for another plant, and a plant whose output cannot be held.
+    spring = ea.LinearPlant([[0.0, 1.0], [-1.0, -0.2]], [[0.0], [1.0]], ["p", "v"], ["F"])
+    foreign = ea.feedforward(ea.augment_integrators(spring, ["p"]), np.zeros((1, 3)))
+    with pytest.raises(ExportError, match="the feedforward is for 2 plant states"):
+        design.export(path, "c", Ts=0.1, feedforward=foreign)
+    # b' = 0 whatever the input: b can sit at a constant, never follow a ramp.
+    held = ea.LinearPlant([[-1.0, 0.0], [0.0, 0.0]], [[1.0], [0.0]], ["a", "b"], ["F"])
+    none = np.zeros(3, dtype=complex)
+    stuck = dataclasses.replace(
+        design,
+        plant=ea.augment_integrators(held, ["b"]),
+        K=np.zeros((1, 3)),
+        eigenvalues=none,
+        requested_eigenvalues=none,
+    )
+    with pytest.raises(ExportError, match=r"output 0 \(b\) cannot be held at a constant rate"):
+        stuck.export(path, "c", Ts=0.1, feedforward=True)
+    # Malformed sections of a version-2 file.
+    design.export(tmp_path / "ok.json", Ts=0.1, anti_windup="back_calculation", feedforward=True)
+    good = json.loads((tmp_path / "ok.json").read_text())
+    for section, change, message in [
+        ("anti_windup", {"law": "clamp"}, "unknown anti-windup law 'clamp'"),
+        ("anti_windup", {"gain": -1.0}, "gain must be finite and >= 0"),
+        ("anti_windup", {"map": [[0.0]]}, "map must have shape"),
+        ("feedforward", {"kind": "other"}, "unknown feedforward kind 'other'"),
+        ("feedforward", {"F1": [[1.0]]}, "F1 must have shape"),
+    ]:
+        data = json.loads(json.dumps(good))
+        data[section] |= change
+        (tmp_path / "bad.json").write_text(json.dumps(data))
+        with pytest.raises(ExportError, match=message):
+            SampledController.load(tmp_path / "bad.json")
 
 
 def test_bad_exports_are_typed_errors(design, tmp_path):
@@ -206,6 +361,21 @@ def test_the_command_line_exports_a_saved_design(design, tmp_path, capsys):
     assert (tmp_path / "ctl.h").read_text() == header and (tmp_path / "ctl.c").read_text() == source
     assert cli.main([*common, "--format", "json", "--out", str(tmp_path / "ctl.json")]) == 0
     assert SampledController.load(tmp_path / "ctl.json").n_actuators == 0
+    for law, extra in (("conditioning", []), ("back_calculation", ["--anti-windup-gain", "0.5"])):
+        flags = ["--thrusters", "--feedforward", "--anti-windup", law, *extra]
+        out = tmp_path / f"{law}.json"
+        assert cli.main([*common, "--format", "json", "--out", str(out), *flags]) == 0
+        got = SampledController.load(out)
+        want = SampledController.of(
+            design,
+            Ts=0.1,
+            saturation=mares.thruster_saturation(),
+            anti_windup=law,
+            anti_windup_gain=0.5 if extra else None,
+            feedforward=True,
+        )
+        assert got.c_sources("ctl") == want.c_sources("ctl")
+        assert (got.anti_windup, got.anti_windup_gain) == (law, 0.5 if extra else None)
     assert "wrote" in capsys.readouterr().err
     assert (
         cli.main(
@@ -224,3 +394,6 @@ def test_the_command_line_exports_a_saved_design(design, tmp_path, capsys):
         == 1
     )
     assert "Ts must be a positive" in capsys.readouterr().err
+    gain_alone = [*common, "--format", "c", "--out", str(tmp_path / "y"), "--anti-windup-gain", "1"]
+    assert cli.main(gain_alone) == 1
+    assert "anti_windup_gain needs an anti-windup law" in capsys.readouterr().err

@@ -355,11 +355,11 @@ class SampledController:
         states it."""
         ff = " + F0 r_k + F1 r'_k" if self.F0 is not None else ""
         jump = (
-            "xi_k += map (u_k - tau_k) (conditioning); " if self.anti_windup == "conditioning" else ""
+            "xi_k += map (u_k - tau_k) (conditioning); "
+            if self.anti_windup == "conditioning"
+            else ""
         )
-        rate = (
-            " + map (u_k - tau_k)" if self.anti_windup == "back_calculation" else ""
-        )
+        rate = " + map (u_k - tau_k)" if self.anti_windup == "back_calculation" else ""
         return (
             f"tau_k = tau0 - K m_k{ff}; u_k = limits(tau_k), held over [t_k, t_k + Ts); "
             f"{jump}xi_{{k+1}} = xi_k + Ts (A_int m_k + B_int (u_k - tau0) + G_int r_k{rate})"
@@ -425,16 +425,16 @@ class SampledController:
                 raise ValueError("delay must be a whole number >= 0 and the law forward_euler")
             # Version 1 had neither anti-windup nor feedforward.
             v1 = data["version"] == 1
-            aw = {"law": "none"} if v1 else data["anti_windup"]
-            ffd = {"kind": "none"} if v1 else data["feedforward"]
+            aw: dict[str, Any] = {"law": "none"} if v1 else data["anti_windup"]
+            ffd: dict[str, Any] = {"kind": "none"} if v1 else data["feedforward"]
             law, gain, windup = aw["law"], None, None
             if law == "back_calculation":
-                gain = aw["gain"]
-                if isinstance(gain, bool) or not isinstance(gain, (int, float)):
-                    raise ValueError(f"the anti-windup gain must be a number, got {gain!r}")
-                if not (math.isfinite(gain) and gain >= 0):
-                    raise ValueError(f"the anti-windup gain must be finite and >= 0, got {gain}")
-                gain = float(gain)
+                raw = aw["gain"]
+                if isinstance(raw, bool) or not isinstance(raw, (int, float)):
+                    raise ValueError(f"the anti-windup gain must be a number, got {raw!r}")
+                if not (math.isfinite(raw) and raw >= 0):
+                    raise ValueError(f"the anti-windup gain must be finite and >= 0, got {raw}")
+                gain = float(raw)
             elif law not in ("none", "conditioning"):
                 raise ValueError(f"unknown anti-windup law {law!r}")
             if law != "none":

@@ -329,8 +329,8 @@ pub fn anti_windup_map<'py>(
         None,
     )?;
     cl.validate().map_err(to_py_err)?;
-    let windup = Windup::of(&cl)
-        .ok_or_else(|| SimulationError::new_err("the loop has no anti-windup"))?;
+    let windup =
+        Windup::of(&cl).ok_or_else(|| SimulationError::new_err("the loop has no anti-windup"))?;
     Ok(to_numpy(py, cl.n - measured, cl.m, windup.map()))
 }
 
