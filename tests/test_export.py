@@ -113,33 +113,53 @@ def grid_references(reference, tr, k, with_rates):
 
 
 @needs_cc
-@pytest.mark.parametrize("law", ["back_calculation", "conditioning"])
-@pytest.mark.parametrize("scenario", ["slope", "depth_step"])
+@pytest.mark.parametrize(
+    ("scenario", "law", "on_truth", "delay"),
+    [
+        ("slope", "back_calculation", False, 0),
+        ("slope", "conditioning", False, 0),
+        ("depth_step", "back_calculation", False, 0),
+        ("depth_step", "conditioning", False, 0),
+        ("slope", "conditioning", True, 1),
+    ],
+)
 def test_the_c_controller_with_anti_windup_and_feedforward_commands_what_the_simulation_applies(
-    design, tmp_path, law, scenario
+    design, tmp_path, scenario, law, on_truth, delay
 ):
     saturation = mares.thruster_saturation()
     reference = mares.scenario(scenario).reference
-    options = {"Ts": TS, "saturation": saturation, "anti_windup": law, "feedforward": True}
-    tr = ea.simulate(design, None, reference, T_FINAL, dt=DT, **options)
+    truth = vehicles.mares() if on_truth else None
+    options = {
+        "Ts": TS,
+        "delay": delay,
+        "saturation": saturation,
+        "anti_windup": law,
+        "feedforward": True,
+    }
+    tr = ea.simulate(design, None, reference, T_FINAL, dt=DT, truth=truth, **options)
     assert not tr.diverged
-    init, step = compiled(design.export(tmp_path / "awff", "c", **options), tmp_path)
+    trim = None if truth is None else truth.trim()
+    init, step = compiled(design.export(tmp_path / "awff", "c", trim=trim, **options), tmp_path)
     k = np.arange(0, len(tr.t) - 1, round(TS / DT))
+    base = design.plant.base.state_names
+    cols = [STATE_NAMES.index(s) for s in base] if on_truth else list(range(len(base)))
     m, q = design.plant.n_inputs, 4
-    out = run_c(init, step, tr.x[k], grid_references(reference, tr, k, True), m + q)
+    out = run_c(init, step, tr.x[k][:, cols], grid_references(reference, tr, k, True), m + q)
     u, forces = out[:, :m], out[:, m:]
     # The limits acted, so the anti-windup correction is part of what was compared.
     assert np.any(tr.u[k] != tr.u_commanded[k])
     # The core's own map and gains, summed in its order: bit for bit, beyond the 1e-12 asked.
     assert np.array_equal(u, tr.u[k])
-    ctl = SampledController.of(design, **options)
+    ctl = SampledController.of(design, trim=trim, **options)
     lim = mares.THRUSTER_LIMIT
     wanted = np.clip(tr.u_commanded[k] @ ctl.pinv.T, -lim, lim)
     assert np.abs(forces - wanted).max() <= 1e-12
     assert np.abs(forces @ mares.allocation_matrix().T - tr.u[k]).max() <= 1e-12
     # The law and the feedforward change the run, so the comparison checks both.
     for other in ({"anti_windup": None}, {"feedforward": False}):
-        changed = ea.simulate(design, None, reference, T_FINAL, dt=DT, **(options | other))
+        changed = ea.simulate(
+            design, None, reference, T_FINAL, dt=DT, truth=truth, **(options | other)
+        )
         assert np.abs(changed.u[k] - tr.u[k]).max() > 1e-3
 
 
