@@ -10,7 +10,8 @@ The exported law is the one :func:`mares_ea.simulate` runs with ``Ts`` (see
 2. commands ``tau_k = tau0 - K m_k`` with ``m_k = [x_dev; xi_k]`` and its integrators
    ``xi_k``; with the two-degree-of-freedom feedforward (:func:`mares_ea.feedforward`)
    ``tau_k = tau0 - K m_k + F0 r_k + F1 r'_k``, ``r'_k`` the references' rate over the
-   coming interval (for a ramp its slope);
+   coming interval (for a ramp its slope; the simulation takes it over its integration
+   step ``[t_k, t_k + dt]``, ``(r(t_k + dt) - r(t_k)) / dt`` without the jumps);
 3. limits it: per-input bounds (box), or through the allocation ``tau = P f``: ``f = P^+
    tau`` (minimum norm), each actuator clipped to its bounds and, if any was clipped,
    ``u_k = P f`` applied (else ``u_k = tau_k``); the vehicle holds ``u_k`` until ``t_{k+1}``;
