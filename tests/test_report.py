@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import subprocess
 import sys
 
@@ -108,6 +109,20 @@ def test_reproduce_flies_the_designs_on_the_nonlinear_mares(tmp_path):
     assert mc["depth_step/paper"]["probability_no_overshoot_z"] < 0.1
     text = (tmp_path / "report.md").read_text()
     assert "## On the nonlinear MARES (the truth model)" in text
+    # Towards the vehicle, measured: at Ts = 0.1 s the feedforward removes the ramp error,
+    # anti-windup the 10 N thrusters' windup (issue 13's targets), and the slope's hold
+    # after the ramp is beyond the thrusters on the vehicle.
+    tv = metrics["towards_vehicle"]
+    slope = {v: tv[f"linear/paper/unlimited/slope/{v}"] for v in ("paper", "feedforward")}
+    assert abs(slope["paper"]["ramp_end_error_z"]) > 0.3
+    assert abs(slope["feedforward"]["ramp_end_error_z"]) <= 0.01
+    assert slope["feedforward"]["ramp_error_z"] <= 0.05
+    step = {v: tv[f"linear/paper/10 N/depth_step/{v}"] for v in ("paper", "anti_windup", "both")}
+    assert step["paper"]["overshoot_z"] > 50 and math.isinf(step["paper"]["settling_time_z"])
+    for v in ("anti_windup", "both"):
+        assert step[v]["overshoot_z"] <= 5 and step[v]["settling_time_z"] <= 20, v
+    assert tv["slope_hold_force"] > 20
+    assert "## Towards the vehicle" in text and "{" not in text.split("## Towards")[1]
     assert "## Monte Carlo on the nonlinear MARES" in text
     assert "{" not in text and "}" not in text  # every placeholder filled
     assert (tmp_path / "nonlinear_slope.png").stat().st_size > 0

@@ -4,8 +4,10 @@ Designs the paper's controller, simulates its Section 5 scenarios, checks its cl
 numbers, shows beside it the robust variant (``free="robust"``: the freedom left by the fit
 spent on conditioning), goes beyond it (a second depth integrator, the paper's future work;
 the 10 N thruster limits), flies the design and its redesign on the consistent linearisation
-on the nonlinear MARES (single runs and a Monte Carlo over its hydrodynamic coefficients) and
-writes ``report.md``, ``metrics.json`` and PNG figures.
+on the nonlinear MARES (single runs and a Monte Carlo over its hydrodynamic coefficients),
+flies the controller as the vehicle's computer would run it (sampled, with anti-windup and
+ramp feedforward: "Towards the vehicle") and writes ``report.md``, ``metrics.json`` and PNG
+figures.
 """
 
 from __future__ import annotations
@@ -558,10 +560,27 @@ def _towards_vehicle(
                             "ramp_error_z": _ramp_error(tr),
                         }
                     facts[f"{flight}/{limits}/{sc_name}/{variant}"] = cell
+    facts["slope_hold_force"] = _hold_force(consistent, math.radians(15.0))
     return facts
 
 
-def _towards_vehicle_text(facts: Mapping[str, Mapping[str, Any]]) -> str:
+def _hold_force(design: EigenstructureDesign, theta: float) -> float:
+    """Steady heave force (N) that holds pitch ``theta`` (rad) at constant depth on the
+    design's plant (states u, w, q, theta, z; inputs X, Z, M driving u, w, q): the depth row
+    fixes ``w``, the driven rows' equilibrium the force."""
+    plant = design.plant.base
+    x = np.zeros(plant.n_states)
+    x[plant.state_names.index("theta")] = theta
+    depth_row = plant.A[plant.state_names.index("z")]
+    w = plant.state_names.index("w")
+    # z' = A[z, w] w + A[z, theta] theta = 0.
+    x[w] = -depth_row[plant.state_names.index("theta")] * theta / depth_row[w]
+    driven = [plant.state_names.index(s) for s in ("u", "w", "q")]
+    tau = np.linalg.solve(plant.B[driven], -(plant.A[driven] @ x))
+    return float(abs(tau[plant.input_names.index("Z")]))
+
+
+def _towards_vehicle_text(facts: Mapping[str, Any]) -> str:
     columns = {
         "paper": "paper design",
         "anti_windup": "+ anti-windup",
@@ -605,6 +624,8 @@ def _towards_vehicle_text(facts: Mapping[str, Mapping[str, Any]]) -> str:
     ]
     lin = {v: facts[f"linear/paper/unlimited/slope/{v}"] for v in columns}
     lin_sat = {v: facts[f"linear/paper/10 N/depth_step/{v}"] for v in columns}
+    lin_step = {v: facts[f"linear/paper/unlimited/depth_step/{v}"] for v in columns}
+    hold_force = facts["slope_hold_force"]
     lines = [
         "",
         "## Towards the vehicle",
@@ -628,14 +649,29 @@ def _towards_vehicle_text(facts: Mapping[str, Mapping[str, Any]]) -> str:
         "",
         *_table("model, limits", columns, [(name, slope(key)) for name, key in rows]),
         "",
-        "On the linear model, unlimited, the feedforward takes the ramp error at the ramp's "
-        f"end from {_fmt(abs(lin['paper']['ramp_end_error_z']))} m to "
+        "On the linear model, unlimited, the feedforward takes the slope's depth error at "
+        f"the ramp's end from {_fmt(abs(lin['paper']['ramp_end_error_z']))} m to "
         f"{_fmt(abs(lin['feedforward']['ramp_end_error_z']))} m (largest during the ramp "
         f"{_fmt(lin['paper']['ramp_error_z'])} m to {_fmt(lin['feedforward']['ramp_error_z'])} "
-        f"m) with depth and pitch overshoot {_pct(lin['feedforward']['overshoot_z'])} and "
-        f"{_pct(lin['feedforward']['overshoot_theta'])}; with the 10 N thrusters anti-windup "
-        f"takes the depth step's overshoot from {_pct(lin_sat['paper']['overshoot_z'])} to "
-        f"{_pct(lin_sat['anti_windup']['overshoot_z'])}.",
+        "m), but not without overshoot: depth "
+        f"{_pct(lin['feedforward']['overshoot_z'])} and pitch "
+        f"{_pct(lin['feedforward']['overshoot_theta'])} on the slope, and "
+        f"{_pct(lin_step['feedforward']['overshoot_z'])} on the depth step. `F0 r` passes a "
+        "reference step straight to the command, and a linear loop that tracks a ramp in a "
+        "channel without steady error overshoots a step in that channel (the integral of its "
+        "step error is `-T'(0) = 0`); the issue's 0.5 % is not met by this law. With the 10 N "
+        "thrusters anti-windup takes the depth step's overshoot from "
+        f"{_pct(lin_sat['paper']['overshoot_z'])} to "
+        f"{_pct(lin_sat['anti_windup']['overshoot_z'])}, and with the feedforward from "
+        f"{_pct(lin_sat['feedforward']['overshoot_z'])} to "
+        f"{_pct(lin_sat['both']['overshoot_z'])}.",
+        "",
+        "On the vehicle with the 10 N thrusters no variant settles on the slope: after the ramp "
+        "the scenario holds the pitch at 15 degrees at constant depth, which on the vehicle's "
+        f"linearisation takes a steady heave force of {_fmt(hold_force)} N, more than the "
+        "20 N the two vertical thrusters give (`benches/reference_shaping.py` shows where it "
+        "saturates). Bottom following over a rising 15-degree bottom, whose references come "
+        "from the bottom estimate, stays within the thrusters (`docs/bottom-following.md`).",
         "",
     ]
     return "\n".join(lines)
