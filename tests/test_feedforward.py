@@ -110,7 +110,8 @@ def test_the_ramp_targets_are_met(design, Ts):
     strict=True,
     reason="measured: +F0 r on the 15-degree pitch step and the depth ramp's rate jumps "
     "overshoot (pitch 21.5 %, depth 0.72 %); a loop with zero ramp error in a channel "
-    "overshoots a step in it (integral of the step error is -T'(0) = 0)",
+    "overshoots a step in it (integral of the step error is -T'(0) = 0); "
+    "benches/feedforward_variants.py measures the two-degree-of-freedom alternatives",
 )
 def test_the_overshoot_target_is_met(design):
     m = slope(design, **FF).metrics().outputs
