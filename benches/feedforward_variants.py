@@ -1,5 +1,5 @@
 """Two-degree-of-freedom feedforward variants against issue 13's overshoot target:
-``python benches/feedforward_variants.py``.
+``python benches/feedforward_variants.py [n_samples]``.
 
 ``feedforward=True`` commands ``u = -K m + F0 r + F1 r'``; on the slope scenario it meets the
 ramp targets but overshoots (pitch 21.5 %, depth 0.72 %). This script measures the natural
@@ -86,6 +86,18 @@ time (s)::
     model-avg 0.2                  0.1  0.0000  0.0006  0.910  1.223     87   4.4  0.041  3.40
     model-avg 0.2 int=model        0.1  0.0518  0.0518  0.000  0.352     87   4.5  0.041  3.40
 
+``python benches/feedforward_variants.py 60`` adds the variants on the plants of a
+fixed-gain sweep over ``mares.uncertainty(0.2)`` (seed 2026; gain and feedforward nominal, as
+a vehicle flies them; the model matches the sweep's metrics on its first sample to 5e-14):
+P(overshoot <= 0.5 %) of depth and pitch, P(all three targets), quantiles of ``|e_z(20 s)|``::
+
+    variant                         Ts  P(z) P(th) P(all)     q50     q95
+    full (feedforward=True)          -  0.00  0.00   0.00  0.0000  0.0000
+    ramp                             -  0.00  0.00   0.00  0.0000  0.0000
+    model 0.05                       -  1.00  0.57   0.57  0.0000  0.0000
+    model 0.02 int=model             -  1.00  1.00   1.00  0.0052  0.0052
+    model-avg 0.1                  0.1  0.82  0.37   0.37  0.0000  0.0000
+
 Conclusions (targets: ``|e_z(20 s)| <= 0.01`` m, ``max |e_z|`` 8-20 s ``<= 0.05`` m, both
 overshoots ``<= 0.5`` %):
 
@@ -98,16 +110,23 @@ overshoots ``<= 0.5`` %):
   target.
 * The consistent reference model with acceleration feedforward (``model``) and the paper's
   integrators meets all three targets continuous for ``tau <= 0.05`` s (0.33 % / 0.44 %;
-  ``tau = 0.02`` s: 0.13 % / 0.18 %), at the price of a heave-force pulse ``~ m |dv| / tau``
-  (322 N at 0.05 s, against 159 N for ``feedforward=True`` and 32.7 N for the paper design).
-  With the integrators on the model (``int=model``) no overshoot at all, but the output is
-  the model's and lags the ramp by ``tau |v|``: the ramp-end target needs ``tau <= 0.039`` s.
+  ``tau = 0.02`` s: 0.13 % / 0.18 %), but on the perturbed plants the pitch target holds in
+  only 57 % (``tau = 0.05`` s): the nominal model is not the flown plant's trajectory and the
+  integrators charge on the difference.
+* With the integrators on the model (``int=model``, model following) the nominal output is
+  the model's, a first-order-filtered ramp that never overshoots: 0 % / 0 % for every
+  ``tau``, and 60 of 60 perturbed plants meet all three targets at ``tau = 0.02`` s. The
+  price is the ramp-end error ``tau |v|`` (the target needs ``tau <= 0.039`` s) and a
+  heave-force pulse ``~ m_eff |dv| / tau`` when the rate jumps (806 N at 0.02 s, against
+  159 N for ``feedforward=True`` and 33 N for the paper design; far beyond the 10 N
+  thrusters, so it only holds unsaturated).
 * Sampled (``Ts = 0.1`` s) the model's command at ``t_k`` held over the period is not the
   model's: ``tau = Ts`` gives pitch 1.18 %. Holding the model's period average
-  (``model-avg``) gives the plant the model's impulse: ``tau = 0.1`` s meets the targets,
-  but only just (0.43 % / 0.497 %), and smaller ``tau`` is worse in pitch (the held pulse
-  couples into pitch): no single ``tau`` meets the targets both continuous and at
-  ``Ts = 0.1`` s.
+  (``model-avg``) gives the plant the model's impulse: ``tau = 0.1`` s meets the targets
+  nominally but only just (0.43 % / 0.497 %; 37 % of the perturbed plants), smaller ``tau``
+  is worse in pitch (the held pulse couples into pitch); with ``int=model``, ``tau = 0.1`` s
+  misses the ramp-end target (0.026 m) and ``tau = 0.02`` s the pitch one (0.86 %). No
+  variant here meets the targets at ``Ts = 0.1`` s with margin.
 * The depth step has no ramp part: every ramp-part variant flies it as the paper design
   (0 % / 3.73 s continuous, 0.041 % / 3.40 s at ``Ts = 0.1`` s); ``feedforward=True``
   overshoots it by 24.6 %.
@@ -115,6 +134,7 @@ overshoots ``<= 0.5`` %):
 
 from __future__ import annotations
 
+import sys
 import warnings
 
 import numpy as np
@@ -159,17 +179,19 @@ def references(scenario):
     return at
 
 
-def run(design, scenario, variant="none", tau=None, integ="r", Ts=None):
-    """The outputs (theta, z) on the grid for one feedforward variant."""
+def run(design, scenario, variant="none", tau=None, integ="r", Ts=None, flown=None):
+    """The outputs (theta, z) on the grid for one feedforward variant; ``flown``: the plant
+    flown (augmented like the design's), the gain and feedforward stay the design's."""
     plant = design.plant
-    A, B, E, K = plant.A, plant.B, plant.E, design.K
-    n, nb = A.shape[0], plant.base.n_states
+    E, K = plant.E, design.K
+    n, nb = plant.A.shape[0], plant.base.n_states
     ff = ea.feedforward(design)
-    S = np.block([[A[:nb, :nb], B[:nb]], [E[:, :nb], np.zeros((E.shape[0], B.shape[1]))]])
-    rhs = np.vstack([ff.N_x1, np.zeros((E.shape[0], E.shape[0]))])
+    S = np.block([[plant.A[:nb, :nb], plant.B[:nb]], [E[:, :nb], np.zeros((2, K.shape[0]))]])
+    rhs = np.vstack([ff.N_x1, np.zeros((2, 2))])
     sol = np.linalg.pinv(S) @ rhs
     assert np.abs(S @ sol - rhs).max() < 1e-9
     F2 = sol[nb:] + K[:, :nb] @ sol[:nb]
+    A, B = (plant if flown is None else flown).A, (plant if flown is None else flown).B
     at = references(scenario)
     N = round(scenario.t_final / H)
     eps = 1e-9 * H
@@ -260,7 +282,51 @@ def step_metrics(t, y, r, u_peak):
     return overshoot(y, r, 1), settle
 
 
+def robustness(design, slope, n_samples: int) -> None:
+    """The variants on the plants of a fixed-gain sweep (nominal gain and feedforward)."""
+    mc = ea.monte_carlo(
+        design,
+        mares.uncertainty(0.2),
+        scenario="slope",
+        n_samples=n_samples,
+        seed=2026,
+        feedforward=True,
+    )
+    flown = [design.plant.with_matrices(mc.plant(i).A, mc.plant(i).B) for i in range(n_samples)]
+    # The model flies the sweep's runs: compare on its first sample.
+    end, _, os_z, _, _, _ = slope_metrics(*run(design, slope, "full", flown=flown[0]))
+    gap = max(
+        abs(end - abs(mc.metrics["ramp_end_error_z"][0])),
+        abs(os_z - mc.metrics["overshoot_z"][0]),
+    )
+    print(f"check: sample 0 of the sweep: metric gap {gap:.2e}")
+    assert gap < 1e-6, gap
+    print(
+        f"\nFixed gain and nominal feedforward on {n_samples} plants of mares.uncertainty(0.2) "
+        "(seed 2026): P(overshoot <= 0.5 %), P(all three targets), |e_z(20 s)| q50 / q95 m"
+    )
+    print(f"{'variant':<29} {'Ts':>4} {'P(z)':>5} {'P(th)':>5} {'P(all)':>6} {'q50':>7} {'q95':>7}")
+    for name, variant, tau, integ, Ts in (
+        ("full (feedforward=True)", "full", None, "r", None),
+        ("ramp", "ramp", None, "r", None),
+        ("model 0.05", "model", 0.05, "r", None),
+        ("model 0.02 int=model", "model", 0.02, "model", None),
+        ("model-avg 0.1", "model-avg", 0.1, "r", 0.1),
+    ):
+        m = np.array(
+            [slope_metrics(*run(design, slope, variant, tau, integ, Ts, f))[:4] for f in flown]
+        )
+        ok_z, ok_th = m[:, 2] <= 0.5, m[:, 3] <= 0.5
+        ok = ok_z & ok_th & (m[:, 0] <= 0.01) & (m[:, 1] <= 0.05)
+        q = np.quantile(m[:, 0], [0.5, 0.95])
+        print(
+            f"{name:<29} {Ts or '-':>4} {ok_z.mean():5.2f} {ok_th.mean():5.2f} {ok.mean():6.2f} "
+            f"{q[0]:7.4f} {q[1]:7.4f}"
+        )
+
+
 def main() -> None:
+    n_samples = int(sys.argv[1]) if len(sys.argv) > 1 else 0
     warnings.simplefilter("ignore")
     design = mares.paper_design()
     slope, step = mares.scenario("slope"), mares.scenario("depth_step")
@@ -312,6 +378,8 @@ def main() -> None:
                 f"{name:<29} {Ts or '-':>4} {end:7.4f} {ramp:7.4f} {os_z:6.3f} {os_th:6.3f} "
                 f"{z_pk:6.0f} {m_pk:5.1f} {st_os:6.3f} {st_settle:5.2f}"
             )
+    if n_samples:
+        robustness(design, slope, n_samples)
 
 
 if __name__ == "__main__":
