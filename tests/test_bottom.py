@@ -9,7 +9,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from mares_ea import BottomFollowingError, mares
+from mares_ea import BottomFollowingError, mares, vehicles
 from mares_ea.bottom import (
     Altimeter,
     BottomEstimator,
@@ -534,3 +534,27 @@ def test_bad_acceleration_limits_are_typed_errors(value):
     for name in ("max_depth_acceleration", "max_pitch_acceleration_deg"):
         with pytest.raises(BottomFollowingError, match="acceleration"):
             ReferenceGenerator(**{name: value})
+
+
+def test_from_limits_reads_a_saturation_as_the_simulation_does():
+    from mares_ea.simulate import Saturation
+
+    plant = mares.paper_plant()
+    scalar = ReferenceGenerator.from_limits(plant, Saturation.symmetric(10.0))
+    vector = ReferenceGenerator.from_limits(plant, Saturation.symmetric([10.0, 10.0, 10.0]))
+    assert scalar == vector
+    with pytest.raises(BottomFollowingError, match="leaves no force"):
+        ReferenceGenerator.from_limits(plant, mares.thruster_saturation(0.0))
+
+
+def test_from_limits_takes_the_speed_from_the_depth_row():
+    plant = vehicles.mares().linearize(1.0)
+    sat = mares.thruster_saturation()
+    assert ReferenceGenerator.from_limits(plant, sat) == ReferenceGenerator.from_limits(
+        plant, sat, speed=abs(plant.A[4, 3])
+    )
+    fast = vehicles.mares().linearize(1.5)
+    assert abs(fast.A[4, 3]) == pytest.approx(1.5)
+    assert ReferenceGenerator.from_limits(fast, sat) != ReferenceGenerator.from_limits(
+        fast, sat, speed=1.0
+    )

@@ -381,6 +381,9 @@ def test_the_command_line_exports_a_saved_design(design, tmp_path, capsys):
     assert (tmp_path / "ctl.h").read_text() == header and (tmp_path / "ctl.c").read_text() == source
     assert cli.main([*common, "--format", "json", "--out", str(tmp_path / "ctl.json")]) == 0
     assert SampledController.load(tmp_path / "ctl.json").n_actuators == 0
+    delayed = tmp_path / "delayed.json"
+    assert cli.main([*common, "--format", "json", "--out", str(delayed), "--delay", "2"]) == 0
+    assert SampledController.load(delayed).delay == 2
     for law, extra in (("conditioning", []), ("back_calculation", ["--anti-windup-gain", "0.5"])):
         flags = ["--thrusters", "--feedforward", "--anti-windup", law, *extra]
         out = tmp_path / f"{law}.json"

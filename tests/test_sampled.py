@@ -172,6 +172,11 @@ def transition(plant, K, Ts, delay):
     return T
 
 
+def to_z(s, Ts):
+    """``exp(s Ts)``, with ``s = -inf`` (deadbeat) at ``z = 0``."""
+    return np.exp(s.real * Ts) * np.exp(1j * s.imag * Ts)
+
+
 def same_spectrum(a, b):
     """Equal multisets of eigenvalues (to 1e-9 relative), pairing each with its nearest. A
     delay line makes a defective cluster at 0, whose eigenvalues move by about eps^(1/k)
@@ -189,7 +194,8 @@ def test_sampled_poles_are_those_of_the_sampled_loop(design, Ts, delay):
     z = np.linalg.eigvals(transition(design.plant, design.K, Ts, delay))
     assert poles.z.shape == z.shape == (design.plant.n_states + delay * 5,)
     same_spectrum(poles.z, z)
-    assert np.allclose(np.exp(poles.s * Ts), poles.z, rtol=1e-12, atol=1e-15)
+    assert np.allclose(to_z(poles.s, Ts), poles.z, rtol=1e-12, atol=1e-15)
+    assert not np.any(np.isnan(poles.s))
     assert poles.stable == (np.max(np.abs(z)) < 1)
 
 
@@ -215,7 +221,14 @@ def test_a_sampled_sweep_reports_the_sampled_spectrum(design):
         for i in range(6):
             sample = design.plant.with_matrices(r.plant(i).A, r.plant(i).B)
             z = np.linalg.eigvals(transition(sample, design.K, Ts, delay))
-            same_spectrum(np.exp(r.eigenvalues[i] * Ts), z)
+            same_spectrum(to_z(r.eigenvalues[i], Ts), z)
+            # The same poles as sampled_poles (another eigensolver), the delay line's
+            # deadbeat ones as -inf in both.
+            s_sweep = r.eigenvalues[i]
+            s_poles = ea.sampled_poles(sample, design.K, Ts=Ts, delay=delay).s
+            assert np.sum(np.isneginf(s_sweep.real)) == np.sum(np.isneginf(s_poles.real))
+            assert (np.sum(np.isneginf(s_poles.real)) > 0) == (delay > 0)
+            same_spectrum(s_sweep[np.isfinite(s_sweep)], s_poles[np.isfinite(s_poles)])
             radius = np.max(np.abs(z))
             assert r.metrics["spectral_abscissa"][i] == pytest.approx(np.log(radius) / Ts)
             assert bool(r.metrics["stable"][i]) == (radius < 1)
@@ -288,6 +301,31 @@ def test_bad_sampling_is_a_typed_error_everywhere(design, kw, match):
 def test_a_control_period_needs_a_scenario_in_a_sweep(design):
     with pytest.raises(ea.SweepError, match="need a scenario"):
         ea.monte_carlo(design, mares.uncertainty(0.2), n_samples=2, seed=0, Ts=0.1)
+
+
+@pytest.mark.parametrize("delay", [_core.MAX_DELAY + 1, 2**40, 2**62])
+def test_an_overlong_delay_is_a_typed_error_everywhere(design, delay):
+    sc = mares.scenario("depth_step")
+    with pytest.raises(ea.SimulationError, match="delay"):
+        ea.simulate(design, None, sc.reference, 1.0, Ts=0.1, delay=delay)
+    with pytest.raises(ea.SimulationError, match="delay"):
+        ea.sampled_poles(design, Ts=0.1, delay=delay)
+    with pytest.raises(ea.SweepError, match="delay"):
+        ea.monte_carlo(
+            design,
+            mares.uncertainty(0.2),
+            scenario="slope",
+            n_samples=2,
+            seed=0,
+            Ts=0.1,
+            delay=delay,
+        )
+    with pytest.raises(ea.ExportError, match="delay"):
+        design.export("unused.json", Ts=0.1, delay=delay)
+    # The core checks too: a caller of _core cannot make it allocate without bound.
+    P = design.plant
+    with pytest.raises(ea.SimulationError, match="delay"):
+        _core.sampled_transition(P.A, P.B, design.K, (0.1, delay, 5))
 
 
 def test_the_core_rejects_bad_sampling_without_panicking(design):

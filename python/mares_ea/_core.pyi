@@ -7,6 +7,7 @@ from numpy.typing import NDArray
 
 __all__ = [
     "ANTI_WINDUP_GAIN",
+    "DEADBEAT_POLE",
     "ECHO_COLUMNS",
     "FOLLOW_COLUMNS",
     "FOLLOW_METRIC_NAMES",
@@ -16,6 +17,7 @@ __all__ = [
     "MARES_PARAMETER_NAMES",
     "MARES_STATE_NAMES",
     "MARES_THRUSTER_LIMIT",
+    "MAX_DELAY",
     "OUTPUT_METRIC_NAMES",
     "VEHICLE_STATE_NAMES",
     "BottomFollowingError",
@@ -43,6 +45,8 @@ __all__ = [
 
 __version__: str
 ANTI_WINDUP_GAIN: float
+DEADBEAT_POLE: float
+MAX_DELAY: int
 MARES_PARAMETER_NAMES: list[str]
 MARES_NOMINAL: list[float]
 MARES_STATE_NAMES: list[str]

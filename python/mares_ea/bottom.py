@@ -435,7 +435,7 @@ class ReferenceGenerator:
         saturation: Saturation,
         *,
         margin: float = 0.9,
-        speed: float = 1.0,
+        speed: float | None = None,
         **fields: Any,
     ) -> ReferenceGenerator:
         """A generator whose rate and acceleration limits keep the forces they ask for within
@@ -486,8 +486,9 @@ class ReferenceGenerator:
             value just above what the paper's 15 degree slope at 1 m/s needs: with the 10 N
             thrusters the vehicle's linearisation holds that ramp (0.268 m/s) with 82 % of
             the heave reach, so ``margin = 0.5`` (0.164 m/s) cannot follow it.
-        speed : float, default 1.0
-            Forward speed ``u0`` (m/s) that turns a depth rate into a slope angle.
+        speed : float, optional
+            Forward speed ``u0`` (m/s) that turns a depth rate into a slope angle; default
+            the plant's own, ``|A[z, theta]|`` (its depth row holds ``+/- u0``).
         **fields
             The other :class:`ReferenceGenerator` fields (``look_ahead``, ...).
 
@@ -502,8 +503,9 @@ class ReferenceGenerator:
         BottomFollowingError
             A plant without the states named above or whose driven rows of ``B`` are not
             square and invertible, a saturation of another length or type, ``margin``
-            outside (0, 1], a non-positive ``speed``, or a derived field also passed in
-            ``fields``.
+            outside (0, 1], a non-positive ``speed`` (or none given for a plant whose depth
+            row has no ``theta`` term), a saturation that leaves no force for a manoeuvre,
+            or a derived field also passed in ``fields``.
 
         Examples
         --------
@@ -534,9 +536,6 @@ class ReferenceGenerator:
         margin = _real(margin, "margin")
         if not 0 < margin <= 1:
             raise BottomFollowingError(f"margin must be in (0, 1], got {margin!r}")
-        speed = _real(speed, "speed")
-        if not (math.isfinite(speed) and speed > 0):
-            raise BottomFollowingError(f"speed must be positive and finite (m/s), got {speed!r}")
         derived = {
             "max_depth_rate",
             "max_depth_acceleration",
@@ -568,6 +567,16 @@ class ReferenceGenerator:
                 d[rate_of] = 1.0
             return np.asarray(np.linalg.solve(Bd, d[driven] - A[driven] @ x))
 
+        if speed is None:
+            speed = abs(float(A[z, theta]))
+            if speed == 0:
+                raise BottomFollowingError(
+                    "the plant's depth row has no theta term to read the speed from: pass "
+                    "speed (m/s)"
+                )
+        speed = _real(speed, "speed")
+        if not (math.isfinite(speed) and speed > 0):
+            raise BottomFollowingError(f"speed must be positive and finite (m/s), got {speed!r}")
         reach = _reach(saturation, plant.n_inputs)
         dz_dw, dth_dq = A[z, w], A[theta, q]
         slope_theta = -1.0 / speed
@@ -578,14 +587,22 @@ class ReferenceGenerator:
             "max_pitch_rate_deg": math.degrees(margin * reach(force({q: 1.0 / dth_dq}, None))),
             "max_depth_rate": margin * reach(force({theta: slope_theta, w: ramp_w}, None)),
         }
+        if none := sorted(k for k, v in limits.items() if v == 0):
+            raise BottomFollowingError(
+                f"the saturation leaves no force for {', '.join(none)}: every actuator bound "
+                "it needs is 0"
+            )
         return cls(**{k: float(v) for k, v in limits.items() if math.isfinite(v)}, **fields)
 
 
 def _reach(saturation: Saturation, n_inputs: int) -> Callable[[NDArray[np.float64]], float]:
     """``reach(tau)``: the largest ``s >= 0`` for which ``+/- s tau`` passes ``saturation``
     unclipped (``inf`` for ``tau = 0`` or directions no bound limits)."""
-    lo, hi = np.asarray(saturation.lower), np.asarray(saturation.upper)
-    P = saturation.allocation
+    from .simulate import saturation_args
+
+    # As the simulation reads it: a scalar box bound applies to every input.
+    (lo_list, hi_list), P, _ = saturation_args(saturation, None, n_inputs)
+    lo, hi = np.asarray(lo_list), np.asarray(hi_list)
     inputs = n_inputs if P is None else P.shape[0]
     if inputs != n_inputs or (P is None and lo.size != n_inputs):
         raise BottomFollowingError(

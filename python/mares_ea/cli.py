@@ -225,6 +225,7 @@ def _export(args: argparse.Namespace) -> int:
         args.format,
         Ts=args.Ts,
         saturation=saturation,
+        delay=args.delay,
         anti_windup=args.anti_windup,
         anti_windup_gain=args.anti_windup_gain,
         feedforward=args.feedforward,
@@ -393,6 +394,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, metavar="PATH", help="the JSON file, or DIR/NAME for C")
     # No default: the period belongs to the vehicle's computer, not to the design.
     p.add_argument("--Ts", type=float, required=True, help="control period, s (e.g. 0.1)")
+    p.add_argument(
+        "--delay",
+        type=int,
+        default=0,
+        metavar="D",
+        help="measurement delay in whole control periods (default 0)",
+    )
     p.add_argument(
         "--thrusters",
         action="store_true",

@@ -49,6 +49,7 @@ from .simulate import (
     Feedforward,
     Saturation,
     anti_windup_args,
+    check_delay,
     feedforward_args,
     saturation_args,
 )
@@ -223,10 +224,7 @@ class SampledController:
                 "vehicle's computer runs it at, e.g. Ts=0.1"
             )
         period = positive_finite(Ts, "the control period Ts", ExportError)
-        if isinstance(delay, bool) or not isinstance(delay, (int, np.integer)) or delay < 0:
-            raise ExportError(
-                f"delay must be a whole number of control periods >= 0, got {delay!r}"
-            )
+        check_delay(delay, ExportError)
         plant = design.plant
         base = plant.base if plant.base is not None else plant
         nb, m = base.n_states, plant.n_inputs

@@ -368,6 +368,21 @@ def saturation_args(
     return bounds, allocation, lag_v
 
 
+#: Longest measurement delay (control periods) of a sampled controller.
+MAX_DELAY = _core.MAX_DELAY
+
+
+def check_delay(delay: Any, error: type[ValueError]) -> None:
+    """``delay`` must be a whole number of control periods in ``[0, MAX_DELAY]``."""
+    if isinstance(delay, bool) or not isinstance(delay, (int, np.integer)) or delay < 0:
+        raise error(f"delay must be a whole number of control periods >= 0, got {delay!r}")
+    if delay > MAX_DELAY:
+        raise error(
+            f"a measurement delay of {delay} periods is beyond the {MAX_DELAY} a sampled "
+            "controller holds; lower Ts instead"
+        )
+
+
 def sampling_args(
     Ts: float | None,
     delay: int,
@@ -377,8 +392,7 @@ def sampling_args(
 ) -> tuple[float, int, int] | None:
     """Core arguments ``(Ts, delay, measured states)`` of a sampled controller on ``plant``
     run with step ``dt``, or None for continuous control; bad values raise ``error``."""
-    if isinstance(delay, bool) or not isinstance(delay, (int, np.integer)) or delay < 0:
-        raise error(f"delay must be a whole number of control periods >= 0, got {delay!r}")
+    check_delay(delay, error)
     if Ts is None:
         if delay:
             raise error("a measurement delay needs a control period: pass Ts (s)")
@@ -391,7 +405,7 @@ def sampling_args(
             f"dt must divide Ts: dt = {dt!r} s, Ts = {period!r} s (Ts / dt = "
             f"{period / dt:.6g}); choose dt = Ts / N for a whole N"
         )
-    measured = plant.n_states if plant.base is None else plant.base.n_states
+    measured = _measured(plant)
     return period, int(delay), measured
 
 
@@ -415,6 +429,14 @@ def feedforward(
     eigenstructure. With more inputs than outputs (MARES: three inputs, pitch and depth
     tracked) the minimum-norm steady state is taken (for MARES it leaves the surge channel
     at rest).
+
+    The price is paid on steps: ``F0 r`` passes a reference step straight to the command,
+    and a linear loop that tracks a ramp in a channel without steady error overshoots a
+    step in that channel (the integral of its step error is ``-T'(0) = 0``). With the
+    paper design a 1 m depth step overshoots 24.6 % (none without) and asks for about 800 N
+    of heave force (77 N without); on the paper's slope scenario pitch overshoots 21.5 %
+    (``benches/feedforward.py``; variants in ``benches/feedforward_variants.py``). Use it
+    where references ramp smoothly, as bottom following's do.
 
     Parameters
     ----------
@@ -450,23 +472,9 @@ def feedforward(
     >>> np.round(ff.N_x1[:, 1], 6) + 0.0  # a 1 m/s depth ramp: heave 1 m/s, no pitch, no surge
     array([0., 1., 0., 0., 0.])
     """
-    from .eigenstructure import EigenstructureDesign
-
-    if isinstance(plant, EigenstructureDesign):
-        if K is None:
-            K = plant.K
-        plant = plant.plant
-    plant = LinearPlant.coerce(plant)
-    if K is None:
-        raise error("give the gain K (or pass an EigenstructureDesign as plant)")
-    Kmat = np.array(to_float(K, "K", error, array=True), dtype=float)
-    if Kmat.shape != (plant.n_inputs, plant.n_states):
-        raise error(
-            f"K must be ({plant.n_inputs}, {plant.n_states}) for this plant, got {Kmat.shape}"
-        )
-    measured = plant.n_states if plant.base is None else plant.base.n_states
+    plant, Kmat = _plant_and_gain(plant, K, error)
     try:
-        return _core.Feedforward(plant.A, plant.B, plant.E, Kmat, measured)
+        return _core.Feedforward(plant.A, plant.B, plant.E, Kmat, _measured(plant))
     except SimulationError as e:
         names = plant.output_names
         message = str(e)
@@ -485,7 +493,7 @@ def feedforward_args(
     True, None if False, or a given :class:`Feedforward` checked against the plant;
     failures raise ``error``."""
     if isinstance(enabled, Feedforward):
-        measured = plant.n_states if plant.base is None else plant.base.n_states
+        measured = _measured(plant)
         want = (plant.n_inputs, len(plant.output_names))
         if enabled.measured != measured or enabled.F0.shape != want:
             raise error(
@@ -526,7 +534,7 @@ def anti_windup_args(
         raise error(
             f"anti_windup must be None, 'back_calculation' or 'conditioning', got {anti_windup!r}"
         )
-    measured = plant.n_states if plant.base is None else plant.base.n_states
+    measured = _measured(plant)
     if anti_windup == "conditioning":
         if gain is not None:
             raise error(
@@ -553,10 +561,10 @@ def anti_windup_args(
 
 
 def _plant_and_gain(
-    plant: LinearPlant | Any, K: ArrayLike | None
+    plant: LinearPlant | Any, K: ArrayLike | None, error: type[ValueError] = SimulationError
 ) -> tuple[LinearPlant, NDArray[np.float64]]:
     """The plant and ``(m, n)`` gain of ``simulate(plant, K, ...)``: a design gives both
-    unless ``K`` overrides its gain."""
+    unless ``K`` overrides its gain; bad values raise ``error``."""
     from .eigenstructure import EigenstructureDesign
 
     if isinstance(plant, EigenstructureDesign):
@@ -565,13 +573,19 @@ def _plant_and_gain(
         plant = plant.plant
     plant = LinearPlant.coerce(plant)
     if K is None:
-        raise SimulationError("give the gain K (or pass an EigenstructureDesign as plant)")
-    Kmat = np.array(to_float(K, "K", SimulationError, array=True))
+        raise error("give the gain K (or pass an EigenstructureDesign as plant)")
+    Kmat = np.array(to_float(K, "K", error, array=True), dtype=float)
     if Kmat.shape != (plant.n_inputs, plant.n_states):
-        raise SimulationError(
+        raise error(
             f"K must be ({plant.n_inputs}, {plant.n_states}) for this plant, got {Kmat.shape}"
         )
     return plant, Kmat
+
+
+def _measured(plant: LinearPlant) -> int:
+    """The plant states of a (possibly integrator-augmented) plant, which a controller
+    measures; the rest are its integrators."""
+    return plant.n_states if plant.base is None else plant.base.n_states
 
 
 @dataclass(frozen=True)
@@ -585,7 +599,9 @@ class SampledPoles:
         first. ``N = n + delay * n_plant``.
     s : (N,) ndarray of complex
         The same as ``log(z) / Ts`` (1/s, principal branch ``|Im| <= pi / Ts``), to compare
-        with the continuous design's eigenvalues.
+        with the continuous design's eigenvalues. Deadbeat poles (``|z| <=``
+        ``_core.DEADBEAT_POLE``, 1e-9, such as a delay line's, which the eigensolver returns as
+        rounding noise) are ``z = 0``, ``s = -inf``.
     Ts : float
         Control period, s.
     """
@@ -648,9 +664,11 @@ def sampled_poles(
     period, delay, measured = spec
     phi = _core.sampled_transition(plant.A, plant.B, Kmat, (period, delay, measured))
     z = np.linalg.eigvals(phi).astype(np.complex128)
+    # The delay line's zero poles come out as rounding noise: deadbeat, as the sweep says.
+    z[np.abs(z) <= _core.DEADBEAT_POLE] = 0.0
     z = z[np.argsort(-np.abs(z), kind="stable")]
-    with np.errstate(divide="ignore"):
-        s = np.log(z) / period
+    s = np.full(z.shape, -np.inf + 0j)
+    s[z != 0] = np.log(z[z != 0]) / period
     return SampledPoles(z=z, s=s, Ts=period)
 
 
@@ -759,7 +777,8 @@ def simulate(
         rate over each RK4 step (they are linear inside a step); a sampled controller adds
         ``F0 r(t_k) + F1 r'`` of the step starting at ``t_k``. Ramps are then tracked
         without steady error and the feedback keeps its eigenstructure. The collapsed
-        linear form of RK4 includes it exactly.
+        linear form of RK4 includes it exactly. A reference step then overshoots (see
+        :func:`feedforward`).
 
     Returns
     -------

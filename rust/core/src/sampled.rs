@@ -38,9 +38,19 @@ pub struct Sampling {
     pub measured: usize,
 }
 
+/// Longest measurement delay, in control periods: the delay line holds this many plant
+/// states per period, and the sampled spectrum is of `n + delay * measured` states.
+pub const MAX_DELAY: usize = 100;
+
 impl Sampling {
-    /// Check the period and the split of the loop's `n` states.
+    /// Check the period, the delay ([`MAX_DELAY`]) and the split of the loop's `n` states.
     pub fn validate(&self, n: usize) -> Result<(), CoreError> {
+        if self.delay > MAX_DELAY {
+            return Err(CoreError::simulation(format!(
+                "a measurement delay of {} periods is beyond the {MAX_DELAY} this controller                  model holds; a delay that long is a different loop (lower Ts instead)",
+                self.delay
+            )));
+        }
         if !(self.period > 0.0 && self.period.is_finite()) {
             return Err(CoreError::simulation(format!(
                 "the control period Ts must be positive and finite, got {}",
@@ -278,9 +288,17 @@ pub fn transition(
     phi
 }
 
+/// Poles of a sampled loop this close to `z = 0` are deadbeat (`s = -inf`): a delay line's
+/// zero poles come out of the eigensolver as rounding noise of about `1e-15`.
+pub const DEADBEAT_POLE: f64 = 1e-9;
+
 /// A `z`-plane pole of a loop sampled every `period` seconds as the `s`-plane eigenvalue
-/// `ln(z) / Ts` (principal branch: `|Im| <= pi / Ts`; a pole at `z = 0` maps to `-inf`).
+/// `ln(z) / Ts` (principal branch: `|Im| <= pi / Ts`); a pole within [`DEADBEAT_POLE`] of
+/// `z = 0` maps to `-inf`.
 pub fn s_plane(z: Complex, period: f64) -> Complex {
+    if z.abs() <= DEADBEAT_POLE {
+        return Complex::new(f64::NEG_INFINITY, 0.0);
+    }
     Complex::new(z.abs().ln() / period, z.im.atan2(z.re) / period)
 }
 

@@ -91,6 +91,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
         mares_ea_core::metrics::INPUT_METRIC_NAMES.to_vec(),
     )?;
     m.add("ANTI_WINDUP_GAIN", mares_ea_core::antiwindup::DEFAULT_GAIN)?;
+    m.add("MAX_DELAY", mares_ea_core::sampled::MAX_DELAY)?;
+    m.add("DEADBEAT_POLE", mares_ea_core::sampled::DEADBEAT_POLE)?;
     m.add_class::<montecarlo::SweepPlan>()?;
     m.add_class::<simulate::PyFeedforward>()?;
     m.add_function(wrap_pyfunction!(montecarlo::distribution_ppf, m)?)?;

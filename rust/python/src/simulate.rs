@@ -130,8 +130,14 @@ impl PyFeedforward {
         b: PyReadonlyArray2<'_, f64>,
         e: PyReadonlyArray2<'_, f64>,
         k: PyReadonlyArray2<'_, f64>,
-        measured: usize,
+        measured: i64,
     ) -> PyResult<Self> {
+        // Signed, so a negative count is this error rather than an OverflowError.
+        let measured = usize::try_from(measured).map_err(|_| {
+            SimulationError::new_err(format!(
+                "measured must be the number of plant states (>= 0), got {measured}"
+            ))
+        })?;
         let (n, _, a) = col_major(&a)?;
         let (_, m, b) = col_major(&b)?;
         let (p, _, e) = col_major(&e)?;

@@ -236,6 +236,7 @@ impl Plan {
             _ => {}
         }
         if let Some(s) = &plan.sampling {
+            s.validate(n).map_err(|e| CoreError::sweep(e.message))?;
             if !plan.scenario.simulates() {
                 return Err(CoreError::sweep(
                     "a control period Ts only matters with a scenario to simulate",
