@@ -636,9 +636,9 @@ def _towards_vehicle_text(facts: Mapping[str, Any]) -> str:
         "`ANTI_WINDUP_GAIN`), with the two-degree-of-freedom ramp feedforward "
         "(`feedforward=True`: the steady state and input of the design model for the "
         "reference and its rate), and with both; unlimited and with the 10 N thrusters. The "
-        "nonlinear rows fly the same controllers on `vehicles.mares()`; the paper design's "
-        "depth-row sign makes it leave the vehicle's operating point whatever is added "
-        "(see above), so the redesign on the consistent linearisation is flown beside it.",
+        "nonlinear rows fly the same controllers on `vehicles.mares()`: the paper design, "
+        "and beside it the redesign on the consistent linearisation (the paper's depth row "
+        "has the other sign of `u0`, see above).",
         "",
         "Depth step, depth overshoot / 2 % settling time:",
         "",
