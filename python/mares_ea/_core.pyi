@@ -267,7 +267,10 @@ class Feedforward:
         e: NDArray[np.float64],
         k: NDArray[np.float64],
         measured: int,
+        kind: Literal["full", "ramp"] = "full",
     ) -> Feedforward: ...
+    @property
+    def kind(self) -> Literal["full", "ramp"]: ...
     @property
     def measured(self) -> int: ...
     @property

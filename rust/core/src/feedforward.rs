@@ -20,17 +20,40 @@
 //! output: an output whose unit reference (or unit ramp) has no steady state is an error that
 //! names it.
 //!
+//! Two laws ([`FeedforwardKind`]) share these gains. The full law commands
+//! `u = -K m + F0 r + F1 r'`: a reference step goes straight to the command through `F0`,
+//! and a loop that tracks a ramp in a channel without steady error overshoots a step in it
+//! (paper design: the 1 m depth step 24.6 %, none without feedforward). The ramp law commands
+//! `u = -K m + F0 r_s + F1 r'` with `r_s`, the reference's ramp part, the integral of the
+//! in-step rates from the reference's initial value, `r_s(t) = r(0) + int_0^t r' dt`: jumps
+//! after the start never enter it, so steps are left to the integrators and fly as without
+//! feedforward, while a ramp is held as by the full law once its start's jump in rate has
+//! passed (`F0 r_s` then differs from `F0 r` by the constant `F0` times the steps so far,
+//! which the integrators absorb).
+//!
 //! Every stepper (linear four-stage and collapsed, truth model, sampled controller) adds the
-//! same [`Feedforward::add`].
+//! same [`Feedforward::add`] with the reference [`RampPart::at`] gives it.
 
 use nalgebra::DMatrix;
 
 use crate::error::{CoreError, ErrorKind};
 use crate::simulate::ClosedLoop;
 
+/// Which reference the feedforward's `F0` acts on.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum FeedforwardKind {
+    /// `F0 r`: the reference itself, steps included.
+    #[default]
+    Full,
+    /// `F0 r_s`: the reference's ramp part, `r(0)` plus the integral of its in-step rates.
+    Ramp,
+}
+
 /// The feedforward of a loop: the steady-state maps and the command gains, column-major.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Feedforward {
+    /// The law: `F0` on the reference or on its ramp part.
+    pub kind: FeedforwardKind,
     /// Plant states (the leading `measured` of the loop's `n`).
     pub measured: usize,
     /// `N_x0`, the steady state per unit reference: `measured x p`.
@@ -48,8 +71,9 @@ pub struct Feedforward {
 }
 
 impl Feedforward {
-    /// The feedforward of `cl` (its `A`, `B`, `E`, `K`) whose first `measured` states are the
-    /// plant's; errors have the caller's `kind`.
+    /// The full-law feedforward of `cl` (its `A`, `B`, `E`, `K`) whose first `measured`
+    /// states are the plant's ([`Self::with_kind`] for the ramp law); errors have the
+    /// caller's `kind`.
     pub fn new(cl: &ClosedLoop, measured: usize, kind: ErrorKind) -> Result<Self, CoreError> {
         let (n, m, p, nb) = (cl.n, cl.m, cl.p, measured);
         let err = |message: String| CoreError { kind, message };
@@ -118,6 +142,7 @@ impl Feedforward {
         let f1 = &nu1 + &k_x * &nx1;
         let flat = |v: DMatrix<f64>| v.as_slice().to_vec();
         Ok(Feedforward {
+            kind: FeedforwardKind::Full,
             measured: nb,
             nx0: flat(nx0),
             nx1: flat(nx1),
@@ -126,6 +151,11 @@ impl Feedforward {
             f0: flat(f0),
             f1: flat(f1),
         })
+    }
+
+    /// The same gains under the law `kind`.
+    pub fn with_kind(self, kind: FeedforwardKind) -> Self {
+        Feedforward { kind, ..self }
     }
 
     /// Check the shapes against a loop of `n` states, `m` inputs and `p` references.
@@ -150,7 +180,7 @@ impl Feedforward {
         Ok(())
     }
 
-    /// `u += F0 r + F1 rate`.
+    /// `u += F0 r + F1 rate`, `r` the reference `F0` acts on ([`RampPart::at`]).
     #[inline]
     pub(crate) fn add(&self, r: &[f64], rate: &[f64], u: &mut [f64]) {
         let m = u.len();
@@ -158,6 +188,72 @@ impl Feedforward {
             for (j, uj) in u.iter_mut().enumerate() {
                 *uj += self.f0[j + c * m] * rc + self.f1[j + c * m] * vc;
             }
+        }
+    }
+}
+
+/// The reference a loop's `F0` acts on over a run: the reference itself for the full law (no
+/// state), its ramp part `r_s` for the ramp law. `r_s` is linear inside a step,
+/// `r_s(t_k + tau) = r_s(t_k) + tau r'`, `r'` the step's rate, so the collapsed form stays
+/// exact.
+#[derive(Clone, Debug)]
+pub(crate) struct RampPart {
+    /// `r_s` at the current step's start (empty for the full law or without feedforward).
+    start: Vec<f64>,
+    /// `r_s` inside the step, where a stage evaluates it.
+    stage: Vec<f64>,
+    started: bool,
+}
+
+impl RampPart {
+    /// The ramp part of `cl`'s feedforward, if it has the ramp law.
+    pub(crate) fn of(cl: &ClosedLoop) -> Self {
+        let ramp = cl
+            .feedforward
+            .as_ref()
+            .is_some_and(|ff| ff.kind == FeedforwardKind::Ramp);
+        let p = if ramp { cl.p } else { 0 };
+        RampPart {
+            start: vec![0.0; p],
+            stage: vec![0.0; p],
+            started: false,
+        }
+    }
+
+    /// Whether `F0` acts on the ramp part.
+    #[inline]
+    pub(crate) fn is_ramp(&self) -> bool {
+        !self.start.is_empty()
+    }
+
+    /// `r_s` at the current step's start, beginning at `r` (the first reference seen).
+    #[inline]
+    pub(crate) fn begin(&mut self, r: &[f64]) -> &[f64] {
+        if !self.started && self.is_ramp() {
+            self.start.copy_from_slice(r);
+            self.started = true;
+        }
+        &self.start
+    }
+
+    /// The reference `F0` acts on `tau` into the step whose reference there is `r` and
+    /// whose rate is `rate`.
+    #[inline]
+    pub(crate) fn at<'a>(&'a mut self, r: &'a [f64], tau: f64, rate: &[f64]) -> &'a [f64] {
+        if !self.is_ramp() {
+            return r;
+        }
+        for ((s, &s0), &v) in self.stage.iter_mut().zip(&self.start).zip(rate) {
+            *s = s0 + tau * v;
+        }
+        &self.stage
+    }
+
+    /// Close a step of length `h` at rate `rate`.
+    #[inline]
+    pub(crate) fn end_step(&mut self, h: f64, rate: &[f64]) {
+        for (s, &v) in self.start.iter_mut().zip(rate) {
+            *s += h * v;
         }
     }
 }

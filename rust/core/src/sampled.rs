@@ -6,7 +6,7 @@
 //! measured state `m_k = [x_p(t_{k-d}); xi_k]` (before the start the delayed measurement is
 //! the initial state). It commands `tau_k = tau0 - K m_k` (`tau0` the trim input, zero on a
 //! linear plant; plus `F0 r(t_k) + F1 r'` with feedforward, `r'` the rate of the grid step
-//! starting at `t_k`, [`crate::feedforward`]), which the saturation or allocation limits and a zero-order hold applies
+//! starting at `t_k`, `r_s(t_k)` for `r(t_k)` with the ramp law, [`crate::feedforward`]), which the saturation or allocation limits and a zero-order hold applies
 //! over `[t_k, t_k + Ts)`. Its integrators advance by forward Euler of their rows of the
 //! augmented `(A, B, G)`: `xi_{k+1} = xi_k + Ts (A_i m_k + B_i (u_k - tau0) + G_i r(t_k))`,
 //! which for the usual first-order integrator `xi' = r - y` is exactly
@@ -135,7 +135,8 @@ impl SampledController {
 
     /// Take the sample of the current period if it is due and not taken: the controller's
     /// state `x` (plant part, then integrators), with the feedforward of the reference `r`
-    /// and rate `rate` at the sample if the loop has one, gives the command `u_cmd` and,
+    /// (the one its `F0` acts on: the reference, or its ramp part) and rate `rate` at the
+    /// sample if the loop has one, gives the command `u_cmd` and,
     /// through the saturation, the applied `u_sat`. Outside a sample instant the buffers keep
     /// the held command.
     #[allow(clippy::too_many_arguments)]

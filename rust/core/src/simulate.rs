@@ -21,7 +21,7 @@ use nalgebra::{Const, DMatrix, DVector, DefaultAllocator, Dim, Dyn, OMatrix, OVe
 
 use crate::antiwindup::{AntiWindup, Windup};
 use crate::error::CoreError;
-use crate::feedforward::Feedforward;
+use crate::feedforward::{Feedforward, FeedforwardKind, RampPart};
 use crate::metrics::MetricsAccumulator;
 use crate::reference::GridReference;
 use crate::sampled::{SampledController, Sampling};
@@ -198,7 +198,8 @@ fn check_bounds(lo: &[f64], hi: &[f64], what: &str) -> Result<(), CoreError> {
 /// tracked outputs `E`, gain `K`, saturation, optional per-input lag time constants and
 /// optional sampled control ([`crate::sampled`]; `None`: continuous `u = -K x`), optional
 /// anti-windup ([`crate::antiwindup`]) and optional reference feedforward
-/// ([`crate::feedforward`]: `u = -K x + F0 r + F1 r'`).
+/// ([`crate::feedforward`]: `u = -K x + F0 r + F1 r'`, or `F0 r_s` on the reference's ramp
+/// part).
 #[derive(Clone, Debug)]
 pub struct ClosedLoop {
     pub n: usize,
@@ -462,8 +463,9 @@ where
     e_rows: Vec<OVector<f64, D>>,
     /// When every output is a single state (the usual `E`), its index: a copy, not a dot.
     e_select: Option<Vec<usize>>,
-    /// Collapsed LTI form `(P, [G0 G1 G2 G3])`, when there is no saturation (`G3`, the
-    /// reference rate's column block, only with feedforward).
+    /// Collapsed LTI form `(P, [G0 G1 G2 G3 G4])`, when there is no saturation (`G3`, the
+    /// reference rate's column block, only with feedforward; `G4`, the ramp part's at the
+    /// step's start, only with the ramp law).
     lti: Option<Collapsed<D>>,
     dim: D,
 }
@@ -533,13 +535,27 @@ where
                     // weights' sum `h (I + H/2 + H^2/6 + H^3/24)`.
                     let f0 = OMatrix::<f64, Dyn, Dyn>::from_column_slice(m, p, &ff.f0);
                     let f1 = OMatrix::<f64, Dyn, Dyn>::from_column_slice(m, p, &ff.f1);
-                    let gf = &gz + &bz * f0;
+                    let bf0 = &bz * f0;
                     let sum = &eye + &hm * 0.5 + &h2 * (1.0 / 6.0) + &h3 * (1.0 / 24.0);
-                    let g3 = sum * (&bz * f1) * h;
-                    [&m0 * &gf * c, &m1 * &gf * c, &gf * c, g3]
-                        .iter()
-                        .flat_map(columns)
-                        .collect()
+                    let g3 = &sum * (&bz * f1) * h;
+                    let blocks = match ff.kind {
+                        FeedforwardKind::Full => {
+                            let gf = &gz + &bf0;
+                            vec![&m0 * &gf * c, &m1 * &gf * c, &gf * c, g3]
+                        }
+                        // `F0` acts on `r_s0 + tau v` instead: the weights `G0/c`, `G1/c`,
+                        // `G2/c` of the stages at tau = 0, h/2 and h give `r_s0` their sum,
+                        // `h sum` again, and `v` the weights times tau,
+                        // `c h (m1/2 + I)`.
+                        FeedforwardKind::Ramp => vec![
+                            &m0 * &gz * c,
+                            &m1 * &gz * c,
+                            &gz * c,
+                            g3 + (&m1 * 0.5 + &eye) * &bf0 * (c * h),
+                            &sum * &bf0 * h,
+                        ],
+                    };
+                    blocks.iter().flat_map(columns).collect()
                 }
             };
             (pm, gall)
@@ -584,6 +600,8 @@ where
     r: DVector<f64>,
     /// The reference rate `r'` of the current step (feedforward).
     rate: DVector<f64>,
+    /// The reference the feedforward's `F0` acts on.
+    ramp: RampPart,
     scratch: Vec<f64>,
     /// The sampled controller, whose command `u_cmd`, `u_sat` hold between samples.
     sampled: Option<SampledController>,
@@ -613,6 +631,7 @@ where
             y: DVector::zeros(p),
             r: DVector::zeros(p),
             rate: DVector::zeros(p),
+            ramp: RampPart::of(cl),
             scratch: vec![0.0; cl.saturation.actuators()],
             sampled: cl
                 .sampling
@@ -638,16 +657,17 @@ where
         s
     }
 
-    /// `acc = Az stage + Bz sat(-Kz stage + F0 r + F1 r') + Gz r` (a sampled loop: its held
-    /// `u_sat`).
-    fn deriv(&mut self) {
+    /// `acc = Az stage + Bz sat(-Kz stage + F0 r + F1 r') + Gz r` at `tau` into the step (a
+    /// sampled loop: its held `u_sat`).
+    fn deriv(&mut self, tau: f64) {
         let k = self.kernel;
         if self.sampled.is_none() {
             mul_rows(&k.k_rows, &self.stage, -1.0, self.u_cmd.as_mut_slice());
             if let Some(ff) = &self.cl.feedforward {
+                let rate = self.rate.as_slice();
                 ff.add(
-                    self.r.as_slice(),
-                    self.rate.as_slice(),
+                    self.ramp.at(self.r.as_slice(), tau, rate),
+                    rate,
                     self.u_cmd.as_mut_slice(),
                 );
             }
@@ -671,11 +691,12 @@ where
     /// due.
     fn sample(&mut self, r: &[f64]) {
         if let Some(c) = self.sampled.as_mut() {
+            let rate = self.rate.as_slice();
             c.sample(
                 self.cl,
                 self.z.as_slice(),
-                r,
-                self.rate.as_slice(),
+                self.ramp.at(r, 0.0, rate),
+                rate,
                 self.u_cmd.as_mut_slice(),
                 self.u_sat.as_mut_slice(),
                 &mut self.saturated,
@@ -747,13 +768,14 @@ where
         let k = self.kernel;
         if self.cl.feedforward.is_some() {
             self.rate.as_mut_slice().copy_from_slice(rate);
+            self.ramp.begin(r);
         }
         if self.sampled.is_some() {
             self.sample(r);
         } else {
             mul_rows(&k.k_rows, &self.z, -1.0, self.u_cmd.as_mut_slice());
             if let Some(ff) = &self.cl.feedforward {
-                ff.add(r, rate, self.u_cmd.as_mut_slice());
+                ff.add(self.ramp.at(r, 0.0, rate), rate, self.u_cmd.as_mut_slice());
             }
         }
         if k.lti.is_none() && self.sampled.is_none() {
@@ -822,6 +844,7 @@ where
         let p = self.cl.p;
         if self.cl.feedforward.is_some() {
             self.rate.as_mut_slice().copy_from_slice(rate);
+            self.ramp.begin(r0);
         }
         match &k.lti {
             Some((pm, gall)) => {
@@ -830,6 +853,9 @@ where
                 add_cols(&gall[p..2 * p], rh, &mut self.z_next);
                 add_cols(&gall[2 * p..3 * p], r1, &mut self.z_next);
                 add_cols(&gall[3 * p..], rate, &mut self.z_next);
+                if self.ramp.is_ramp() {
+                    add_cols(&gall[4 * p..], self.ramp.begin(r0), &mut self.z_next);
+                }
             }
             None => {
                 self.sample(r0);
@@ -840,13 +866,14 @@ where
                         self.stage.axpy(c * h, &self.acc, 1.0);
                     }
                     self.r.as_mut_slice().copy_from_slice(rs);
-                    self.deriv();
+                    self.deriv(c * h);
                     self.z_next.axpy(b, &self.acc, 1.0);
                 }
                 self.z_next.axpy(1.0, &self.z, h / 6.0);
             }
         }
         std::mem::swap(&mut self.z, &mut self.z_next);
+        self.ramp.end_step(h, rate);
         if let Some(c) = self.sampled.as_mut() {
             if let Some(xi) = c.tick(self.cl, r0, self.u_cmd.as_slice(), self.u_sat.as_slice()) {
                 let n = self.cl.n;
@@ -1029,18 +1056,27 @@ mod tests {
         assert!(m1.outputs[0].steady_state_error.abs() < 1e-3);
     }
 
-    /// `cl` with the feedforward of its two plant states, on the ramp `r = 0.5 t` from
-    /// `x0`; returns the recorded states.
-    fn ramp_with_feedforward(cl: &ClosedLoop, x0: &[f64], sampling: Option<Sampling>) -> Vec<f64> {
-        let ff = Feedforward::new(cl, 2, crate::ErrorKind::Simulation).unwrap();
+    /// `cl` with the feedforward of its two plant states under `kind` (`None`: without), on
+    /// `signal` from `x0` for 10 s; returns the recorded states and commands.
+    fn flown(
+        cl: &ClosedLoop,
+        kind: Option<FeedforwardKind>,
+        signal: Signal,
+        x0: &[f64],
+        sampling: Option<Sampling>,
+    ) -> (Vec<f64>, Vec<f64>) {
+        let ff = kind.map(|kind| {
+            Feedforward::new(cl, 2, crate::ErrorKind::Simulation)
+                .unwrap()
+                .with_kind(kind)
+        });
         let cl = ClosedLoop {
-            feedforward: Some(ff),
+            feedforward: ff,
             sampling,
             ..cl.clone()
         };
-        let ramp = Signal::new(vec![0.0], vec![0.0], vec![0.0], 0.5).unwrap();
         let n_steps = 1000;
-        let (refs, _) = GridReference::sample(&[ramp], 0.01, n_steps);
+        let (refs, _) = GridReference::sample(&[signal], 0.01, n_steps);
         let rows = n_steps + 1;
         let (mut x, mut u, mut uc) = (vec![0.0; rows * 3], vec![0.0; rows], vec![0.0; rows]);
         let opts = RunOptions {
@@ -1060,7 +1096,89 @@ mod tests {
             &mut MetricsAccumulator::default(),
         )
         .unwrap();
-        x
+        (x, uc)
+    }
+
+    /// The ramp `r = 0.5 t`.
+    fn ramp() -> Signal {
+        Signal::new(vec![0.0], vec![0.0], vec![0.0], 0.5).unwrap()
+    }
+
+    /// `cl` with the full feedforward on [`ramp`] from `x0`; returns the recorded states.
+    fn ramp_with_feedforward(cl: &ClosedLoop, x0: &[f64], sampling: Option<Sampling>) -> Vec<f64> {
+        flown(cl, Some(FeedforwardKind::Full), ramp(), x0, sampling).0
+    }
+
+    fn max_diff(a: &[f64], b: &[f64]) -> f64 {
+        a.iter()
+            .zip(b)
+            .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()))
+    }
+
+    #[test]
+    fn the_ramp_law_collapses_exactly_and_leaves_steps_to_the_feedback() {
+        let lti = tracking_loop(Saturation::None);
+        let wide = tracking_loop(Saturation::boxed(vec![-1e9], vec![1e9]).unwrap());
+        // A unit step at 0.5 s, then a 0.5/s ramp from 2 s: `r_s` is the ramp alone.
+        let mixed = || Signal::new(vec![0.5, 2.0], vec![0.0, 1.0], vec![1.0, 1.0], 0.5).unwrap();
+        let ramp_law = Some(FeedforwardKind::Ramp);
+        let x0 = [0.0; 3];
+        let (xc, uc) = flown(&lti, ramp_law, mixed(), &x0, None);
+        let (xf, uf) = flown(&wide, ramp_law, mixed(), &x0, None);
+        assert!(max_diff(&xc, &xf) < 1e-12, "{}", max_diff(&xc, &xf));
+        assert!(max_diff(&uc, &uf) < 1e-12, "{}", max_diff(&uc, &uf));
+        // Before the ramp the command is the feedback's alone; the full law differs there.
+        let (x_none, u_none) = flown(&lti, None, mixed(), &x0, None);
+        let (x_full, _) = flown(&lti, Some(FeedforwardKind::Full), mixed(), &x0, None);
+        let before = 3 * 200;
+        assert_eq!(xc[..=before], x_none[..=before]);
+        assert_eq!(uc[..200], u_none[..200]);
+        assert!(max_diff(&x_full[..before], &x_none[..before]) > 0.1);
+        // On the ramp the ramp part is `0.5 (t - 2)`, `F0 r_s` stays `F0` short of `F0 r`
+        // by the step: the integrator takes it up and the ramp is tracked without error.
+        let end = &xc[3 * 1000..];
+        assert!((end[0] - (1.0 + 0.5 * 8.0)).abs() < 1e-3, "{end:?}");
+        assert!((x_none[3 * 1000] - end[0]).abs() > 0.1);
+        // A sampled controller takes `r_s(t_k)`: the same loop sampled at 10 ms is the
+        // continuous one held over each step, close to it.
+        let fine = Sampling {
+            period: 0.01,
+            delay: 0,
+            measured: 2,
+        };
+        let (xs, _) = flown(&lti, ramp_law, mixed(), &x0, Some(fine));
+        assert!((xs[3 * 1000] - end[0]).abs() < 1e-2, "{}", xs[3 * 1000]);
+    }
+
+    #[test]
+    fn without_jumps_the_ramp_law_is_the_full_law() {
+        let lti = tracking_loop(Saturation::None);
+        for sampling in [
+            None,
+            Some(Sampling {
+                period: 0.1,
+                delay: 0,
+                measured: 2,
+            }),
+        ] {
+            let x0 = [0.2, 0.5, 0.0];
+            let (full, _) = flown(
+                &lti,
+                Some(FeedforwardKind::Full),
+                ramp(),
+                &x0,
+                sampling.clone(),
+            );
+            let (part, _) = flown(
+                &lti,
+                Some(FeedforwardKind::Ramp),
+                ramp(),
+                &x0,
+                sampling.clone(),
+            );
+            // `r_s` sums the steps' rates where `r` is sampled: equal up to rounding.
+            assert!(max_diff(&full, &part) < 1e-10, "{}", max_diff(&full, &part));
+        }
     }
 
     #[test]

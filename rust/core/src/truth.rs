@@ -6,7 +6,8 @@
 //!
 //! The controller sees deviations from the trim: its first `states.len()` states are truth
 //! states minus their trim values, the rest are its integrators, and it commands
-//! `u = u_trim - K x_dev` (plus `F0 r + F1 r'` with feedforward, [`crate::feedforward`]). Saturation and lag act on that absolute command, as the actuators
+//! `u = u_trim - K x_dev` (plus `F0 r + F1 r'` with feedforward, `F0` on the ramp part with
+//! its ramp law, [`crate::feedforward`]). Saturation and lag act on that absolute command, as the actuators
 //! do, and the integrator rows of `(A, B, G)` are driven by the deviations `x_dev` and
 //! `u - u_trim`. Recordings hold the truth state (absolute) followed by the integrators;
 //! applied and commanded inputs, and the input metrics, are absolute too.
@@ -14,6 +15,7 @@
 use crate::antiwindup::Windup;
 use crate::dynamics::Dynamics;
 use crate::error::CoreError;
+use crate::feedforward::RampPart;
 use crate::metrics::MetricsAccumulator;
 use crate::reference::GridReference;
 use crate::sampled::SampledController;
@@ -150,6 +152,8 @@ pub(crate) struct TruthStepper<'a> {
     r: Vec<f64>,
     /// The reference rate `r'` of the current step (feedforward).
     rate: Vec<f64>,
+    /// The reference the feedforward's `F0` acts on.
+    ramp: RampPart,
     scratch: Vec<f64>,
     /// The sampled controller, whose command `u_cmd`, `u_sat` hold between samples.
     sampled: Option<SampledController>,
@@ -185,6 +189,7 @@ impl<'a> TruthStepper<'a> {
             y: vec![0.0; cl.p],
             r: vec![0.0; cl.p],
             rate: vec![0.0; cl.p],
+            ramp: RampPart::of(cl),
             scratch: vec![0.0; cl.saturation.actuators()],
             sampled: cl
                 .sampling
@@ -195,7 +200,7 @@ impl<'a> TruthStepper<'a> {
         if cl.lag.is_some() {
             // Lag states start at the applied input, as in the linear loop.
             s.stage.copy_from_slice(&s.z);
-            s.command();
+            s.command(0.0);
             let lag = s.lag_start();
             s.z[lag..].copy_from_slice(&s.u_sat);
         }
@@ -212,8 +217,9 @@ impl<'a> TruthStepper<'a> {
         self.xc[self.nb..].copy_from_slice(&self.stage[self.nt..lag]);
     }
 
-    /// The controller's state and its saturated command at `stage` and the reference `r`.
-    fn command(&mut self) {
+    /// The controller's state and its saturated command at `stage`, `tau` into the step, and
+    /// the reference `r`.
+    fn command(&mut self, tau: f64) {
         let (cl, t) = (self.cl, self.truth);
         self.measure();
         for r in 0..cl.m {
@@ -223,7 +229,11 @@ impl<'a> TruthStepper<'a> {
                     .sum::<f64>();
         }
         if let Some(ff) = &cl.feedforward {
-            ff.add(&self.r, &self.rate, &mut self.u_cmd);
+            ff.add(
+                self.ramp.at(&self.r, tau, &self.rate),
+                &self.rate,
+                &mut self.u_cmd,
+            );
         }
         cl.saturation.apply(
             &self.u_cmd,
@@ -244,7 +254,7 @@ impl<'a> TruthStepper<'a> {
             c.sample(
                 self.cl,
                 &self.xc,
-                &self.r,
+                self.ramp.at(&self.r, 0.0, &self.rate),
                 &self.rate,
                 &mut self.u_cmd,
                 &mut self.u_sat,
@@ -254,12 +264,12 @@ impl<'a> TruthStepper<'a> {
         }
     }
 
-    /// `acc = f(stage, r)`; a sampled controller's command is held and its integrators
-    /// frozen.
-    fn deriv(&mut self) {
+    /// `acc = f(stage, r)` at `tau` into the step; a sampled controller's command is held
+    /// and its integrators frozen.
+    fn deriv(&mut self, tau: f64) {
         let sampled = self.sampled.is_some();
         if !sampled {
-            self.command();
+            self.command(tau);
         }
         let (cl, t, nt, nb, lag) = (self.cl, self.truth, self.nt, self.nb, self.lag_start());
         // The plant is driven by the lag states when there are, else by the saturated command.
@@ -300,12 +310,13 @@ impl Step for TruthStepper<'_> {
     fn observe(&mut self, r: &[f64], rate: &[f64]) {
         self.r.copy_from_slice(r);
         self.rate.copy_from_slice(rate);
+        self.ramp.begin(r);
         self.stage.copy_from_slice(&self.z);
         if self.sampled.is_some() {
             self.measure();
             self.sample();
         } else {
-            self.command();
+            self.command(0.0);
         }
         let (cl, n) = (self.cl, self.cl.n);
         for i in 0..cl.p {
@@ -351,6 +362,7 @@ impl Step for TruthStepper<'_> {
     fn step(&mut self, h: f64, refs: [&[f64]; 3], rate: &[f64], limit: f64) -> bool {
         let [r0, rh, r1] = refs;
         self.rate.copy_from_slice(rate);
+        self.ramp.begin(r0);
         if self.sampled.is_some() {
             self.r.copy_from_slice(r0);
             self.stage.copy_from_slice(&self.z);
@@ -367,7 +379,7 @@ impl Step for TruthStepper<'_> {
                 };
             }
             self.r.copy_from_slice(rs);
-            self.deriv();
+            self.deriv(c * h);
             for (zn, a) in self.z_next.iter_mut().zip(&self.acc) {
                 *zn += b * a;
             }
@@ -376,6 +388,7 @@ impl Step for TruthStepper<'_> {
             *zn = z + h / 6.0 * *zn;
         }
         std::mem::swap(&mut self.z, &mut self.z_next);
+        self.ramp.end_step(h, rate);
         if let Some(c) = self.sampled.as_mut() {
             if let Some(xi) = c.tick(self.cl, r0, &self.u_cmd, &self.u_sat) {
                 let start = self.nt;

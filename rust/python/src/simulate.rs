@@ -7,7 +7,7 @@ use pyo3::types::PyDict;
 
 use mares_ea_core::antiwindup::{AntiWindup, Law, Windup};
 use mares_ea_core::dynamics::Dynamics;
-use mares_ea_core::feedforward::Feedforward;
+use mares_ea_core::feedforward::{Feedforward, FeedforwardKind};
 use mares_ea_core::metrics::{
     Metrics, MetricsAccumulator, INPUT_METRIC_NAMES, OUTPUT_METRIC_NAMES,
 };
@@ -114,7 +114,8 @@ pub fn anti_windup_law(name: &str, gain: f64) -> PyResult<Law> {
 
 /// The reference feedforward of a loop `(A, B, E, K)` whose first `measured` states are the
 /// plant's (see `mares_ea.feedforward`): `N_x0, N_x1, N_u0, N_u1` and the command gains
-/// `F0, F1` of `u = -K x + F0 r + F1 r'`.
+/// `F0, F1` of `u = -K x + F0 r + F1 r'` (`kind` "full") or `u = -K x + F0 r_s + F1 r'`
+/// (`kind` "ramp", `r_s` the reference's ramp part).
 #[pyclass(frozen, name = "Feedforward", module = "mares_ea._core")]
 pub struct PyFeedforward {
     pub inner: Feedforward,
@@ -125,13 +126,24 @@ pub struct PyFeedforward {
 #[pymethods]
 impl PyFeedforward {
     #[new]
+    #[pyo3(signature = (a, b, e, k, measured, kind="full"))]
     fn new(
         a: PyReadonlyArray2<'_, f64>,
         b: PyReadonlyArray2<'_, f64>,
         e: PyReadonlyArray2<'_, f64>,
         k: PyReadonlyArray2<'_, f64>,
         measured: i64,
+        kind: &str,
     ) -> PyResult<Self> {
+        let law = match kind {
+            "full" => FeedforwardKind::Full,
+            "ramp" => FeedforwardKind::Ramp,
+            _ => {
+                return Err(SimulationError::new_err(format!(
+                    "the feedforward kind must be 'full' or 'ramp', got {kind:?}"
+                )))
+            }
+        };
         // Signed, so a negative count is this error rather than an OverflowError.
         let measured = usize::try_from(measured).map_err(|_| {
             SimulationError::new_err(format!(
@@ -158,8 +170,19 @@ impl PyFeedforward {
             feedforward: None,
         };
         cl.validate().map_err(to_py_err)?;
-        let inner = Feedforward::new(&cl, measured, ErrorKind::Simulation).map_err(to_py_err)?;
+        let inner = Feedforward::new(&cl, measured, ErrorKind::Simulation)
+            .map_err(to_py_err)?
+            .with_kind(law);
         Ok(Self { inner, m, p })
+    }
+
+    /// The law: "full" (`F0` on the reference) or "ramp" (on its ramp part).
+    #[getter]
+    fn kind(&self) -> &'static str {
+        match self.inner.kind {
+            FeedforwardKind::Full => "full",
+            FeedforwardKind::Ramp => "ramp",
+        }
     }
 
     /// Plant states the feedforward holds.

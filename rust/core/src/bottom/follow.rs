@@ -2,7 +2,8 @@
 //! step, the altimeter pinging, the estimator fusing and the reference generator updating at
 //! their own rates, with the references held between updates (sample-and-hold). A
 //! feedforward ([`crate::feedforward`]) takes the generator's rate over its last update as the
-//! references' rate; the observation at `t_k` (and so a sampled controller's sample) sees the
+//! references' rate (the ramp law's ramp part integrates these rates, so the held
+//! references' staircase never enters it); the observation at `t_k` (and so a sampled controller's sample) sees the
 //! references held over the previous step, before the generator's update at `t_k`.
 //!
 //! The plant is linear about a depth `z0` (the vehicle starts at rest at `initial_altitude`

@@ -539,9 +539,9 @@ impl<'p> Worker<'p> {
                 let at = lay.redesign.expect("redesign columns in redesign mode");
                 row[at] = self.design.condition_number;
                 row[at + 1..at + 1 + na].copy_from_slice(&self.design.residuals);
-                if plan.feedforward.is_some() {
+                if let Some(nominal) = &plan.feedforward {
                     match Feedforward::new(&self.cl, n, ErrorKind::Sweep) {
-                        Ok(ff) => self.cl.feedforward = Some(ff),
+                        Ok(ff) => self.cl.feedforward = Some(ff.with_kind(nominal.kind)),
                         Err(_) => return,
                     }
                 }
