@@ -1,5 +1,6 @@
 """Two-degree-of-freedom ramp feedforward (``feedforward=True``): ``u = -K x + F0 r + F1 r'``
-with the plant's steady state ``x_ff = N_x0 r + N_x1 r'`` for a reference and its rate."""
+with the plant's steady state ``x_ff = N_x0 r + N_x1 r'`` for a reference and its rate; and
+its ramp law (``feedforward="ramp"``), ``F0`` on the references' ramp part."""
 
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ from mares_ea.bottom import Altimeter, Seabed, follow
 from mares_ea.report import consistent_design
 
 FF = {"feedforward": True}
+LAWS = [True, "ramp"]
 # The issue's targets on the slope scenario, unsaturated.
 RAMP_END, RAMP_AFTER_3S, OVERSHOOT = 0.01, 0.05, 0.5  # m, m, %
 RAMP = (5.0, 20.0)  # s, the slope scenario's depth ramp
@@ -53,11 +55,13 @@ def test_the_steady_state_holds_a_ramp_of_the_plant(design):
     assert np.allclose(ff.F1, ff.N_u1 + Kx @ ff.N_x1)
 
 
+@pytest.mark.parametrize("law", LAWS)
 @pytest.mark.parametrize("lag", [None, 0.2])
-def test_collapsed_and_four_stage_agree_with_feedforward(design, lag):
+def test_collapsed_and_four_stage_agree_with_feedforward(design, lag, law):
     # Bounds never reached take the four-stage path on the same linear loop.
     wide = ea.Saturation.symmetric(1e9)
-    a, b = slope(design, lag=lag, **FF), slope(design, saturation=wide, lag=lag, **FF)
+    ff = {"feedforward": law}
+    a, b = slope(design, lag=lag, **ff), slope(design, saturation=wide, lag=lag, **ff)
     assert np.max(abs(a.x - b.x)) < 1e-9
     assert np.max(abs(a.u_commanded - b.u_commanded)) < 1e-9
     # ... and the feedforward changed the run.
@@ -68,9 +72,10 @@ def test_no_reference_no_feedforward(design):
     # F0 r + F1 r' is zero without references: the run is the feedback's, bit for bit.
     x0 = np.linspace(0.1, 0.7, 7)
     runs = [
-        ea.simulate(design, None, [0.0, 0.0], 10.0, x0=x0, feedforward=f) for f in (False, True)
+        ea.simulate(design, None, [0.0, 0.0], 10.0, x0=x0, feedforward=f) for f in (False, *LAWS)
     ]
-    assert all(np.array_equal(getattr(runs[0], k), getattr(runs[1], k)) for k in ("x", "u"))
+    for run in runs[1:]:
+        assert all(np.array_equal(getattr(runs[0], k), getattr(run, k)) for k in ("x", "u"))
 
 
 def _closed_loop_flow(design, t):
@@ -99,22 +104,56 @@ def test_the_error_from_the_ramp_steady_state_decays_with_the_closed_loop(design
         assert np.max(abs(tr.error)) < 1e-9 and np.max(abs(tr.x[:, 5:])) < 1e-9
 
 
+@pytest.mark.parametrize("law", LAWS)
 @pytest.mark.parametrize("Ts", [None, 0.1])
-def test_the_ramp_targets_are_met(design, Ts):
+def test_the_ramp_targets_are_met(design, Ts, law):
     assert min(depth_errors(slope(design, Ts=Ts))) > RAMP_AFTER_3S  # the paper's lag
-    end, ramp = depth_errors(slope(design, Ts=Ts, **FF))
+    end, ramp = depth_errors(slope(design, Ts=Ts, feedforward=law))
     assert end <= RAMP_END and ramp <= RAMP_AFTER_3S
+
+
+@pytest.mark.parametrize(
+    "kw",
+    [{}, {"Ts": 0.1}, {"saturation": "thrusters", "anti_windup": "back_calculation"}],
+    ids=["continuous", "Ts=0.1", "saturated"],
+)
+def test_the_ramp_law_flies_a_step_as_the_feedback_alone(design, kw):
+    # The depth step has no ramp part: F0 r_s + F1 r' is zero throughout.
+    if kw.get("saturation") == "thrusters":
+        kw = {**kw, "saturation": mares.thruster_saturation()}
+    sc = mares.scenario("depth_step")
+    runs = [
+        ea.simulate(design, None, sc.reference, sc.t_final, feedforward=f, **kw)
+        for f in (False, "ramp", True)
+    ]
+    for k in ("x", "u", "u_commanded"):
+        assert np.array_equal(getattr(runs[0], k), getattr(runs[1], k))
+    # The full law passes the step through F0: another run, which overshoots when the
+    # thrusters do not cap it.
+    assert np.max(abs(runs[2].x - runs[0].x)) > 0.01
+    overshoot = [r.metrics().outputs["z"]["overshoot"] for r in runs]
+    assert "saturation" in kw or overshoot[2] > overshoot[1] + 10.0
+
+
+@pytest.mark.parametrize("Ts", [None, 0.1])
+def test_the_ramp_law_leaves_the_pitch_step_to_the_integrators(design, Ts):
+    # The slope's 15-degree pitch step is no ramp: F0 never sees it, the full law does.
+    full, ramp = (slope(design, Ts=Ts, feedforward=f).metrics().outputs for f in LAWS)
+    assert ramp["theta"]["overshoot"] < 0.2 * full["theta"]["overshoot"]
 
 
 @pytest.mark.xfail(
     strict=True,
-    reason="measured: +F0 r on the 15-degree pitch step and the depth ramp's rate jumps "
-    "overshoot (pitch 21.5 %, depth 0.72 %); a loop with zero ramp error in a channel "
-    "overshoots a step in it (integral of the step error is -T'(0) = 0); "
-    "benches/feedforward_variants.py measures the two-degree-of-freedom alternatives",
+    reason="measured: the full law's +F0 r on the 15-degree pitch step and both laws' "
+    "F1 r' on the depth ramp's rate jumps overshoot (full: pitch 21.5 %, depth 0.72 %; "
+    "ramp law, steps left to the integrators: pitch 2.1 %, depth 0.72 %); a loop with zero "
+    "ramp error in a channel overshoots a step in it (integral of the step error is "
+    "-T'(0) = 0); benches/feedforward_variants.py measures the two-degree-of-freedom "
+    "alternatives",
 )
-def test_the_overshoot_target_is_met(design):
-    m = slope(design, **FF).metrics().outputs
+@pytest.mark.parametrize("law", LAWS)
+def test_the_overshoot_target_is_met(design, law):
+    m = slope(design, feedforward=law).metrics().outputs
     assert m["z"]["overshoot"] <= OVERSHOOT and m["theta"]["overshoot"] <= OVERSHOOT
 
 
@@ -140,24 +179,27 @@ def test_an_output_the_plant_cannot_hold_is_named():
 
 
 def test_bad_feedforward_arguments_are_typed_errors(design):
-    with pytest.raises(ea.SimulationError, match="True, False or a Feedforward"):
+    with pytest.raises(ea.SimulationError, match="True, False, 'ramp' or a Feedforward"):
         ea.simulate(design, None, [0.0, 0.0], 1.0, feedforward="yes")
+    with pytest.raises(ea.SimulationError, match="kind must be 'full' or 'ramp'"):
+        ea.feedforward(design, kind="step")
     other = ea.feedforward(mares.surge_hold_design())
     with pytest.raises(ea.SimulationError, match="this plant has 5 plant states"):
         ea.simulate(design, None, [0.0, 0.0], 1.0, feedforward=other)
-    with pytest.raises(ea.SweepError, match="True or False"):
+    with pytest.raises(ea.SweepError, match="True, False or 'ramp'"):
         ea.monte_carlo(
             design, mares.uncertainty(0.1), scenario="slope", n_samples=2, seed=1, feedforward=1
         )
-    with pytest.raises(ea.BottomFollowingError, match="True, False or a Feedforward"):
+    with pytest.raises(ea.BottomFollowingError, match="True, False, 'ramp' or a Feedforward"):
         follow(design, Seabed.flat(), altitude=2.0, duration=1.0, feedforward=None)
 
 
+@pytest.mark.parametrize("law", LAWS)
 @pytest.mark.parametrize("Ts", [None, 0.1])
-def test_the_nonlinear_mares_flies_the_feedforward(Ts):
+def test_the_nonlinear_mares_flies_the_feedforward(Ts, law):
     d = consistent_design()
     plain = slope(d, truth=vehicles.mares(), Ts=Ts)
-    tr = slope(d, truth=vehicles.mares(), Ts=Ts, **FF)
+    tr = slope(d, truth=vehicles.mares(), Ts=Ts, feedforward=law)
     assert not tr.diverged and np.all(np.isfinite(tr.x))
     # The vehicle is not its linearisation, but the ramp lag is mostly gone.
     assert depth_errors(tr)[0] < 0.2 * depth_errors(plain)[0]
@@ -177,9 +219,10 @@ def test_a_given_feedforward_is_flown_as_given(design):
     assert depth_errors(a)[0] < 0.02 and depth_errors(b)[0] < 1e-3
 
 
+@pytest.mark.parametrize("law", LAWS)
 @pytest.mark.parametrize("mode", ["fixed", "redesign"])
-def test_sweeps_with_feedforward_are_deterministic(design, mode):
-    kw = {"scenario": "slope", "n_samples": 24, "seed": 5, "mode": mode, **FF}
+def test_sweeps_with_feedforward_are_deterministic(design, mode, law):
+    kw = {"scenario": "slope", "n_samples": 24, "seed": 5, "mode": mode, "feedforward": law}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         a = ea.monte_carlo(design, mares.uncertainty(0.2), workers=1, **kw).to_pandas()
@@ -196,14 +239,20 @@ def test_sweeps_with_feedforward_are_deterministic(design, mode):
         k = ea.monte_carlo(design, mares.uncertainty(0.2), keep_trajectories=[3], **kw)
     tr = k.trajectories[3]
     assert tr.metrics().outputs["z"]["ramp_end_error"] == pytest.approx(a[ramp_end][3], abs=1e-12)
+    # The two laws fly different runs (the pitch step reaches F0 under the full law only).
+    other = ea.monte_carlo(
+        design, mares.uncertainty(0.2), **{**kw, "feedforward": "ramp" if law is True else True}
+    ).to_pandas()
+    assert not a["overshoot_theta"].equals(other["overshoot_theta"])
 
 
-def test_bottom_following_flies_the_feedforward(design):
+@pytest.mark.parametrize("law", LAWS)
+def test_bottom_following_flies_the_feedforward(design, law):
     quiet = Altimeter(noise_std=0.0)
     bed = Seabed.slope(10.0, depth=20.0, start=10.0)
     runs = [
         follow(design, bed, altitude=3.0, duration=60.0, altimeter=quiet, feedforward=f)
-        for f in (False, True)
+        for f in (False, law)
     ]
     # On the slope the references ramp: the feedforward removes most of the depth lag (what
     # is left is mostly the staircase of the 10 Hz held references) and the pitch lag.

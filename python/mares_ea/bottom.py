@@ -894,7 +894,7 @@ def follow(
     delay: int = 0,
     anti_windup: str | None = None,
     anti_windup_gain: float | None = None,
-    feedforward: bool = False,
+    feedforward: bool | str = False,
 ) -> FollowResult:
     """Fly ``design`` over ``seabed`` at ``altitude`` for ``duration`` seconds.
 
@@ -956,10 +956,12 @@ def follow(
     anti_windup_gain : float, optional
         The back-calculation gain ``Kb`` (1/s, >= 0; default
         :data:`mares_ea.simulate.ANTI_WINDUP_GAIN`). Needs ``anti_windup="back_calculation"``.
-    feedforward : bool, default False
-        Two-degree-of-freedom ramp feedforward (:func:`mares_ea.feedforward`), as in
-        :func:`mares_ea.simulate`. The references are held between the generator's updates,
-        so their rate is the generator's: its change over its last update per second.
+    feedforward : bool or "ramp", default False
+        Two-degree-of-freedom ramp feedforward (:func:`mares_ea.feedforward`; True: the
+        full law, "ramp": the ramp law), as in :func:`mares_ea.simulate`. The references
+        are held between the generator's updates, so their rate is the generator's: its
+        change over its last update per second; the ramp law's ramp part integrates these
+        rates from the first reference (the held references' staircase never enters it).
 
     Returns
     -------

@@ -569,7 +569,7 @@ def monte_carlo(
     delay: int = 0,
     anti_windup: str | None = None,
     anti_windup_gain: float | None = None,
-    feedforward: bool = False,
+    feedforward: bool | str = False,
     store: str | Path | None = None,
     overwrite: bool = False,
 ) -> SweepResult | StoredSweep:
@@ -660,9 +660,10 @@ def monte_carlo(
     anti_windup_gain : float, optional
         The back-calculation gain ``Kb`` (1/s, >= 0; default
         :data:`mares_ea.simulate.ANTI_WINDUP_GAIN`). Needs ``anti_windup="back_calculation"``.
-    feedforward : bool, default False
+    feedforward : bool or "ramp", default False
         Two-degree-of-freedom ramp feedforward in every sample's scenario run, as in
-        :func:`~mares_ea.simulate` (:func:`~mares_ea.feedforward`). ``mode='fixed'``: the
+        :func:`~mares_ea.simulate` (:func:`~mares_ea.feedforward`; True: the full law,
+        "ramp": the ramp law, ``F0`` on the references' ramp part). ``mode='fixed'``: the
         design model's (nominal) feedforward on every sample, as a vehicle would fly it (the
         integrators absorb the sample's mismatch); ``mode='redesign'``: recomputed per sample
         from its model and gain (a sample whose steady state does not exist counts as a
@@ -774,9 +775,12 @@ def monte_carlo(
     aw = anti_windup_args(anti_windup, anti_windup_gain, plant, sampling is not None, SweepError)
     if aw is not None and sc is None:
         raise SweepError("anti_windup needs a scenario to simulate")
-    if not isinstance(feedforward, (bool, np.bool_)):
+    if not (
+        isinstance(feedforward, (bool, np.bool_))
+        or (isinstance(feedforward, str) and feedforward == "ramp")
+    ):
         # A sweep computes its own (the design's, or each redesign's): no given one.
-        raise SweepError(f"feedforward must be True or False, got {feedforward!r}")
+        raise SweepError(f"feedforward must be True, False or 'ramp', got {feedforward!r}")
     ff = feedforward_args(feedforward, plant, design.K, SweepError)
     if ff is not None and sc is None:
         raise SweepError("feedforward needs a scenario to simulate")
@@ -824,7 +828,7 @@ def monte_carlo(
         # The core object is rebuilt from its inputs on each worker (it does not pickle).
         "feedforward": None
         if ff is None
-        else (plant.A, plant.B, plant.E, np.asarray(design.K, dtype=float), ff.measured),
+        else (plant.A, plant.B, plant.E, np.asarray(design.K, dtype=float), ff.measured, ff.kind),
     }
     plan = _plan(spec)  # validates before any work starts
     width = len(plan.columns)
@@ -954,7 +958,9 @@ def _resimulate(
         delay=0 if sampling is None else sampling[1],
         anti_windup=None if aw is None else aw[0],
         anti_windup_gain=aw[1] if aw is not None and aw[0] == "back_calculation" else None,
-        feedforward=False if ff is None else (ff if mode == "fixed" else True),
+        feedforward=False
+        if ff is None
+        else (ff if mode == "fixed" else "ramp" if ff.kind == "ramp" else True),
     )
 
 

@@ -413,6 +413,7 @@ def feedforward(
     plant: LinearPlant | Any,
     K: ArrayLike | None = None,
     *,
+    kind: str = "full",
     error: type[ValueError] = SimulationError,
 ) -> Feedforward:
     """The two-degree-of-freedom ramp feedforward of a tracking design.
@@ -430,13 +431,24 @@ def feedforward(
     tracked) the minimum-norm steady state is taken (for MARES it leaves the surge channel
     at rest).
 
-    The price is paid on steps: ``F0 r`` passes a reference step straight to the command,
-    and a linear loop that tracks a ramp in a channel without steady error overshoots a
-    step in that channel (the integral of its step error is ``-T'(0) = 0``). With the
-    paper design a 1 m depth step overshoots 24.6 % (none without) and asks for about 800 N
-    of heave force (77 N without); on the paper's slope scenario pitch overshoots 21.5 %
-    (``benches/feedforward.py``; variants in ``benches/feedforward_variants.py``). Use it
-    where references ramp smoothly, as bottom following's do.
+    The price of this full law (``kind="full"``, ``feedforward=True``) is paid on steps:
+    ``F0 r`` passes a reference step straight to the command, and a linear loop that tracks
+    a ramp in a channel without steady error overshoots a step in that channel (the
+    integral of its step error is ``-T'(0) = 0``). With the paper design a 1 m depth step
+    overshoots 24.6 % (none without) and asks for about 800 N of heave force (77 N
+    without); on the paper's slope scenario pitch overshoots 21.5 %.
+
+    The ramp law (``kind="ramp"``, ``feedforward="ramp"``) commands
+    ``u = -K x + F0 r_s + F1 r'`` with ``r_s`` the references' ramp part,
+    ``r_s(t) = r(0) + integral_0^t r' dt`` (``r'`` the rate inside each step, so later
+    jumps never enter it): steps are left to the integrators and fly exactly as without
+    feedforward (the paper's depth step: 0 % overshoot), while on a ramp the integrators
+    take up the constant ``F0`` times the steps so far. On the slope scenario (paper
+    design, unsaturated) the depth error at the ramp's end is zero for both laws; the
+    overshoot is 0.72 % in depth and 2.1 % in pitch with the ramp law, 0.72 % and 21.5 %
+    with the full law (``benches/feedforward.py``; variants in
+    ``benches/feedforward_variants.py``). Use the full law where references ramp
+    smoothly from the start, the ramp law where they also step.
 
     Parameters
     ----------
@@ -444,6 +456,8 @@ def feedforward(
         A design (its plant and gain), or a plant with the gain ``K``.
     K : (m, n) array_like, optional
         The gain, when ``plant`` is a :class:`~mares_ea.LinearPlant`.
+    kind : {"full", "ramp"}, default "full"
+        The law: ``F0`` on the references or on their ramp part.
     error : type, default SimulationError
         The exception raised on failure.
 
@@ -453,14 +467,14 @@ def feedforward(
         Attributes ``N_x0``, ``N_x1`` (plant states x outputs: state per unit reference,
         m per m/s), ``N_u0``, ``N_u1`` (inputs x outputs) and ``F0``, ``F1`` (inputs x
         outputs, the command per unit reference and per unit reference rate), numpy
-        arrays, and ``measured`` (the plant states).
+        arrays, ``measured`` (the plant states) and ``kind``.
 
     Raises
     ------
     SimulationError (or ``error``)
         A tracked output that no steady state can hold at a constant value or rate (the
         steady-state system is singular in it; the message names it), outputs that involve
-        integrator states, or bad shapes.
+        integrator states, bad shapes, or a ``kind`` other than "full" and "ramp".
 
     Examples
     --------
@@ -471,10 +485,14 @@ def feedforward(
     ((5, 2), (3, 2))
     >>> np.round(ff.N_x1[:, 1], 6) + 0.0  # a 1 m/s depth ramp: heave 1 m/s, no pitch, no surge
     array([0., 1., 0., 0., 0.])
+    >>> feedforward(mares.paper_design(), kind="ramp").kind
+    'ramp'
     """
     plant, Kmat = _plant_and_gain(plant, K, error)
+    if kind not in ("full", "ramp"):
+        raise error(f"the feedforward kind must be 'full' or 'ramp', got {kind!r}")
     try:
-        return _core.Feedforward(plant.A, plant.B, plant.E, Kmat, _measured(plant))
+        return _core.Feedforward(plant.A, plant.B, plant.E, Kmat, _measured(plant), kind)
     except SimulationError as e:
         names = plant.output_names
         message = str(e)
@@ -484,14 +502,14 @@ def feedforward(
 
 
 def feedforward_args(
-    enabled: bool | Feedforward,
+    enabled: bool | str | Feedforward,
     plant: LinearPlant,
     K: ArrayLike,
     error: type[ValueError] = SimulationError,
 ) -> Feedforward | None:
     """The core's feedforward for ``plant`` with gain ``K``: computed if ``enabled`` is
-    True, None if False, or a given :class:`Feedforward` checked against the plant;
-    failures raise ``error``."""
+    True (the full law) or "ramp" (the ramp law), None if False, or a given
+    :class:`Feedforward` checked against the plant; failures raise ``error``."""
     if isinstance(enabled, Feedforward):
         measured = _measured(plant)
         want = (plant.n_inputs, len(plant.output_names))
@@ -502,8 +520,10 @@ def feedforward_args(
                 f"has {measured} plant states and {want[0]} inputs x {want[1]} outputs"
             )
         return enabled
+    if isinstance(enabled, str) and enabled == "ramp":
+        return feedforward(plant, K, kind="ramp", error=error)
     if not isinstance(enabled, (bool, np.bool_)):
-        raise error(f"feedforward must be True, False or a Feedforward, got {enabled!r}")
+        raise error(f"feedforward must be True, False, 'ramp' or a Feedforward, got {enabled!r}")
     return feedforward(plant, K, error=error) if enabled else None
 
 
@@ -689,7 +709,7 @@ def simulate(
     delay: int = 0,
     anti_windup: str | None = None,
     anti_windup_gain: float | None = None,
-    feedforward: bool | Feedforward = False,
+    feedforward: bool | str | Feedforward = False,
 ) -> Trajectory:
     """Simulate the closed loop ``x' = A x + B u + G r``, ``u = -K x`` with classic RK4, or
     the same controller on a nonlinear vehicle (``truth``), continuous or sampled (``Ts``).
@@ -770,15 +790,18 @@ def simulate(
         constant, of the order of the paper design's slowest eigenvalue, -1.5 1/s; the
         fastest settling of the 10 N depth step among 1, 2, 5 and 20). Needs
         ``anti_windup="back_calculation"``.
-    feedforward : bool or Feedforward, default False
-        Two-degree-of-freedom ramp feedforward (True: :func:`feedforward` of ``plant`` and
-        ``K``; or a given :class:`Feedforward`, e.g. a nominal design's): the command becomes
-        ``u = -K x + F0 r + F1 r'`` (with ``truth``: plus ``tau0``), ``r'`` the references'
-        rate over each RK4 step (they are linear inside a step); a sampled controller adds
-        ``F0 r(t_k) + F1 r'`` of the step starting at ``t_k``. Ramps are then tracked
-        without steady error and the feedback keeps its eigenstructure. The collapsed
-        linear form of RK4 includes it exactly. A reference step then overshoots (see
-        :func:`feedforward`).
+    feedforward : bool, "ramp" or Feedforward, default False
+        Two-degree-of-freedom ramp feedforward (True: the full law of :func:`feedforward`
+        of ``plant`` and ``K``; "ramp": its ramp law; or a given :class:`Feedforward`, e.g.
+        a nominal design's): the command becomes ``u = -K x + F0 r + F1 r'`` (with
+        ``truth``: plus ``tau0``), ``r'`` the references' rate over each RK4 step (they are
+        linear inside a step), ``r`` replaced by its ramp part
+        ``r_s = r(0) + integral r' dt`` under the ramp law; a sampled controller adds
+        ``F0 r(t_k) + F1 r'`` (``F0 r_s(t_k)``) of the step starting at ``t_k``. Ramps are
+        then tracked without steady error and the feedback keeps its eigenstructure. The
+        collapsed linear form of RK4 includes both exactly. With the full law a reference
+        step overshoots; the ramp law flies steps as without feedforward (measured
+        trade-off in :func:`feedforward`).
 
     Returns
     -------
@@ -793,7 +816,8 @@ def simulate(
         relative), a negative or non-integer ``delay``, or a delay without ``Ts``; an
         unknown ``anti_windup``, a negative or non-finite ``anti_windup_gain``, a gain
         without back-calculation, or conditioning without ``Ts``; ``feedforward`` on a
-        plant whose steady state cannot hold an output (named), or not a bool.
+        plant whose steady state cannot hold an output (named), or not a bool, "ramp" or a
+        Feedforward.
 
     Examples
     --------
