@@ -114,17 +114,20 @@ def grid_references(reference, tr, k, with_rates):
 
 @needs_cc
 @pytest.mark.parametrize(
-    ("scenario", "law", "on_truth", "delay"),
+    ("scenario", "law", "on_truth", "delay", "ff"),
     [
-        ("slope", "back_calculation", False, 0),
-        ("slope", "conditioning", False, 0),
-        ("depth_step", "back_calculation", False, 0),
-        ("depth_step", "conditioning", False, 0),
-        ("slope", "conditioning", True, 1),
+        ("slope", "back_calculation", False, 0, True),
+        ("slope", "conditioning", False, 0, True),
+        ("depth_step", "back_calculation", False, 0, True),
+        ("depth_step", "conditioning", False, 0, True),
+        ("slope", "conditioning", True, 1, True),
+        ("slope", "back_calculation", False, 0, "ramp"),
+        ("depth_step", "conditioning", False, 0, "ramp"),
+        ("slope", "conditioning", True, 1, "ramp"),
     ],
 )
 def test_the_c_controller_with_anti_windup_and_feedforward_commands_what_the_simulation_applies(
-    design, tmp_path, scenario, law, on_truth, delay
+    design, tmp_path, scenario, law, on_truth, delay, ff
 ):
     saturation = mares.thruster_saturation()
     reference = mares.scenario(scenario).reference
@@ -134,7 +137,7 @@ def test_the_c_controller_with_anti_windup_and_feedforward_commands_what_the_sim
         "delay": delay,
         "saturation": saturation,
         "anti_windup": law,
-        "feedforward": True,
+        "feedforward": ff,
     }
     tr = ea.simulate(design, None, reference, T_FINAL, dt=DT, truth=truth, **options)
     assert not tr.diverged
@@ -148,15 +151,23 @@ def test_the_c_controller_with_anti_windup_and_feedforward_commands_what_the_sim
     u, forces = out[:, :m], out[:, m:]
     # The limits acted, so the anti-windup correction is part of what was compared.
     assert np.any(tr.u[k] != tr.u_commanded[k])
-    # The core's own map and gains, summed in its order: bit for bit, beyond the 1e-12 asked.
-    assert np.array_equal(u, tr.u[k])
+    # The C controller's ramp part adds Ts r'_k per period where the simulation adds dt r'
+    # per step (the scenarios' rates are constant over each period): equal up to the
+    # rounding of these sums, so 1e-12 relative to the commands (measured: 7e-14).
+    tol = 1e-12 * (1.0 if ff is True else np.abs(tr.u[k]).max())
+    if ff is True:
+        # The core's own map and gains, summed in its order: bit for bit, beyond the 1e-12
+        # asked.
+        assert np.array_equal(u, tr.u[k])
+    assert np.abs(u - tr.u[k]).max() <= tol
     ctl = SampledController.of(design, trim=trim, **options)
     lim = mares.THRUSTER_LIMIT
     wanted = np.clip(tr.u_commanded[k] @ ctl.pinv.T, -lim, lim)
-    assert np.abs(forces - wanted).max() <= 1e-12
-    assert np.abs(forces @ mares.allocation_matrix().T - tr.u[k]).max() <= 1e-12
-    # The law and the feedforward change the run, so the comparison checks both.
-    for other in ({"anti_windup": None}, {"feedforward": False}):
+    assert np.abs(forces - wanted).max() <= tol
+    assert np.abs(forces @ mares.allocation_matrix().T - tr.u[k]).max() <= tol
+    # The law and the feedforward change the run, so the comparison checks both (the ramp
+    # law flies the depth step as no feedforward: against the full law, which does not).
+    for other in ({"anti_windup": None}, {"feedforward": ff == "ramp"}):
         changed = ea.simulate(
             design, None, reference, T_FINAL, dt=DT, truth=truth, **(options | other)
         )
@@ -199,6 +210,7 @@ def test_the_c_controller_restarts_from_given_integrators(design, tmp_path):
         ("box", "back_calculation", 0.75, True),
         ("thrusters", "conditioning", None, True),
         ("thrusters", "back_calculation", None, False),
+        ("thrusters", "conditioning", None, "ramp"),
     ],
 )
 def test_the_json_export_reads_back_as_written(design, tmp_path, limits, law, gain, feedforward):
@@ -225,6 +237,11 @@ def test_the_json_export_reads_back_as_written(design, tmp_path, limits, law, ga
     if law == "back_calculation":
         assert b.anti_windup_gain == (ANTI_WINDUP_GAIN if gain is None else gain)
     assert (b.windup is None) == (law is None) and (b.F0 is None) == (not feedforward)
+    assert (
+        b.feedforward_kind
+        == a.feedforward_kind
+        == {False: None, True: "full"}.get(feedforward, feedforward)
+    )
     assert b.n_reference_inputs == 2 * (2 if feedforward else 1)
     for name in (
         "K",
@@ -288,9 +305,26 @@ def test_a_version_1_file_loads_as_no_anti_windup_and_no_feedforward(design, tmp
     (tmp_path / "v2.json").write_text(json.dumps(data))
     with pytest.raises(ExportError, match="malformed mares-ea controller: missing 'anti_windup'"):
         SampledController.load(tmp_path / "v2.json")
+    (tmp_path / "v4.json").write_text(json.dumps(data | {"version": 4}))
+    with pytest.raises(ExportError, match="version 4; this mares-ea reads version 1 or 2 or 3"):
+        SampledController.load(tmp_path / "v4.json")
+
+
+def test_a_version_2_ramp_feedforward_is_the_full_law(design, tmp_path):
+    full = SampledController.of(design, Ts=0.1, feedforward=True)
+    data = full.to_dict()
+    # Version 2 called the full law "ramp".
+    data["feedforward"]["kind"] = "ramp"
+    (tmp_path / "v2.json").write_text(json.dumps(data | {"version": 2}))
+    b = SampledController.load(tmp_path / "v2.json")
+    assert b.feedforward_kind == "full" and b.c_sources("ctl") == full.c_sources("ctl")
+    # Version 3's "ramp" is the ramp law, whose C controller integrates the rates.
     (tmp_path / "v3.json").write_text(json.dumps(data | {"version": 3}))
-    with pytest.raises(ExportError, match="version 3; this mares-ea reads version 1 or 2"):
-        SampledController.load(tmp_path / "v3.json")
+    ramp = SampledController.load(tmp_path / "v3.json")
+    assert ramp.feedforward_kind == "ramp" and "ramp[j] +=" in ramp.c_sources("ctl")[1]
+    assert ramp.c_sources("ctl") == SampledController.of(
+        design, Ts=0.1, feedforward="ramp"
+    ).c_sources("ctl")
 
 
 def test_bad_anti_windup_and_feedforward_are_typed_errors(design, tmp_path):
@@ -301,7 +335,7 @@ def test_bad_anti_windup_and_feedforward_are_typed_errors(design, tmp_path):
         ({"anti_windup": "back_calculation", "anti_windup_gain": -1.0}, "finite and >= 0"),
         ({"anti_windup": "back_calculation", "anti_windup_gain": "2"}, "must be a number"),
         ({"anti_windup": "conditioning", "anti_windup_gain": 1.0}, "conditioning' has no gain"),
-        ({"feedforward": "yes"}, "feedforward must be True, False or a Feedforward"),
+        ({"feedforward": "yes"}, "feedforward must be True, False, 'ramp' or a Feedforward"),
     ]
     for options, message in bad:
         with pytest.raises(ExportError, match=message):
@@ -399,6 +433,9 @@ def test_the_command_line_exports_a_saved_design(design, tmp_path, capsys):
         )
         assert got.c_sources("ctl") == want.c_sources("ctl")
         assert (got.anti_windup, got.anti_windup_gain) == (law, 0.5 if extra else None)
+    ramp = tmp_path / "ramp.json"
+    assert cli.main([*common, "--format", "json", "--out", str(ramp), "--feedforward", "ramp"]) == 0
+    assert SampledController.load(ramp).feedforward_kind == "ramp"
     assert "wrote" in capsys.readouterr().err
     assert (
         cli.main(

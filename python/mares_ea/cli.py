@@ -421,8 +421,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--feedforward",
-        action="store_true",
-        help="two-degree-of-freedom ramp feedforward (step then reads references and rates)",
+        nargs="?",
+        const=True,
+        default=False,
+        choices=["ramp"],
+        help="two-degree-of-freedom ramp feedforward (step then reads references and rates); "
+        "--feedforward ramp: its ramp law, F0 on the references' ramp part, which the "
+        "controller integrates from the rates",
     )
     p.set_defaults(func=_export)
     return parser

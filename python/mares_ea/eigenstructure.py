@@ -277,9 +277,10 @@ class EigenstructureDesign:
             back-calculation (as in :func:`~mares_ea.simulate`).
         anti_windup_gain : float, optional
             Back-calculation's gain, 1/s.
-        feedforward : bool or Feedforward, default False
-            The two-degree-of-freedom ramp feedforward; the C ``step`` then reads the
-            references followed by their rates.
+        feedforward : bool, "ramp" or Feedforward, default False
+            The two-degree-of-freedom ramp feedforward (True the full law, "ramp" the ramp
+            law); the C ``step`` then reads the references followed by their rates (the
+            ramp law integrates them into the references' ramp part).
 
         Returns
         -------

@@ -11,7 +11,12 @@ The exported law is the one :func:`mares_ea.simulate` runs with ``Ts`` (see
    ``xi_k``; with the two-degree-of-freedom feedforward (:func:`mares_ea.feedforward`)
    ``tau_k = tau0 - K m_k + F0 r_k + F1 r'_k``, ``r'_k`` the references' rate over the
    coming interval (for a ramp its slope; the simulation takes it over its integration
-   step ``[t_k, t_k + dt]``, ``(r(t_k + dt) - r(t_k)) / dt`` without the jumps);
+   step ``[t_k, t_k + dt]``, ``(r(t_k + dt) - r(t_k)) / dt`` without the jumps); with its
+   ramp law ``F0 r_s,k`` for ``F0 r_k``, the references' ramp part, which the controller
+   integrates itself from the rates it is given: ``r_s,0 = r_0``,
+   ``r_s,k+1 = r_s,k + Ts r'_k`` (the simulation's ``r_s(t_k)``, the integral of its
+   in-step rates, up to rounding when the rates are constant over each period; a rate
+   that changes inside a period reaches the exported controller only at the samples);
 3. limits it: per-input bounds (box), or through the allocation ``tau = P f``: ``f = P^+
    tau`` (minimum norm), each actuator clipped to its bounds and, if any was clipped,
    ``u_k = P f`` applied (else ``u_k = tau_k``); the vehicle holds ``u_k`` until ``t_{k+1}``;
@@ -61,8 +66,10 @@ if TYPE_CHECKING:
 __all__ = ["ExportError", "SampledController", "export"]
 
 FORMAT_NAME = "mares-ea-controller"
-FORMAT_VERSION = 2
-"""Version 2 added the anti-windup law and the feedforward; version 1 files have neither."""
+FORMAT_VERSION = 3
+"""Version 2 added the anti-windup law and the feedforward (its kind ``"ramp"`` was the full
+law); version 3 names the feedforward laws ``"full"`` and ``"ramp"`` (``F0`` on the ramp
+part); version 1 files have neither."""
 Format = Literal["json", "c"]
 _IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
 
@@ -109,6 +116,8 @@ class SampledController:
     F0, F1 : (m, p) ndarray or None
         The feedforward's command per unit reference and per unit reference rate (None
         without feedforward).
+    feedforward_kind : {None, "full", "ramp"}
+        The feedforward's law: ``F0`` on the references or on their ramp part.
     plant : LinearPlant
         The model the design was made on.
     eigenvalues, requested_eigenvalues : (n,) ndarray of complex
@@ -132,6 +141,7 @@ class SampledController:
     windup: NDArray[np.float64] | None
     F0: NDArray[np.float64] | None
     F1: NDArray[np.float64] | None
+    feedforward_kind: str | None
     plant: LinearPlant
     eigenvalues: NDArray[np.complex128]
     requested_eigenvalues: NDArray[np.complex128]
@@ -167,7 +177,7 @@ class SampledController:
         delay: int = 0,
         anti_windup: str | None = None,
         anti_windup_gain: float | None = None,
-        feedforward: bool | Feedforward = False,
+        feedforward: bool | str | Feedforward = False,
     ) -> SampledController:
         """The sampled controller of ``design`` with period ``Ts`` (s).
 
@@ -190,9 +200,11 @@ class SampledController:
         anti_windup_gain : float, optional
             Back-calculation's gain ``Kb``, 1/s; default
             :data:`mares_ea.simulate.ANTI_WINDUP_GAIN`.
-        feedforward : bool or Feedforward, default False
-            The two-degree-of-freedom ramp feedforward (as ``simulate(..., feedforward=)``).
-            With it the controller also reads the references' rates.
+        feedforward : bool, "ramp" or Feedforward, default False
+            The two-degree-of-freedom ramp feedforward (as ``simulate(..., feedforward=)``:
+            True the full law, "ramp" the ramp law). With it the controller also reads the
+            references' rates; with the ramp law it integrates them into the references'
+            ramp part.
 
         Raises
         ------
@@ -201,8 +213,8 @@ class SampledController:
             limits that do not fit the design's inputs, exclude zero, or an allocation
             without full row rank; a trim for a plant whose states are not a vehicle's; an
             unknown anti-windup law, a bad gain or a gain without back-calculation; a
-            feedforward that is not a bool or a Feedforward of this plant, or that the plant
-            cannot hold (the message names the output).
+            feedforward that is not a bool, "ramp" or a Feedforward of this plant, or that
+            the plant cannot hold (the message names the output).
 
         Examples
         --------
@@ -295,6 +307,7 @@ class SampledController:
             windup=windup,
             F0=None if ff is None else np.array(ff.F0, dtype=np.float64),
             F1=None if ff is None else np.array(ff.F1, dtype=np.float64),
+            feedforward_kind=None if ff is None else ff.kind,
             plant=plant,
             eigenvalues=np.array(design.eigenvalues, dtype=np.complex128),
             requested_eigenvalues=np.array(design.requested_eigenvalues, dtype=np.complex128),
@@ -318,7 +331,11 @@ class SampledController:
             windup["map"] = _encode(self.windup)
         feedforward: dict[str, Any] = {"kind": "none"}
         if self.F0 is not None and self.F1 is not None:
-            feedforward = {"kind": "ramp", "F0": _encode(self.F0), "F1": _encode(self.F1)}
+            feedforward = {
+                "kind": self.feedforward_kind,
+                "F0": _encode(self.F0),
+                "F1": _encode(self.F1),
+            }
         return {
             "format": FORMAT_NAME,
             "version": FORMAT_VERSION,
@@ -352,7 +369,11 @@ class SampledController:
     def law(self) -> str:
         """The control law in words (``m_k = [x_k - x_trim; xi_k]``), as the JSON form
         states it."""
-        ff = " + F0 r_k + F1 r'_k" if self.F0 is not None else ""
+        ff = {
+            None: "",
+            "full": " + F0 r_k + F1 r'_k",
+            "ramp": " + F0 r_s,k + F1 r'_k (r_s,0 = r_0, r_s,k+1 = r_s,k + Ts r'_k)",
+        }[self.feedforward_kind]
         jump = (
             "xi_k += map (u_k - tau_k) (conditioning); "
             if self.anti_windup == "conditioning"
@@ -367,7 +388,7 @@ class SampledController:
     def save(self, path: str | Path) -> None:
         """Write the controller as JSON (read back by :meth:`load`).
 
-        One object: ``format = "mares-ea-controller"``, ``version`` (2), ``law`` (the text
+        One object: ``format = "mares-ea-controller"``, ``version`` (3), ``law`` (the text
         of the law), ``Ts`` (s), ``delay`` (periods), the names (``state_names`` measured,
         ``integrator_names``, ``input_names``, ``reference_names``), ``K``, ``tau0``,
         ``x_trim``, ``integrator`` (``law = "forward_euler"``, its rows ``A``, ``B``, ``G``),
@@ -375,12 +396,14 @@ class SampledController:
         ``"allocation"`` with ``lower``/``upper`` per actuator, ``allocation`` ``P`` and
         ``pinv``), ``anti_windup`` (``law`` ``"none"``, ``"back_calculation"`` with its
         ``gain`` ``Kb`` (1/s) and ``map``, or ``"conditioning"`` with its ``map``; the map
-        is integrators x inputs), ``feedforward`` (``kind`` ``"none"`` or ``"ramp"`` with
-        ``F0`` and ``F1``, inputs x references) and ``model`` (the design's ``plant`` as
+        is integrators x inputs), ``feedforward`` (``kind`` ``"none"``, or ``"full"`` or
+        ``"ramp"`` (the laws of :func:`mares_ea.feedforward`) with ``F0`` and ``F1``, inputs
+        x references) and ``model`` (the design's ``plant`` as
         :meth:`LinearPlant.to_dict`, its achieved and ``requested_eigenvalues`` as
         ``[re, im]`` pairs). Matrices are lists of rows; every float is written exactly.
         Version 1 files (without ``anti_windup`` and ``feedforward``) load as a controller
-        with neither.
+        with neither; version 2 files' feedforward kind ``"ramp"`` was the full law and
+        loads as ``"full"``.
         """
         from .eigenstructure import _layout
 
@@ -393,13 +416,13 @@ class SampledController:
         Raises
         ------
         ExportError
-            The file is not a mares-ea controller of version 1 or 2, or is malformed.
+            The file is not a mares-ea controller of version 1, 2 or 3, or is malformed.
         OSError
             The file cannot be read.
         """
         from .eigenstructure import _decode
 
-        data = read_format(path, FORMAT_NAME, (1, FORMAT_VERSION), "controller", ExportError)
+        data = read_format(path, FORMAT_NAME, (1, 2, FORMAT_VERSION), "controller", ExportError)
         try:
             plant = LinearPlant.from_dict(data["model"]["plant"])
             base = plant.base if plant.base is not None else plant
@@ -439,7 +462,10 @@ class SampledController:
             if law != "none":
                 windup = _decode(aw, "map", real, (ni, m))
             F0 = F1 = None
-            if ffd["kind"] == "ramp":
+            # Version 2 had the full law only, and called it "ramp".
+            kinds = {"ramp": "full"} if data["version"] == 2 else {"full": "full", "ramp": "ramp"}
+            ff_kind = kinds.get(ffd["kind"])
+            if ff_kind is not None:
                 F0, F1 = _decode(ffd, "F0", real, (m, p)), _decode(ffd, "F1", real, (m, p))
             elif ffd["kind"] != "none":
                 raise ValueError(f"unknown feedforward kind {ffd['kind']!r}")
@@ -461,6 +487,7 @@ class SampledController:
                 windup=windup,
                 F0=F0,
                 F1=F1,
+                feedforward_kind=ff_kind,
                 plant=plant,
                 eigenvalues=_decode(data["model"], "eigenvalues", cplx, (n,)),
                 requested_eigenvalues=_decode(data["model"], "requested_eigenvalues", cplx, (n,)),
@@ -479,7 +506,9 @@ class SampledController:
         ``state`` holds the ``NAME_N_STATES`` measured plant states (absolute, in
         ``state_names`` order), ``reference`` the ``NAME_N_REFERENCE_INPUTS`` values: the
         ``NAME_N_REFERENCES`` references and, with feedforward, their rates over the coming
-        interval (per second, same order; for a ramp its slope), and
+        interval (per second, same order; for a ramp its slope; the ramp law integrates
+        them, ``r_s,k+1 = r_s,k + Ts r'_k`` from the first call's references, so pass
+        each period's rate), and
         ``out`` receives the ``NAME_N_INPUTS`` inputs to apply and hold, followed by the
         ``NAME_N_ACTUATORS`` actuator commands (allocation only; 0 otherwise). The storage
         is static (one controller per program, not reentrant); no malloc and no libm.
@@ -568,12 +597,21 @@ def _c_header(c: SampledController, name: str) -> str:
     refs = ", ".join(c.plant.output_names)
     if c.F0 is not None:
         refs += ", then their rates (per s) over the coming interval"
+    if c.feedforward_kind == "ramp":
+        refs += (
+            ";\n *              F0 acts on their ramp part r_s: the first call's references,"
+            "\n *              then + TS * rate after each call"
+        )
     windup = {
         None: "none",
         "back_calculation": f"back-calculation, Kb = {c.anti_windup_gain!r} 1/s",
         "conditioning": "conditioning (realisable reference)",
     }[c.anti_windup]
-    feedforward = "two-degree-of-freedom ramp feedforward" if c.F0 is not None else "none"
+    feedforward = {
+        None: "none",
+        "full": "two-degree-of-freedom ramp feedforward, F0 r + F1 r'",
+        "ramp": "two-degree-of-freedom ramp feedforward, ramp law F0 r_s + F1 r'",
+    }[c.feedforward_kind]
     return f"""\
 /* {name}: sampled eigenstructure-assignment controller exported by mares-ea
  * ({FORMAT_NAME} version {FORMAT_VERSION}). Dependency-free C99, static storage only.
@@ -610,6 +648,7 @@ void {name}_step(const double *state, const double *reference, double *out);
 
 
 def _c_source(c: SampledController, name: str) -> str:
+    up = name.upper()
     nb, n, m = c.x_trim.size, c.plant.n_states, c.plant.n_inputs
     p, ni, q = c.plant.n_outputs, n - nb, c.n_actuators
     tables = [
@@ -631,16 +670,28 @@ def _c_source(c: SampledController, name: str) -> str:
         tables.append(_c_array("WINDUP", c.windup, (ni, m)))
     if c.F0 is not None and c.F1 is not None:
         tables += [_c_array("F0", c.F0, (m, p)), _c_array("F1", c.F1, (m, p))]
+    ramp = c.feedforward_kind == "ramp"
+    label, values = ("r_s", "ramp") if ramp else ("r", "reference")
     feedforward = (
         ""
         if c.F0 is None
-        else """
-    /* Feedforward F0 r + F1 r', added per reference as the simulation adds it. */
+        else f"""
+    /* Feedforward F0 {label} + F1 r', added per reference as the simulation adds it. */
     for (r = 0; r < N_IN; ++r)
         for (j = 0; j < N_REF; ++j)
-            tau[r] += F0[r][j] * reference[j] + F1[r][j] * reference[N_REF + j];
+            tau[r] += F0[r][j] * {values}[j] + F1[r][j] * reference[N_REF + j];
 """
     )
+    ramp_state, ramp_start, ramp_advance = "", "", ""
+    if ramp:
+        ramp_state = (
+            "/* The references' ramp part r_s, which F0 acts on: the first sample's references,"
+            "\n * then advanced by TS times each sample's rates. */\nstatic double ramp[N_REF];\n"
+        )
+        ramp_start = "        for (j = 0; j < N_REF; ++j) ramp[j] = reference[j];\n"
+        ramp_advance = (
+            f"    for (j = 0; j < N_REF; ++j) ramp[j] += {up}_TS * reference[N_REF + j];\n"
+        )
     # Both laws act on what the limits removed, u - tau; an unclipped input adds nothing
     # (skipped, as in the simulation, so no -0.0 or NaN product can enter).
     correct = """\
@@ -695,7 +746,6 @@ static double clamp(double v, double lo, double hi)
 """
     )
     act = "    double *act = out + N_IN;\n    int a;\n" if q else ""
-    up = name.upper()
     nl = "\n"
     return f"""\
 /* {name}: see {name}.h. Generated by mares-ea from a design on the plant with states
@@ -721,7 +771,7 @@ static double clamp(double v, double lo, double hi)
 static double history[SLOTS][N_MEAS];
 static double xi[N_INT > 0 ? N_INT : 1];
 static unsigned long samples;
-{clamp}
+{ramp_state}{clamp}
 void {name}_init(const double *integrators)
 {{
     int i;
@@ -741,7 +791,7 @@ void {name}_step(const double *state, const double *reference, double *out)
         /* Before the start the delayed measurement is the first one. */
         for (s = 1; s < SLOTS; ++s)
             for (i = 0; i < N_MEAS; ++i) history[s][i] = history[0][i];
-    }}
+{ramp_start}    }}
     for (i = 0; i < N_MEAS; ++i) meas[i] = history[old][i];
     for (i = 0; i < N_INT; ++i) meas[N_MEAS + i] = xi[i];
     ++samples;
@@ -762,7 +812,7 @@ void {name}_step(const double *state, const double *reference, double *out)
         for (r = 0; r < N_REF; ++r) v += G_INT[i][r] * reference[r];
         xi[i] = meas[N_MEAS + i] + {up}_TS * v;
     }}
-}}
+{ramp_advance}}}
 """
 
 
@@ -777,7 +827,7 @@ def export(
     delay: int = 0,
     anti_windup: str | None = None,
     anti_windup_gain: float | None = None,
-    feedforward: bool | Feedforward = False,
+    feedforward: bool | str | Feedforward = False,
 ) -> list[Path]:
     """Write the sampled controller of ``design``; see :meth:`EigenstructureDesign.export`."""
     if format not in ("json", "c"):
