@@ -2,12 +2,13 @@
 ``python benches/feedforward.py [n_samples]``.
 
 The slope scenario (unsaturated, linear model, dt = 0.01 s) for the paper design, the paper
-design with ``feedforward=True`` and the second-integrator design, continuous and with
-``Ts = 0.1`` s: depth error at the ramp's end (t = 20 s), the largest depth error on the ramp
-from 3 s in (8 to 20 s), depth and pitch overshoot. Then a fixed-gain Monte Carlo over
-``mares.uncertainty(0.2)`` (seed 2026) with and without feedforward (the nominal one on every
-sample): P(no overshoot) per output (below ``NO_OVERSHOOT_TOLERANCE``) and the quantiles of
-the depth ramp-end error.
+design with ``feedforward=True`` (the full law) and ``feedforward="ramp"`` (the ramp law) and
+the second-integrator design, continuous and with ``Ts = 0.1`` s: depth error at the ramp's
+end (t = 20 s), the largest depth error on the ramp from 3 s in (8 to 20 s), depth and pitch
+overshoot; and the 1 m depth step's overshoot and 2 % settling time. Then a fixed-gain Monte
+Carlo over ``mares.uncertainty(0.2)`` (seed 2026) without feedforward and with each law (the
+nominal one on every sample): P(no overshoot) per output (below ``NO_OVERSHOOT_TOLERANCE``)
+and the quantiles of the depth ramp-end error.
 """
 
 from __future__ import annotations
@@ -40,28 +41,44 @@ def slope_row(design, **kw) -> tuple[float, float, float, float]:
     )
 
 
+def step_row(design, **kw) -> tuple[float, float]:
+    """The 1 m depth step's overshoot (%) and 2 % settling time (s)."""
+    sc = mares.scenario("depth_step")
+    m = ea.simulate(design, None, sc.reference, sc.t_final, **kw).metrics().outputs["z"]
+    return m["overshoot"], m["settling_time"]
+
+
 def main() -> None:
     n_samples = int(sys.argv[1]) if len(sys.argv) > 1 else 1000
     warnings.simplefilter("ignore")
     paper, second = mares.paper_design(), second_integrator_design()
     print(
         f"{'design':<28} {'Ts':>5} {'|e_z(20 s)| m':>13} {'max|e_z| 8-20 s':>15} "
-        f"{'OS z %':>7} {'OS theta %':>10}"
+        f"{'OS z %':>7} {'OS theta %':>10} {'step OS %':>9} {'step ts s':>9}"
     )
     for name, design, kw in (
         ("paper", paper, {}),
         ("paper + feedforward", paper, {"feedforward": True}),
+        ("paper + ramp feedforward", paper, {"feedforward": "ramp"}),
         ("second depth integrator", second, {}),
     ):
         for Ts in (None, 0.1):
             end, ramp, os_z, os_th = slope_row(design, Ts=Ts, **kw)
-            print(f"{name:<28} {Ts or '-':>5} {end:13.5f} {ramp:15.5f} {os_z:7.3f} {os_th:10.3f}")
+            step_os, step_ts = step_row(design, Ts=Ts, **kw)
+            print(
+                f"{name:<28} {Ts or '-':>5} {end:13.5f} {ramp:15.5f} {os_z:7.3f} {os_th:10.3f} "
+                f"{step_os:9.3f} {step_ts:9.2f}"
+            )
     print(
         f"\nMonte Carlo: {n_samples} samples, mares.uncertainty(0.2), seed 2026, fixed gain, "
         f"slope scenario (no overshoot: below {NO_OVERSHOOT_TOLERANCE} %)"
     )
-    print(f"{'':<22} {'P(no OS z)':>10} {'P(no OS th)':>11} {'|e_z(20 s)| q05 / q50 / q95 m':>32}")
-    for ff in (False, True):
+    print(
+        f"{'':<18} {'P(no OS z)':>10} {'P(no OS th)':>11} "
+        f"{'|e_z(20 s)| q05 / q50 / q95 m':>32} {'OS z q50/q95 %':>15} {'OS th q50/q95 %':>16}"
+    )
+    names = {False: "paper", True: "feedforward", "ramp": "ramp feedforward"}
+    for ff in (False, True, "ramp"):
         r = ea.monte_carlo(
             paper,
             mares.uncertainty(0.2),
@@ -73,11 +90,15 @@ def main() -> None:
         s = r.summary()
         usable = r.usable()
         q = np.quantile(abs(r.metrics["ramp_end_error_z"][usable]), [0.05, 0.5, 0.95])
+        oz, oth = (
+            np.quantile(r.metrics[f"overshoot_{k}"][usable], [0.5, 0.95]) for k in ("z", "theta")
+        )
         print(
-            f"{'feedforward' if ff else 'paper':<22} "
+            f"{names[ff]:<18} "
             f"{s.probability_no_overshoot['overshoot_z']:10.3f} "
             f"{s.probability_no_overshoot['overshoot_theta']:11.3f} "
-            f"{q[0]:10.5f} / {q[1]:.5f} / {q[2]:.5f}  ({int(usable.sum())} usable)"
+            f"{q[0]:10.2e} / {q[1]:.2e} / {q[2]:.2e} "
+            f"{oz[0]:7.3f}/{oz[1]:.3f} {oth[0]:8.3f}/{oth[1]:.3f}  ({int(usable.sum())} usable)"
         )
 
 

@@ -843,16 +843,19 @@ def simulate(
     >>> [round(tr.metrics().outputs["z"]["overshoot"], 1) for tr in runs]
     [58.6, 0.1]
 
-    The slope scenario's depth ramp: the paper design lags it, with feedforward the depth
-    error at the ramp's end is gone.
+    The slope scenario's depth ramp: the paper design lags it, with either feedforward law
+    the depth error at the ramp's end is gone; the ramp law leaves the pitch step to the
+    integrators (pitch overshoot %).
 
     >>> sc = mares.scenario("slope")
     >>> runs = [
     ...     simulate(mares.paper_design(), None, sc.reference, sc.t_final, feedforward=ff)
-    ...     for ff in (False, True)
+    ...     for ff in (False, True, "ramp")
     ... ]
     >>> [bool(abs(tr.error[2000, 1]) < 0.01) for tr in runs]  # depth error at t = 20 s
-    [False, True]
+    [False, True, True]
+    >>> [round(tr.metrics().outputs["theta"]["overshoot"], 1) for tr in runs]
+    [0.0, 21.5, 2.1]
     """
     plant, Kmat = _plant_and_gain(plant, K)
     n, m = plant.n_states, plant.n_inputs
