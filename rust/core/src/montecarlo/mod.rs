@@ -157,7 +157,8 @@ pub struct Plan {
     /// Reference feedforward of every sample's loop (`None`: none); its plant states are the
     /// family's. A fixed gain flies the given one (the design model's: the integrators absorb
     /// the sample's mismatch); a redesign recomputes it per sample from the sample's model
-    /// and gain (a sample whose steady state does not exist then counts as a failed design).
+    /// and gain under the given one's law (a sample whose steady state does not exist then
+    /// counts as a failed design).
     pub feedforward: Option<Feedforward>,
 }
 
