@@ -157,7 +157,8 @@ pub struct Plan {
     /// Reference feedforward of every sample's loop (`None`: none); its plant states are the
     /// family's. A fixed gain flies the given one (the design model's: the integrators absorb
     /// the sample's mismatch); a redesign recomputes it per sample from the sample's model
-    /// and gain (a sample whose steady state does not exist then counts as a failed design).
+    /// and gain under the given one's law (a sample whose steady state does not exist then
+    /// counts as a failed design).
     pub feedforward: Option<Feedforward>,
 }
 
@@ -539,9 +540,9 @@ impl<'p> Worker<'p> {
                 let at = lay.redesign.expect("redesign columns in redesign mode");
                 row[at] = self.design.condition_number;
                 row[at + 1..at + 1 + na].copy_from_slice(&self.design.residuals);
-                if plan.feedforward.is_some() {
+                if let Some(nominal) = &plan.feedforward {
                     match Feedforward::new(&self.cl, n, ErrorKind::Sweep) {
-                        Ok(ff) => self.cl.feedforward = Some(ff),
+                        Ok(ff) => self.cl.feedforward = Some(ff.with_kind(nominal.kind)),
                         Err(_) => return,
                     }
                 }
