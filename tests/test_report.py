@@ -121,6 +121,10 @@ def test_reproduce_flies_the_designs_on_the_nonlinear_mares(tmp_path):
     assert step["paper"]["overshoot_z"] > 50 and math.isinf(step["paper"]["settling_time_z"])
     for v in ("anti_windup", "both"):
         assert step[v]["overshoot_z"] <= 5 and step[v]["settling_time_z"] <= 20, v
+    ramp = tv["linear/paper/unlimited/slope/both_ramp"]
+    assert abs(ramp["ramp_end_error_z"]) <= 0.01 and ramp["overshoot_theta"] < 3
+    same = tv["linear/paper/unlimited/depth_step/both_ramp"]
+    assert same == tv["linear/paper/unlimited/depth_step/paper"]
     assert tv["slope_hold_force"] > 20
     assert "## Towards the vehicle" in text and "{" not in text.split("## Towards")[1]
     assert "## Monte Carlo on the nonlinear MARES" in text

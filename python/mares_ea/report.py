@@ -504,6 +504,7 @@ ON_BOARD_VARIANTS: dict[str, dict[str, Any]] = {
     "anti_windup": {"anti_windup": "back_calculation"},
     "feedforward": {"feedforward": True},
     "both": {"anti_windup": "back_calculation", "feedforward": True},
+    "both_ramp": {"anti_windup": "back_calculation", "feedforward": "ramp"},
 }
 
 
@@ -586,6 +587,7 @@ def _towards_vehicle_text(facts: Mapping[str, Any]) -> str:
         "anti_windup": "+ anti-windup",
         "feedforward": "+ feedforward",
         "both": "+ both",
+        "both_ramp": "+ both, ramp law",
     }
     flights = {
         "linear/paper": "linear model, paper design",
@@ -635,7 +637,9 @@ def _towards_vehicle_text(facts: Mapping[str, Any]) -> str:
         "back-calculation anti-windup (`anti_windup='back_calculation'`, gain "
         "`ANTI_WINDUP_GAIN`), with the two-degree-of-freedom ramp feedforward "
         "(`feedforward=True`: the steady state and input of the design model for the "
-        "reference and its rate), and with both; unlimited and with the 10 N thrusters. The "
+        "reference and its rate), with both, and with both where the feedforward is the "
+        "ramp law (`feedforward='ramp'`: the reference's steps are left to the integrators, "
+        "only its ramps fed forward); unlimited and with the 10 N thrusters. The "
         "nonlinear rows fly the same controllers on `vehicles.mares()`: the paper design, "
         "and beside it the redesign on the consistent linearisation (the paper's depth row "
         "has the other sign of `u0`, see above).",
@@ -659,7 +663,13 @@ def _towards_vehicle_text(facts: Mapping[str, Any]) -> str:
         f"{_pct(lin_step['feedforward']['overshoot_z'])} on the depth step. `F0 r` passes a "
         "reference step straight to the command, and a linear loop that tracks a ramp in a "
         "channel without steady error overshoots a step in that channel (the integral of its "
-        "step error is `-T'(0) = 0`); the issue's 0.5 % is not met by this law. With the 10 N "
+        "step error is `-T'(0) = 0`); the issue's 0.5 % is not met by this law. The ramp law "
+        "keeps the paper's step response (depth step "
+        f"{_pct(lin_step['both_ramp']['overshoot_z'])}) and still removes the ramp-end "
+        f"error (to {_fmt(abs(lin['both_ramp']['ramp_end_error_z']))} m), with pitch overshoot "
+        f"{_pct(lin['both_ramp']['overshoot_theta'])} and depth "
+        f"{_pct(lin['both_ramp']['overshoot_z'])} on the slope, still above 0.5 %: the rate "
+        "jumps at the ramp's start and end. With the 10 N "
         "thrusters anti-windup takes the depth step's overshoot from "
         f"{_pct(lin_sat['paper']['overshoot_z'])} to "
         f"{_pct(lin_sat['anti_windup']['overshoot_z'])}, and with the feedforward from "
