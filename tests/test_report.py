@@ -123,8 +123,12 @@ def test_reproduce_flies_the_designs_on_the_nonlinear_mares(tmp_path):
         assert step[v]["overshoot_z"] <= 5 and step[v]["settling_time_z"] <= 20, v
     ramp = tv["linear/paper/unlimited/slope/both_ramp"]
     assert abs(ramp["ramp_end_error_z"]) <= 0.01 and ramp["overshoot_theta"] < 3
+    # No ramp in the depth step: the ramp law flies it as the feedback alone (NaN: the
+    # pitch reference does not change).
     same = tv["linear/paper/unlimited/depth_step/both_ramp"]
-    assert same == tv["linear/paper/unlimited/depth_step/paper"]
+    paper = tv["linear/paper/unlimited/depth_step/paper"]
+    assert same.keys() == paper.keys()
+    assert all(same[k] == paper[k] or math.isnan(same[k]) and math.isnan(paper[k]) for k in same)
     assert tv["slope_hold_force"] > 20
     assert "## Towards the vehicle" in text and "{" not in text.split("## Towards")[1]
     assert "## Monte Carlo on the nonlinear MARES" in text
