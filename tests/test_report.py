@@ -128,7 +128,7 @@ def test_reproduce_flies_the_designs_on_the_nonlinear_mares(tmp_path):
     same = tv["linear/paper/unlimited/depth_step/both_ramp"]
     paper = tv["linear/paper/unlimited/depth_step/paper"]
     assert same.keys() == paper.keys()
-    assert all(same[k] == paper[k] or math.isnan(same[k]) and math.isnan(paper[k]) for k in same)
+    assert all(same[k] == paper[k] or (math.isnan(same[k]) and math.isnan(paper[k])) for k in same)
     assert tv["slope_hold_force"] > 20
     assert "## Towards the vehicle" in text and "{" not in text.split("## Towards")[1]
     assert "## Monte Carlo on the nonlinear MARES" in text
