@@ -63,6 +63,17 @@ fn bench_design(c: &mut Criterion) {
             bench.iter(|| designer.design_into(black_box(&problem), &mut out).unwrap())
         });
     }
+    // What a redesign sweep's sample pays: the gain without the report.
+    let problem = paper_problem(&a, &b, &lams, &desired, Method::Cls, Free::MinNorm);
+    let mut designer = Designer::new();
+    let mut out = Default::default();
+    group.bench_function("cls_gain_only", |bench| {
+        bench.iter(|| {
+            designer
+                .design_gain_into(black_box(&problem), &mut out)
+                .unwrap()
+        })
+    });
     group.finish();
 }
 

@@ -202,6 +202,12 @@ pub struct Designer {
     sym: Vec<f64>,
     sym_vecs: Vec<f64>,
     trial: Vec<f64>,
+    /// Per-column buffers of the final diagnosis (column scales, squared row norms).
+    scale: Vec<f64>,
+    row_norm2: Vec<f64>,
+    taken: Vec<bool>,
+    /// Set by [`Designer::design_gain_into`]: skip what only a full report needs.
+    gain_only: bool,
 }
 
 fn err(message: String) -> CoreError {
@@ -230,6 +236,26 @@ impl Designer {
 
     /// As [`Designer::design`], reusing the vectors of `out`.
     pub fn design_into(&mut self, p: &Problem, out: &mut Design) -> Result<(), CoreError> {
+        self.gain_only = false;
+        self.design_impl(p, out)
+    }
+
+    /// The gain alone, for callers that compute the closed loop's spectrum themselves (a
+    /// redesign sweep does, from the same `A - B K`): `k`, `residuals`, `condition_number`
+    /// (exact, as in [`Designer::design_into`]), `eigenvectors`, `initial_condition_number`,
+    /// `iterations` and `converged` are what `design_into` gives, to the bit; `eigenvalues`,
+    /// `eigenvalue_condition_numbers` and `warnings` are left empty, which saves the
+    /// eigensolve of `A - B K`, a factorisation of `V` and the formatting of the warnings'
+    /// messages. Errors are the same but for a failure of that eigensolve, which is the
+    /// caller's.
+    pub fn design_gain_into(&mut self, p: &Problem, out: &mut Design) -> Result<(), CoreError> {
+        self.gain_only = true;
+        let result = self.design_impl(p, out);
+        self.gain_only = false;
+        result
+    }
+
+    fn design_impl(&mut self, p: &Problem, out: &mut Design) -> Result<(), CoreError> {
         validate(p)?;
         let n = p.n;
         let names = Names(p.state_names);
@@ -321,8 +347,13 @@ impl Designer {
             // MinNorm, or Robust with nothing to move.
             out.initial_condition_number = out.condition_number;
         }
-        self.achieved_eigenvalues(p, out)?;
         self.write_eigenvectors(p, out);
+        if self.gain_only {
+            out.warnings.clear();
+            out.eigenvalues.clear();
+            return Ok(());
+        }
+        self.achieved_eigenvalues(p, out)?;
         if out.condition_number > ILL_CONDITIONED {
             out.warnings.push(DesignWarning {
                 kind: WarningKind::IllConditioned,
@@ -342,7 +373,9 @@ impl Designer {
         let n = p.n;
         self.roles.clear();
         self.roles.resize(n, Role::Real);
-        let mut taken = vec![false; n];
+        let taken = &mut self.taken;
+        taken.clear();
+        taken.resize(n, false);
         for j in 0..n {
             let lam = p.eigenvalues[j];
             if lam.im == 0.0 || taken[j] {
@@ -905,17 +938,17 @@ impl Designer {
             )));
         }
 
-        // Structural diagnostics.
-        let v_dim = {
-            self.proj.a.reset(Self::v_rows(p, complex).count(), d);
-            for (r, i) in Self::v_rows(p, complex).enumerate() {
-                for c in 0..d {
-                    self.proj.a.set(r, c, basis.get(i, c));
+        // Structural diagnostics, only for the warnings (the rank of the `v` rows says which).
+        if residual > RESIDUAL_RTOL * target_norm.max(1.0) && !self.gain_only {
+            let v_dim = {
+                self.proj.a.reset(Self::v_rows(p, complex).count(), d);
+                for (r, i) in Self::v_rows(p, complex).enumerate() {
+                    for c in 0..d {
+                        self.proj.a.set(r, c, basis.get(i, c));
+                    }
                 }
-            }
-            self.proj.factor(RANK_RTOL)
-        };
-        if residual > RESIDUAL_RTOL * target_norm.max(1.0) {
+                self.proj.factor(RANK_RTOL)
+            };
             // Counted as the user wrote them: an entry is one row of the column, whatever
             // parts of it are fixed (a real value in a complex column fixes its imaginary
             // part to 0).
@@ -961,7 +994,7 @@ impl Designer {
                 message,
             });
         }
-        if !complex {
+        if !complex && !self.gain_only {
             self.tied_rows(p, j, names, warnings);
         }
         Ok(residual)
@@ -1442,7 +1475,9 @@ impl Designer {
         let (n, m) = (p.n, p.m);
         // Unit complex columns: a real column v/|v|; a pair (Re v, Im v)/|v|. The complex
         // matrix equals this real one times a unitary after scaling pair columns by sqrt(2).
-        let mut scale = vec![0.0; n];
+        let scale = &mut self.scale;
+        scale.clear();
+        scale.resize(n, 0.0);
         for j in 0..n {
             scale[j] = match self.roles[j] {
                 Role::Real => norm(self.v_real.col(j)),
@@ -1464,7 +1499,7 @@ impl Designer {
                 self.svd.a.set(i, j, self.v_real.get(i, j) * f / scale[j]);
             }
         }
-        let sigma = self.svd.compute(true).to_vec();
+        let sigma = self.svd.compute(true);
         let (imin, smin) =
             sigma
                 .iter()
@@ -1520,17 +1555,25 @@ impl Designer {
                 out.k[r + c * m] = self.work[c];
             }
         }
+        if self.gain_only {
+            return Ok(());
+        }
 
         // Eigenvalue condition numbers from the rows of U^-1, U the unit-column real form:
         // kappa_j = |row_j(U^-1)| for real j, sqrt(|r_j|^2 + |r_k|^2) / 2 for a pair (j, k).
         self.ls.qr.a.reset(n, n);
         for j in 0..n {
             for i in 0..n {
-                self.ls.qr.a.set(i, j, self.v_real.get(i, j) / scale[j]);
+                self.ls
+                    .qr
+                    .a
+                    .set(i, j, self.v_real.get(i, j) / self.scale[j]);
             }
         }
         self.ls.factor(0.0);
-        let mut row_norm2 = vec![0.0; n];
+        let row_norm2 = &mut self.row_norm2;
+        row_norm2.clear();
+        row_norm2.resize(n, 0.0);
         for c in 0..n {
             self.rhs.iter_mut().for_each(|v| *v = 0.0);
             self.rhs[c] = 1.0;
@@ -2407,5 +2450,105 @@ mod tests {
             better += usize::from(robust.condition_number < 0.9 * base.condition_number);
         }
         assert!(total > 100 && better > total / 4, "{better} of {total}");
+    }
+
+    /// The sweep's gain-only design is the full design minus its report, to the bit, for
+    /// every method and use of the freedom, with specifications that are met, not met and
+    /// over-specified; and a designer switching between the two keeps no state across them.
+    #[test]
+    fn gain_only_design_is_the_full_design_to_the_bit() {
+        let mut rng = Rng(0x2545_f491_4f6c_dd1d);
+        let (mut full, mut lean) = (Designer::new(), Designer::new());
+        let mut warned = 0;
+        for trial in 0..120 {
+            let n = 3 + rng.below(6);
+            let m = 1 + rng.below(3.min(n - 1));
+            let (a, b, lams) = random_system(&mut rng, n, m);
+            let nan = Complex::new(f64::NAN, 0.0);
+            let mut desired = vec![nan; n * n];
+            for (j, lam) in lams.iter().enumerate() {
+                if lam.im < 0.0 {
+                    continue;
+                }
+                // Up to n specified entries: often more than the subspace can meet.
+                for i in 0..n {
+                    if rng.next() < 0.4 {
+                        desired[i + j * n] = Complex::new(rng.normal(), 0.0);
+                    }
+                }
+            }
+            let method = if trial % 2 == 0 {
+                Method::Cls
+            } else {
+                Method::Projection
+            };
+            let free = if trial % 3 == 0 {
+                Free::Robust
+            } else {
+                Free::MinNorm
+            };
+            let problem = Problem {
+                n,
+                m,
+                a: &a,
+                b: &b,
+                eigenvalues: &lams,
+                desired: Some(&desired),
+                weights: None,
+                method,
+                free,
+                state_names: &[],
+            };
+            let expected = full.design(&problem);
+            let mut got = Design::default();
+            let result = lean.design_gain_into(&problem, &mut got);
+            // Interleaved full designs on the lean designer must not see gain-only state.
+            let again = lean.design(&problem);
+            let (expected, again) = match (expected, again) {
+                (Ok(e), Ok(g)) => (e, g),
+                (Err(e), Err(g)) => {
+                    assert_eq!(e.to_string(), g.to_string());
+                    assert_eq!(e.to_string(), result.unwrap_err().to_string());
+                    continue;
+                }
+                (e, g) => panic!("trial {trial}: {e:?} vs {g:?}"),
+            };
+            result.unwrap();
+            warned += usize::from(!expected.warnings.is_empty());
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&got.k), bits(&expected.k), "trial {trial}");
+            assert_eq!(bits(&got.residuals), bits(&expected.residuals));
+            assert_eq!(
+                got.condition_number.to_bits(),
+                expected.condition_number.to_bits()
+            );
+            assert_eq!(
+                got.initial_condition_number.to_bits(),
+                expected.initial_condition_number.to_bits()
+            );
+            assert_eq!(got.eigenvectors.len(), expected.eigenvectors.len());
+            for (g, e) in got.eigenvectors.iter().zip(&expected.eigenvectors) {
+                assert_eq!(
+                    (g.re.to_bits(), g.im.to_bits()),
+                    (e.re.to_bits(), e.im.to_bits())
+                );
+            }
+            assert_eq!(
+                (got.iterations, got.converged),
+                (expected.iterations, expected.converged)
+            );
+            assert!(got.eigenvalues.is_empty() && got.warnings.is_empty());
+            assert!(got.eigenvalue_condition_numbers.is_empty());
+            assert_eq!(bits(&again.k), bits(&expected.k));
+            assert_eq!(again.warnings, expected.warnings);
+            assert_eq!(
+                bits(&again.eigenvalue_condition_numbers),
+                bits(&expected.eigenvalue_condition_numbers)
+            );
+        }
+        assert!(
+            warned > 10,
+            "the specifications must exercise the warnings: {warned}"
+        );
     }
 }

@@ -528,9 +528,10 @@ impl<'p> Worker<'p> {
                     free: *free,
                     state_names: &[],
                 };
+                // The sweep solves for the closed loop's spectrum below, so the design skips it.
                 if self
                     .designer
-                    .design_into(&problem, &mut self.design)
+                    .design_gain_into(&problem, &mut self.design)
                     .is_err()
                 {
                     return;
@@ -571,6 +572,10 @@ impl<'p> Worker<'p> {
             .eigenvalues(&self.acl, &mut self.eigs, ErrorKind::Sweep)
             .is_err()
         {
+            // A full design fails where this eigensolve of the same `A - B K` does.
+            if plan.redesigns() && plan.sampling.is_none() {
+                row[lay.design_ok] = 0.0;
+            }
             return;
         }
         if let Some(s) = &plan.sampling {
