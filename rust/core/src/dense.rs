@@ -168,16 +168,20 @@ impl PivotedQr {
                 col[step] = beta;
             }
             self.tau[step] = tau;
-            for j in step + 1..n {
-                let mut s = self.a.get(step, j);
-                for i in step + 1..m {
-                    s += self.a.get(i, step) * self.a.get(i, j);
+            // Slices rather than indexed access (no bounds checks in the inner loops); the
+            // sums run in the same order, so the factors are the same to the bit.
+            let (head, tail) = self.a.data.split_at_mut((step + 1) * m);
+            let v = &head[step * m + step + 1..];
+            for col in tail.chunks_exact_mut(m) {
+                let (top, below) = col[step..].split_first_mut().expect("step < rows");
+                let mut s = *top;
+                for (vi, ci) in v.iter().zip(below.iter()) {
+                    s += vi * ci;
                 }
                 s *= tau;
-                self.a.set(step, j, self.a.get(step, j) - s);
-                for i in step + 1..m {
-                    let vij = self.a.get(i, j) - s * self.a.get(i, step);
-                    self.a.set(i, j, vij);
+                *top -= s;
+                for (vi, ci) in v.iter().zip(below.iter_mut()) {
+                    *ci -= s * vi;
                 }
             }
         }
@@ -186,33 +190,33 @@ impl PivotedQr {
 
     /// Apply `Q^T` to a vector of length `rows` in place.
     pub fn apply_qt(&self, x: &mut [f64]) {
-        let m = self.a.rows;
         for step in 0..self.rank {
-            let mut s = x[step];
-            for i in step + 1..m {
-                s += self.a.get(i, step) * x[i];
-            }
-            s *= self.tau[step];
-            x[step] -= s;
-            for i in step + 1..m {
-                x[i] -= s * self.a.get(i, step);
-            }
+            self.reflect(step, x);
         }
     }
 
     /// Apply `Q` to a vector of length `rows` in place.
     pub fn apply_q(&self, x: &mut [f64]) {
-        let m = self.a.rows;
         for step in (0..self.rank).rev() {
-            let mut s = x[step];
-            for i in step + 1..m {
-                s += self.a.get(i, step) * x[i];
-            }
-            s *= self.tau[step];
-            x[step] -= s;
-            for i in step + 1..m {
-                x[i] -= s * self.a.get(i, step);
-            }
+            self.reflect(step, x);
+        }
+    }
+
+    /// Apply the Householder reflector of `step` to `x` (of length `rows`).
+    #[inline]
+    fn reflect(&self, step: usize, x: &mut [f64]) {
+        let v = &self.a.col(step)[step + 1..];
+        let (top, below) = x[step..self.a.rows]
+            .split_first_mut()
+            .expect("step < rows");
+        let mut s = *top;
+        for (vi, xi) in v.iter().zip(below.iter()) {
+            s += vi * xi;
+        }
+        s *= self.tau[step];
+        *top -= s;
+        for (vi, xi) in v.iter().zip(below.iter_mut()) {
+            *xi -= s * vi;
         }
     }
 
@@ -376,11 +380,13 @@ impl JacobiSvd {
 }
 
 fn rotate(a: &mut Dense, m: usize, p: usize, q: usize, c: f64, s: f64) {
-    for i in 0..m {
-        let ap = a.get(i, p);
-        let aq = a.get(i, q);
-        a.set(i, p, c * ap - s * aq);
-        a.set(i, q, s * ap + c * aq);
+    // p < q: split between the columns so both are borrowed as slices.
+    let (head, tail) = a.data.split_at_mut(q * m);
+    let (cp, cq) = (&mut head[p * m..(p + 1) * m], &mut tail[..m]);
+    for (xp, xq) in cp.iter_mut().zip(cq.iter_mut()) {
+        let (ap, aq) = (*xp, *xq);
+        *xp = c * ap - s * aq;
+        *xq = s * ap + c * aq;
     }
 }
 
