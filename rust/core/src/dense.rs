@@ -206,9 +206,7 @@ impl PivotedQr {
     #[inline]
     fn reflect(&self, step: usize, x: &mut [f64]) {
         let v = &self.a.col(step)[step + 1..];
-        let (top, below) = x[step..self.a.rows]
-            .split_first_mut()
-            .expect("step < rows");
+        let (top, below) = x[step..self.a.rows].split_first_mut().expect("step < rows");
         let mut s = *top;
         for (vi, xi) in v.iter().zip(below.iter()) {
             s += vi * xi;

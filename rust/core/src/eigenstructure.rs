@@ -1470,6 +1470,24 @@ impl Designer {
         }
     }
 
+    /// The unit-column real form of `V` (see [`Designer::diagnose_and_solve`]) in
+    /// `self.svd.a`, from the column scales in `self.scale`.
+    fn fill_unit_svd(&mut self, n: usize) {
+        self.svd.a.reset(n, n);
+        for j in 0..n {
+            let f = if self.roles[j] == Role::Real {
+                1.0
+            } else {
+                std::f64::consts::SQRT_2
+            };
+            for i in 0..n {
+                self.svd
+                    .a
+                    .set(i, j, self.v_real.get(i, j) * f / self.scale[j]);
+            }
+        }
+    }
+
     /// Condition numbers, singularity check and `K` from `V^T K^T = W^T`.
     fn diagnose_and_solve(&mut self, p: &Problem, out: &mut Design) -> Result<(), CoreError> {
         let (n, m) = (p.n, p.m);
@@ -1488,26 +1506,9 @@ impl Designer {
                 }
             };
         }
-        self.svd.a.reset(n, n);
-        for j in 0..n {
-            let f = if self.roles[j] == Role::Real {
-                1.0
-            } else {
-                std::f64::consts::SQRT_2
-            };
-            for i in 0..n {
-                self.svd.a.set(i, j, self.v_real.get(i, j) * f / scale[j]);
-            }
-        }
-        let sigma = self.svd.compute(true);
-        let (imin, smin) =
-            sigma
-                .iter()
-                .enumerate()
-                .fold(
-                    (0, f64::INFINITY),
-                    |(bi, bv), (i, &v)| if v < bv { (i, v) } else { (bi, bv) },
-                );
+        self.fill_unit_svd(n);
+        let sigma = self.svd.compute(false);
+        let smin = sigma.iter().fold(f64::INFINITY, |s, &v| s.min(v));
         let smax = sigma.iter().fold(0.0f64, |s, &v| s.max(v));
         let cond = if smin > 0.0 {
             smax / smin
@@ -1517,7 +1518,18 @@ impl Designer {
         out.condition_number = cond;
         if cond.is_nan() || cond >= SINGULAR {
             // The right singular vector of the smallest singular value names the columns that
-            // combine to (almost) zero.
+            // combine to (almost) zero. Only this rare path needs the vectors: the rotations
+            // depend on the matrix alone, so the second run has the same singular values.
+            self.fill_unit_svd(n);
+            let sigma = self.svd.compute(true);
+            let (imin, _) =
+                sigma
+                    .iter()
+                    .enumerate()
+                    .fold(
+                        (0, f64::INFINITY),
+                        |(bi, bv), (i, &v)| if v < bv { (i, v) } else { (bi, bv) },
+                    );
             let coefs: Vec<f64> = (0..n).map(|j| self.svd.v.get(j, imin).abs()).collect();
             let big = coefs.iter().fold(0.0f64, |s, &v| s.max(v));
             let involved: Vec<String> = (0..n)
@@ -1815,20 +1827,30 @@ fn canonical_cmp(p: &Problem, a: usize, b: usize) -> std::cmp::Ordering {
         let (kx, ky) = (key(x), key(y));
         kx.0.cmp(&ky.0).then(kx.1.total_cmp(&ky.1))
     };
+    // Lexicographic, stopping at the first difference (distinct eigenvalues mostly decide).
     let (la, lb) = (p.eigenvalues[a], p.eigenvalues[b]);
-    let mut ord = cmp(la.re, lb.re).then(cmp(la.im, lb.im));
+    let ord = cmp(la.re, lb.re).then_with(|| cmp(la.im, lb.im));
+    if ord.is_ne() {
+        return ord;
+    }
     if let Some(d) = p.desired {
         for i in 0..n {
             let (x, y) = (d[i + a * n], d[i + b * n]);
-            ord = ord.then(cmp(x.re, y.re)).then(cmp(x.im, y.im));
+            let ord = cmp(x.re, y.re).then_with(|| cmp(x.im, y.im));
+            if ord.is_ne() {
+                return ord;
+            }
         }
     }
     if let Some(w) = p.weights {
         for i in 0..n {
-            ord = ord.then(cmp(w[i + a * n], w[i + b * n]));
+            let ord = cmp(w[i + a * n], w[i + b * n]);
+            if ord.is_ne() {
+                return ord;
+            }
         }
     }
-    ord
+    std::cmp::Ordering::Equal
 }
 
 /// An uncontrollable mode for a message: rounded to 9 significant digits, parts below the
