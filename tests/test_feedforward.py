@@ -272,3 +272,23 @@ def test_a_sweep_on_the_nonlinear_mares_flies_the_feedforward():
         ]
     plain, ff = (abs(r.metrics["ramp_end_error_z"][r.usable()]) for r in runs)
     assert len(ff) == 6 and np.all(ff < 0.05 * plain.min())
+
+
+@pytest.mark.parametrize("law", LAWS)
+def test_the_feedforward_does_not_depend_on_the_order_of_the_outputs(design, law):
+    # The same loop with the tracked outputs (and so the integrators) listed the other way
+    # round: the gains' columns swap and the run is the same up to rounding.
+    swapped = ea.augment_integrators(design.plant.base, ["z", "theta"])
+    perm = [0, 1, 2, 3, 4, 6, 5]
+    K = design.K[:, perm]
+    kind = "full" if law is True else law
+    a, b = ea.feedforward(design, kind=kind), ea.feedforward(swapped, K, kind=kind)
+    for name in ("N_x0", "N_x1", "N_u0", "N_u1", "F0", "F1"):
+        np.testing.assert_allclose(getattr(b, name), getattr(a, name)[:, ::-1], atol=1e-12)
+    sc = mares.scenario("slope")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ra = ea.simulate(design, None, sc.reference, sc.t_final, feedforward=law, Ts=0.1)
+        rb = ea.simulate(swapped, K, sc.reference, sc.t_final, feedforward=law, Ts=0.1)
+    np.testing.assert_allclose(rb.x[:, perm], ra.x, atol=1e-9)
+    np.testing.assert_allclose(rb.u, ra.u, atol=1e-7)

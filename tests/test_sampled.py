@@ -340,3 +340,12 @@ def test_the_core_rejects_bad_sampling_without_panicking(design):
         truth = ea.vehicle.TruthMapping.of(P, vehicles.mares()).binding()
         with pytest.raises(ea.SimulationError, match="measures 4 states but 5 map"):
             _core.simulate(*args, truth=truth, sampling=(0.1, 0, 4))
+
+
+def test_sampled_poles_do_not_depend_on_the_order_of_the_outputs(design):
+    swapped = ea.augment_integrators(design.plant.base, ["z", "theta"])
+    K = design.K[:, [0, 1, 2, 3, 4, 6, 5]]
+    for delay in (0, 1):
+        a = ea.sampled_poles(design, Ts=0.1, delay=delay).z
+        b = ea.sampled_poles(swapped, K, Ts=0.1, delay=delay).z
+        same_spectrum(a, b)
