@@ -6,7 +6,13 @@
 //! nearest point of that plane inside the beam cone: along the plane's normal when the normal
 //! is inside the cone, else along the cone edge nearest to it. The measurement function is
 //! therefore exact for a planar bottom whatever the pitch and tilt (an extended Kalman filter
-//! with its analytic Jacobian), so a constant slope is estimated without bias.
+//! with its analytic Jacobian), so without range noise a constant slope is estimated exactly.
+//! With noise it is not unbiased: the range is a strongly nonlinear function of the slope
+//! while the slope's uncertainty is of the order of the beam's half-width, and when a beam
+//! looks near the bottom's normal the linearised update pulls the slope towards "deeper
+//! ahead" along the direction of travel (a 15 degree descent is estimated about 3 degrees
+//! steeper with one 6 degree beam and 3 cm noise; see docs/bottom-following.md, "The slope
+//! bias of one beam").
 //!
 //! Innovations beyond `gate` standard deviations are rejected; after `reset_after`
 //! consecutive rejections the filter trusts the new echoes (a cliff, not an outlier) and
@@ -311,6 +317,70 @@ mod tests {
         let v2 = g.covariance()[0][0];
         assert!(v1 > v0 && (v1 - v2).abs() < 1e-15, "{v0} {v1} {v2}");
         assert!(f.cov[0][1] > 0.0 && g.cov[0][1] < 0.0);
+    }
+
+    /// Mean slope estimate over the second half of 200 m flown at `speed` (m per ping) 2 m
+    /// above the plane `h = 20 + s x` with one 6 degree beam at world axis `axis`, exact
+    /// ranges plus `noise` (m), the default configuration but for `slope_walk`.
+    fn mean_slope(slope_walk: f64, s: f64, axis: f64, speed: f64, noise: f64) -> f64 {
+        use crate::random::{normal, stream, Purpose};
+        let mut rng = stream(7.into(), Purpose::Sensor);
+        let mut f = BottomEstimator::new(EstimatorConfig {
+            slope_walk,
+            ..EstimatorConfig::default()
+        });
+        let hw = 3f64.to_radians();
+        let (n, mut sum) = (2000, 0.0);
+        for k in 0..n {
+            let x = speed * k as f64;
+            let depth = 18.0 + s * x;
+            let (range, _) = plane_range(2.0, s, axis - hw, axis + hw);
+            f.predict(x);
+            f.update(
+                0.1 * k as f64,
+                depth,
+                axis,
+                hw,
+                range + noise * normal(&mut rng),
+            );
+            if k >= n / 2 {
+                sum += f.bottom_at(x).1;
+            }
+        }
+        sum / (n - n / 2) as f64
+    }
+
+    #[test]
+    fn range_noise_biases_the_slope_towards_deeper_ahead_when_the_beam_sees_the_normal() {
+        // A 15 degree descent (dh/dx > 0), the beam on its normal (15 degrees back).
+        let s = 15f64.to_radians().tan();
+        let normal = (-s).atan();
+        let angle = |s: f64| s.atan().to_degrees();
+        assert!((mean_slope(0.2, s, normal, 0.1, 0.0) - s).abs() < 1e-9);
+        let descent = mean_slope(0.2, s, normal, 0.1, 0.03);
+        // No sign convention hides in the filter: the mirror image (a climb flown backwards,
+        // beam and normal mirrored, the same noise) is the same run with every slope negated.
+        let mirrored = mean_slope(0.2, -s, -normal, -0.1, 0.03);
+        assert!((descent + mirrored).abs() < 1e-9, "{descent} {mirrored}");
+        // Deeper ahead along the travel: steeper going down, flatter climbing, a fall ahead
+        // over a flat bottom.
+        assert!(angle(descent) - angle(s) > 2.0, "{}", angle(descent));
+        let climb = mean_slope(0.2, -s, -normal, 0.1, 0.03);
+        assert!(
+            (-0.8..0.0).contains(&(angle(-s) - angle(climb))),
+            "{}",
+            angle(climb)
+        );
+        assert!(angle(mean_slope(0.2, 0.0, 0.0, 0.1, 0.03)) > 0.5);
+        // A vertical beam, 12 degrees off the normal: the bias is gone.
+        assert!((angle(mean_slope(0.2, s, 0.0, 0.1, 0.03)) - angle(s)).abs() < 0.3);
+        // It grows with the slope's uncertainty: a slower slope walk, a smaller bias.
+        let slow = mean_slope(0.05, s, normal, 0.1, 0.03);
+        assert!(
+            (0.0..1.0).contains(&(angle(slow) - angle(s))),
+            "{}",
+            angle(slow)
+        );
     }
 
     #[test]
