@@ -117,7 +117,9 @@ pub struct DesignWarning {
 pub struct Design {
     /// `m x n` gain, `u = -K x`.
     pub k: Vec<f64>,
-    /// Eigenvalues of `A - B K`, matched to the requested order.
+    /// Eigenvalues of `A - B K`, matched to the requested order: the requested values
+    /// corrected to first order by the eigenvector residuals where that is accurate to
+    /// rounding, else from an eigensolve (see [`Designer::design_into`]).
     pub eigenvalues: Vec<Complex>,
     /// `n x n` achieved eigenvectors, as fitted (not normalised) for specified columns, unit
     /// norm for free ones.
@@ -202,10 +204,14 @@ pub struct Designer {
     sym: Vec<f64>,
     sym_vecs: Vec<f64>,
     trial: Vec<f64>,
-    /// Per-column buffers of the final diagnosis (column scales, squared row norms).
+    /// Column scales of the final diagnosis.
     scale: Vec<f64>,
-    row_norm2: Vec<f64>,
     taken: Vec<bool>,
+    /// Rows of `U^-1` (as columns), `U` and `M U - U Lambda` of the achieved-eigenvalue
+    /// step.
+    inv_rows: Dense,
+    unit_v: Dense,
+    residual: Dense,
     /// Set by [`Designer::design_gain_into`]: skip what only a full report needs.
     gain_only: bool,
 }
@@ -235,6 +241,15 @@ impl Designer {
     }
 
     /// As [`Designer::design`], reusing the vectors of `out`.
+    ///
+    /// The achieved eigenvalues need no eigensolve where they are known to rounding: with
+    /// `u_j` the unit columns of `V` and `y_j` the rows of `V^-1` (its right and left
+    /// eigenvectors, up to the residuals `r_j = (A - B K) u_j - lambda_j u_j`),
+    /// `lambda_j + y_j^T r_j` (for a pair, the eigenvalues of its 2 x 2 block) is within
+    /// `(kappa_j |r_j|)^2 / gap_j` of an exact eigenvalue of the computed `A - B K`, `gap_j`
+    /// the distance to the other requested values; where that bound exceeds
+    /// `eps |A - B K|_F` (an ill-conditioned or repeated eigenvalue) the closed loop is
+    /// solved for its eigenvalues instead, matched to the requested ones.
     pub fn design_into(&mut self, p: &Problem, out: &mut Design) -> Result<(), CoreError> {
         self.gain_only = false;
         self.design_impl(p, out)
@@ -244,10 +259,10 @@ impl Designer {
     /// redesign sweep does, from the same `A - B K`): `k`, `residuals`, `condition_number`
     /// (exact, as in [`Designer::design_into`]), `eigenvectors`, `initial_condition_number`,
     /// `iterations` and `converged` are what `design_into` gives, to the bit; `eigenvalues`,
-    /// `eigenvalue_condition_numbers` and `warnings` are left empty, which saves the
-    /// eigensolve of `A - B K`, a factorisation of `V` and the formatting of the warnings'
-    /// messages. Errors are the same but for a failure of that eigensolve, which is the
-    /// caller's.
+    /// `eigenvalue_condition_numbers` and `warnings` are left empty, which saves the rows of
+    /// `V^-1`, the achieved eigenvalues of `A - B K` (and the eigensolve they fall back on)
+    /// and the formatting of the warnings' messages. Errors are the same but for a failure
+    /// of that eigensolve, which is the caller's.
     pub fn design_gain_into(&mut self, p: &Problem, out: &mut Design) -> Result<(), CoreError> {
         self.gain_only = true;
         let result = self.design_impl(p, out);
@@ -1470,25 +1485,32 @@ impl Designer {
         }
     }
 
-    /// The unit-column real form of `V` (see [`Designer::diagnose_and_solve`]) in
-    /// `self.svd.a`, from the column scales in `self.scale`.
+    /// Factor by which column `j` of the real `V` is multiplied on its way to the unit-column
+    /// real form `U` (see [`Designer::diagnose_and_solve`]), from the scales in `self.scale`.
+    fn unit_factor(&self, j: usize) -> f64 {
+        if self.roles[j] == Role::Real {
+            1.0 / self.scale[j]
+        } else {
+            std::f64::consts::SQRT_2 / self.scale[j]
+        }
+    }
+
+    /// The unit-column real form of `V` in `self.svd.a`.
     fn fill_unit_svd(&mut self, n: usize) {
         self.svd.a.reset(n, n);
         for j in 0..n {
-            let f = if self.roles[j] == Role::Real {
-                1.0
-            } else {
-                std::f64::consts::SQRT_2
-            };
+            let f = self.unit_factor(j);
             for i in 0..n {
-                self.svd
-                    .a
-                    .set(i, j, self.v_real.get(i, j) * f / self.scale[j]);
+                self.svd.a.set(i, j, self.v_real.get(i, j) * f);
             }
         }
     }
 
-    /// Condition numbers, singularity check and `K` from `V^T K^T = W^T`.
+    /// Condition numbers, singularity check and `K`, all from one pivoted QR of `U^T`, `U`
+    /// the unit-column real form of `V`: `K U = W D^-1` with `D` the column factors, the
+    /// singular values of `U` are those of the triangular factor, and the rows of `U^-1` (the
+    /// eigenvalue condition numbers, the left vectors of the achieved eigenvalues) are
+    /// solutions with the same factors.
     fn diagnose_and_solve(&mut self, p: &Problem, out: &mut Design) -> Result<(), CoreError> {
         let (n, m) = (p.n, p.m);
         // Unit complex columns: a real column v/|v|; a pair (Re v, Im v)/|v|. The complex
@@ -1506,7 +1528,23 @@ impl Designer {
                 }
             };
         }
-        self.fill_unit_svd(n);
+        self.ls.qr.a.reset(n, n);
+        for j in 0..n {
+            let f = self.unit_factor(j);
+            for i in 0..n {
+                self.ls.qr.a.set(j, i, self.v_real.get(i, j) * f);
+            }
+        }
+        self.ls.factor(0.0);
+        // sigma(U) = sigma(R) for U^T P = Q R. One-sided Jacobi on R^T gives them to the
+        // same relative accuracy as on U, in fewer sweeps: the pivoted QR has already done
+        // most of the orthogonalisation (Drmac & Veselic's preconditioning).
+        self.svd.a.reset(n, n);
+        for i in 0..n {
+            for j in i..n {
+                self.svd.a.set(j, i, self.ls.qr.a.get(i, j));
+            }
+        }
         let sigma = self.svd.compute(false);
         let smin = sigma.iter().fold(f64::INFINITY, |s, &v| s.min(v));
         let smax = sigma.iter().fold(0.0f64, |s, &v| s.max(v));
@@ -1517,9 +1555,8 @@ impl Designer {
         };
         out.condition_number = cond;
         if cond.is_nan() || cond >= SINGULAR {
-            // The right singular vector of the smallest singular value names the columns that
-            // combine to (almost) zero. Only this rare path needs the vectors: the rotations
-            // depend on the matrix alone, so the second run has the same singular values.
+            // The right singular vector of the smallest singular value of `U` itself names
+            // the columns that combine to (almost) zero; only this rare path needs it.
             self.fill_unit_svd(n);
             let sigma = self.svd.compute(true);
             let (imin, _) =
@@ -1544,14 +1581,7 @@ impl Designer {
             )));
         }
 
-        // K^T from V^T K^T = W^T.
-        self.ls.qr.a.reset(n, n);
-        for i in 0..n {
-            for j in 0..n {
-                self.ls.qr.a.set(j, i, self.v_real.get(i, j));
-            }
-        }
-        self.ls.factor(0.0);
+        // K^T from U^T K^T = D^-1 W^T.
         out.k.clear();
         out.k.resize(m * n, 0.0);
         self.rhs.clear();
@@ -1560,7 +1590,7 @@ impl Designer {
         self.work.resize(n, 0.0);
         for r in 0..m {
             for j in 0..n {
-                self.rhs[j] = self.w_real.get(r, j);
+                self.rhs[j] = self.w_real.get(r, j) * self.unit_factor(j);
             }
             self.ls.solve(&self.rhs, &mut self.work);
             for c in 0..n {
@@ -1571,41 +1601,32 @@ impl Designer {
             return Ok(());
         }
 
-        // Eigenvalue condition numbers from the rows of U^-1, U the unit-column real form:
-        // kappa_j = |row_j(U^-1)| for real j, sqrt(|r_j|^2 + |r_k|^2) / 2 for a pair (j, k).
-        self.ls.qr.a.reset(n, n);
+        // Row j of U^-1 solves U^T y = e_j. kappa_j = |y_j| for real j (unit u_j, y_j^T u_j
+        // = 1); for a pair (j, k), whose complex unit vector is (u_j + i u_k) / sqrt(2),
+        // sqrt(|y_j|^2 + |y_k|^2) / sqrt(2).
+        self.inv_rows.reset(n, n);
         for j in 0..n {
-            for i in 0..n {
-                self.ls
-                    .qr
-                    .a
-                    .set(i, j, self.v_real.get(i, j) / self.scale[j]);
-            }
-        }
-        self.ls.factor(0.0);
-        let row_norm2 = &mut self.row_norm2;
-        row_norm2.clear();
-        row_norm2.resize(n, 0.0);
-        for c in 0..n {
             self.rhs.iter_mut().for_each(|v| *v = 0.0);
-            self.rhs[c] = 1.0;
-            self.ls.solve(&self.rhs, &mut self.work);
-            for (r, v) in self.work.iter().enumerate() {
-                row_norm2[r] += v * v;
-            }
+            self.rhs[j] = 1.0;
+            self.ls.solve(&self.rhs, self.inv_rows.col_mut(j));
         }
         out.eigenvalue_condition_numbers.clear();
         for j in 0..n {
+            let y2 = dot(self.inv_rows.col(j), self.inv_rows.col(j));
             out.eigenvalue_condition_numbers.push(match self.roles[j] {
-                Role::Real => row_norm2[j].sqrt(),
+                Role::Real => y2.sqrt(),
                 Role::Upper { partner } | Role::Lower { partner } => {
-                    (row_norm2[j] + row_norm2[partner]).sqrt() / 2.0
+                    let y2k = dot(self.inv_rows.col(partner), self.inv_rows.col(partner));
+                    ((y2 + y2k) / 2.0).sqrt()
                 }
             });
         }
         Ok(())
     }
 
+    /// The eigenvalues of the computed `M = A - B K`, in requested order: first-order
+    /// corrections of the requested values where their bound holds, else an eigensolve (see
+    /// [`Designer::design_into`]).
     fn achieved_eigenvalues(&mut self, p: &Problem, out: &mut Design) -> Result<(), CoreError> {
         let (n, m) = (p.n, p.m);
         self.eig_in.clear();
@@ -1616,6 +1637,12 @@ impl Designer {
                 self.eig_in[i + j * n] -= bk;
             }
         }
+        let m_norm = norm(&self.eig_in);
+        out.eigenvalues.clear();
+        out.eigenvalues.resize(n, Complex::default());
+        if self.first_order_eigenvalues(p, out, m_norm) {
+            return Ok(());
+        }
         let solver = match &mut self.eig {
             Some(s) if s.dim() == n => s,
             slot => slot.insert(Eigensolver::new(n)),
@@ -1623,10 +1650,86 @@ impl Designer {
         self.eig_out.clear();
         self.eig_out.resize(n, Complex::default());
         solver.eigenvalues(&self.eig_in, &mut self.eig_out, ErrorKind::Design)?;
-        out.eigenvalues.clear();
-        out.eigenvalues.resize(n, Complex::default());
         match_to(p.eigenvalues, &self.eig_out, &mut out.eigenvalues);
         Ok(())
+    }
+
+    /// The corrected eigenvalues of [`Designer::achieved_eigenvalues`] in `out.eigenvalues`,
+    /// if every one is within its bound; false if not.
+    fn first_order_eigenvalues(&mut self, p: &Problem, out: &mut Design, m_norm: f64) -> bool {
+        let n = p.n;
+        let lams = p.eigenvalues;
+        // Columns u_j and residuals r_j, for every column (a pair's two together below).
+        self.unit_v.reset(n, n);
+        self.residual.reset(n, n);
+        for j in 0..n {
+            let f = self.unit_factor(j);
+            for i in 0..n {
+                self.unit_v.set(i, j, self.v_real.get(i, j) * f);
+            }
+            let u = self.unit_v.col(j);
+            let r = self.residual.col_mut(j);
+            for (l, &ul) in u.iter().enumerate() {
+                for (ri, &ml) in r.iter_mut().zip(&self.eig_in[l * n..(l + 1) * n]) {
+                    *ri += ml * ul;
+                }
+            }
+        }
+        // NaN bounds fail too.
+        let within = |bound: f64, gap: f64| bound * bound <= f64::EPSILON * m_norm * gap;
+        for j in 0..n {
+            let lam = lams[j];
+            // A pair's partner is solved with it, so it is no neighbour.
+            let partner = match self.roles[j] {
+                Role::Real => j,
+                Role::Upper { partner } | Role::Lower { partner } => partner,
+            };
+            let gap = (0..n)
+                .filter(|&i| i != j && i != partner)
+                .map(|i| lams[i].dist(lam))
+                .fold(f64::INFINITY, f64::min);
+            match self.roles[j] {
+                Role::Real => {
+                    let (u, r) = (self.unit_v.col(j), self.residual.col_mut(j));
+                    r.iter_mut().zip(u).for_each(|(ri, ui)| *ri -= lam.re * ui);
+                    let bound = out.eigenvalue_condition_numbers[j] * norm(r);
+                    if !within(bound, gap) {
+                        return false;
+                    }
+                    out.eigenvalues[j] = Complex::new(lam.re + dot(self.inv_rows.col(j), r), 0.0);
+                }
+                Role::Upper { partner: k } => {
+                    // M [a b] = [a b] L with L = [[re, im], [-im, re]]; R = M [a b] - [a b] L.
+                    let (re, im) = (lam.re, lam.im);
+                    for i in 0..n {
+                        let (a, b) = (self.unit_v.get(i, j), self.unit_v.get(i, k));
+                        let ra = self.residual.get(i, j) - (re * a - im * b);
+                        let rb = self.residual.get(i, k) - (im * a + re * b);
+                        self.residual.set(i, j, ra);
+                        self.residual.set(i, k, rb);
+                    }
+                    let (ra, rb) = (self.residual.col(j), self.residual.col(k));
+                    let bound = out.eigenvalue_condition_numbers[j] * norm(ra).hypot(norm(rb));
+                    if !within(bound, gap) {
+                        return false;
+                    }
+                    let (ya, yb) = (self.inv_rows.col(j), self.inv_rows.col(k));
+                    let (m00, m01) = (re + dot(ya, ra), im + dot(ya, rb));
+                    let (m10, m11) = (-im + dot(yb, ra), re + dot(yb, rb));
+                    let half_diff = 0.5 * (m00 - m11);
+                    let disc = half_diff * half_diff + m01 * m10;
+                    if disc.is_nan() || disc >= 0.0 {
+                        return false;
+                    }
+                    let mean = 0.5 * (m00 + m11);
+                    let imag = (-disc).sqrt();
+                    out.eigenvalues[j] = Complex::new(mean, imag);
+                    out.eigenvalues[k] = Complex::new(mean, -imag);
+                }
+                Role::Lower { .. } => {}
+            }
+        }
+        true
     }
 
     fn write_eigenvectors(&self, p: &Problem, out: &mut Design) {
@@ -2477,6 +2580,64 @@ mod tests {
     /// The sweep's gain-only design is the full design minus its report, to the bit, for
     /// every method and use of the freedom, with specifications that are met, not met and
     /// over-specified; and a designer switching between the two keeps no state across them.
+    #[test]
+    fn achieved_eigenvalues_are_those_of_an_eigensolve_of_the_closed_loop() {
+        // The first-order eigenvalues where their bound holds, an eigensolve where it does
+        // not (exactly repeated values): both within a few eps * kappa_j * |A - B K| of what
+        // the eigensolver finds for the same closed loop.
+        let mut rng = Rng(0x2545_f491_4f6c_dd1d);
+        let mut designer = Designer::new();
+        let mut checked = 0;
+        for trial in 0..300 {
+            let n = 2 + rng.below(7);
+            let m = 1 + rng.below(3.min(n - 1));
+            let (a, b, mut lams) = random_system(&mut rng, n, m);
+            if trial % 3 == 0 && m >= 2 && lams[0].im == 0.0 && lams[1].im == 0.0 {
+                lams[1] = lams[0];
+            }
+            let problem = Problem {
+                n,
+                m,
+                a: &a,
+                b: &b,
+                eigenvalues: &lams,
+                desired: None,
+                weights: None,
+                method: Method::Cls,
+                free: Free::MinNorm,
+                state_names: &[],
+            };
+            let Ok(d) = designer.design(&problem) else {
+                continue;
+            };
+            let mut closed = a.clone();
+            for j in 0..n {
+                for i in 0..n {
+                    closed[i + j * n] -= (0..m).map(|r| b[i + r * n] * d.k[r + j * m]).sum::<f64>();
+                }
+            }
+            let mut solved = vec![Complex::default(); n];
+            Eigensolver::new(n)
+                .eigenvalues(&closed, &mut solved, ErrorKind::Design)
+                .unwrap();
+            let mut matched = vec![Complex::default(); n];
+            match_to(&lams, &solved, &mut matched);
+            let scale = norm(&closed);
+            for j in 0..n {
+                let tol = 64.0 * f64::EPSILON * scale * d.eigenvalue_condition_numbers[j];
+                assert!(
+                    d.eigenvalues[j].dist(matched[j]) <= tol.max(1e-14 * scale),
+                    "trial {trial}, eigenvalue {j}: {} against {} (kappa {})",
+                    d.eigenvalues[j],
+                    matched[j],
+                    d.eigenvalue_condition_numbers[j]
+                );
+            }
+            checked += 1;
+        }
+        assert!(checked > 200, "only {checked} designs");
+    }
+
     #[test]
     fn gain_only_design_is_the_full_design_to_the_bit() {
         let mut rng = Rng(0x2545_f491_4f6c_dd1d);
