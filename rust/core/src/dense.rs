@@ -319,6 +319,7 @@ pub struct JacobiSvd {
     pub a: Dense,
     pub v: Dense,
     sigma: Vec<f64>,
+    norm2: Vec<f64>,
 }
 
 impl JacobiSvd {
@@ -333,11 +334,16 @@ impl JacobiSvd {
             }
         }
         for _sweep in 0..60 {
+            // Squared column norms, exact at the start of a sweep and updated through each
+            // rotation (as LAPACK's xGESVJ does): one dot product per pair instead of three.
+            // An update that cancels most of a norm is recomputed.
+            self.norm2.clear();
+            self.norm2
+                .extend((0..n).map(|j| dot(self.a.col(j), self.a.col(j))));
             let mut rotated = false;
             for p in 0..n {
                 for q in p + 1..n {
-                    let alpha = dot(self.a.col(p), self.a.col(p));
-                    let beta = dot(self.a.col(q), self.a.col(q));
+                    let (alpha, beta) = (self.norm2[p], self.norm2[q]);
                     let gamma = dot(self.a.col(p), self.a.col(q));
                     if gamma == 0.0 || gamma.abs() <= 1e-15 * (alpha * beta).sqrt() {
                         continue;
@@ -348,6 +354,17 @@ impl JacobiSvd {
                     let c = 1.0 / (1.0 + t * t).sqrt();
                     let s = c * t;
                     rotate(&mut self.a, m, p, q, c, s);
+                    let (new_p, new_q) = (alpha - t * gamma, beta + t * gamma);
+                    self.norm2[p] = if new_p > 0.1 * alpha {
+                        new_p
+                    } else {
+                        dot(self.a.col(p), self.a.col(p))
+                    };
+                    self.norm2[q] = if new_q > 0.1 * beta {
+                        new_q
+                    } else {
+                        dot(self.a.col(q), self.a.col(q))
+                    };
                     if want_v {
                         rotate(&mut self.v, n, p, q, c, s);
                     }
