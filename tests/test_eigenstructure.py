@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import json
 import subprocess
@@ -143,6 +144,26 @@ def test_design_warns_through_python_warnings():
 
 
 # -- general correctness --------------------------------------------------------------------
+
+
+def test_design_is_a_complete_frozen_dataclass():
+    d = assign_quiet(
+        mares.paper_plant(), eigenvalues=mares.PAPER_EIGENVALUES, desired=mares.PAPER_EIGENVECTORS
+    )
+    assert set(vars(d)) == {f.name for f in dataclasses.fields(d)}
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        d.K = d.K  # type: ignore[misc]
+    assert dataclasses.replace(d).K is d.K
+
+
+@pytest.mark.parametrize("how", ["array", "dict"])
+def test_infinite_desired_entry_is_a_design_error(how):
+    plant = mares.paper_plant()
+    D = mares.PAPER_EIGENVECTORS.copy()
+    D[0, 1] = np.inf
+    spec = D if how == "array" else {1: {"u": complex(np.inf, 0.0)}}
+    with pytest.raises(EigenstructureError, match="Inf"):
+        assign_eigenstructure(plant, eigenvalues=mares.PAPER_EIGENVALUES, desired=spec)
 
 
 def test_double_integrator_complex_pair_matches_characteristic_polynomial():

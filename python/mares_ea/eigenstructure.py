@@ -467,8 +467,7 @@ def _desired_matrix(spec: DesiredSpec, plant: LinearPlant) -> NDArray[np.complex
         raise EigenstructureError(
             f"desired must be ({n}, {n}), one column per eigenvalue; got shape {arr.shape}"
         )
-    if np.any(np.isinf(arr.real) | np.isinf(arr.imag)):
-        raise EigenstructureError("desired contains Inf; use NaN for free entries")
+    # Inf (here or from a dict) is refused by the core, with the same error type.
     return arr
 
 
@@ -601,25 +600,32 @@ def assign_eigenstructure(
     if W is not None:
         W.flags.writeable = False
     lams.flags.writeable = False
-    return EigenstructureDesign(
-        K=raw["K"],
-        eigenvalues=raw["eigenvalues"],
-        requested_eigenvalues=lams,
-        eigenvectors=raw["eigenvectors"],
-        residuals=raw["residuals"],
-        condition_number=float(raw["condition_number"]),
-        eigenvalue_condition_numbers=raw["eigenvalue_condition_numbers"],
-        method=method,
-        warnings=messages,
-        plant=plant,
-        desired=D,
-        weights=W,
-        warning_kinds=[(kind, col) for kind, col, _ in raw["warnings"]],
-        free=free,
-        initial_condition_number=float(raw["initial_condition_number"]),
-        iterations=int(raw["iterations"]),
-        converged=bool(raw["converged"]),
+    # The frozen dataclass's __init__ sets its 17 fields one object.__setattr__ at a time, a
+    # large share of this call's overhead; filling the instance dict at once is the same
+    # object (every field is given: tests/test_eigenstructure.py checks it).
+    design = object.__new__(EigenstructureDesign)
+    design.__dict__.update(
+        {
+            "K": raw["K"],
+            "eigenvalues": raw["eigenvalues"],
+            "requested_eigenvalues": lams,
+            "eigenvectors": raw["eigenvectors"],
+            "residuals": raw["residuals"],
+            "condition_number": float(raw["condition_number"]),
+            "eigenvalue_condition_numbers": raw["eigenvalue_condition_numbers"],
+            "method": method,
+            "warnings": messages,
+            "plant": plant,
+            "free": free,
+            "initial_condition_number": float(raw["initial_condition_number"]),
+            "iterations": int(raw["iterations"]),
+            "converged": bool(raw["converged"]),
+            "desired": D,
+            "weights": W,
+            "warning_kinds": [(kind, col) for kind, col, _ in raw["warnings"]],
+        }
     )
+    return design
 
 
 def _as_plant(plant_or_A: Any, B: ArrayLike | None) -> LinearPlant:

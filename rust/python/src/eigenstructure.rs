@@ -1,5 +1,7 @@
 //! Binding of the eigenstructure-assignment solve.
 
+use std::cell::RefCell;
+
 use numpy::{Complex64, IntoPyArray, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -10,6 +12,12 @@ use crate::convert::{
     col_major, col_major_complex, complex_to_numpy, complex_vec, to_numpy, to_numpy_complex,
 };
 use crate::{to_py_err, EigenstructureError};
+
+thread_local! {
+    /// A warm workspace per thread: a design then allocates little beyond its results (a
+    /// fresh one allocated every buffer of every call). Results do not depend on it.
+    static DESIGNER: RefCell<Designer> = RefCell::new(Designer::new());
+}
 
 pub fn parse_method(method: &str) -> PyResult<Method> {
     match method {
@@ -91,7 +99,9 @@ pub fn assign_eigenstructure<'py>(
         free,
         state_names: &state_names,
     };
-    let design = Designer::new().design(&problem).map_err(to_py_err)?;
+    let design = DESIGNER
+        .with_borrow_mut(|designer| designer.design(&problem))
+        .map_err(to_py_err)?;
     let out = PyDict::new(py);
     out.set_item("K", to_numpy(py, m, n, &design.k))?;
     out.set_item("eigenvalues", complex_to_numpy(py, &design.eigenvalues))?;
