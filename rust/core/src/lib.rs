@@ -14,6 +14,7 @@ pub mod dynamics;
 pub mod eigenstructure;
 pub mod error;
 pub mod feedforward;
+pub mod lanes;
 pub mod mares;
 pub mod metrics;
 pub mod montecarlo;

@@ -86,26 +86,47 @@ impl Metrics {
     }
 }
 
+/// One tracked output's constants (from its reference's shape) and running values. The lane
+/// kernel ([`crate::lanes`]) reads the constants of a reset accumulator and hands its running
+/// values back here, so [`MetricsAccumulator::finish`] is the one definition of the metrics.
 #[derive(Clone, Debug, Default)]
-struct OutputState {
-    shape: ReferenceShape,
-    delta: f64,
-    sign: f64,
-    inv_delta: f64,
-    band: f64,
-    ramp_end: usize,
-    max_beyond: f64,
-    max_wrong_way: f64,
-    t10: Option<f64>,
-    t90: Option<f64>,
+pub(crate) struct OutputState {
+    pub(crate) shape: ReferenceShape,
+    pub(crate) delta: f64,
+    pub(crate) sign: f64,
+    pub(crate) inv_delta: f64,
+    pub(crate) band: f64,
+    pub(crate) ramp_end: usize,
+    pub(crate) max_beyond: f64,
+    pub(crate) max_wrong_way: f64,
+    pub(crate) t10: Option<f64>,
+    pub(crate) t90: Option<f64>,
     /// Time at which `y` last entered the settling band, and whether it is outside now.
-    settle_at: f64,
-    outside: bool,
-    max_error: f64,
-    ramp_end_error: f64,
-    last_error: f64,
+    pub(crate) settle_at: f64,
+    pub(crate) outside: bool,
+    pub(crate) max_error: f64,
+    pub(crate) ramp_end_error: f64,
+    pub(crate) last_error: f64,
     /// Previous sample `(t, progress)`, for interpolated crossings.
-    prev: Option<(f64, f64)>,
+    pub(crate) prev: Option<(f64, f64)>,
+}
+
+impl OutputState {
+    /// When the progress, `fp` at `tp` and `frac` at `t`, crossed `level` (linear
+    /// interpolation).
+    #[inline]
+    pub(crate) fn crossing(tp: f64, fp: f64, t: f64, frac: f64, level: f64) -> f64 {
+        tp + (t - tp) * (level - fp) / (frac - fp)
+    }
+
+    /// When `y` entered the settling band between the previous sample (`tp`, progress `fp`)
+    /// and this one (`t`, `dev` from the final value).
+    #[inline]
+    pub(crate) fn band_entry(&self, tp: f64, fp: f64, t: f64, dev: f64) -> f64 {
+        let shape = self.shape;
+        let dev_prev = ((shape.before + fp * self.delta) - shape.last).abs();
+        tp + (t - tp) * (dev_prev - self.band) / (dev_prev - dev)
+    }
 }
 
 /// `max(a, b)` for a running maximum `a` that is never NaN: like `f64::max` it keeps `a` when
@@ -185,12 +206,11 @@ impl MetricsAccumulator {
                         }
                     }
                     Some((tp, fp)) => {
-                        let cross = |level: f64| tp + (t - tp) * (level - fp) / (frac - fp);
                         if st.t10.is_none() && fp < 0.1 && frac >= 0.1 {
-                            st.t10 = Some(cross(0.1));
+                            st.t10 = Some(OutputState::crossing(tp, fp, t, frac, 0.1));
                         }
                         if fp < 0.9 && frac >= 0.9 {
-                            st.t90 = Some(cross(0.9));
+                            st.t90 = Some(OutputState::crossing(tp, fp, t, frac, 0.9));
                         }
                     }
                 }
@@ -202,8 +222,7 @@ impl MetricsAccumulator {
                 if was_outside && !st.outside {
                     // Entered the band between the previous sample and this one.
                     let (tp, fp) = st.prev.expect("a previous sample");
-                    let dev_prev = ((shape.before + fp * st.delta) - shape.last).abs();
-                    st.settle_at = tp + (t - tp) * (dev_prev - st.band) / (dev_prev - dev);
+                    st.settle_at = st.band_entry(tp, fp, t, dev);
                 }
             }
             st.prev = Some((t, frac));
@@ -214,6 +233,21 @@ impl MetricsAccumulator {
             *count += sat as usize;
         }
         self.samples += 1;
+    }
+
+    /// The per-output state after [`reset`](Self::reset) or the pushes so far.
+    pub(crate) fn outputs_mut(&mut self) -> &mut [OutputState] {
+        &mut self.outputs
+    }
+
+    /// Set the running peak `|u|` of each input and the number of samples pushed, as a run
+    /// of `samples` pushes without saturation leaves them (the lane kernel's hand-back).
+    pub(crate) fn set_unsaturated_run(&mut self, peaks: impl Iterator<Item = f64>, samples: usize) {
+        for (p, v) in self.peaks.iter_mut().zip(peaks) {
+            *p = v;
+        }
+        self.saturated.iter_mut().for_each(|c| *c = 0);
+        self.samples = samples;
     }
 
     pub fn finish(&self, out: &mut Metrics) {

@@ -286,6 +286,13 @@ impl ClosedLoop {
         }
     }
 
+    /// Whether the loop is linear and time-invariant between grid points, so that its RK4
+    /// step collapses to one matrix-vector product (see the module docs): continuous control
+    /// (a sampled loop holds its command and takes the four-stage path) and no saturation.
+    pub fn collapses(&self) -> bool {
+        self.sampling.is_none() && matches!(self.saturation, Saturation::None)
+    }
+
     /// State dimension integrated (plant states plus lag states).
     pub fn dim(&self) -> usize {
         self.n + if self.lag.is_some() { self.m } else { 0 }
@@ -345,26 +352,7 @@ impl<'a, 'r> GridRun<'a, 'r> {
         recorded: usize,
         metrics: &'a mut MetricsAccumulator,
     ) -> Result<Self, CoreError> {
-        cl.validate()?;
-        if refs.p != cl.p {
-            return Err(CoreError::simulation(format!(
-                "{} reference signals for {} tracked outputs",
-                refs.p, cl.p
-            )));
-        }
-        if !(refs.h > 0.0 && refs.h.is_finite()) {
-            return Err(CoreError::simulation(format!(
-                "dt must be positive and finite, got {}",
-                refs.h
-            )));
-        }
-        cl.check_step(refs.h, crate::ErrorKind::Simulation)?;
-        if opts.x0.len() != cl.n || opts.x0.iter().any(|v| !v.is_finite()) {
-            return Err(CoreError::simulation(format!(
-                "x0 must hold {} finite values",
-                cl.n
-            )));
-        }
+        check_run(cl, refs, opts)?;
         if let Some(r) = &rec {
             let rows = refs.n_steps + 1;
             if r.x.len() < rows * recorded
@@ -384,6 +372,35 @@ impl<'a, 'r> GridRun<'a, 'r> {
             metrics,
         })
     }
+}
+
+/// Check that `cl` can run on `refs` from `opts.x0` (what every grid run checks first).
+pub(crate) fn check_run(
+    cl: &ClosedLoop,
+    refs: &GridReference,
+    opts: &RunOptions,
+) -> Result<(), CoreError> {
+    cl.validate()?;
+    if refs.p != cl.p {
+        return Err(CoreError::simulation(format!(
+            "{} reference signals for {} tracked outputs",
+            refs.p, cl.p
+        )));
+    }
+    if !(refs.h > 0.0 && refs.h.is_finite()) {
+        return Err(CoreError::simulation(format!(
+            "dt must be positive and finite, got {}",
+            refs.h
+        )));
+    }
+    cl.check_step(refs.h, crate::ErrorKind::Simulation)?;
+    if opts.x0.len() != cl.n || opts.x0.iter().any(|v| !v.is_finite()) {
+        return Err(CoreError::simulation(format!(
+            "x0 must hold {} finite values",
+            cl.n
+        )));
+    }
+    Ok(())
 }
 
 type Collapsed<D> = (OMatrix<f64, D, D>, Vec<OVector<f64, D>>);
@@ -458,15 +475,15 @@ where
     // The thin matrices (m or p columns/rows) are kept as lists of D-vectors: their products
     // are then unrolled fixed-size dots and axpys instead of dynamic-dimension gemvs.
     b_cols: Vec<OVector<f64, D>>,
-    k_rows: Vec<OVector<f64, D>>,
+    pub(crate) k_rows: Vec<OVector<f64, D>>,
     g_cols: Vec<OVector<f64, D>>,
-    e_rows: Vec<OVector<f64, D>>,
+    pub(crate) e_rows: Vec<OVector<f64, D>>,
     /// When every output is a single state (the usual `E`), its index: a copy, not a dot.
-    e_select: Option<Vec<usize>>,
+    pub(crate) e_select: Option<Vec<usize>>,
     /// Collapsed LTI form `(P, [G0 G1 G2 G3 G4])`, when there is no saturation (`G3`, the
     /// reference rate's column block, only with feedforward; `G4`, the ramp part's at the
     /// step's start, only with the ramp law).
-    lti: Option<Collapsed<D>>,
+    pub(crate) lti: Option<Collapsed<D>>,
     dim: D,
 }
 
@@ -511,10 +528,7 @@ where
             gz.row_mut(i).fill(0.0);
         }
         let ez = embed(Dyn(p), dim, &cl.e, p, n);
-        // The collapsed form is of the continuous feedback loop; a sampled loop holds its
-        // command and takes the four-stage path.
-        let continuous = cl.sampling.is_none();
-        let lti = (continuous && matches!(cl.saturation, Saturation::None)).then(|| {
+        let lti = cl.collapses().then(|| {
             let hm = (&az - &bz * &kz) * h;
             let h2 = &hm * &hm;
             let h3 = &h2 * &hm;
@@ -898,24 +912,47 @@ pub(crate) trait Integration {
         DefaultAllocator: KernelAlloc<D>;
 }
 
+/// Work on the [`Kernel`] of a loop, whatever its state dimension (see [`Integration`]).
+pub(crate) trait KernelJob {
+    type Output;
+    fn run<D: Dim>(self, kernel: &Kernel<D>) -> Self::Output
+    where
+        DefaultAllocator: KernelAlloc<D>;
+}
+
 /// Build the kernel of `cl` for step `h` (stack-allocated for up to 16 integrated states)
-/// and hand a stepper starting at `x0` to `job`. `cl` must be validated.
-pub(crate) fn integrate<I: Integration>(cl: &ClosedLoop, h: f64, x0: &[f64], job: I) -> I::Output {
+/// and hand it to `job`. `cl` must be validated.
+pub(crate) fn with_kernel<J: KernelJob>(cl: &ClosedLoop, h: f64, job: J) -> J::Output {
     macro_rules! dispatch {
         ($($d:literal)*) => {
             match cl.dim() {
-                $($d => {
-                    let kernel = Kernel::<Const<$d>>::new(cl, h, Const::<$d>);
-                    job.integrate(Stepper::new(&kernel, cl, h, x0))
-                })*
-                d => {
-                    let kernel = Kernel::<Dyn>::new(cl, h, Dyn(d));
-                    job.integrate(Stepper::new(&kernel, cl, h, x0))
-                }
+                $($d => job.run(&Kernel::<Const<$d>>::new(cl, h, Const::<$d>)),)*
+                d => job.run(&Kernel::<Dyn>::new(cl, h, Dyn(d))),
             }
         };
     }
     dispatch!(1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16)
+}
+
+/// Hand a stepper of `cl` for step `h` starting at `x0` to `job`. `cl` must be validated.
+pub(crate) fn integrate<I: Integration>(cl: &ClosedLoop, h: f64, x0: &[f64], job: I) -> I::Output {
+    struct Fly<'a, I> {
+        cl: &'a ClosedLoop,
+        h: f64,
+        x0: &'a [f64],
+        job: I,
+    }
+    impl<I: Integration> KernelJob for Fly<'_, I> {
+        type Output = I::Output;
+        fn run<D: Dim>(self, kernel: &Kernel<D>) -> I::Output
+        where
+            DefaultAllocator: KernelAlloc<D>,
+        {
+            self.job
+                .integrate(Stepper::new(kernel, self.cl, self.h, self.x0))
+        }
+    }
+    with_kernel(cl, h, Fly { cl, h, x0, job })
 }
 
 impl Integration for GridRun<'_, '_> {

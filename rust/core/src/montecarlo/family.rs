@@ -67,6 +67,13 @@ pub trait Sampler {
         true
     }
 
+    /// Whether [`Sampler::track`] is the default, the linear loop of `cl` alone: a scenario
+    /// may then fly the sample together with other samples' loops ([`crate::lanes`]), from
+    /// `cl` alone. A family that overrides `track` returns `false`.
+    fn tracks_linear(&self) -> bool {
+        true
+    }
+
     /// A tracking run of `cl` (the sample's augmented loop with its gain and saturation).
     /// The default integrates the linear loop; a nonlinear family overrides it to integrate
     /// its own dynamics under the controller of `cl`.
@@ -514,6 +521,10 @@ impl Sampler for VehicleSampler<'_> {
 
     fn speed(&self) -> Option<f64> {
         Some(self.family.u0)
+    }
+
+    fn tracks_linear(&self) -> bool {
+        false
     }
 
     fn track(

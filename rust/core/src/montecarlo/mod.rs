@@ -22,7 +22,7 @@ pub mod scenario;
 use rayon::prelude::*;
 
 pub use family::{Batch, Entries, Entry, Family, MaresFamily, Sampler, VehicleFamily};
-pub use scenario::{Following, Outcome, Runner, Sample, Scenario, Spectrum, Tracking};
+pub use scenario::{Following, Outcome, Runner, Sample, Scenario, Slot, Spectrum, Tracking};
 
 use crate::antiwindup::AntiWindup;
 use crate::eigenstructure::{Design, Designer, Free, Method, Problem};
@@ -435,26 +435,39 @@ impl Plan {
     }
 
     /// Run samples `start..start + rows` into `out` (`rows x width`, row-major) on `pool`.
+    ///
+    /// Each task takes [`Scenario::group`] consecutive samples: it builds, designs and
+    /// solves each in turn, then runs the group's scenario runs together
+    /// ([`Runner::run_group`]), so a sample's row does not depend on where the chunks and
+    /// groups fall.
     pub fn run(&self, start: u64, out: &mut [f64], pool: &rayon::ThreadPool) {
         let width = self.layout().width;
+        let group = self.scenario.group().max(1);
         pool.install(|| {
-            out.par_chunks_mut(width).enumerate().for_each_init(
-                || Worker::new(self),
-                |w, (i, row)| w.sample(self, start + i as u64, row),
+            out.par_chunks_mut(width * group).enumerate().for_each_init(
+                || Worker::new(self, group),
+                |w, (c, rows)| w.group(self, start + (c * group) as u64, rows),
             )
         });
     }
 }
 
+/// One sample of a worker's group: its builder, its closed loop and whether its scenario is
+/// to run.
+struct Lane<'p> {
+    plant: Box<dyn Sampler + 'p>,
+    cl: ClosedLoop,
+    ready: bool,
+}
+
 /// Per-thread buffers, reused across samples.
 struct Worker<'p> {
     layout: Layout,
-    plant: Box<dyn Sampler + 'p>,
+    lanes: Vec<Lane<'p>>,
     runner: Box<dyn Runner + 'p>,
     a: Vec<f64>,
     b: Vec<f64>,
     acl: Vec<f64>,
-    cl: ClosedLoop,
     designer: Designer,
     design: Design,
     eig: Eigensolver,
@@ -462,17 +475,23 @@ struct Worker<'p> {
 }
 
 impl<'p> Worker<'p> {
-    fn new(plan: &'p Plan) -> Self {
+    /// Buffers for groups of up to `group` samples.
+    fn new(plan: &'p Plan, group: usize) -> Self {
         let (n, m) = plan.family.dims();
         let (na, ne) = (plan.n_aug, plan.n_eigenvalues());
         Worker {
             layout: plan.layout(),
-            plant: plan.family.sampler(),
+            lanes: (0..group)
+                .map(|_| Lane {
+                    plant: plan.family.sampler(),
+                    cl: plan.closed_loop(),
+                    ready: false,
+                })
+                .collect(),
             runner: plan.scenario.runner(na),
             a: vec![0.0; n * n],
             b: vec![0.0; n * m],
             acl: vec![0.0; ne * ne],
-            cl: plan.closed_loop(),
             designer: Designer::new(),
             design: Design::default(),
             eig: Eigensolver::new(ne),
@@ -480,36 +499,75 @@ impl<'p> Worker<'p> {
         }
     }
 
-    fn sample(&mut self, plan: &Plan, index: u64, row: &mut [f64]) {
+    /// Samples `first..` into `rows` (at most the worker's group of them).
+    fn group(&mut self, plan: &Plan, first: u64, rows: &mut [f64]) {
+        let lay = self.layout;
+        for (lane, row) in rows.chunks_mut(lay.width).enumerate() {
+            self.lanes[lane].ready = self.prepare(plan, first + lane as u64, row, lane);
+        }
+        let metrics = lay.metrics..lay.metrics + lay.n_metrics;
+        let mut slots: Vec<Slot> = self
+            .lanes
+            .iter_mut()
+            .zip(rows.chunks_mut(lay.width))
+            .enumerate()
+            .filter(|(_, (l, _))| l.ready)
+            .map(|(lane, (l, row))| Slot {
+                sample: Sample {
+                    key: plan.sample_key(first + lane as u64),
+                    cl: &l.cl,
+                    plant: &mut *l.plant,
+                },
+                out: &mut row[metrics.clone()],
+                outcome: Outcome::Failed,
+            })
+            .collect();
+        self.runner.run_group(&mut slots);
+        let outcomes: Vec<Outcome> = slots.into_iter().map(|s| s.outcome).collect();
+        let mut outcomes = outcomes.into_iter();
+        for (l, row) in self.lanes.iter().zip(rows.chunks_mut(lay.width)) {
+            if !l.ready {
+                continue;
+            }
+            match outcomes.next() {
+                Some(Outcome::Diverged) => row[lay.diverged] = 1.0,
+                Some(Outcome::Infeasible) => row[lay.valid] = 0.0,
+                _ => {}
+            }
+        }
+    }
+
+    /// Build, design and solve sample `index` into `row` in lane `lane`; whether its
+    /// scenario is to run.
+    fn prepare(&mut self, plan: &Plan, index: u64, row: &mut [f64], lane: usize) -> bool {
         let lay = self.layout;
         let (n, m) = plan.family.dims();
         let na = plan.n_aug;
+        let Lane { plant, cl, .. } = &mut self.lanes[lane];
         row.iter_mut().for_each(|v| *v = f64::NAN);
         let np = plan.distributions.len();
         plan.sample_parameters(index, &mut row[..np]);
-        let physical = self
-            .plant
-            .build(index, &row[..np], &mut self.a, &mut self.b);
+        let physical = plant.build(index, &row[..np], &mut self.a, &mut self.b);
         row[lay.valid] = physical as u8 as f64;
         row[lay.design_ok] = 0.0;
         row[lay.diverged] = 0.0;
-        if !physical || !self.plant.operable() {
-            return;
+        if !physical || !plant.operable() {
+            return false;
         }
         // Embed the perturbed plant in the augmented structure (the rows of `B_aug` below
         // the plant stay zero).
         for j in 0..n {
             for i in 0..n {
-                self.cl.a[i + j * na] = self.a[i + j * n];
+                cl.a[i + j * na] = self.a[i + j * n];
             }
         }
         for j in 0..m {
             for i in 0..n {
-                self.cl.b[i + j * na] = self.b[i + j * n];
+                cl.b[i + j * na] = self.b[i + j * n];
             }
         }
         match &plan.gain {
-            GainMode::Fixed(k) => self.cl.k.copy_from_slice(k),
+            GainMode::Fixed(k) => cl.k.copy_from_slice(k),
             GainMode::Redesign {
                 eigenvalues,
                 desired,
@@ -520,8 +578,8 @@ impl<'p> Worker<'p> {
                 let problem = Problem {
                     n: na,
                     m,
-                    a: &self.cl.a,
-                    b: &self.cl.b,
+                    a: &cl.a,
+                    b: &cl.b,
                     eigenvalues,
                     desired: desired.as_deref(),
                     weights: weights.as_deref(),
@@ -535,16 +593,16 @@ impl<'p> Worker<'p> {
                     .design_gain_into(&problem, &mut self.design)
                     .is_err()
                 {
-                    return;
+                    return false;
                 }
-                self.cl.k.copy_from_slice(&self.design.k);
+                cl.k.copy_from_slice(&self.design.k);
                 let at = lay.redesign.expect("redesign columns in redesign mode");
                 row[at] = self.design.condition_number;
                 row[at + 1..at + 1 + na].copy_from_slice(&self.design.residuals);
                 if let Some(nominal) = &plan.feedforward {
-                    match Feedforward::new(&self.cl, n, ErrorKind::Sweep) {
-                        Ok(ff) => self.cl.feedforward = Some(ff.with_kind(nominal.kind)),
-                        Err(_) => return,
+                    match Feedforward::new(cl, n, ErrorKind::Sweep) {
+                        Ok(ff) => cl.feedforward = Some(ff.with_kind(nominal.kind)),
+                        Err(_) => return false,
                     }
                 }
             }
@@ -554,17 +612,17 @@ impl<'p> Worker<'p> {
         // Closed-loop spectrum: of the continuous loop, or of the sampled one mapped to s.
         match &plan.sampling {
             None => {
-                self.acl.copy_from_slice(&self.cl.a);
+                self.acl.copy_from_slice(&cl.a);
                 for j in 0..na {
                     for i in 0..na {
                         self.acl[i + j * na] -= (0..m)
-                            .map(|r| self.cl.b[i + r * na] * self.cl.k[r + j * m])
+                            .map(|r| cl.b[i + r * na] * cl.k[r + j * m])
                             .sum::<f64>();
                     }
                 }
             }
             Some(s) => {
-                let phi = transition(&self.cl.a, &self.cl.b, &self.cl.k, na, m, s);
+                let phi = transition(&cl.a, &cl.b, &cl.k, na, m, s);
                 self.acl.copy_from_slice(phi.as_slice());
             }
         }
@@ -577,7 +635,7 @@ impl<'p> Worker<'p> {
             if plan.redesigns() && plan.sampling.is_none() {
                 row[lay.design_ok] = 0.0;
             }
-            return;
+            return false;
         }
         if let Some(s) = &plan.sampling {
             self.eigs
@@ -592,24 +650,14 @@ impl<'p> Worker<'p> {
         }
 
         if !plan.scenario.simulates() {
-            return;
+            return false;
         }
         if let SweepSaturation::Actuators = plan.saturation {
-            if self.plant.actuators(&mut self.cl.saturation).is_err() {
-                return;
+            if plant.actuators(&mut cl.saturation).is_err() {
+                return false;
             }
         }
-        let sample = Sample {
-            key: plan.sample_key(index),
-            cl: &self.cl,
-            plant: &mut *self.plant,
-        };
-        let metrics = lay.metrics..lay.metrics + lay.n_metrics;
-        match self.runner.run(sample, &mut row[metrics]) {
-            Outcome::Done | Outcome::Failed => {}
-            Outcome::Diverged => row[lay.diverged] = 1.0,
-            Outcome::Infeasible => row[lay.valid] = 0.0,
-        }
+        true
     }
 }
 
@@ -653,7 +701,7 @@ mod tests {
 
     fn sample_row(plan: &Plan, index: u64) -> Vec<f64> {
         let mut row = vec![0.0; plan.layout().width];
-        Worker::new(plan).sample(plan, index, &mut row);
+        Worker::new(plan, 1).group(plan, index, &mut row);
         row
     }
 

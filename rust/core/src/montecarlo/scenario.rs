@@ -11,10 +11,11 @@ use super::family::Sampler;
 use crate::bottom::follow::{DIVERGED, METRIC_NAMES as FOLLOW_METRICS};
 use crate::bottom::{Follow, Seabed};
 use crate::error::CoreError;
+use crate::lanes::{Lanes, LANES};
 use crate::metrics::{Metrics, MetricsAccumulator, INPUT_METRIC_NAMES, OUTPUT_METRIC_NAMES};
 use crate::random::StreamKey;
 use crate::reference::{GridReference, Signal};
-use crate::simulate::{ClosedLoop, RunOptions};
+use crate::simulate::{ClosedLoop, RunOptions, RunSummary};
 
 /// What each sample runs after its closed-loop spectrum.
 pub trait Scenario: Send + Sync + fmt::Debug {
@@ -28,6 +29,11 @@ pub trait Scenario: Send + Sync + fmt::Debug {
     fn validate(&self, probe: &ClosedLoop) -> Result<(), CoreError>;
     /// Buffers for one worker thread whose loops have `n_aug` states.
     fn runner(&self, n_aug: usize) -> Box<dyn Runner + '_>;
+    /// How many consecutive samples a worker prepares before it hands them to
+    /// [`Runner::run_group`] together.
+    fn group(&self) -> usize {
+        1
+    }
 }
 
 /// One sample, built and designed, ready to run.
@@ -38,6 +44,25 @@ pub struct Sample<'a> {
     pub cl: &'a ClosedLoop,
     /// The family's builder holding the sample, which flies the loop.
     pub plant: &'a mut dyn Sampler,
+}
+
+impl Sample<'_> {
+    /// The same sample, borrowed for one run.
+    pub fn reborrow(&mut self) -> Sample<'_> {
+        Sample {
+            key: self.key,
+            cl: self.cl,
+            plant: &mut *self.plant,
+        }
+    }
+}
+
+/// A sample of a group with where its metrics go and, once run, how its run ended.
+pub struct Slot<'a> {
+    pub sample: Sample<'a>,
+    /// The sample's metric columns.
+    pub out: &'a mut [f64],
+    pub outcome: Outcome,
 }
 
 /// How a run ended.
@@ -58,6 +83,15 @@ pub enum Outcome {
 pub trait Runner {
     /// Run `sample`, writing its metrics to `out` (one value per metric name).
     fn run(&mut self, sample: Sample<'_>, out: &mut [f64]) -> Outcome;
+
+    /// Run a group of samples (each built by its own [`Sampler`]), setting each slot's
+    /// metrics and outcome. The default runs them one by one; a runner may fly them
+    /// together as long as each sample's result is the one [`Runner::run`] gives it.
+    fn run_group(&mut self, group: &mut [Slot<'_>]) {
+        for slot in group {
+            slot.outcome = self.run(slot.sample.reborrow(), slot.out);
+        }
+    }
 }
 
 /// The closed-loop spectrum only; no metric columns.
@@ -170,7 +204,16 @@ impl Scenario for Tracking {
             acc: MetricsAccumulator::default(),
             metrics: Metrics::default(),
             x0: vec![0.0; n_aug],
+            lanes: Lanes::new(),
+            accs: Vec::new(),
+            results: Vec::new(),
+            linear: Vec::new(),
         })
+    }
+
+    /// A lane kernel's worth: linear samples fly together ([`crate::lanes`]).
+    fn group(&self) -> usize {
+        LANES
     }
 }
 
@@ -179,6 +222,31 @@ struct TrackingRunner<'a> {
     acc: MetricsAccumulator,
     metrics: Metrics,
     x0: Vec<f64>,
+    /// A group's lane runs: buffers, one accumulator and result per linear sample, and
+    /// which slots those are.
+    lanes: Lanes,
+    accs: Vec<MetricsAccumulator>,
+    results: Vec<Result<RunSummary, CoreError>>,
+    linear: Vec<usize>,
+}
+
+/// The outcome of a run that left `result` and its metrics in `acc`; the metrics of a
+/// finished run are written to `out`.
+fn conclude(
+    result: &Result<RunSummary, CoreError>,
+    acc: &MetricsAccumulator,
+    metrics: &mut Metrics,
+    out: &mut [f64],
+) -> Outcome {
+    match result {
+        Ok(summary) if !summary.diverged => {
+            acc.finish(metrics);
+            metrics.flatten(out);
+            Outcome::Done
+        }
+        Ok(_) => Outcome::Diverged,
+        Err(_) => Outcome::Failed,
+    }
 }
 
 impl Runner for TrackingRunner<'_> {
@@ -187,17 +255,35 @@ impl Runner for TrackingRunner<'_> {
             x0: &self.x0,
             divergence_limit: self.scenario.divergence_limit,
         };
-        match sample
+        let result = sample
             .plant
-            .track(sample.cl, &self.scenario.refs, &opts, &mut self.acc)
-        {
-            Ok(summary) if !summary.diverged => {
-                self.acc.finish(&mut self.metrics);
-                self.metrics.flatten(out);
-                Outcome::Done
+            .track(sample.cl, &self.scenario.refs, &opts, &mut self.acc);
+        conclude(&result, &self.acc, &mut self.metrics, out)
+    }
+
+    /// The samples of linear families fly through [`Lanes`], which gives each the run
+    /// [`Sampler::track`]'s default gives it; the others one by one.
+    fn run_group(&mut self, group: &mut [Slot<'_>]) {
+        self.linear.clear();
+        for (i, slot) in group.iter_mut().enumerate() {
+            if slot.sample.plant.tracks_linear() {
+                self.linear.push(i);
+            } else {
+                slot.outcome = self.run(slot.sample.reborrow(), slot.out);
             }
-            Ok(_) => Outcome::Diverged,
-            Err(_) => Outcome::Failed,
+        }
+        let loops: Vec<&ClosedLoop> = self.linear.iter().map(|&i| group[i].sample.cl).collect();
+        self.accs.resize_with(loops.len(), MetricsAccumulator::default);
+        let opts = RunOptions {
+            x0: &self.x0,
+            divergence_limit: self.scenario.divergence_limit,
+        };
+        let accs = &mut self.accs[..loops.len()];
+        self.lanes
+            .simulate(&loops, &self.scenario.refs, &opts, accs, &mut self.results);
+        for (k, &i) in self.linear.iter().enumerate() {
+            let slot = &mut group[i];
+            slot.outcome = conclude(&self.results[k], &self.accs[k], &mut self.metrics, slot.out);
         }
     }
 }

@@ -1,0 +1,166 @@
+//! [`MetricsAccumulator::push`] lane-wise: the running maxima as compares and blends, the
+//! settling band as a lane mask, and the rare events (the first sample of the transition,
+//! 10 % and 90 % crossings, entering the band) handled lane by lane when a mask says one
+//! happened, with the scalar accumulator's own formulas. Each lane's running values go back
+//! into its [`MetricsAccumulator`] ([`LaneMetrics::hand_back`]), whose `finish` then gives
+//! the metrics exactly as for a run pushed sample by sample.
+
+use super::vector::{and, and_not, any, Mask, V};
+use super::LANES;
+use crate::metrics::{MetricsAccumulator, OutputState};
+
+/// One tracked output's running values, per lane.
+#[derive(Clone, Debug)]
+struct Output {
+    /// The output's constants and initial running values (a reset accumulator's).
+    init: OutputState,
+    max_error: V,
+    last_error: V,
+    ramp_end_error: V,
+    max_beyond: V,
+    max_wrong_way: V,
+    t10: V,
+    t90: V,
+    has_t10: Mask,
+    has_t90: Mask,
+    settle_at: V,
+    outside: Mask,
+    /// The previous sample's time (the same in every lane) and progress, once there is one.
+    tp: Option<f64>,
+    fp: V,
+}
+
+/// The metrics of a group's lanes over one run.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct LaneMetrics {
+    outputs: Vec<Output>,
+    peaks: Vec<V>,
+    h: f64,
+}
+
+impl LaneMetrics {
+    /// Start every lane where `acc`, reset for the run, starts.
+    pub(crate) fn start(&mut self, acc: &mut MetricsAccumulator, inputs: usize, h: f64) {
+        self.outputs.clear();
+        for st in acc.outputs_mut().iter() {
+            self.outputs.push(Output {
+                init: st.clone(),
+                max_error: V::splat(st.max_error),
+                last_error: V::splat(st.last_error),
+                ramp_end_error: V::splat(st.ramp_end_error),
+                max_beyond: V::splat(st.max_beyond),
+                max_wrong_way: V::splat(st.max_wrong_way),
+                t10: V::splat(0.0),
+                t90: V::splat(0.0),
+                has_t10: [false; LANES],
+                has_t90: [false; LANES],
+                settle_at: V::splat(st.settle_at),
+                outside: [st.outside; LANES],
+                tp: None,
+                fp: V::splat(0.0),
+            });
+        }
+        self.peaks.clear();
+        self.peaks.resize(inputs, V::splat(0.0));
+        self.h = h;
+    }
+
+    /// Add grid sample `k`: tracked outputs `y`, references `r` (shared), applied inputs `u`
+    /// (never saturated).
+    #[inline(always)]
+    pub(crate) fn push(&mut self, k: usize, y: &[V], r: &[f64], u: &[V]) {
+        let t = k as f64 * self.h;
+        for (o, (&yo, &ro)) in self.outputs.iter_mut().zip(y.iter().zip(r)) {
+            let err = V::splat(ro) - yo;
+            o.max_error = o.max_error.larger(err.abs());
+            o.last_error = err;
+            let st = &o.init;
+            if st.ramp_end == k {
+                o.ramp_end_error = err;
+            }
+            let shape = st.shape;
+            if st.delta == 0.0 || k < shape.transition_from {
+                continue;
+            }
+            o.max_beyond = o.max_beyond.larger(V::splat(st.sign) * (yo - V::splat(shape.last)));
+            o.max_wrong_way = o
+                .max_wrong_way
+                .larger(V::splat(-st.sign) * (yo - V::splat(shape.before)));
+            let frac = (yo - V::splat(shape.before)) * V::splat(st.inv_delta);
+            let searching = o.has_t90.map(|h| !h);
+            if any(searching) {
+                match o.tp {
+                    None => {
+                        let (at10, at90) = (frac.ge(V::splat(0.1)), frac.ge(V::splat(0.9)));
+                        for l in 0..LANES {
+                            if searching[l] && at10[l] {
+                                (o.t10.0[l], o.has_t10[l]) = (t, true);
+                            }
+                            if searching[l] && at90[l] {
+                                (o.t90.0[l], o.has_t90[l]) = (t, true);
+                            }
+                        }
+                    }
+                    Some(tp) => {
+                        let c10 = and(
+                            and_not(searching, o.has_t10),
+                            and(o.fp.lt(V::splat(0.1)), frac.ge(V::splat(0.1))),
+                        );
+                        let c90 = and(
+                            searching,
+                            and(o.fp.lt(V::splat(0.9)), frac.ge(V::splat(0.9))),
+                        );
+                        if any(c10) || any(c90) {
+                            for l in 0..LANES {
+                                let (fp, f) = (o.fp.0[l], frac.0[l]);
+                                if c10[l] {
+                                    o.t10.0[l] = OutputState::crossing(tp, fp, t, f, 0.1);
+                                    o.has_t10[l] = true;
+                                }
+                                if c90[l] {
+                                    o.t90.0[l] = OutputState::crossing(tp, fp, t, f, 0.9);
+                                    o.has_t90[l] = true;
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+            if k >= shape.settled_from {
+                let dev = (yo - V::splat(shape.last)).abs();
+                let was_outside = o.outside;
+                o.outside = dev.gt(V::splat(st.band));
+                let entered = and_not(was_outside, o.outside);
+                // A lane can only have been outside after a previous sample.
+                if let (true, Some(tp)) = (any(entered), o.tp) {
+                    for l in (0..LANES).filter(|&l| entered[l]) {
+                        o.settle_at.0[l] = st.band_entry(tp, o.fp.0[l], t, dev.0[l]);
+                    }
+                }
+            }
+            o.tp = Some(t);
+            o.fp = frac;
+        }
+        for (peak, &uj) in self.peaks.iter_mut().zip(u) {
+            *peak = peak.larger(uj.abs());
+        }
+    }
+
+    /// Write lane `lane`'s running values after `samples` pushes into `acc` (the accumulator
+    /// the run was started from).
+    pub(crate) fn hand_back(&self, lane: usize, samples: usize, acc: &mut MetricsAccumulator) {
+        for (st, o) in acc.outputs_mut().iter_mut().zip(&self.outputs) {
+            st.max_error = o.max_error.0[lane];
+            st.last_error = o.last_error.0[lane];
+            st.ramp_end_error = o.ramp_end_error.0[lane];
+            st.max_beyond = o.max_beyond.0[lane];
+            st.max_wrong_way = o.max_wrong_way.0[lane];
+            st.t10 = o.has_t10[lane].then_some(o.t10.0[lane]);
+            st.t90 = o.has_t90[lane].then_some(o.t90.0[lane]);
+            st.settle_at = o.settle_at.0[lane];
+            st.outside = o.outside[lane];
+            st.prev = o.tp.map(|tp| (tp, o.fp.0[lane]));
+        }
+        acc.set_unsaturated_run(self.peaks.iter().map(|p| p.0[lane]), samples);
+    }
+}

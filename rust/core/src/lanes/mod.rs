@@ -1,0 +1,817 @@
+//! Lane-batched tracking runs: [`LANES`] collapsed linear loops flown together on one
+//! reference grid, each bit for bit as [`simulate`] flies it alone.
+//!
+//! One sample's collapsed RK4 step ([`crate::simulate`]: `z' = P z + G0 r0 + G1 rh + G2 r1
+//! (+ G3 r' + G4 r_s)`) is a short chain of dependent 7-element products, too narrow for the
+//! vector units and too sequential to hide their latency. The samples of a sweep are
+//! independent, so here the same product of [`LANES`] samples is one lane-wise operation on
+//! structure-of-arrays data (lane `l` of every value belongs to loop `l`): `P`, `G`, `K` and
+//! the feedforward gains differ per lane, the references are the same for every lane and are
+//! broadcast. The outputs `y`, the command `u = -K z (+ F0 r + F1 r')`, the divergence check
+//! and the metrics ([`metrics`]) are lane-wise too.
+//!
+//! **Bit-identity.** Each lane does the IEEE operations of the scalar [`Stepper`] in its
+//! order: `P z` in nalgebra's `gemv` order (column by column), the reference columns as its
+//! `axpy`s, `K z` and `E z` as its `dot` (with its special forms for 2, 3 and 4 states and
+//! its eight accumulators from 8 on, [`dot`]), the feedforward as [`Feedforward::add`],
+//! separate multiplies and adds (the scalar build fuses none either). So a loop's outcome and
+//! metrics do not depend on its lane, on the other lanes, on padding or on the backend, and
+//! equal [`simulate`]'s (tested).
+//!
+//! **Backends.** The kernel is one generic body over [`vector::V`], compiled three times:
+//! with AVX-512F, with AVX2, and for the target's baseline (SSE2 on x86-64, NEON on aarch64);
+//! the best the CPU has is chosen at run time ([`Backend::detected`]), so one portable build
+//! uses the wide units where they exist. `pulp` (which faer builds on) was the alternative;
+//! its vector types are as wide as the backend (4 doubles on AVX2, 8 on AVX-512), so the lane
+//! count or the code would follow the machine, where plain arrays keep one width and one code
+//! path, and need no dependency.
+//!
+//! [`Stepper`]: crate::simulate
+//! [`Feedforward::add`]: crate::feedforward::Feedforward
+
+mod metrics;
+mod vector;
+
+use nalgebra::{DefaultAllocator, Dim};
+
+use crate::error::CoreError;
+use crate::feedforward::{FeedforwardKind, RampPart};
+use crate::metrics::MetricsAccumulator;
+use crate::reference::GridReference;
+use crate::simulate::{
+    check_run, simulate, with_kernel, ClosedLoop, Kernel, KernelAlloc, KernelJob, RunOptions,
+    RunSummary,
+};
+use metrics::LaneMetrics;
+use vector::{and, any, Mask, V};
+
+/// Loops flown together: one 512-bit vector, two AVX2 or four SSE2/NEON vectors per value.
+pub const LANES: usize = 8;
+
+/// The instruction sets the kernel is compiled for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Backend {
+    /// The target's baseline (SSE2 on x86-64, NEON on aarch64).
+    Baseline,
+    /// x86-64 with AVX2.
+    Avx2,
+    /// x86-64 with AVX-512F.
+    Avx512,
+}
+
+impl Backend {
+    /// Whether this CPU runs the backend (`is_x86_feature_detected!`, which caches).
+    pub fn runs(self) -> bool {
+        match self {
+            Backend::Baseline => true,
+            #[cfg(target_arch = "x86_64")]
+            Backend::Avx2 => is_x86_feature_detected!("avx2"),
+            #[cfg(target_arch = "x86_64")]
+            Backend::Avx512 => is_x86_feature_detected!("avx512f"),
+            #[cfg(not(target_arch = "x86_64"))]
+            _ => false,
+        }
+    }
+
+    /// The widest backend this CPU runs.
+    pub fn detected() -> Backend {
+        *Backend::available().last().unwrap_or(&Backend::Baseline)
+    }
+
+    /// Every backend this CPU runs, the baseline first.
+    pub fn available() -> Vec<Backend> {
+        [Backend::Baseline, Backend::Avx2, Backend::Avx512]
+            .into_iter()
+            .filter(|b| b.runs())
+            .collect()
+    }
+}
+
+/// The shape every loop of a group shares: dimensions, tracked outputs, feedforward law.
+#[derive(Clone, Debug, Default, PartialEq)]
+struct Shape {
+    n: usize,
+    m: usize,
+    p: usize,
+    e: Vec<f64>,
+    feedforward: Option<FeedforwardKind>,
+}
+
+impl Shape {
+    fn of(cl: &ClosedLoop) -> Shape {
+        Shape {
+            n: cl.n,
+            m: cl.m,
+            p: cl.p,
+            e: cl.e.clone(),
+            feedforward: cl.feedforward.as_ref().map(|f| f.kind),
+        }
+    }
+
+    fn matches(&self, cl: &ClosedLoop) -> bool {
+        self.n == cl.n
+            && self.m == cl.m
+            && self.p == cl.p
+            && self.e == cl.e
+            && self.feedforward == cl.feedforward.as_ref().map(|f| f.kind)
+    }
+}
+
+/// A group's loops, structure of arrays, and the run's working values.
+#[derive(Clone, Debug, Default)]
+struct Group {
+    shape: Shape,
+    /// Reference columns: `G0 G1 G2` (`3p`), then `G3` with feedforward, `G4` with the ramp
+    /// law.
+    cols: usize,
+    /// When every output is a single state, its index (the kernel's `e_select`; set with
+    /// lane 0).
+    select: Option<Vec<usize>>,
+    /// `P`, `n x n` row-major.
+    pm: Vec<V>,
+    /// `[G0 G1 G2 G3 G4]`, `n x cols` row-major.
+    g: Vec<V>,
+    /// `K`, `m x n` row-major.
+    k: Vec<V>,
+    /// `E`, `p x n` row-major (without `select`).
+    e: Vec<V>,
+    /// `F0`, `F1`, `m x p` column-major (with feedforward).
+    f0: Vec<V>,
+    f1: Vec<V>,
+    z: Vec<V>,
+    z_next: Vec<V>,
+    u: Vec<V>,
+    y: Vec<V>,
+    /// The coefficients of the reference columns in a step, the step's rate, the reference
+    /// the feedforward's `F0` acts on (all shared).
+    coef: Vec<f64>,
+    rate: Vec<f64>,
+    ff_ref: Vec<f64>,
+}
+
+/// Copy a loop's collapsed kernel into its lane of a [`Group`].
+struct Load<'a> {
+    group: &'a mut Group,
+    lane: usize,
+}
+
+impl KernelJob for Load<'_> {
+    /// `false` if the kernel has no collapsed form (never for a loop [`Lanes::accepts`]).
+    type Output = bool;
+
+    fn run<D: Dim>(self, kernel: &Kernel<D>) -> bool
+    where
+        DefaultAllocator: KernelAlloc<D>,
+    {
+        let (g, l) = (self.group, self.lane);
+        let Some((pm, gall)) = &kernel.lti else {
+            return false;
+        };
+        let n = g.shape.n;
+        if l == 0 {
+            // Every lane has the same `E` (the group's shape), so the same selection.
+            g.select.clone_from(&kernel.e_select);
+            let len = if g.select.is_none() { g.shape.p * n } else { 0 };
+            g.e.clear();
+            g.e.resize(len, V::splat(0.0));
+        }
+        for i in 0..n {
+            for j in 0..n {
+                g.pm[i * n + j].0[l] = pm[(i, j)];
+            }
+            for (c, col) in gall.iter().enumerate() {
+                g.g[i * g.cols + c].0[l] = col[i];
+            }
+        }
+        for (j, row) in kernel.k_rows.iter().enumerate() {
+            for i in 0..n {
+                g.k[j * n + i].0[l] = row[i];
+            }
+        }
+        if g.select.is_none() {
+            for (o, row) in kernel.e_rows.iter().enumerate() {
+                for i in 0..n {
+                    g.e[o * n + i].0[l] = row[i];
+                }
+            }
+        }
+        true
+    }
+}
+
+impl Group {
+    /// Size the buffers for loops of `cl`'s shape (`E`'s, once lane 0 is loaded).
+    fn reset(&mut self, cl: &ClosedLoop) {
+        let shape = Shape::of(cl);
+        let (n, m, p) = (shape.n, shape.m, shape.p);
+        self.cols = p * match shape.feedforward {
+            None => 3,
+            Some(FeedforwardKind::Full) => 4,
+            Some(FeedforwardKind::Ramp) => 5,
+        };
+        let zero = V::splat(0.0);
+        let ff = if shape.feedforward.is_some() { m * p } else { 0 };
+        for (v, len) in [
+            (&mut self.pm, n * n),
+            (&mut self.g, n * self.cols),
+            (&mut self.k, m * n),
+            (&mut self.f0, ff),
+            (&mut self.f1, ff),
+            (&mut self.z, n),
+            (&mut self.z_next, n),
+            (&mut self.u, m),
+            (&mut self.y, p),
+        ] {
+            v.clear();
+            v.resize(len, zero);
+        }
+        self.coef.resize(self.cols, 0.0);
+        self.rate.resize(p, 0.0);
+        self.ff_ref.resize(p, 0.0);
+        self.shape = shape;
+    }
+
+    /// Put `cl` (of the group's shape, accepted) in lane `lane` for steps of `h`.
+    fn load(&mut self, lane: usize, cl: &ClosedLoop, h: f64) -> bool {
+        if let Some(ff) = &cl.feedforward {
+            for (i, (a, b)) in ff.f0.iter().zip(&ff.f1).enumerate() {
+                self.f0[i].0[lane] = *a;
+                self.f1[i].0[lane] = *b;
+            }
+        }
+        with_kernel(cl, h, Load { group: self, lane })
+    }
+
+    /// Copy lane `from` into lane `to` (padding a short group).
+    fn copy_lane(&mut self, from: usize, to: usize) {
+        for v in [
+            &mut self.pm,
+            &mut self.g,
+            &mut self.k,
+            &mut self.e,
+            &mut self.f0,
+            &mut self.f1,
+        ] {
+            for x in v.iter_mut() {
+                x.0[to] = x.0[from];
+            }
+        }
+    }
+}
+
+/// `sum_i a_i b_i` of two `n`-vectors in the order nalgebra's `dot` takes for a vector of
+/// that dimension (the kernel's: fixed-size up to 16, then dynamic, which takes the general
+/// form too).
+#[inline(always)]
+fn dot(n: usize, a: &[V], b: &[V]) -> V {
+    let p = |i: usize| a[i] * b[i];
+    match n {
+        2 => p(0) + p(1),
+        3 => p(0) + p(1) + p(2),
+        4 => (p(0) + p(2)) + (p(1) + p(3)),
+        _ => {
+            let zero = V::splat(0.0);
+            let mut acc = [zero; 8];
+            let mut i = 0;
+            while n - i >= 8 {
+                for (s, a) in acc.iter_mut().enumerate() {
+                    *a = *a + p(i + s);
+                }
+                i += 8;
+            }
+            let mut res = zero;
+            for s in 0..4 {
+                res = res + (acc[s] + acc[s + 4]);
+            }
+            for k in i..n {
+                res = res + p(k);
+            }
+            res
+        }
+    }
+}
+
+/// How a group's run ended for each lane: the grid samples written (`n_steps + 1` unless it
+/// diverged) and whether it diverged.
+type Ends = [RunSummary; LANES];
+
+/// Fly the group's lanes on `refs` from `x0` with divergence limit `limit`; each lane's
+/// metrics go to `accs[lane]` (started from `accs[0]`, which the run's check reset).
+#[inline(always)]
+fn fly(
+    g: &mut Group,
+    refs: &GridReference,
+    x0: &[f64],
+    limit: f64,
+    ramp: &mut RampPart,
+    lm: &mut LaneMetrics,
+    accs: &mut [MetricsAccumulator],
+) -> Ends {
+    let (n, m, p) = (g.shape.n, g.shape.m, g.shape.p);
+    let ff = g.shape.feedforward.is_some();
+    let cols = g.cols;
+    let steps = refs.n_steps;
+    let mut ends = [RunSummary {
+        samples: steps + 1,
+        diverged: false,
+    }; LANES];
+    let mut alive: Mask = [true; LANES];
+    for (z, &v) in g.z.iter_mut().zip(x0) {
+        *z = V::splat(v);
+    }
+    for k in 0..=steps {
+        let r_k = &refs.start[k * p..(k + 1) * p];
+        if k < steps {
+            let r_end = &refs.end[k * p..(k + 1) * p];
+            for ((v, a), b) in g.rate.iter_mut().zip(r_k).zip(r_end) {
+                *v = (b - a) / refs.h;
+            }
+        }
+        // Observe: `u = -K z (+ F0 r + F1 r')`, `y = E z`.
+        if ff {
+            ramp.begin(r_k);
+            g.ff_ref.copy_from_slice(ramp.at(r_k, 0.0, &g.rate));
+        }
+        for j in 0..m {
+            g.u[j] = dot(n, &g.k[j * n..(j + 1) * n], &g.z) * -1.0;
+        }
+        if ff {
+            for c in 0..p {
+                let (rc, vc) = (g.ff_ref[c], g.rate[c]);
+                for j in 0..m {
+                    g.u[j] = g.u[j] + (g.f0[j + c * m] * rc + g.f1[j + c * m] * vc);
+                }
+            }
+        }
+        match &g.select {
+            Some(idx) => {
+                for (y, &i) in g.y.iter_mut().zip(idx) {
+                    *y = g.z[i];
+                }
+            }
+            None => {
+                for o in 0..p {
+                    g.y[o] = dot(n, &g.e[o * n..(o + 1) * n], &g.z) * 1.0;
+                }
+            }
+        }
+        lm.push(k, &g.y, r_k, &g.u);
+        if k == steps {
+            break;
+        }
+        // Step: `z' = P z + [G0 G1 G2 G3 G4] [r0; rh; r1; r'; r_s]`.
+        if ff {
+            ramp.begin(r_k);
+        }
+        g.coef[..p].copy_from_slice(r_k);
+        g.coef[p..2 * p].copy_from_slice(&refs.mid[k * p..(k + 1) * p]);
+        g.coef[2 * p..3 * p].copy_from_slice(&refs.end[k * p..(k + 1) * p]);
+        if ff {
+            g.coef[3 * p..4 * p].copy_from_slice(&g.rate);
+        }
+        if ramp.is_ramp() {
+            g.coef[4 * p..].copy_from_slice(ramp.begin(r_k));
+        }
+        let mut within: Mask = [true; LANES];
+        for i in 0..n {
+            let row = &g.pm[i * n..(i + 1) * n];
+            let mut acc = row[0] * g.z[0];
+            for j in 1..n {
+                acc = row[j] * g.z[j] + acc;
+            }
+            let gi = &g.g[i * cols..(i + 1) * cols];
+            for c in 0..cols {
+                acc = gi[c] * g.coef[c] + acc;
+            }
+            g.z_next[i] = acc;
+            within = and(within, acc.within(limit));
+        }
+        std::mem::swap(&mut g.z, &mut g.z_next);
+        ramp.end_step(refs.h, &g.rate);
+        if any(and(alive, within.map(|w| !w))) {
+            // A lane stops where the scalar run stops: its metrics are those of the
+            // samples so far.
+            let stopped = and(alive, within.map(|w| !w));
+            for l in (0..LANES).filter(|&l| stopped[l]) {
+                alive[l] = false;
+                ends[l] = RunSummary {
+                    samples: k + 1,
+                    diverged: true,
+                };
+                if let Some(acc) = accs.get_mut(l) {
+                    lm.hand_back(l, k + 1, acc);
+                }
+            }
+            if !any(alive) {
+                break;
+            }
+        }
+    }
+    for (l, acc) in accs.iter_mut().enumerate().filter(|(l, _)| alive[*l]) {
+        lm.hand_back(l, steps + 1, acc);
+    }
+    ends
+}
+
+/// [`fly`] compiled for the baseline.
+fn fly_baseline(
+    g: &mut Group,
+    refs: &GridReference,
+    x0: &[f64],
+    limit: f64,
+    ramp: &mut RampPart,
+    lm: &mut LaneMetrics,
+    accs: &mut [MetricsAccumulator],
+) -> Ends {
+    fly(g, refs, x0, limit, ramp, lm, accs)
+}
+
+/// [`fly`] compiled for AVX2.
+///
+/// # Safety
+/// The CPU must have AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn fly_avx2(
+    g: &mut Group,
+    refs: &GridReference,
+    x0: &[f64],
+    limit: f64,
+    ramp: &mut RampPart,
+    lm: &mut LaneMetrics,
+    accs: &mut [MetricsAccumulator],
+) -> Ends {
+    fly(g, refs, x0, limit, ramp, lm, accs)
+}
+
+/// [`fly`] compiled for AVX-512F.
+///
+/// # Safety
+/// The CPU must have AVX-512F.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn fly_avx512(
+    g: &mut Group,
+    refs: &GridReference,
+    x0: &[f64],
+    limit: f64,
+    ramp: &mut RampPart,
+    lm: &mut LaneMetrics,
+    accs: &mut [MetricsAccumulator],
+) -> Ends {
+    fly(g, refs, x0, limit, ramp, lm, accs)
+}
+
+/// Reusable buffers of lane-batched runs.
+#[derive(Clone, Debug, Default)]
+pub struct Lanes {
+    group: Group,
+    metrics: LaneMetrics,
+    /// Indices of the loops flown together in the current group.
+    members: Vec<usize>,
+}
+
+impl Lanes {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Whether `cl` can fly in lanes: it has states, its loop collapses
+    /// ([`ClosedLoop::collapses`]) and it has no actuator lag.
+    pub fn accepts(cl: &ClosedLoop) -> bool {
+        cl.n > 0 && cl.collapses() && cl.lag.is_none()
+    }
+
+    /// Simulate each of `loops` on `refs` from `opts` as [`simulate`] does without a
+    /// recording: loop `i`'s metrics go to `metrics[i]` and its outcome to `results[i]`.
+    /// Accepted loops ([`Lanes::accepts`]) of the first accepted one's shape fly together,
+    /// [`LANES`] at a time (a short group padded with copies of its first loop); any other
+    /// flies alone through [`simulate`]. Either way each loop's outcome and metrics are
+    /// [`simulate`]'s, bit for bit, on the [`Backend::detected`] backend.
+    pub fn simulate(
+        &mut self,
+        loops: &[&ClosedLoop],
+        refs: &GridReference,
+        opts: &RunOptions,
+        metrics: &mut [MetricsAccumulator],
+        results: &mut Vec<Result<RunSummary, CoreError>>,
+    ) {
+        self.simulate_on(Backend::detected(), loops, refs, opts, metrics, results)
+    }
+
+    /// [`Lanes::simulate`] on `backend`, one of [`Backend::available`] (any other runs the
+    /// baseline).
+    pub fn simulate_on(
+        &mut self,
+        backend: Backend,
+        loops: &[&ClosedLoop],
+        refs: &GridReference,
+        opts: &RunOptions,
+        metrics: &mut [MetricsAccumulator],
+        results: &mut Vec<Result<RunSummary, CoreError>>,
+    ) {
+        assert_eq!(loops.len(), metrics.len(), "one accumulator per loop");
+        results.clear();
+        // Checked as `simulate` checks them; a loop that fails its check has its error.
+        results.extend(loops.iter().zip(metrics.iter_mut()).map(|(cl, acc)| {
+            check_run(cl, refs, opts).map(|()| {
+                acc.reset(&refs.shapes, cl.m, refs.h);
+                RunSummary {
+                    samples: 0,
+                    diverged: false,
+                }
+            })
+        }));
+        let lead = (0..loops.len()).find(|&i| results[i].is_ok() && Self::accepts(loops[i]));
+        let together: Vec<usize> = match lead {
+            Some(i) => {
+                let shape = Shape::of(loops[i]);
+                (i..loops.len())
+                    .filter(|&j| {
+                        results[j].is_ok() && Self::accepts(loops[j]) && shape.matches(loops[j])
+                    })
+                    .collect()
+            }
+            None => Vec::new(),
+        };
+        for (i, (cl, acc)) in loops.iter().zip(metrics.iter_mut()).enumerate() {
+            if results[i].is_ok() && !together.contains(&i) {
+                results[i] = simulate(cl, refs, opts, None, acc);
+            }
+        }
+        for chunk in together.chunks(LANES) {
+            self.members.clear();
+            self.members.extend_from_slice(chunk);
+            self.fly_group(backend, loops, refs, opts, metrics, results);
+        }
+    }
+
+    /// Fly the loops `self.members` (at most [`LANES`], accepted, of one shape, checked).
+    fn fly_group(
+        &mut self,
+        backend: Backend,
+        loops: &[&ClosedLoop],
+        refs: &GridReference,
+        opts: &RunOptions,
+        metrics: &mut [MetricsAccumulator],
+        results: &mut [Result<RunSummary, CoreError>],
+    ) {
+        let members = &self.members;
+        let first = loops[members[0]];
+        self.group.reset(first);
+        let mut loaded = true;
+        for (lane, &i) in members.iter().enumerate() {
+            loaded &= self.group.load(lane, loops[i], refs.h);
+        }
+        if !loaded {
+            for &i in members {
+                results[i] = simulate(loops[i], refs, opts, None, &mut metrics[i]);
+            }
+            return;
+        }
+        for lane in members.len()..LANES {
+            self.group.copy_lane(0, lane);
+        }
+        // Every member's accumulator was reset alike; the lanes start from the first's and
+        // end in their own (gathered here, scattered back below).
+        let mut accs: Vec<MetricsAccumulator> =
+            members.iter().map(|&i| std::mem::take(&mut metrics[i])).collect();
+        self.metrics.start(&mut accs[0], first.m, refs.h);
+        let mut ramp = RampPart::of(first);
+        let (g, lm) = (&mut self.group, &mut self.metrics);
+        let (x0, limit) = (opts.x0, opts.divergence_limit);
+        let ends = match backend {
+            // SAFETY: `runs` checked that the CPU has the instructions.
+            #[cfg(target_arch = "x86_64")]
+            Backend::Avx512 if backend.runs() => unsafe {
+                fly_avx512(g, refs, x0, limit, &mut ramp, lm, &mut accs)
+            },
+            #[cfg(target_arch = "x86_64")]
+            Backend::Avx2 if backend.runs() => unsafe {
+                fly_avx2(g, refs, x0, limit, &mut ramp, lm, &mut accs)
+            },
+            _ => fly_baseline(g, refs, x0, limit, &mut ramp, lm, &mut accs),
+        };
+        for ((&i, acc), end) in members.iter().zip(accs).zip(ends) {
+            metrics[i] = acc;
+            results[i] = Ok(end);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::feedforward::Feedforward;
+    use crate::mares;
+    use crate::metrics::Metrics;
+    use crate::reference::Signal;
+    use crate::simulate::Saturation;
+
+    /// The paper's slope scenario, shortened to 25 s: pitch step at 5 s, depth ramp 5..20 s.
+    fn slope() -> GridReference {
+        let angle = 15f64.to_radians();
+        let pitch = Signal::new(vec![5.0], vec![0.0], vec![angle], 0.0).unwrap();
+        let end = -angle.sin() * 15.0;
+        let depth = Signal::new(vec![5.0, 20.0], vec![0.0, end], vec![0.0, end], 0.0).unwrap();
+        GridReference::sample(&[pitch, depth], 0.01, 2500).0
+    }
+
+    /// The paper's loop with its plant's `A` and its gain scaled by sample-dependent factors
+    /// (`i` = 0 is the paper's own), under the feedforward law `ff`.
+    fn mares_loop(i: usize, ff: Option<FeedforwardKind>) -> ClosedLoop {
+        let mut cl = mares::paper_closed_loop(Saturation::None);
+        let f = |k: usize| 1.0 + 0.03 * (((i * 7 + k * 3) % 11) as f64 - 5.0) / 5.0;
+        for j in 0..5 {
+            for r in 0..5 {
+                cl.a[r + j * cl.n] *= f(r + 5 * j);
+            }
+        }
+        for (k, v) in cl.k.iter_mut().enumerate() {
+            *v *= f(k + i);
+        }
+        cl.feedforward = ff.map(|kind| {
+            Feedforward::new(&cl, 5, crate::ErrorKind::Simulation)
+                .unwrap()
+                .with_kind(kind)
+        });
+        cl
+    }
+
+    /// A damped chain of `n` integrators with 3 inputs under a stabilising gain, tracking a
+    /// mix of its first two states (not a selection: `E z` is a product).
+    fn chain_loop(n: usize, i: usize) -> ClosedLoop {
+        let (m, p) = (3, 1);
+        let mut a = vec![0.0; n * n];
+        for r in 0..n {
+            a[r + r * n] = -1.0 - 0.1 * (r + i) as f64;
+            if r + 1 < n {
+                a[r + (r + 1) * n] = 0.5;
+            }
+        }
+        let b: Vec<f64> = (0..n * m).map(|k| ((k * 5 + i) % 7) as f64 / 7.0).collect();
+        let mut e = vec![0.0; n];
+        e[0] = 0.75;
+        if n > 1 {
+            e[1] = 0.25;
+        }
+        ClosedLoop {
+            n,
+            m,
+            p,
+            a,
+            b,
+            g: (0..n).map(|r| if r == n - 1 { 1.0 } else { 0.0 }).collect(),
+            e,
+            k: (0..m * n).map(|k| 0.1 * ((k + i) % 4) as f64).collect(),
+            saturation: Saturation::None,
+            lag: None,
+            sampling: None,
+            anti_windup: None,
+            feedforward: None,
+        }
+    }
+
+    fn step(n_steps: usize) -> GridReference {
+        let s = Signal::new(vec![0.5], vec![0.0], vec![1.0], 0.0).unwrap();
+        GridReference::sample(&[s], 0.01, n_steps).0
+    }
+
+    /// Bits of a run: its outcome and its finished metrics (NaN compared as bits too).
+    fn bits(result: &Result<RunSummary, CoreError>, acc: &MetricsAccumulator) -> Vec<u64> {
+        let summary = result.as_ref().expect("a run");
+        let mut m = Metrics::default();
+        acc.finish(&mut m);
+        let mut flat = vec![0.0; m.outputs.len() * 7 + m.inputs.len() * 2];
+        m.flatten(&mut flat);
+        let mut out = vec![summary.samples as u64, summary.diverged as u64];
+        out.extend(flat.iter().map(|v| v.to_bits()));
+        out
+    }
+
+    /// Each loop of `loops` through the lanes on `backend`, as bits.
+    fn flown_on(
+        backend: Backend,
+        loops: &[ClosedLoop],
+        refs: &GridReference,
+        limit: f64,
+    ) -> Vec<Vec<u64>> {
+        let x0 = vec![0.0; loops[0].n];
+        let opts = RunOptions {
+            x0: &x0,
+            divergence_limit: limit,
+        };
+        let refs_of: Vec<&ClosedLoop> = loops.iter().collect();
+        let mut accs = vec![MetricsAccumulator::default(); loops.len()];
+        let mut results = Vec::new();
+        Lanes::new().simulate_on(backend, &refs_of, refs, &opts, &mut accs, &mut results);
+        results.iter().zip(&accs).map(|(r, a)| bits(r, a)).collect()
+    }
+
+    /// Each loop alone through `simulate`, as bits.
+    fn alone(loops: &[ClosedLoop], refs: &GridReference, limit: f64) -> Vec<Vec<u64>> {
+        let x0 = vec![0.0; loops[0].n];
+        let opts = RunOptions {
+            x0: &x0,
+            divergence_limit: limit,
+        };
+        loops
+            .iter()
+            .map(|cl| {
+                let mut acc = MetricsAccumulator::default();
+                let r = simulate(cl, refs, &opts, None, &mut acc);
+                bits(&r, &acc)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn every_lane_is_simulate_bit_for_bit() {
+        let refs = slope();
+        // 11 loops: a full group and a padded one of 3; each feedforward law.
+        for ff in [None, Some(FeedforwardKind::Full), Some(FeedforwardKind::Ramp)] {
+            let loops: Vec<_> = (0..11).map(|i| mares_loop(i, ff)).collect();
+            let want = alone(&loops, &refs, 1e10);
+            assert_eq!(flown_on(Backend::detected(), &loops, &refs, 1e10), want);
+            // The runs are real: settled, finite metrics.
+            assert!(want.iter().all(|w| w[1] == 0), "{ff:?}: a run diverged");
+        }
+        // Products `K z`, `E z` in every form nalgebra's dot takes: 2, 3 and 4 states, the
+        // general one below 8 and with its eight accumulators from 8 on, fixed and dynamic.
+        for n in [1, 2, 3, 4, 5, 8, 11, 17] {
+            let loops: Vec<_> = (0..9).map(|i| chain_loop(n, i)).collect();
+            let want = alone(&loops, &step(600), 1e10);
+            assert_eq!(flown_on(Backend::detected(), &loops, &step(600), 1e10), want, "n = {n}");
+        }
+    }
+
+    #[test]
+    fn a_loop_does_not_depend_on_its_lane_its_group_or_padding() {
+        let refs = slope();
+        let loops: Vec<_> = (0..8).map(|i| mares_loop(i, None)).collect();
+        let full = flown_on(Backend::detected(), &loops, &refs, 1e10);
+        // Loop 5 alone (lane 0, padded with copies of itself), and first in a group of others.
+        let five = flown_on(Backend::detected(), &loops[5..6], &refs, 1e10);
+        assert_eq!(five[0], full[5]);
+        let mut moved = loops.clone();
+        moved.swap(0, 5);
+        assert_eq!(flown_on(Backend::detected(), &moved, &refs, 1e10)[0], full[5]);
+    }
+
+    #[test]
+    fn a_diverging_lane_stops_where_simulate_stops_and_spares_the_others() {
+        let refs = slope();
+        let mut loops: Vec<_> = (0..8).map(|i| mares_loop(i, None)).collect();
+        for v in loops[3].k.iter_mut() {
+            *v = -*v;
+        }
+        let limit = 50.0;
+        let want = alone(&loops, &refs, limit);
+        assert_eq!(want[3][1], 1, "the flipped gain diverges");
+        assert!(want[3][0] < 2501);
+        assert_eq!(flown_on(Backend::detected(), &loops, &refs, limit), want);
+    }
+
+    #[test]
+    fn backends_agree_bit_for_bit() {
+        let refs = slope();
+        let loops: Vec<_> = (0..8)
+            .map(|i| mares_loop(i, Some(FeedforwardKind::Ramp)))
+            .collect();
+        let base = flown_on(Backend::Baseline, &loops, &refs, 1e10);
+        let available = Backend::available();
+        assert_eq!(available[0], Backend::Baseline);
+        for backend in available {
+            assert_eq!(flown_on(backend, &loops, &refs, 1e10), base, "{backend:?}");
+        }
+    }
+
+    #[test]
+    fn loops_the_lanes_do_not_take_fly_alone_and_bad_loops_keep_their_error() {
+        let refs = slope();
+        let mut loops: Vec<_> = (0..4).map(|i| mares_loop(i, None)).collect();
+        let mut p = vec![0.0; 12];
+        mares::allocation(0.45, &mut p);
+        loops[1].saturation = Saturation::allocation(3, p, vec![-10.0; 4], vec![10.0; 4]).unwrap();
+        // Another feedforward law: a shape of its own.
+        loops[2] = mares_loop(2, Some(FeedforwardKind::Full));
+        assert!(!Lanes::accepts(&loops[1]));
+        assert_eq!(
+            flown_on(Backend::detected(), &loops, &refs, 1e10),
+            alone(&loops, &refs, 1e10)
+        );
+        loops[0].k[0] = f64::NAN;
+        let x0 = [0.0; 7];
+        let opts = RunOptions {
+            x0: &x0,
+            divergence_limit: 1e10,
+        };
+        let mut accs = vec![MetricsAccumulator::default(); 4];
+        let mut results = Vec::new();
+        let loops_of: Vec<&ClosedLoop> = loops.iter().collect();
+        Lanes::new().simulate(&loops_of, &refs, &opts, &mut accs, &mut results);
+        let e = results[0].as_ref().unwrap_err();
+        assert!(e.message.contains("K"), "{}", e.message);
+        assert!(results[1..].iter().all(|r| r.is_ok()));
+    }
+}

@@ -1,0 +1,133 @@
+//! One value per lane: `[f64; LANES]` with lane-wise arithmetic, compares and blends.
+//!
+//! Every operation is written as a plain loop over the lanes so that LLVM turns it into vector
+//! instructions of whatever width the function it is inlined into was compiled for (see the
+//! backends in [`super`]); each lane does exactly the IEEE operation the scalar code does.
+//! There is deliberately no fused multiply-add: the scalar kernels have none either, and a
+//! fused product would round differently.
+
+use std::ops::{Add, Mul, Sub};
+
+use super::LANES;
+
+/// A value per lane, aligned for 512-bit loads.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[repr(C, align(64))]
+pub(crate) struct V(pub(crate) [f64; LANES]);
+
+/// A flag per lane.
+pub(crate) type Mask = [bool; LANES];
+
+impl V {
+    #[inline(always)]
+    pub(crate) fn splat(v: f64) -> V {
+        V([v; LANES])
+    }
+
+    #[inline(always)]
+    pub(crate) fn abs(self) -> V {
+        let mut r = self;
+        for v in &mut r.0 {
+            *v = v.abs();
+        }
+        r
+    }
+
+    /// The lane-wise running maximum of [`crate::metrics`]: `b` where `b > self`, else
+    /// `self` (so a NaN `b` keeps `self`).
+    #[inline(always)]
+    pub(crate) fn larger(self, b: V) -> V {
+        let mut r = self;
+        for l in 0..LANES {
+            if b.0[l] > r.0[l] {
+                r.0[l] = b.0[l];
+            }
+        }
+        r
+    }
+
+    #[inline(always)]
+    pub(crate) fn gt(self, b: V) -> Mask {
+        std::array::from_fn(|l| self.0[l] > b.0[l])
+    }
+
+    #[inline(always)]
+    pub(crate) fn ge(self, b: V) -> Mask {
+        std::array::from_fn(|l| self.0[l] >= b.0[l])
+    }
+
+    #[inline(always)]
+    pub(crate) fn lt(self, b: V) -> Mask {
+        std::array::from_fn(|l| self.0[l] < b.0[l])
+    }
+
+    /// Lanes whose `|self| <= limit` (false for NaN).
+    #[inline(always)]
+    pub(crate) fn within(self, limit: f64) -> Mask {
+        std::array::from_fn(|l| self.0[l].abs() <= limit)
+    }
+}
+
+impl Add for V {
+    type Output = V;
+    #[inline(always)]
+    fn add(self, b: V) -> V {
+        let mut r = self;
+        for l in 0..LANES {
+            r.0[l] += b.0[l];
+        }
+        r
+    }
+}
+
+impl Sub for V {
+    type Output = V;
+    #[inline(always)]
+    fn sub(self, b: V) -> V {
+        let mut r = self;
+        for l in 0..LANES {
+            r.0[l] -= b.0[l];
+        }
+        r
+    }
+}
+
+impl Mul for V {
+    type Output = V;
+    #[inline(always)]
+    fn mul(self, b: V) -> V {
+        let mut r = self;
+        for l in 0..LANES {
+            r.0[l] *= b.0[l];
+        }
+        r
+    }
+}
+
+/// A lane-wise product with a value shared by every lane (a reference, a constant).
+impl Mul<f64> for V {
+    type Output = V;
+    #[inline(always)]
+    fn mul(self, b: f64) -> V {
+        let mut r = self;
+        for v in &mut r.0 {
+            *v *= b;
+        }
+        r
+    }
+}
+
+#[inline(always)]
+pub(crate) fn and(a: Mask, b: Mask) -> Mask {
+    std::array::from_fn(|l| a[l] && b[l])
+}
+
+#[inline(always)]
+pub(crate) fn and_not(a: Mask, b: Mask) -> Mask {
+    std::array::from_fn(|l| a[l] && !b[l])
+}
+
+#[inline(always)]
+pub(crate) fn any(a: Mask) -> bool {
+    a.iter().fold(false, |acc, &v| acc | v)
+}
