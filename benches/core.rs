@@ -6,6 +6,7 @@ use criterion::{criterion_group, criterion_main, Criterion};
 use std::hint::black_box;
 
 use mares_ea_core::bottom::{follow, Follow, Profile};
+use mares_ea_core::lanes::{Lanes, LANES};
 use mares_ea_core::metrics::MetricsAccumulator;
 use mares_ea_core::montecarlo::{
     Distribution, Family, GainMode, MaresFamily, Plan, SweepSaturation, Tracking, VehicleFamily,
@@ -131,6 +132,28 @@ fn bench_simulate(c: &mut Criterion) {
     };
     group.bench_function("nonlinear_mares", |bench| {
         bench.iter(|| simulate_truth(black_box(&cl), &truth, &refs, &opts, None, &mut acc).unwrap())
+    });
+    // The time-stepping kernel of a sweep: 8 loops (the paper's with its gain scaled by
+    // 1.00..1.07) one after another, and together in the lanes (`lanes::Backend::detected`).
+    let loops: Vec<ClosedLoop> = (0..LANES)
+        .map(|i| {
+            let mut cl = mares::paper_closed_loop(Saturation::None);
+            cl.k.iter_mut().for_each(|v| *v *= 1.0 + 0.01 * i as f64);
+            cl
+        })
+        .collect();
+    let loops: Vec<&ClosedLoop> = loops.iter().collect();
+    let mut accs = vec![MetricsAccumulator::default(); LANES];
+    group.bench_function("linear_8_loops/alone", |bench| {
+        bench.iter(|| {
+            for (cl, acc) in loops.iter().zip(&mut accs) {
+                simulate(black_box(cl), &refs, &opts, None, acc).unwrap();
+            }
+        })
+    });
+    let (mut lanes, mut results) = (Lanes::new(), Vec::new());
+    group.bench_function("linear_8_loops/lanes", |bench| {
+        bench.iter(|| lanes.simulate(black_box(&loops), &refs, &opts, &mut accs, &mut results))
     });
     group.finish();
 }

@@ -5,7 +5,7 @@
 //! into its [`MetricsAccumulator`] ([`LaneMetrics::hand_back`]), whose `finish` then gives
 //! the metrics exactly as for a run pushed sample by sample.
 
-use super::vector::{and, and_not, any, Mask, V};
+use super::vector::{Mask, V};
 use super::LANES;
 use crate::metrics::{MetricsAccumulator, OutputState};
 
@@ -52,10 +52,10 @@ impl LaneMetrics {
                 max_wrong_way: V::splat(st.max_wrong_way),
                 t10: V::splat(0.0),
                 t90: V::splat(0.0),
-                has_t10: [false; LANES],
-                has_t90: [false; LANES],
+                has_t10: Mask::splat(false),
+                has_t90: Mask::splat(false),
                 settle_at: V::splat(st.settle_at),
-                outside: [st.outside; LANES],
+                outside: Mask::splat(st.outside),
                 tp: None,
                 fp: V::splat(0.0),
             });
@@ -87,39 +87,40 @@ impl LaneMetrics {
                 .max_wrong_way
                 .larger(V::splat(-st.sign) * (yo - V::splat(shape.before)));
             let frac = (yo - V::splat(shape.before)) * V::splat(st.inv_delta);
-            let searching = o.has_t90.map(|h| !h);
-            if any(searching) {
+            let searching = o.has_t90.not();
+            if searching.any() {
                 match o.tp {
                     None => {
                         let (at10, at90) = (frac.ge(V::splat(0.1)), frac.ge(V::splat(0.9)));
                         for l in 0..LANES {
-                            if searching[l] && at10[l] {
-                                (o.t10.0[l], o.has_t10[l]) = (t, true);
+                            if searching.get(l) && at10.get(l) {
+                                o.t10.0[l] = t;
+                                o.has_t10.set(l, true);
                             }
-                            if searching[l] && at90[l] {
-                                (o.t90.0[l], o.has_t90[l]) = (t, true);
+                            if searching.get(l) && at90.get(l) {
+                                o.t90.0[l] = t;
+                                o.has_t90.set(l, true);
                             }
                         }
                     }
                     Some(tp) => {
-                        let c10 = and(
-                            and_not(searching, o.has_t10),
-                            and(o.fp.lt(V::splat(0.1)), frac.ge(V::splat(0.1))),
-                        );
-                        let c90 = and(
-                            searching,
-                            and(o.fp.lt(V::splat(0.9)), frac.ge(V::splat(0.9))),
-                        );
-                        if any(c10) || any(c90) {
+                        let c10 = searching
+                            .and_not(o.has_t10)
+                            .and(o.fp.lt(V::splat(0.1)))
+                            .and(frac.ge(V::splat(0.1)));
+                        let c90 = searching
+                            .and(o.fp.lt(V::splat(0.9)))
+                            .and(frac.ge(V::splat(0.9)));
+                        if c10.any() || c90.any() {
                             for l in 0..LANES {
                                 let (fp, f) = (o.fp.0[l], frac.0[l]);
-                                if c10[l] {
+                                if c10.get(l) {
                                     o.t10.0[l] = OutputState::crossing(tp, fp, t, f, 0.1);
-                                    o.has_t10[l] = true;
+                                    o.has_t10.set(l, true);
                                 }
-                                if c90[l] {
+                                if c90.get(l) {
                                     o.t90.0[l] = OutputState::crossing(tp, fp, t, f, 0.9);
-                                    o.has_t90[l] = true;
+                                    o.has_t90.set(l, true);
                                 }
                             }
                         }
@@ -130,10 +131,10 @@ impl LaneMetrics {
                 let dev = (yo - V::splat(shape.last)).abs();
                 let was_outside = o.outside;
                 o.outside = dev.gt(V::splat(st.band));
-                let entered = and_not(was_outside, o.outside);
+                let entered = was_outside.and_not(o.outside);
                 // A lane can only have been outside after a previous sample.
-                if let (true, Some(tp)) = (any(entered), o.tp) {
-                    for l in (0..LANES).filter(|&l| entered[l]) {
+                if let (true, Some(tp)) = (entered.any(), o.tp) {
+                    for l in (0..LANES).filter(|&l| entered.get(l)) {
                         o.settle_at.0[l] = st.band_entry(tp, o.fp.0[l], t, dev.0[l]);
                     }
                 }
@@ -155,10 +156,10 @@ impl LaneMetrics {
             st.ramp_end_error = o.ramp_end_error.0[lane];
             st.max_beyond = o.max_beyond.0[lane];
             st.max_wrong_way = o.max_wrong_way.0[lane];
-            st.t10 = o.has_t10[lane].then_some(o.t10.0[lane]);
-            st.t90 = o.has_t90[lane].then_some(o.t90.0[lane]);
+            st.t10 = o.has_t10.get(lane).then_some(o.t10.0[lane]);
+            st.t90 = o.has_t90.get(lane).then_some(o.t90.0[lane]);
             st.settle_at = o.settle_at.0[lane];
-            st.outside = o.outside[lane];
+            st.outside = o.outside.get(lane);
             st.prev = o.tp.map(|tp| (tp, o.fp.0[lane]));
         }
         acc.set_unsaturated_run(self.peaks.iter().map(|p| p.0[lane]), samples);

@@ -43,7 +43,7 @@ use crate::simulate::{
     RunSummary,
 };
 use metrics::LaneMetrics;
-use vector::{and, any, Mask, V};
+use vector::{Mask, V};
 
 /// Loops flown together: one 512-bit vector, two AVX2 or four SSE2/NEON vectors per value.
 pub const LANES: usize = 8;
@@ -315,7 +315,7 @@ fn fly(
         samples: steps + 1,
         diverged: false,
     }; LANES];
-    let mut alive: Mask = [true; LANES];
+    let mut alive = Mask::splat(true);
     for (z, &v) in g.z.iter_mut().zip(x0) {
         *z = V::splat(v);
     }
@@ -363,16 +363,20 @@ fn fly(
         if ff {
             ramp.begin(r_k);
         }
-        g.coef[..p].copy_from_slice(r_k);
-        g.coef[p..2 * p].copy_from_slice(&refs.mid[k * p..(k + 1) * p]);
-        g.coef[2 * p..3 * p].copy_from_slice(&refs.end[k * p..(k + 1) * p]);
-        if ff {
-            g.coef[3 * p..4 * p].copy_from_slice(&g.rate);
+        // Element by element: a `copy_from_slice` of a few values is a call to `memcpy`.
+        let (mid, end) = (&refs.mid[k * p..], &refs.end[k * p..]);
+        for c in 0..p {
+            (g.coef[c], g.coef[p + c], g.coef[2 * p + c]) = (r_k[c], mid[c], end[c]);
+            if ff {
+                g.coef[3 * p + c] = g.rate[c];
+            }
         }
         if ramp.is_ramp() {
-            g.coef[4 * p..].copy_from_slice(ramp.begin(r_k));
+            for (c, &v) in ramp.begin(r_k).iter().enumerate() {
+                g.coef[4 * p + c] = v;
+            }
         }
-        let mut within: Mask = [true; LANES];
+        let mut within = Mask::splat(true);
         for i in 0..n {
             let row = &g.pm[i * n..(i + 1) * n];
             let mut acc = row[0] * g.z[0];
@@ -384,16 +388,16 @@ fn fly(
                 acc = gi[c] * g.coef[c] + acc;
             }
             g.z_next[i] = acc;
-            within = and(within, acc.within(limit));
+            within = within.and(acc.within(limit));
         }
         std::mem::swap(&mut g.z, &mut g.z_next);
         ramp.end_step(refs.h, &g.rate);
-        if any(and(alive, within.map(|w| !w))) {
+        let stopped = alive.and_not(within);
+        if stopped.any() {
             // A lane stops where the scalar run stops: its metrics are those of the
             // samples so far.
-            let stopped = and(alive, within.map(|w| !w));
-            for l in (0..LANES).filter(|&l| stopped[l]) {
-                alive[l] = false;
+            for l in (0..LANES).filter(|&l| stopped.get(l)) {
+                alive.set(l, false);
                 ends[l] = RunSummary {
                     samples: k + 1,
                     diverged: true,
@@ -402,12 +406,12 @@ fn fly(
                     lm.hand_back(l, k + 1, acc);
                 }
             }
-            if !any(alive) {
+            if !alive.any() {
                 break;
             }
         }
     }
-    for (l, acc) in accs.iter_mut().enumerate().filter(|(l, _)| alive[*l]) {
+    for (l, acc) in accs.iter_mut().enumerate().filter(|(l, _)| alive.get(*l)) {
         lm.hand_back(l, steps + 1, acc);
     }
     ends

@@ -15,8 +15,66 @@ use super::LANES;
 #[repr(C, align(64))]
 pub(crate) struct V(pub(crate) [f64; LANES]);
 
-/// A flag per lane.
-pub(crate) type Mask = [bool; LANES];
+/// A flag per lane, all ones or all zeros in 64 bits: what a vector compare gives, so that
+/// masks stay in vector registers (a `[bool; LANES]` would be packed to bytes and back).
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[repr(C, align(64))]
+pub(crate) struct Mask([u64; LANES]);
+
+impl Mask {
+    #[inline(always)]
+    pub(crate) fn splat(v: bool) -> Mask {
+        Mask([if v { !0 } else { 0 }; LANES])
+    }
+
+    #[inline(always)]
+    fn from_fn(f: impl Fn(usize) -> bool) -> Mask {
+        Mask(std::array::from_fn(|l| if f(l) { !0 } else { 0 }))
+    }
+
+    #[inline(always)]
+    pub(crate) fn get(self, lane: usize) -> bool {
+        self.0[lane] != 0
+    }
+
+    #[inline(always)]
+    pub(crate) fn set(&mut self, lane: usize, v: bool) {
+        self.0[lane] = if v { !0 } else { 0 };
+    }
+
+    #[inline(always)]
+    pub(crate) fn and(self, b: Mask) -> Mask {
+        let mut r = self;
+        for l in 0..LANES {
+            r.0[l] &= b.0[l];
+        }
+        r
+    }
+
+    /// `self` and not `b`.
+    #[inline(always)]
+    pub(crate) fn and_not(self, b: Mask) -> Mask {
+        let mut r = self;
+        for l in 0..LANES {
+            r.0[l] &= !b.0[l];
+        }
+        r
+    }
+
+    #[inline(always)]
+    pub(crate) fn not(self) -> Mask {
+        let mut r = self;
+        for v in &mut r.0 {
+            *v = !*v;
+        }
+        r
+    }
+
+    #[inline(always)]
+    pub(crate) fn any(self) -> bool {
+        self.0.iter().fold(0, |acc, &v| acc | v) != 0
+    }
+}
 
 impl V {
     #[inline(always)]
@@ -48,23 +106,23 @@ impl V {
 
     #[inline(always)]
     pub(crate) fn gt(self, b: V) -> Mask {
-        std::array::from_fn(|l| self.0[l] > b.0[l])
+        Mask::from_fn(|l| self.0[l] > b.0[l])
     }
 
     #[inline(always)]
     pub(crate) fn ge(self, b: V) -> Mask {
-        std::array::from_fn(|l| self.0[l] >= b.0[l])
+        Mask::from_fn(|l| self.0[l] >= b.0[l])
     }
 
     #[inline(always)]
     pub(crate) fn lt(self, b: V) -> Mask {
-        std::array::from_fn(|l| self.0[l] < b.0[l])
+        Mask::from_fn(|l| self.0[l] < b.0[l])
     }
 
     /// Lanes whose `|self| <= limit` (false for NaN).
     #[inline(always)]
     pub(crate) fn within(self, limit: f64) -> Mask {
-        std::array::from_fn(|l| self.0[l].abs() <= limit)
+        Mask::from_fn(|l| self.0[l].abs() <= limit)
     }
 }
 
@@ -115,19 +173,4 @@ impl Mul<f64> for V {
         }
         r
     }
-}
-
-#[inline(always)]
-pub(crate) fn and(a: Mask, b: Mask) -> Mask {
-    std::array::from_fn(|l| a[l] && b[l])
-}
-
-#[inline(always)]
-pub(crate) fn and_not(a: Mask, b: Mask) -> Mask {
-    std::array::from_fn(|l| a[l] && !b[l])
-}
-
-#[inline(always)]
-pub(crate) fn any(a: Mask) -> bool {
-    a.iter().fold(false, |acc, &v| acc | v)
 }
