@@ -82,7 +82,9 @@ impl LaneMetrics {
             if st.delta == 0.0 || k < shape.transition_from {
                 continue;
             }
-            o.max_beyond = o.max_beyond.larger(V::splat(st.sign) * (yo - V::splat(shape.last)));
+            o.max_beyond = o
+                .max_beyond
+                .larger(V::splat(st.sign) * (yo - V::splat(shape.last)));
             o.max_wrong_way = o
                 .max_wrong_way
                 .larger(V::splat(-st.sign) * (yo - V::splat(shape.before)));

@@ -210,7 +210,11 @@ impl Group {
             Some(FeedforwardKind::Ramp) => 5,
         };
         let zero = V::splat(0.0);
-        let ff = if shape.feedforward.is_some() { m * p } else { 0 };
+        let ff = if shape.feedforward.is_some() {
+            m * p
+        } else {
+            0
+        };
         for (v, len) in [
             (&mut self.pm, n * n),
             (&mut self.g, n * self.cols),
@@ -578,8 +582,10 @@ impl Lanes {
         }
         // Every member's accumulator was reset alike; the lanes start from the first's and
         // end in their own (gathered here, scattered back below).
-        let mut accs: Vec<MetricsAccumulator> =
-            members.iter().map(|&i| std::mem::take(&mut metrics[i])).collect();
+        let mut accs: Vec<MetricsAccumulator> = members
+            .iter()
+            .map(|&i| std::mem::take(&mut metrics[i]))
+            .collect();
         self.metrics.start(&mut accs[0], first.m, refs.h);
         let mut ramp = RampPart::of(first);
         let (g, lm) = (&mut self.group, &mut self.metrics);
@@ -733,7 +739,11 @@ mod tests {
     fn every_lane_is_simulate_bit_for_bit() {
         let refs = slope();
         // 11 loops: a full group and a padded one of 3; each feedforward law.
-        for ff in [None, Some(FeedforwardKind::Full), Some(FeedforwardKind::Ramp)] {
+        for ff in [
+            None,
+            Some(FeedforwardKind::Full),
+            Some(FeedforwardKind::Ramp),
+        ] {
             let loops: Vec<_> = (0..11).map(|i| mares_loop(i, ff)).collect();
             let want = alone(&loops, &refs, 1e10);
             assert_eq!(flown_on(Backend::detected(), &loops, &refs, 1e10), want);
@@ -745,7 +755,11 @@ mod tests {
         for n in [1, 2, 3, 4, 5, 8, 11, 17] {
             let loops: Vec<_> = (0..9).map(|i| chain_loop(n, i)).collect();
             let want = alone(&loops, &step(600), 1e10);
-            assert_eq!(flown_on(Backend::detected(), &loops, &step(600), 1e10), want, "n = {n}");
+            assert_eq!(
+                flown_on(Backend::detected(), &loops, &step(600), 1e10),
+                want,
+                "n = {n}"
+            );
         }
     }
 
@@ -759,7 +773,10 @@ mod tests {
         assert_eq!(five[0], full[5]);
         let mut moved = loops.clone();
         moved.swap(0, 5);
-        assert_eq!(flown_on(Backend::detected(), &moved, &refs, 1e10)[0], full[5]);
+        assert_eq!(
+            flown_on(Backend::detected(), &moved, &refs, 1e10)[0],
+            full[5]
+        );
     }
 
     #[test]

@@ -880,6 +880,58 @@ mod tests {
     }
 
     #[test]
+    fn tracking_rows_do_not_depend_on_groups_chunks_or_threads_and_are_simulate_s() {
+        let (k1, k2) = (3.0, -2.0);
+        let plan = scalar_plan(GainMode::Fixed(vec![k1, k2]), step_tracking());
+        let lay = plan.layout();
+        let rows = 21;
+        let sweep = |start: u64, count: usize, threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            let mut out = vec![0.0; count * lay.width];
+            plan.run(start, &mut out, &pool);
+            out
+        };
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        let whole = sweep(0, rows, 1);
+        assert_eq!(bits(&sweep(0, rows, 2)), bits(&whole));
+        // Other group boundaries: from sample 3 (groups 3..11, 11..19, ..), one at a time.
+        assert_eq!(bits(&sweep(3, rows - 3, 2)), bits(&whole[3 * lay.width..]));
+        for i in [0, 5, 20] {
+            let alone = sweep(i as u64, 1, 1);
+            assert_eq!(
+                bits(&alone),
+                bits(&whole[i * lay.width..(i + 1) * lay.width])
+            );
+        }
+        // Each row's metrics are those of `simulate` on the sample's loop.
+        let step = crate::reference::Signal::new(vec![0.5], vec![0.0], vec![1.0], 0.0).unwrap();
+        let (refs, _) = crate::reference::GridReference::sample(&[step], 0.01, 500);
+        for (i, row) in whole.chunks(lay.width).enumerate() {
+            let cl = ClosedLoop {
+                a: vec![-row[0], -1.0, 0.0, 0.0],
+                b: vec![1.0, 0.0],
+                k: vec![k1, k2],
+                ..plan.closed_loop()
+            };
+            let mut acc = crate::metrics::MetricsAccumulator::default();
+            let opts = crate::simulate::RunOptions {
+                x0: &[0.0; 2],
+                divergence_limit: 1e10,
+            };
+            crate::simulate::simulate(&cl, &refs, &opts, None, &mut acc).unwrap();
+            let mut m = crate::metrics::Metrics::default();
+            acc.finish(&mut m);
+            let mut want = vec![0.0; lay.n_metrics];
+            m.flatten(&mut want);
+            let got = &row[lay.metrics..lay.metrics + lay.n_metrics];
+            assert_eq!(bits(got), bits(&want), "sample {i}");
+        }
+    }
+
+    #[test]
     fn columns_name_every_column_where_the_layout_puts_it() {
         let redesign = GainMode::Redesign {
             eigenvalues: vec![Complex::new(-1.0, 0.0), Complex::new(-2.0, 0.0)],

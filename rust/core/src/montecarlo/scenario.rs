@@ -273,7 +273,8 @@ impl Runner for TrackingRunner<'_> {
             }
         }
         let loops: Vec<&ClosedLoop> = self.linear.iter().map(|&i| group[i].sample.cl).collect();
-        self.accs.resize_with(loops.len(), MetricsAccumulator::default);
+        self.accs
+            .resize_with(loops.len(), MetricsAccumulator::default);
         let opts = RunOptions {
             x0: &self.x0,
             divergence_limit: self.scenario.divergence_limit,
