@@ -299,10 +299,39 @@ fn dot(n: usize, a: &[V], b: &[V]) -> V {
 /// diverged) and whether it diverged.
 type Ends = [RunSummary; LANES];
 
-/// Fly the group's lanes on `refs` from `x0` with divergence limit `limit`; each lane's
-/// metrics go to `accs[lane]` (started from `accs[0]`, which the run's check reset).
+/// A state dimension: known at compile time, so that the products over the states unroll,
+/// or not.
+trait Size: Copy {
+    fn get(self) -> usize;
+}
+
+#[derive(Clone, Copy)]
+struct Fixed<const N: usize>;
+
+impl<const N: usize> Size for Fixed<N> {
+    #[inline(always)]
+    fn get(self) -> usize {
+        N
+    }
+}
+
+#[derive(Clone, Copy)]
+struct Dynamic(usize);
+
+impl Size for Dynamic {
+    #[inline(always)]
+    fn get(self) -> usize {
+        self.0
+    }
+}
+
+/// Fly the group's lanes (of `size` states) on `refs` from `x0` with divergence limit
+/// `limit`; each lane's metrics go to `accs[lane]` (started from `accs[0]`, which the run's
+/// check reset).
 #[inline(always)]
-fn fly(
+#[allow(clippy::too_many_arguments)]
+fn fly<S: Size>(
+    size: S,
     g: &mut Group,
     refs: &GridReference,
     x0: &[f64],
@@ -311,7 +340,7 @@ fn fly(
     lm: &mut LaneMetrics,
     accs: &mut [MetricsAccumulator],
 ) -> Ends {
-    let (n, m, p) = (g.shape.n, g.shape.m, g.shape.p);
+    let (n, m, p) = (size.get(), g.shape.m, g.shape.p);
     let ff = g.shape.feedforward.is_some();
     let cols = g.cols;
     let steps = refs.n_steps;
@@ -422,7 +451,9 @@ fn fly(
 }
 
 /// [`fly`] compiled for the baseline.
-fn fly_baseline(
+#[allow(clippy::too_many_arguments)]
+fn fly_baseline<S: Size>(
+    size: S,
     g: &mut Group,
     refs: &GridReference,
     x0: &[f64],
@@ -431,7 +462,7 @@ fn fly_baseline(
     lm: &mut LaneMetrics,
     accs: &mut [MetricsAccumulator],
 ) -> Ends {
-    fly(g, refs, x0, limit, ramp, lm, accs)
+    fly(size, g, refs, x0, limit, ramp, lm, accs)
 }
 
 /// [`fly`] compiled for AVX2.
@@ -440,7 +471,9 @@ fn fly_baseline(
 /// The CPU must have AVX2.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn fly_avx2(
+#[allow(clippy::too_many_arguments)]
+unsafe fn fly_avx2<S: Size>(
+    size: S,
     g: &mut Group,
     refs: &GridReference,
     x0: &[f64],
@@ -449,7 +482,7 @@ unsafe fn fly_avx2(
     lm: &mut LaneMetrics,
     accs: &mut [MetricsAccumulator],
 ) -> Ends {
-    fly(g, refs, x0, limit, ramp, lm, accs)
+    fly(size, g, refs, x0, limit, ramp, lm, accs)
 }
 
 /// [`fly`] compiled for AVX-512F.
@@ -458,7 +491,9 @@ unsafe fn fly_avx2(
 /// The CPU must have AVX-512F.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
-unsafe fn fly_avx512(
+#[allow(clippy::too_many_arguments)]
+unsafe fn fly_avx512<S: Size>(
+    size: S,
     g: &mut Group,
     refs: &GridReference,
     x0: &[f64],
@@ -467,7 +502,7 @@ unsafe fn fly_avx512(
     lm: &mut LaneMetrics,
     accs: &mut [MetricsAccumulator],
 ) -> Ends {
-    fly(g, refs, x0, limit, ramp, lm, accs)
+    fly(size, g, refs, x0, limit, ramp, lm, accs)
 }
 
 /// Reusable buffers of lane-batched runs.
@@ -590,17 +625,30 @@ impl Lanes {
         let mut ramp = RampPart::of(first);
         let (g, lm) = (&mut self.group, &mut self.metrics);
         let (x0, limit) = (opts.x0, opts.divergence_limit);
-        let ends = match backend {
-            // SAFETY: `runs` checked that the CPU has the instructions.
-            #[cfg(target_arch = "x86_64")]
-            Backend::Avx512 if backend.runs() => unsafe {
-                fly_avx512(g, refs, x0, limit, &mut ramp, lm, &mut accs)
-            },
-            #[cfg(target_arch = "x86_64")]
-            Backend::Avx2 if backend.runs() => unsafe {
-                fly_avx2(g, refs, x0, limit, &mut ramp, lm, &mut accs)
-            },
-            _ => fly_baseline(g, refs, x0, limit, &mut ramp, lm, &mut accs),
+        macro_rules! on_backend {
+            ($size:expr) => {
+                match backend {
+                    // SAFETY: `runs` checked that the CPU has the instructions.
+                    #[cfg(target_arch = "x86_64")]
+                    Backend::Avx512 if backend.runs() => unsafe {
+                        fly_avx512($size, g, refs, x0, limit, &mut ramp, lm, &mut accs)
+                    },
+                    #[cfg(target_arch = "x86_64")]
+                    Backend::Avx2 if backend.runs() => unsafe {
+                        fly_avx2($size, g, refs, x0, limit, &mut ramp, lm, &mut accs)
+                    },
+                    _ => fly_baseline($size, g, refs, x0, limit, &mut ramp, lm, &mut accs),
+                }
+            };
+        }
+        // The sizes of the usual augmented loops get unrolled kernels (MARES: 7 states);
+        // the results are the same either way.
+        let ends = match g.shape.n {
+            5 => on_backend!(Fixed::<5>),
+            6 => on_backend!(Fixed::<6>),
+            7 => on_backend!(Fixed::<7>),
+            8 => on_backend!(Fixed::<8>),
+            n => on_backend!(Dynamic(n)),
         };
         for ((&i, acc), end) in members.iter().zip(accs).zip(ends) {
             metrics[i] = acc;
