@@ -312,7 +312,8 @@ class BottomEstimator:
     Each echo is modelled as the nearest point of the locally planar bottom inside the beam
     cone (exact for a plane at any pitch and tilt), so without range noise a constant slope is
     estimated exactly. With noise and one beam the slope is biased towards deeper ahead along
-    the travel (a 15 degree descent reads about 3 degrees steeper with the defaults); a
+    the travel (a 15 degree descent reads about 4.5 degrees steeper in closed loop with the
+    defaults, 3 degrees for the estimator alone on a parallel track); a
     second, tilted beam or a smaller ``slope_walk`` removes most of it (see
     docs/bottom-following.md, "The slope bias of one beam").
 

@@ -245,11 +245,14 @@ impl Designer {
     /// The achieved eigenvalues need no eigensolve where they are known to rounding: with
     /// `u_j` the unit columns of `V` and `y_j` the rows of `V^-1` (its right and left
     /// eigenvectors, up to the residuals `r_j = (A - B K) u_j - lambda_j u_j`),
-    /// `lambda_j + y_j^T r_j` (for a pair, the eigenvalues of its 2 x 2 block) is within
-    /// `(kappa_j |r_j|)^2 / gap_j` of an exact eigenvalue of the computed `A - B K`, `gap_j`
-    /// the distance to the other requested values; where that bound exceeds
-    /// `eps |A - B K|_F` (an ill-conditioned or repeated eigenvalue) the closed loop is
-    /// solved for its eigenvalues instead, matched to the requested ones.
+    /// `lambda_j + y_j^T r_j` (for a pair, the eigenvalues of its 2 x 2 block) is the
+    /// first-order perturbation of `lambda_j`, whose second-order term is of the order of
+    /// `(kappa_j |r_j|)^2 / gap_j`, `gap_j` the distance to the other requested values. It is
+    /// used only where every residual is at rounding level (`|r_j| <= 64 n eps (|A - B K|_F +
+    /// |lambda_j|)`) and that term is below `eps |A - B K|_F` (the gap capped at
+    /// `|A - B K|_F`): an acceptance test, not a rigorous bound. Otherwise (a failed
+    /// placement, an ill-conditioned or repeated eigenvalue) the closed loop is solved for its
+    /// eigenvalues, matched to the requested ones.
     pub fn design_into(&mut self, p: &Problem, out: &mut Design) -> Result<(), CoreError> {
         self.gain_only = false;
         self.design_impl(p, out)
@@ -1071,8 +1074,11 @@ impl Designer {
     }
 
     /// A free column: the unit vector of its achievable subspace farthest from the span of the
-    /// columns already chosen (a well-defined choice that keeps `V` well conditioned and gives
-    /// repeated eigenvalues independent vectors).
+    /// columns already chosen (it gives repeated eigenvalues independent vectors). Where the
+    /// farthest direction is not unique (the first free column: every direction of the
+    /// subspace is equally far from an empty span) rounding picks among equals, so
+    /// `Free::MinNorm` with free columns can change with a perturbation of the problem at
+    /// rounding level; `Free::Robust` then improves the choice.
     fn fit_free(&mut self, p: &Problem, j: usize, chosen: &[usize]) {
         let (n, m) = (p.n, p.m);
         let complex = p.eigenvalues[j].im != 0.0;
@@ -1675,8 +1681,17 @@ impl Designer {
                 }
             }
         }
-        // NaN bounds fail too.
-        let within = |bound: f64, gap: f64| bound * bound <= f64::EPSILON * m_norm * gap;
+        // The correction is trusted only where the eigenvector equation holds to rounding
+        // (a failed placement can leave residuals as large as the eigenvalues, where
+        // `lambda + y^T r` cancels) and the second-order term is below rounding too; the gap
+        // is capped at `|M|` because a lone pair or a single eigenvalue has no neighbour, and
+        // an infinite gap would accept any bound. NaN fails both tests.
+        let tolerance = 64.0 * n as f64 * f64::EPSILON;
+        let within = |residual: f64, kappa: f64, lam: Complex, gap: f64| {
+            let bound = kappa * residual;
+            residual <= tolerance * (m_norm + lam.abs())
+                && bound * bound <= f64::EPSILON * m_norm * gap.min(m_norm)
+        };
         for j in 0..n {
             let lam = lams[j];
             // A pair's partner is solved with it, so it is no neighbour.
@@ -1692,8 +1707,7 @@ impl Designer {
                 Role::Real => {
                     let (u, r) = (self.unit_v.col(j), self.residual.col_mut(j));
                     r.iter_mut().zip(u).for_each(|(ri, ui)| *ri -= lam.re * ui);
-                    let bound = out.eigenvalue_condition_numbers[j] * norm(r);
-                    if !within(bound, gap) {
+                    if !within(norm(r), out.eigenvalue_condition_numbers[j], lam, gap) {
                         return false;
                     }
                     out.eigenvalues[j] = Complex::new(lam.re + dot(self.inv_rows.col(j), r), 0.0);
@@ -1709,8 +1723,8 @@ impl Designer {
                         self.residual.set(i, k, rb);
                     }
                     let (ra, rb) = (self.residual.col(j), self.residual.col(k));
-                    let bound = out.eigenvalue_condition_numbers[j] * norm(ra).hypot(norm(rb));
-                    if !within(bound, gap) {
+                    let residual = norm(ra).hypot(norm(rb));
+                    if !within(residual, out.eigenvalue_condition_numbers[j], lam, gap) {
                         return false;
                     }
                     let (ya, yb) = (self.inv_rows.col(j), self.inv_rows.col(k));
@@ -2577,9 +2591,6 @@ mod tests {
         assert!(total > 100 && better > total / 4, "{better} of {total}");
     }
 
-    /// The sweep's gain-only design is the full design minus its report, to the bit, for
-    /// every method and use of the freedom, with specifications that are met, not met and
-    /// over-specified; and a designer switching between the two keeps no state across them.
     #[test]
     fn achieved_eigenvalues_are_those_of_an_eigensolve_of_the_closed_loop() {
         // The first-order eigenvalues where their bound holds, an eigensolve where it does
@@ -2587,7 +2598,7 @@ mod tests {
         // the eigensolver finds for the same closed loop.
         let mut rng = Rng(0x2545_f491_4f6c_dd1d);
         let mut designer = Designer::new();
-        let mut checked = 0;
+        let (mut checked, mut first_order) = (0, 0);
         for trial in 0..300 {
             let n = 2 + rng.below(7);
             let m = 1 + rng.below(3.min(n - 1));
@@ -2616,13 +2627,16 @@ mod tests {
                     closed[i + j * n] -= (0..m).map(|r| b[i + r * n] * d.k[r + j * m]).sum::<f64>();
                 }
             }
+            let scale = norm(&closed);
+            // Which path the design took (its factors are still the designer's).
+            first_order +=
+                usize::from(designer.first_order_eigenvalues(&problem, &mut d.clone(), scale));
             let mut solved = vec![Complex::default(); n];
             Eigensolver::new(n)
                 .eigenvalues(&closed, &mut solved, ErrorKind::Design)
                 .unwrap();
             let mut matched = vec![Complex::default(); n];
             match_to(&lams, &solved, &mut matched);
-            let scale = norm(&closed);
             for j in 0..n {
                 let tol = 64.0 * f64::EPSILON * scale * d.eigenvalue_condition_numbers[j];
                 assert!(
@@ -2636,8 +2650,63 @@ mod tests {
             checked += 1;
         }
         assert!(checked > 200, "only {checked} designs");
+        // Both paths ran: the repeated eigenvalues need the eigensolve.
+        assert!(
+            first_order > checked / 2 && first_order < checked,
+            "{first_order} of {checked} first-order"
+        );
     }
 
+    #[test]
+    fn a_failed_placement_reports_the_closed_loop_s_eigenvalues() {
+        // A lone pair (no neighbour: the gap is infinite) on a badly scaled plant whose
+        // placement fails: the residual is as large as the eigenvalues, and the first-order
+        // correction used to report -8.4e17 +/- 7.4e19 j for a loop whose eigenvalues are real.
+        let a = [
+            -2.2805804913112684e16,
+            -8.366341736091848e16,
+            -4.532917582800317e16,
+            -2.5225013081887964e16,
+        ];
+        let b = [-2.2485813984777625e-10, 1.1387261577566558e-11];
+        let z = Complex::new(-8.589145337930585e-11, 1.0854930152398885e-11);
+        let lams = [z, Complex::new(z.re, -z.im)];
+        let problem = Problem {
+            n: 2,
+            m: 1,
+            a: &a,
+            b: &b,
+            eigenvalues: &lams,
+            desired: None,
+            weights: None,
+            method: Method::Cls,
+            free: Free::MinNorm,
+            state_names: &[],
+        };
+        let d = Designer::new().design(&problem).unwrap();
+        let mut closed = a;
+        for j in 0..2 {
+            for i in 0..2 {
+                closed[i + j * 2] -= b[i] * d.k[j];
+            }
+        }
+        let mut solved = vec![Complex::default(); 2];
+        Eigensolver::new(2)
+            .eigenvalues(&closed, &mut solved, ErrorKind::Design)
+            .unwrap();
+        let mut matched = vec![Complex::default(); 2];
+        match_to(&lams, &solved, &mut matched);
+        for (got, want) in d.eigenvalues.iter().zip(&matched) {
+            assert!(
+                got.dist(*want) <= 1e-12 * norm(&closed),
+                "{got} against {want}"
+            );
+        }
+    }
+
+    /// The sweep's gain-only design is the full design minus its report, to the bit, for
+    /// every method and use of the freedom, with specifications that are met, not met and
+    /// over-specified; and a designer switching between the two keeps no state across them.
     #[test]
     fn gain_only_design_is_the_full_design_to_the_bit() {
         let mut rng = Rng(0x2545_f491_4f6c_dd1d);
