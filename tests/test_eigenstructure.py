@@ -771,3 +771,21 @@ def test_load_rejects_files_that_are_not_json(tmp_path):
         mares_ea.EigenstructureDesign.load(path)
     with pytest.raises(OSError):
         mares_ea.EigenstructureDesign.load(tmp_path / "missing.json")
+
+
+def test_a_placement_that_fails_numerically_warns():
+    # B 1e-20 times A: the pencil's rank decisions fail and the loop's eigenvalues are not the
+    # requested ones; the design says so instead of returning them silently.
+    rng = np.random.default_rng(3)
+    A, B = rng.standard_normal((4, 4)), 1e-20 * rng.standard_normal((4, 1))
+    with pytest.warns(EigenstructureWarning, match="is not placed"):
+        d = assign_eigenstructure(A, B, eigenvalues=[-1.0, -2.0, -3 + 1j, -3 - 1j])
+    assert ("not_placed", None) not in d.warning_kinds
+    assert any(kind == "not_placed" for kind, _ in d.warning_kinds)
+    achieved = np.sort_complex(np.linalg.eigvals(d.closed_loop))
+    assert not np.allclose(achieved, np.sort_complex(d.requested_eigenvalues), rtol=1e-6)
+
+
+def test_the_paper_design_is_placed():
+    d = mares.paper_design()
+    assert not any(kind == "not_placed" for kind, _ in d.warning_kinds)

@@ -552,8 +552,11 @@ def assign_eigenstructure(
         When the specified entries of a column are not met (residual above 1e-8 relative;
         kind ``over_specified`` if it specifies more than its achievable subspace has
         dimensions, else ``not_met``), specified entries are tied by a row no input drives,
-        or the eigenvector matrix is ill-conditioned. A column that specifies more entries
-        than inputs but is met (the plant's own rows imply the extra ones) does not warn.
+        the eigenvector matrix is ill-conditioned, or an achieved eigenvalue is not the
+        requested one (kind ``not_placed``: 1e-6 relative beyond its rounding-level
+        sensitivity; the placement failed numerically, e.g. for a badly scaled ``B``). A
+        column that specifies more entries than inputs but is met (the plant's own rows imply
+        the extra ones) does not warn.
         The same texts are in ``design.warnings``.
 
     Examples

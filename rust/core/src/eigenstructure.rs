@@ -103,6 +103,9 @@ pub enum WarningKind {
     TiedByRow,
     /// The eigenvector matrix is ill-conditioned.
     IllConditioned,
+    /// An achieved eigenvalue is not the requested one (to 1e-6 relative, beyond its
+    /// rounding-level sensitivity): the placement failed numerically.
+    NotPlaced,
 }
 
 #[derive(Clone, Debug, PartialEq)]
@@ -372,6 +375,7 @@ impl Designer {
             return Ok(());
         }
         self.achieved_eigenvalues(p, out)?;
+        self.check_placement(p, out);
         if out.condition_number > ILL_CONDITIONED {
             out.warnings.push(DesignWarning {
                 kind: WarningKind::IllConditioned,
@@ -1658,6 +1662,36 @@ impl Designer {
         solver.eigenvalues(&self.eig_in, &mut self.eig_out, ErrorKind::Design)?;
         match_to(p.eigenvalues, &self.eig_out, &mut out.eigenvalues);
         Ok(())
+    }
+
+    /// Warn for each achieved eigenvalue (a pair once) farther from the requested one than
+    /// 1e-6 relative plus its rounding-level sensitivity `64 n eps kappa_j |A - B K|_F`: the
+    /// gain does not place it, typically because `B` or the states are scaled so that the
+    /// pencil's rank decisions fail (e.g. `B` 1e-20 times `A`).
+    fn check_placement(&self, p: &Problem, out: &mut Design) {
+        let m_norm = norm(&self.eig_in);
+        for j in 0..p.n {
+            if let Role::Lower { .. } = self.roles[j] {
+                continue;
+            }
+            let (want, got) = (p.eigenvalues[j], out.eigenvalues[j]);
+            let tolerance = 1e-6 * want.abs()
+                + 64.0 * p.n as f64 * f64::EPSILON * out.eigenvalue_condition_numbers[j] * m_norm;
+            let miss = got.dist(want);
+            if miss > tolerance || miss.is_nan() {
+                out.warnings.push(DesignWarning {
+                    kind: WarningKind::NotPlaced,
+                    column: Some(j),
+                    message: format!(
+                        "eigenvalue {} is not placed: the closed loop has {} instead; the \
+                         assignment failed numerically (rescale the states and inputs so that \
+                         A and B have comparable magnitudes)",
+                        fmt_c(want),
+                        fmt_c(got)
+                    ),
+                });
+            }
+        }
     }
 
     /// The corrected eigenvalues of [`Designer::achieved_eigenvalues`] in `out.eigenvalues`,

@@ -45,6 +45,7 @@ fn warning_kind(kind: WarningKind) -> &'static str {
         WarningKind::OverSpecified => "over_specified",
         WarningKind::TiedByRow => "tied_by_row",
         WarningKind::IllConditioned => "ill_conditioned",
+        WarningKind::NotPlaced => "not_placed",
     }
 }
 
