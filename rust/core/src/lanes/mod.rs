@@ -450,60 +450,48 @@ fn fly<S: Size>(
     ends
 }
 
-/// [`fly`] compiled for the baseline.
-#[allow(clippy::too_many_arguments)]
-fn fly_baseline<S: Size>(
-    size: S,
-    g: &mut Group,
-    refs: &GridReference,
-    x0: &[f64],
-    limit: f64,
-    ramp: &mut RampPart,
-    lm: &mut LaneMetrics,
-    accs: &mut [MetricsAccumulator],
-) -> Ends {
-    fly(size, g, refs, x0, limit, ramp, lm, accs)
+/// `fly` compiled for one instruction set: the same body, so the same IEEE operations.
+macro_rules! fly_for {
+    ($(#[$attr:meta])* $name:ident $($unsafe:ident)?) => {
+        $(#[$attr])*
+        #[allow(clippy::too_many_arguments)]
+        $($unsafe)? fn $name<S: Size>(
+            size: S,
+            g: &mut Group,
+            refs: &GridReference,
+            x0: &[f64],
+            limit: f64,
+            ramp: &mut RampPart,
+            lm: &mut LaneMetrics,
+            accs: &mut [MetricsAccumulator],
+        ) -> Ends {
+            fly(size, g, refs, x0, limit, ramp, lm, accs)
+        }
+    };
 }
 
-/// [`fly`] compiled for AVX2.
-///
-/// # Safety
-/// The CPU must have AVX2.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-#[allow(clippy::too_many_arguments)]
-unsafe fn fly_avx2<S: Size>(
-    size: S,
-    g: &mut Group,
-    refs: &GridReference,
-    x0: &[f64],
-    limit: f64,
-    ramp: &mut RampPart,
-    lm: &mut LaneMetrics,
-    accs: &mut [MetricsAccumulator],
-) -> Ends {
-    fly(size, g, refs, x0, limit, ramp, lm, accs)
-}
-
-/// [`fly`] compiled for AVX-512F.
-///
-/// # Safety
-/// The CPU must have AVX-512F.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
-#[allow(clippy::too_many_arguments)]
-unsafe fn fly_avx512<S: Size>(
-    size: S,
-    g: &mut Group,
-    refs: &GridReference,
-    x0: &[f64],
-    limit: f64,
-    ramp: &mut RampPart,
-    lm: &mut LaneMetrics,
-    accs: &mut [MetricsAccumulator],
-) -> Ends {
-    fly(size, g, refs, x0, limit, ramp, lm, accs)
-}
+fly_for!(
+    /// [`fly`] compiled for the baseline.
+    fly_baseline
+);
+fly_for!(
+    /// [`fly`] compiled for AVX2.
+    ///
+    /// # Safety
+    /// The CPU must have AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fly_avx2 unsafe
+);
+fly_for!(
+    /// [`fly`] compiled for AVX-512F.
+    ///
+    /// # Safety
+    /// The CPU must have AVX-512F.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f")]
+    fly_avx512 unsafe
+);
 
 /// Reusable buffers of lane-batched runs.
 #[derive(Clone, Debug, Default)]
