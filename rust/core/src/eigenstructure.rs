@@ -2106,6 +2106,30 @@ mod tests {
         worst
     }
 
+    /// `A - B K` and its eigenvalues from an eigensolve, matched to the requested order.
+    fn solved_closed_loop(
+        a: &[f64],
+        b: &[f64],
+        n: usize,
+        m: usize,
+        d: &Design,
+        requested: &[Complex],
+    ) -> (Vec<f64>, Vec<Complex>) {
+        let mut closed = a.to_vec();
+        for j in 0..n {
+            for i in 0..n {
+                closed[i + j * n] -= (0..m).map(|r| b[i + r * n] * d.k[r + j * m]).sum::<f64>();
+            }
+        }
+        let mut solved = vec![Complex::default(); n];
+        Eigensolver::new(n)
+            .eigenvalues(&closed, &mut solved, ErrorKind::Design)
+            .unwrap();
+        let mut matched = vec![Complex::default(); n];
+        match_to(requested, &solved, &mut matched);
+        (closed, matched)
+    }
+
     #[test]
     fn mares_paper_design_assigns_table_2() {
         let (a, b, _, _) = crate::mares::paper_plant();
@@ -2655,22 +2679,11 @@ mod tests {
             let Ok(d) = designer.design(&problem) else {
                 continue;
             };
-            let mut closed = a.clone();
-            for j in 0..n {
-                for i in 0..n {
-                    closed[i + j * n] -= (0..m).map(|r| b[i + r * n] * d.k[r + j * m]).sum::<f64>();
-                }
-            }
+            let (closed, matched) = solved_closed_loop(&a, &b, n, m, &d, &lams);
             let scale = norm(&closed);
             // Which path the design took (its factors are still the designer's).
             first_order +=
                 usize::from(designer.first_order_eigenvalues(&problem, &mut d.clone(), scale));
-            let mut solved = vec![Complex::default(); n];
-            Eigensolver::new(n)
-                .eigenvalues(&closed, &mut solved, ErrorKind::Design)
-                .unwrap();
-            let mut matched = vec![Complex::default(); n];
-            match_to(&lams, &solved, &mut matched);
             for j in 0..n {
                 let tol = 64.0 * f64::EPSILON * scale * d.eigenvalue_condition_numbers[j];
                 assert!(
@@ -2718,18 +2731,7 @@ mod tests {
             state_names: &[],
         };
         let d = Designer::new().design(&problem).unwrap();
-        let mut closed = a;
-        for j in 0..2 {
-            for i in 0..2 {
-                closed[i + j * 2] -= b[i] * d.k[j];
-            }
-        }
-        let mut solved = vec![Complex::default(); 2];
-        Eigensolver::new(2)
-            .eigenvalues(&closed, &mut solved, ErrorKind::Design)
-            .unwrap();
-        let mut matched = vec![Complex::default(); 2];
-        match_to(&lams, &solved, &mut matched);
+        let (closed, matched) = solved_closed_loop(&a, &b, 2, 1, &d, &lams);
         for (got, want) in d.eigenvalues.iter().zip(&matched) {
             assert!(
                 got.dist(*want) <= 1e-12 * norm(&closed),
