@@ -127,9 +127,9 @@ struct Group {
     /// When every output is a single state, its index (the kernel's `e_select`; set with
     /// lane 0).
     select: Option<Vec<usize>>,
-    /// `P`, `n x n` row-major.
+    /// `P`, `n x n` column-major.
     pm: Vec<V>,
-    /// `[G0 G1 G2 G3 G4]`, `n x cols` row-major.
+    /// `[G0 G1 G2 G3 G4]`, `n x cols` column-major.
     g: Vec<V>,
     /// `K`, `m x n` row-major.
     k: Vec<V>,
@@ -139,6 +139,7 @@ struct Group {
     f0: Vec<V>,
     f1: Vec<V>,
     z: Vec<V>,
+    /// The next states' scratch when the state dimension is not fixed ([`Size::Scratch`]).
     z_next: Vec<V>,
     u: Vec<V>,
     y: Vec<V>,
@@ -177,10 +178,10 @@ impl KernelJob for Load<'_> {
         }
         for i in 0..n {
             for j in 0..n {
-                g.pm[i * n + j].0[l] = pm[(i, j)];
+                g.pm[j * n + i].0[l] = pm[(i, j)];
             }
             for (c, col) in gall.iter().enumerate() {
-                g.g[i * g.cols + c].0[l] = col[i];
+                g.g[c * n + i].0[l] = col[i];
             }
         }
         for (j, row) in kernel.k_rows.iter().enumerate() {
@@ -302,16 +303,29 @@ type Ends = [RunSummary; LANES];
 /// A state dimension: known at compile time, so that the products over the states unroll,
 /// or not.
 trait Size: Copy {
+    /// The next states' scratch when the size is fixed: a local array, which LLVM can keep
+    /// in registers (empty when the size is not fixed; [`Group::z_next`] serves then).
+    type Scratch: AsMut<[V]>;
+
     fn get(self) -> usize;
+
+    fn scratch(self) -> Self::Scratch;
 }
 
 #[derive(Clone, Copy)]
 struct Fixed<const N: usize>;
 
 impl<const N: usize> Size for Fixed<N> {
+    type Scratch = [V; N];
+
     #[inline(always)]
     fn get(self) -> usize {
         N
+    }
+
+    #[inline(always)]
+    fn scratch(self) -> [V; N] {
+        [V::splat(0.0); N]
     }
 }
 
@@ -319,10 +333,50 @@ impl<const N: usize> Size for Fixed<N> {
 struct Dynamic(usize);
 
 impl Size for Dynamic {
+    type Scratch = [V; 0];
+
     #[inline(always)]
     fn get(self) -> usize {
         self.0
     }
+
+    #[inline(always)]
+    fn scratch(self) -> [V; 0] {
+        []
+    }
+}
+
+/// One step of the states, `z <- P z + G coef` (`P` `n x n` and `G` `n x cols`
+/// column-major, `n` = `z.len()`), each state's sum in the scalar kernel's order: column by
+/// column, as nalgebra's `gemv` and `axpy` go. The `n` sums advance together in `zn` (a
+/// scratch of `n`), so their dependent adds overlap, where a state at a time is one chain of
+/// `n + cols` dependent adds after another. Returns the lanes whose states all stay within
+/// `limit`.
+#[inline(always)]
+fn advance(pm: &[V], gm: &[V], coef: &[f64], z: &mut [V], zn: &mut [V], limit: f64) -> Mask {
+    let n = z.len();
+    let mut columns = pm[..n * n].chunks_exact(n).zip(z.iter());
+    if let Some((col, &z0)) = columns.next() {
+        for (a, &pij) in zn.iter_mut().zip(col) {
+            *a = pij * z0;
+        }
+    }
+    for (col, &zj) in columns {
+        for (a, &pij) in zn.iter_mut().zip(col) {
+            *a = pij * zj + *a;
+        }
+    }
+    for (col, &rc) in gm.chunks_exact(n).zip(coef) {
+        for (a, &gic) in zn.iter_mut().zip(col) {
+            *a = gic * rc + *a;
+        }
+    }
+    let mut within = Mask::splat(true);
+    for (zi, &a) in z.iter_mut().zip(zn.iter()) {
+        *zi = a;
+        within = within.and(a.within(limit));
+    }
+    within
 }
 
 /// Fly the group's lanes (of `size` states) on `refs` from `x0` with divergence limit
@@ -349,6 +403,11 @@ fn fly<S: Size>(
         diverged: false,
     }; LANES];
     let mut alive = Mask::splat(true);
+    let mut fixed = size.scratch();
+    let zn = match fixed.as_mut() {
+        zn if zn.len() == n => zn,
+        _ => &mut g.z_next[..n],
+    };
     for (z, &v) in g.z.iter_mut().zip(x0) {
         *z = V::splat(v);
     }
@@ -409,21 +468,7 @@ fn fly<S: Size>(
                 g.coef[4 * p + c] = v;
             }
         }
-        let mut within = Mask::splat(true);
-        for i in 0..n {
-            let row = &g.pm[i * n..(i + 1) * n];
-            let mut acc = row[0] * g.z[0];
-            for j in 1..n {
-                acc = row[j] * g.z[j] + acc;
-            }
-            let gi = &g.g[i * cols..(i + 1) * cols];
-            for c in 0..cols {
-                acc = gi[c] * g.coef[c] + acc;
-            }
-            g.z_next[i] = acc;
-            within = within.and(acc.within(limit));
-        }
-        std::mem::swap(&mut g.z, &mut g.z_next);
+        let within = advance(&g.pm, &g.g, &g.coef[..cols], &mut g.z[..n], zn, limit);
         ramp.end_step(refs.h, &g.rate);
         let stopped = alive.and_not(within);
         if stopped.any() {

@@ -95,13 +95,15 @@ impl V {
     /// `self` (so a NaN `b` keeps `self`).
     #[inline(always)]
     pub(crate) fn larger(self, b: V) -> V {
-        let mut r = self;
-        for l in 0..LANES {
-            if b.0[l] > r.0[l] {
-                r.0[l] = b.0[l];
+        // A select of the two values, not a store under a condition: that one became a masked
+        // store (slow on AMD, and it defeats store-to-load forwarding into the next step).
+        V(std::array::from_fn(|l| {
+            if b.0[l] > self.0[l] {
+                b.0[l]
+            } else {
+                self.0[l]
             }
-        }
-        r
+        }))
     }
 
     #[inline(always)]
