@@ -103,9 +103,6 @@ const PAPER_STATES: [usize; N_LINEAR_STATES] = [0, 1, 2, 3, 4];
 fn bench_simulate(c: &mut Criterion) {
     let refs = slope_references(0.01);
     let mut group = c.benchmark_group("simulate_slope_40s_dt0.01");
-    let mut p = vec![0.0; 12];
-    mares::allocation(0.45, &mut p);
-    let thrusters = Saturation::allocation(3, p, vec![-10.0; 4], vec![10.0; 4]).unwrap();
     let mut acc = MetricsAccumulator::default();
     let opts = RunOptions {
         x0: &[0.0; 7],
@@ -113,7 +110,7 @@ fn bench_simulate(c: &mut Criterion) {
     };
     for (name, sat) in [
         ("linear", Saturation::None),
-        ("thruster_saturation", thrusters),
+        ("thruster_saturation", thrusters()),
     ] {
         let cl = mares::paper_closed_loop(sat);
         group.bench_function(name, |bench| {
@@ -134,27 +131,30 @@ fn bench_simulate(c: &mut Criterion) {
         bench.iter(|| simulate_truth(black_box(&cl), &truth, &refs, &opts, None, &mut acc).unwrap())
     });
     // The time-stepping kernel of a sweep: 8 loops (the paper's with its gain scaled by
-    // 1.00..1.07) one after another, and together in the lanes (`lanes::Backend::detected`).
-    let loops: Vec<ClosedLoop> = (0..LANES)
-        .map(|i| {
-            let mut cl = mares::paper_closed_loop(Saturation::None);
-            cl.k.iter_mut().for_each(|v| *v *= 1.0 + 0.01 * i as f64);
-            cl
-        })
-        .collect();
-    let loops: Vec<&ClosedLoop> = loops.iter().collect();
-    let mut accs = vec![MetricsAccumulator::default(); LANES];
-    group.bench_function("linear_8_loops/alone", |bench| {
-        bench.iter(|| {
-            for (cl, acc) in loops.iter().zip(&mut accs) {
-                simulate(black_box(cl), &refs, &opts, None, acc).unwrap();
-            }
-        })
-    });
-    let (mut lanes, mut results) = (Lanes::new(), Vec::new());
-    group.bench_function("linear_8_loops/lanes", |bench| {
-        bench.iter(|| lanes.simulate(black_box(&loops), &refs, &opts, &mut accs, &mut results))
-    });
+    // 1.00..1.07) one after another, and together in the lanes (`lanes::Backend::detected`);
+    // linear, and saturated by the 10 N thrusters (the four-stage step).
+    for (name, sat) in [("linear", Saturation::None), ("thrusters", thrusters())] {
+        let loops: Vec<ClosedLoop> = (0..LANES)
+            .map(|i| {
+                let mut cl = mares::paper_closed_loop(sat.clone());
+                cl.k.iter_mut().for_each(|v| *v *= 1.0 + 0.01 * i as f64);
+                cl
+            })
+            .collect();
+        let loops: Vec<&ClosedLoop> = loops.iter().collect();
+        let mut accs = vec![MetricsAccumulator::default(); LANES];
+        group.bench_function(format!("{name}_8_loops/alone"), |bench| {
+            bench.iter(|| {
+                for (cl, acc) in loops.iter().zip(&mut accs) {
+                    simulate(black_box(cl), &refs, &opts, None, acc).unwrap();
+                }
+            })
+        });
+        let (mut lanes, mut results) = (Lanes::new(), Vec::new());
+        group.bench_function(format!("{name}_8_loops/lanes"), |bench| {
+            bench.iter(|| lanes.simulate(black_box(&loops), &refs, &opts, &mut accs, &mut results))
+        });
+    }
     group.finish();
 }
 
@@ -199,6 +199,13 @@ fn hydrodynamic_spread(model: Model, relative: f64) -> Vec<Distribution> {
         .collect()
 }
 
+/// MARES's four thrusters through the allocation, 10 N each (the paper's estimate).
+fn thrusters() -> Saturation {
+    let mut p = vec![0.0; 12];
+    mares::allocation(0.45, &mut p);
+    Saturation::allocation(3, p, vec![-10.0; 4], vec![10.0; 4]).unwrap()
+}
+
 /// A fixed-seed sweep of the paper's loop (augmented structure of `cl`) over `family`, slope
 /// scenario, dt 0.01 s.
 fn slope_sweep(
@@ -206,6 +213,7 @@ fn slope_sweep(
     family: Box<dyn Family>,
     distributions: Vec<Distribution>,
     gain: GainMode,
+    saturation: SweepSaturation,
 ) -> Plan {
     Plan::new(Plan {
         family,
@@ -227,7 +235,7 @@ fn slope_sweep(
             )
             .unwrap(),
         ),
-        saturation: SweepSaturation::None,
+        saturation,
         sampling: None,
         anti_windup: None,
         feedforward: None,
@@ -262,13 +270,21 @@ fn bench_montecarlo(c: &mut Criterion) {
         method: Method::Cls,
         free: Free::MinNorm,
     };
+    let none = || SweepSaturation::None;
     let sweeps = [
-        ("fixed", linear(), GainMode::Fixed(cl.k.clone())),
-        ("redesign", linear(), redesign),
+        ("fixed", linear(), GainMode::Fixed(cl.k.clone()), none()),
+        ("redesign", linear(), redesign, none()),
+        (
+            "thrusters_fixed",
+            linear(),
+            GainMode::Fixed(cl.k.clone()),
+            SweepSaturation::Fixed(thrusters()),
+        ),
         (
             "nonlinear_fixed",
             nonlinear(),
             GainMode::Fixed(cl.k.clone()),
+            none(),
         ),
     ];
     let mut threads = vec![1, cores];
@@ -285,8 +301,8 @@ fn bench_montecarlo(c: &mut Criterion) {
             )
         })
         .collect();
-    for (name, (family, distributions), gain) in sweeps {
-        let plan = slope_sweep(&cl, family, distributions, gain);
+    for (name, (family, distributions), gain, saturation) in sweeps {
+        let plan = slope_sweep(&cl, family, distributions, gain, saturation);
         let layout = plan.layout();
         let mut out = vec![0.0; samples * layout.width];
         // A sweep whose samples failed (no trim, no design) or diverged would be fast and

@@ -240,13 +240,13 @@ impl MetricsAccumulator {
         &mut self.outputs
     }
 
-    /// Set the running peak `|u|` of each input and the number of samples pushed, as a run
-    /// of `samples` pushes without saturation leaves them (the lane kernel's hand-back).
-    pub(crate) fn set_unsaturated_run(&mut self, peaks: impl Iterator<Item = f64>, samples: usize) {
-        for (p, v) in self.peaks.iter_mut().zip(peaks) {
-            *p = v;
+    /// Set the running peak `|u|` and the saturated-sample count of each input and the number
+    /// of samples pushed, as a run of `samples` pushes leaves them (the lane kernel's
+    /// hand-back).
+    pub(crate) fn set_run(&mut self, inputs: impl Iterator<Item = (f64, usize)>, samples: usize) {
+        for ((p, c), (peak, count)) in self.peaks.iter_mut().zip(&mut self.saturated).zip(inputs) {
+            (*p, *c) = (peak, count);
         }
-        self.saturated.iter_mut().for_each(|c| *c = 0);
         self.samples = samples;
     }
 

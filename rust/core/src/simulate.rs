@@ -471,12 +471,12 @@ pub(crate) struct Kernel<D: Dim>
 where
     DefaultAllocator: KernelAlloc<D>,
 {
-    az: OMatrix<f64, D, D>,
+    pub(crate) az: OMatrix<f64, D, D>,
     // The thin matrices (m or p columns/rows) are kept as lists of D-vectors: their products
     // are then unrolled fixed-size dots and axpys instead of dynamic-dimension gemvs.
-    b_cols: Vec<OVector<f64, D>>,
+    pub(crate) b_cols: Vec<OVector<f64, D>>,
     pub(crate) k_rows: Vec<OVector<f64, D>>,
-    g_cols: Vec<OVector<f64, D>>,
+    pub(crate) g_cols: Vec<OVector<f64, D>>,
     pub(crate) e_rows: Vec<OVector<f64, D>>,
     /// When every output is a single state (the usual `E`), its index: a copy, not a dot.
     pub(crate) e_select: Option<Vec<usize>>,

@@ -35,6 +35,8 @@ struct Output {
 pub(crate) struct LaneMetrics {
     outputs: Vec<Output>,
     peaks: Vec<V>,
+    /// Per input, the samples whose command was saturated (a count, exact in `f64`).
+    saturated: Vec<V>,
     h: f64,
 }
 
@@ -62,13 +64,22 @@ impl LaneMetrics {
         }
         self.peaks.clear();
         self.peaks.resize(inputs, V::splat(0.0));
+        self.saturated.clear();
+        self.saturated.resize(inputs, V::splat(0.0));
         self.h = h;
     }
 
     /// Add grid sample `k`: tracked outputs `y`, references `r` (shared), applied inputs `u`
-    /// (never saturated).
+    /// and, with limits, which commands were saturated.
     #[inline(always)]
-    pub(crate) fn push(&mut self, k: usize, y: &[V], r: &[f64], u: &[V]) {
+    pub(crate) fn push(
+        &mut self,
+        k: usize,
+        y: &[V],
+        r: &[f64],
+        u: &[V],
+        saturated: Option<&[Mask]>,
+    ) {
         let t = k as f64 * self.h;
         for (o, (&yo, &ro)) in self.outputs.iter_mut().zip(y.iter().zip(r)) {
             let err = V::splat(ro) - yo;
@@ -147,6 +158,11 @@ impl LaneMetrics {
         for (peak, &uj) in self.peaks.iter_mut().zip(u) {
             *peak = peak.larger(uj.abs());
         }
+        if let Some(flags) = saturated {
+            for (count, &sat) in self.saturated.iter_mut().zip(flags) {
+                *count = *count + V::select(sat, V::splat(1.0), V::splat(0.0));
+            }
+        }
     }
 
     /// Write lane `lane`'s running values after `samples` pushes into `acc` (the accumulator
@@ -164,6 +180,10 @@ impl LaneMetrics {
             st.outside = o.outside.get(lane);
             st.prev = o.tp.map(|tp| (tp, o.fp.0[lane]));
         }
-        acc.set_unsaturated_run(self.peaks.iter().map(|p| p.0[lane]), samples);
+        let inputs = self.peaks.iter().zip(&self.saturated);
+        acc.set_run(
+            inputs.map(|(p, c)| (p.0[lane], c.0[lane] as usize)),
+            samples,
+        );
     }
 }

@@ -8,7 +8,9 @@
 //! structure-of-arrays data (lane `l` of every value belongs to loop `l`): `P`, `G`, `K` and
 //! the feedforward gains differ per lane, the references are the same for every lane and are
 //! broadcast. The outputs `y`, the command `u = -K z (+ F0 r + F1 r')`, the divergence check
-//! and the metrics ([`metrics`]) are lane-wise too.
+//! and the metrics ([`metrics`]) are lane-wise too. A saturated loop (continuous, without
+//! anti-windup or feedforward) does not collapse: its lanes take the four-stage step with the
+//! limits lane-wise (module `saturated`).
 //!
 //! **Bit-identity.** Each lane does the IEEE operations of the scalar [`Stepper`] in its
 //! order: `P z` in nalgebra's `gemv` order (column by column), the reference columns as its
@@ -30,6 +32,7 @@
 //! [`Feedforward::add`]: crate::feedforward::Feedforward
 
 mod metrics;
+mod saturated;
 mod vector;
 
 use nalgebra::{DefaultAllocator, Dim};
@@ -40,9 +43,10 @@ use crate::metrics::MetricsAccumulator;
 use crate::reference::GridReference;
 use crate::simulate::{
     check_run, simulate, with_kernel, ClosedLoop, Kernel, KernelAlloc, KernelJob, RunOptions,
-    RunSummary,
+    RunSummary, Saturation,
 };
 use metrics::LaneMetrics;
+use saturated::{Kind, Saturated};
 use vector::{Mask, V};
 
 /// Loops flown together: one 512-bit vector, two AVX2 or four SSE2/NEON vectors per value.
@@ -87,7 +91,8 @@ impl Backend {
     }
 }
 
-/// The shape every loop of a group shares: dimensions, tracked outputs, feedforward law.
+/// The shape every loop of a group shares: dimensions, tracked outputs, feedforward law,
+/// kind of limits.
 #[derive(Clone, Debug, Default, PartialEq)]
 struct Shape {
     n: usize,
@@ -95,6 +100,7 @@ struct Shape {
     p: usize,
     e: Vec<f64>,
     feedforward: Option<FeedforwardKind>,
+    saturation: Option<Kind>,
 }
 
 impl Shape {
@@ -105,6 +111,7 @@ impl Shape {
             p: cl.p,
             e: cl.e.clone(),
             feedforward: cl.feedforward.as_ref().map(|f| f.kind),
+            saturation: Kind::of(&cl.saturation),
         }
     }
 
@@ -114,6 +121,7 @@ impl Shape {
             && self.p == cl.p
             && self.e == cl.e
             && self.feedforward == cl.feedforward.as_ref().map(|f| f.kind)
+            && self.saturation == Kind::of(&cl.saturation)
     }
 }
 
@@ -127,6 +135,9 @@ struct Group {
     /// When every output is a single state, its index (the kernel's `e_select`; set with
     /// lane 0).
     select: Option<Vec<usize>>,
+    /// A saturated group's matrices, limits and four-stage working values (the collapsed
+    /// `P` and `G` are then unused).
+    sat: Option<Saturated>,
     /// `P`, `n x n` column-major.
     pm: Vec<V>,
     /// `[G0 G1 G2 G3 G4]`, `n x cols` column-major.
@@ -154,10 +165,12 @@ struct Group {
 struct Load<'a> {
     group: &'a mut Group,
     lane: usize,
+    limits: &'a Saturation,
 }
 
 impl KernelJob for Load<'_> {
-    /// `false` if the kernel has no collapsed form (never for a loop [`Lanes::accepts`]).
+    /// `false` if the kernel is not of the group's form, collapsed or saturated (never for
+    /// a loop [`Lanes::accepts`] of the group's shape).
     type Output = bool;
 
     fn run<D: Dim>(self, kernel: &Kernel<D>) -> bool
@@ -165,24 +178,27 @@ impl KernelJob for Load<'_> {
         DefaultAllocator: KernelAlloc<D>,
     {
         let (g, l) = (self.group, self.lane);
-        let Some((pm, gall)) = &kernel.lti else {
-            return false;
-        };
         let n = g.shape.n;
+        match (&kernel.lti, &mut g.sat) {
+            (Some((pm, gall)), None) => {
+                for i in 0..n {
+                    for j in 0..n {
+                        g.pm[j * n + i].0[l] = pm[(i, j)];
+                    }
+                    for (c, col) in gall.iter().enumerate() {
+                        g.g[c * n + i].0[l] = col[i];
+                    }
+                }
+            }
+            (None, Some(sat)) => sat.load(l, kernel, self.limits),
+            _ => return false,
+        }
         if l == 0 {
             // Every lane has the same `E` (the group's shape), so the same selection.
             g.select.clone_from(&kernel.e_select);
             let len = if g.select.is_none() { g.shape.p * n } else { 0 };
             g.e.clear();
             g.e.resize(len, V::splat(0.0));
-        }
-        for i in 0..n {
-            for j in 0..n {
-                g.pm[j * n + i].0[l] = pm[(i, j)];
-            }
-            for (c, col) in gall.iter().enumerate() {
-                g.g[c * n + i].0[l] = col[i];
-            }
         }
         for (j, row) in kernel.k_rows.iter().enumerate() {
             for i in 0..n {
@@ -233,6 +249,7 @@ impl Group {
         self.coef.resize(self.cols, 0.0);
         self.rate.resize(p, 0.0);
         self.ff_ref.resize(p, 0.0);
+        self.sat = shape.saturation.map(|kind| Saturated::new(kind, n, m, p));
         self.shape = shape;
     }
 
@@ -244,7 +261,16 @@ impl Group {
                 self.f1[i].0[lane] = *b;
             }
         }
-        with_kernel(cl, h, Load { group: self, lane })
+        let limits = &cl.saturation;
+        with_kernel(
+            cl,
+            h,
+            Load {
+                group: self,
+                lane,
+                limits,
+            },
+        )
     }
 
     /// Copy lane `from` into lane `to` (padding a short group).
@@ -260,6 +286,9 @@ impl Group {
             for x in v.iter_mut() {
                 x.0[to] = x.0[from];
             }
+        }
+        if let Some(sat) = &mut self.sat {
+            sat.copy_lane(from, to);
         }
     }
 }
@@ -346,6 +375,24 @@ impl Size for Dynamic {
     }
 }
 
+/// `out = M x` (`M` `n x n` column-major, `n` = `x.len()`) in nalgebra's `gemv` order:
+/// column by column, every entry's sum advancing together.
+#[inline(always)]
+fn column_products(mm: &[V], x: &[V], out: &mut [V]) {
+    let n = x.len();
+    let mut columns = mm[..n * n].chunks_exact(n).zip(x.iter());
+    if let Some((col, &x0)) = columns.next() {
+        for (a, &mij) in out.iter_mut().zip(col) {
+            *a = mij * x0;
+        }
+    }
+    for (col, &xj) in columns {
+        for (a, &mij) in out.iter_mut().zip(col) {
+            *a = mij * xj + *a;
+        }
+    }
+}
+
 /// One step of the states, `z <- P z + G coef` (`P` `n x n` and `G` `n x cols`
 /// column-major, `n` = `z.len()`), each state's sum in the scalar kernel's order: column by
 /// column, as nalgebra's `gemv` and `axpy` go. The `n` sums advance together in `zn` (a
@@ -355,17 +402,7 @@ impl Size for Dynamic {
 #[inline(always)]
 fn advance(pm: &[V], gm: &[V], coef: &[f64], z: &mut [V], zn: &mut [V], limit: f64) -> Mask {
     let n = z.len();
-    let mut columns = pm[..n * n].chunks_exact(n).zip(z.iter());
-    if let Some((col, &z0)) = columns.next() {
-        for (a, &pij) in zn.iter_mut().zip(col) {
-            *a = pij * z0;
-        }
-    }
-    for (col, &zj) in columns {
-        for (a, &pij) in zn.iter_mut().zip(col) {
-            *a = pij * zj + *a;
-        }
-    }
+    column_products(pm, z, zn);
     for (col, &rc) in gm.chunks_exact(n).zip(coef) {
         for (a, &gic) in zn.iter_mut().zip(col) {
             *a = gic * rc + *a;
@@ -447,11 +484,18 @@ fn fly<S: Size>(
                 }
             }
         }
-        lm.push(k, &g.y, r_k, &g.u);
+        match &mut g.sat {
+            Some(sat) => {
+                sat.limit(&g.u);
+                lm.push(k, &g.y, r_k, &sat.applied, Some(&sat.flags));
+            }
+            None => lm.push(k, &g.y, r_k, &g.u, None),
+        }
         if k == steps {
             break;
         }
-        // Step: `z' = P z + [G0 G1 G2 G3 G4] [r0; rh; r1; r'; r_s]`.
+        // Step: collapsed, `z' = P z + [G0 G1 G2 G3 G4] [r0; rh; r1; r'; r_s]`, or the
+        // saturated loop's four stages.
         if ff {
             ramp.begin(r_k);
         }
@@ -468,7 +512,13 @@ fn fly<S: Size>(
                 g.coef[4 * p + c] = v;
             }
         }
-        let within = advance(&g.pm, &g.g, &g.coef[..cols], &mut g.z[..n], zn, limit);
+        let within = match &mut g.sat {
+            None => advance(&g.pm, &g.g, &g.coef[..cols], &mut g.z[..n], zn, limit),
+            Some(sat) => {
+                let stage_refs = [r_k, &mid[..p], &end[..p]];
+                sat.step(&g.k, &mut g.z[..n], zn, refs.h, stage_refs, limit)
+            }
+        };
         ramp.end_step(refs.h, &g.rate);
         let stopped = alive.and_not(within);
         if stopped.any() {
@@ -552,10 +602,13 @@ impl Lanes {
         Self::default()
     }
 
-    /// Whether `cl` can fly in lanes: it has states, its loop collapses
-    /// ([`ClosedLoop::collapses`]) and it has no actuator lag.
+    /// Whether `cl` can fly in lanes: it has states and no actuator lag, and its loop
+    /// collapses ([`ClosedLoop::collapses`]) or is a continuous saturated one without
+    /// anti-windup or feedforward (the four-stage step).
     pub fn accepts(cl: &ClosedLoop) -> bool {
-        cl.n > 0 && cl.collapses() && cl.lag.is_none()
+        let four_stage =
+            cl.sampling.is_none() && cl.anti_windup.is_none() && cl.feedforward.is_none();
+        cl.n > 0 && cl.lag.is_none() && (cl.collapses() || four_stage)
     }
 
     /// Simulate each of `loops` on `refs` from `opts` as [`simulate`] does without a
@@ -693,6 +746,7 @@ impl Lanes {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::antiwindup::{AntiWindup, Law};
     use crate::feedforward::Feedforward;
     use crate::mares;
     use crate::metrics::Metrics;
@@ -844,6 +898,93 @@ mod tests {
         }
     }
 
+    /// MARES's four thrusters through the allocation, each limited to `limit` newtons.
+    fn thrusters(limit: f64) -> Saturation {
+        let mut p = vec![0.0; 12];
+        mares::allocation(0.45, &mut p);
+        Saturation::allocation(3, p, vec![-limit; 4], vec![limit; 4]).unwrap()
+    }
+
+    /// The saturated-sample fraction of each input of each run (bits from [`bits`]).
+    fn saturated_fractions(runs: &[Vec<u64>], inputs: usize) -> Vec<f64> {
+        runs.iter()
+            .flat_map(|r| {
+                let at = r.len() - 2 * inputs;
+                (0..inputs).map(move |j| f64::from_bits(r[at + 2 * j + 1]))
+            })
+            .collect()
+    }
+
+    #[test]
+    fn saturated_lanes_are_simulate_bit_for_bit() {
+        let refs = slope();
+        // The thrusters at 10 N (saturated much of the time) and at 60 N (rarely), and box
+        // limits on the inputs; 11 loops: a full group and a padded one.
+        for limits in [
+            thrusters(10.0),
+            thrusters(12.0),
+            Saturation::boxed(vec![-10.0, -12.0, -4.0], vec![10.0, 12.0, 4.0]).unwrap(),
+        ] {
+            let loops: Vec<_> = (0..11)
+                .map(|i| {
+                    let mut cl = mares_loop(i, None);
+                    cl.saturation = limits.clone();
+                    cl
+                })
+                .collect();
+            assert!(loops.iter().all(Lanes::accepts));
+            let want = alone(&loops, &refs, 1e10);
+            let fractions = saturated_fractions(&want, 3);
+            assert!(
+                fractions.iter().any(|&f| f > 0.0),
+                "{limits:?}: never saturated"
+            );
+            assert!(
+                fractions.iter().any(|&f| f < 1.0),
+                "{limits:?}: always saturated"
+            );
+            for backend in Backend::available() {
+                assert_eq!(flown_on(backend, &loops, &refs, 1e10), want, "{backend:?}");
+            }
+        }
+        // Every state dimension's form, fixed and dynamic, under box limits.
+        for n in [1, 3, 7, 11] {
+            let loops: Vec<_> = (0..9)
+                .map(|i| {
+                    let mut cl = chain_loop(n, i);
+                    cl.saturation = Saturation::boxed(vec![-0.02; 3], vec![0.02; 3]).unwrap();
+                    cl
+                })
+                .collect();
+            let want = alone(&loops, &step(600), 1e10);
+            assert!(saturated_fractions(&want, 3).iter().any(|&f| f > 0.0));
+            assert_eq!(
+                flown_on(Backend::detected(), &loops, &step(600), 1e10),
+                want,
+                "n = {n}"
+            );
+        }
+    }
+
+    #[test]
+    fn a_saturated_diverging_lane_stops_where_simulate_stops() {
+        let refs = slope();
+        let mut loops: Vec<_> = (0..8)
+            .map(|i| {
+                let mut cl = mares_loop(i, None);
+                cl.saturation = thrusters(10.0);
+                cl
+            })
+            .collect();
+        let n = loops[6].n;
+        for i in 0..5 {
+            loops[6].a[i + i * n] += 2.0;
+        }
+        let want = alone(&loops, &refs, 50.0);
+        assert_eq!(want[6][1], 1, "the unstable plant diverges");
+        assert_eq!(flown_on(Backend::detected(), &loops, &refs, 50.0), want);
+    }
+
     #[test]
     fn a_loop_does_not_depend_on_its_lane_its_group_or_padding() {
         let refs = slope();
@@ -892,9 +1033,12 @@ mod tests {
     fn loops_the_lanes_do_not_take_fly_alone_and_bad_loops_keep_their_error() {
         let refs = slope();
         let mut loops: Vec<_> = (0..4).map(|i| mares_loop(i, None)).collect();
-        let mut p = vec![0.0; 12];
-        mares::allocation(0.45, &mut p);
-        loops[1].saturation = Saturation::allocation(3, p, vec![-10.0; 4], vec![10.0; 4]).unwrap();
+        // Limits with anti-windup: the four-stage step, but not the lanes'.
+        loops[1].saturation = thrusters(10.0);
+        loops[1].anti_windup = Some(AntiWindup {
+            law: Law::BackCalculation { gain: 2.0 },
+            measured: 5,
+        });
         // Another feedforward law: a shape of its own.
         loops[2] = mares_loop(2, Some(FeedforwardKind::Full));
         assert!(!Lanes::accepts(&loops[1]));

@@ -62,6 +62,15 @@ impl Mask {
     }
 
     #[inline(always)]
+    pub(crate) fn or(self, b: Mask) -> Mask {
+        let mut r = self;
+        for l in 0..LANES {
+            r.0[l] |= b.0[l];
+        }
+        r
+    }
+
+    #[inline(always)]
     pub(crate) fn not(self) -> Mask {
         let mut r = self;
         for v in &mut r.0 {
@@ -119,6 +128,51 @@ impl V {
     #[inline(always)]
     pub(crate) fn lt(self, b: V) -> Mask {
         Mask::from_fn(|l| self.0[l] < b.0[l])
+    }
+
+    /// Lanes where `self != b` (true for NaN).
+    #[inline(always)]
+    pub(crate) fn ne(self, b: V) -> Mask {
+        Mask::from_fn(|l| self.0[l] != b.0[l])
+    }
+
+    /// `f64::clamp` lane-wise (a NaN stays NaN).
+    #[inline(always)]
+    pub(crate) fn clamp(self, lo: V, hi: V) -> V {
+        V(std::array::from_fn(|l| {
+            let mut x = self.0[l];
+            if x < lo.0[l] {
+                x = lo.0[l];
+            }
+            if x > hi.0[l] {
+                x = hi.0[l];
+            }
+            x
+        }))
+    }
+
+    /// `f64::max(self, v)` lane-wise: `v` for a NaN lane.
+    #[inline(always)]
+    pub(crate) fn at_least(self, v: f64) -> V {
+        V(std::array::from_fn(|l| {
+            if self.0[l] > v {
+                self.0[l]
+            } else {
+                v
+            }
+        }))
+    }
+
+    /// `a` in the lanes of `mask`, `b` elsewhere.
+    #[inline(always)]
+    pub(crate) fn select(mask: Mask, a: V, b: V) -> V {
+        V(std::array::from_fn(|l| {
+            if mask.get(l) {
+                a.0[l]
+            } else {
+                b.0[l]
+            }
+        }))
     }
 
     /// Lanes whose `|self| <= limit` (false for NaN).

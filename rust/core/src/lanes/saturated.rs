@@ -1,0 +1,254 @@
+//! Saturated loops in lanes: the input limits ([`Saturation::apply`]) and the four-stage RK4
+//! step ([`crate::simulate`]'s `Stepper::step` without a collapsed form) lane-wise.
+//!
+//! A saturated loop does not collapse to one product per step: each of the four stages
+//! evaluates `z' = Az z + Bz sat(-K z) + Gz r`. Lane by lane the operations are the scalar
+//! stepper's, in its order: nalgebra's `gemv` for `Az z`, its `axpy`s for the `Bz` and `Gz`
+//! columns and the stage combinations, its `dot` for `K z`, and `Saturation::apply`'s clamps,
+//! sums (folded from `-0.0`, as the standard library's `Sum` of `f64`) and tolerance.
+
+use nalgebra::{DefaultAllocator, Dim};
+
+use super::vector::{Mask, V};
+use super::{column_products, dot};
+use crate::simulate::{rk4_stages, Kernel, KernelAlloc, Saturation};
+
+/// The kind of limits a group's loops share (with the allocation's actuator count).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(super) enum Kind {
+    Box,
+    Allocation { q: usize },
+}
+
+impl Kind {
+    /// `None` for a loop without limits.
+    pub(super) fn of(s: &Saturation) -> Option<Kind> {
+        match s {
+            Saturation::None => None,
+            Saturation::Box { .. } => Some(Kind::Box),
+            Saturation::Allocation { q, .. } => Some(Kind::Allocation { q: *q }),
+        }
+    }
+}
+
+/// Every lane's limits, structure of arrays.
+#[derive(Clone, Debug)]
+struct Limits {
+    kind: Kind,
+    /// Bounds per input (box) or per actuator (allocation).
+    lo: Vec<V>,
+    hi: Vec<V>,
+    /// `P^+` (`q x m`) and `P` (`m x q`), column-major (allocation).
+    pinv: Vec<V>,
+    alloc: Vec<V>,
+}
+
+impl Limits {
+    /// `u = sat(cmd)` and which commands were changed, as [`Saturation::apply`] gives them;
+    /// `f` holds the allocation's `q` actuator forces.
+    #[inline(always)]
+    fn apply(&self, cmd: &[V], f: &mut [V], u: &mut [V], flags: &mut [Mask]) {
+        match self.kind {
+            Kind::Box => {
+                for j in 0..cmd.len() {
+                    u[j] = cmd[j].clamp(self.lo[j], self.hi[j]);
+                    flags[j] = u[j].ne(cmd[j]);
+                }
+            }
+            Kind::Allocation { q } => {
+                let m = cmd.len();
+                let mut clipped = Mask::splat(false);
+                for a in 0..q {
+                    let mut fa = V::splat(-0.0);
+                    for j in 0..m {
+                        fa = fa + self.pinv[a + j * q] * cmd[j];
+                    }
+                    f[a] = fa.clamp(self.lo[a], self.hi[a]);
+                    clipped = clipped.or(f[a].ne(fa));
+                }
+                for j in 0..m {
+                    let mut uj = V::splat(-0.0);
+                    for a in 0..q {
+                        uj = uj + self.alloc[j + a * m] * f[a];
+                    }
+                    u[j] = V::select(clipped, uj, cmd[j]);
+                    let tol = cmd[j].abs().at_least(1.0) * 1e-12;
+                    flags[j] = clipped.and((u[j] - cmd[j]).abs().gt(tol));
+                }
+            }
+        }
+    }
+}
+
+/// A saturated group's matrices and limits, and the four-stage step's working values.
+#[derive(Clone, Debug)]
+pub(super) struct Saturated {
+    limits: Limits,
+    /// `Az` (`n x n`), `Bz` (`n x m`), `Gz` (`n x p`), column-major.
+    az: Vec<V>,
+    bz: Vec<V>,
+    gz: Vec<V>,
+    stage: Vec<V>,
+    acc: Vec<V>,
+    cmd: Vec<V>,
+    f: Vec<V>,
+    /// The applied inputs and which commands were saturated, at the last [`Self::limit`]
+    /// (the last stage's after a step, as the scalar stepper leaves them).
+    pub(super) applied: Vec<V>,
+    pub(super) flags: Vec<Mask>,
+}
+
+impl Saturated {
+    /// Buffers for loops of `n` states, `m` inputs, `p` references and limits `kind`.
+    pub(super) fn new(kind: Kind, n: usize, m: usize, p: usize) -> Saturated {
+        let zero = V::splat(0.0);
+        let (bounds, q) = match kind {
+            Kind::Box => (m, 0),
+            Kind::Allocation { q } => (q, q),
+        };
+        Saturated {
+            limits: Limits {
+                kind,
+                lo: vec![zero; bounds],
+                hi: vec![zero; bounds],
+                pinv: vec![zero; q * m],
+                alloc: vec![zero; m * q],
+            },
+            az: vec![zero; n * n],
+            bz: vec![zero; n * m],
+            gz: vec![zero; n * p],
+            stage: vec![zero; n],
+            acc: vec![zero; n],
+            cmd: vec![zero; m],
+            f: vec![zero; q],
+            applied: vec![zero; m],
+            flags: vec![Mask::splat(false); m],
+        }
+    }
+
+    /// Put a loop's kernel matrices and limits (of this group's kind) in lane `l`.
+    pub(super) fn load<D: Dim>(&mut self, l: usize, kernel: &Kernel<D>, limits: &Saturation)
+    where
+        DefaultAllocator: KernelAlloc<D>,
+    {
+        let n = self.stage.len();
+        for j in 0..n {
+            for i in 0..n {
+                self.az[j * n + i].0[l] = kernel.az[(i, j)];
+            }
+        }
+        for (out, cols) in [
+            (&mut self.bz, &kernel.b_cols),
+            (&mut self.gz, &kernel.g_cols),
+        ] {
+            for (j, col) in cols.iter().enumerate() {
+                for i in 0..n {
+                    out[j * n + i].0[l] = col[i];
+                }
+            }
+        }
+        let lim = &mut self.limits;
+        let put =
+            |to: &mut [V], from: &[f64]| to.iter_mut().zip(from).for_each(|(t, v)| t.0[l] = *v);
+        match limits {
+            Saturation::None => {}
+            Saturation::Box { lo, hi } => {
+                put(&mut lim.lo, lo);
+                put(&mut lim.hi, hi);
+            }
+            Saturation::Allocation {
+                alloc,
+                pinv,
+                lo,
+                hi,
+                ..
+            } => {
+                put(&mut lim.lo, lo);
+                put(&mut lim.hi, hi);
+                put(&mut lim.pinv, pinv);
+                put(&mut lim.alloc, alloc);
+            }
+        }
+    }
+
+    /// Every value of lane `from` into lane `to` (padding a short group).
+    pub(super) fn copy_lane(&mut self, from: usize, to: usize) {
+        let lim = &mut self.limits;
+        for v in [
+            &mut self.az,
+            &mut self.bz,
+            &mut self.gz,
+            &mut lim.lo,
+            &mut lim.hi,
+            &mut lim.pinv,
+            &mut lim.alloc,
+        ] {
+            for x in v.iter_mut() {
+                x.0[to] = x.0[from];
+            }
+        }
+    }
+
+    /// Limit the commands `cmd` into [`Self::applied`] and [`Self::flags`].
+    #[inline(always)]
+    pub(super) fn limit(&mut self, cmd: &[V]) {
+        self.limits
+            .apply(cmd, &mut self.f, &mut self.applied, &mut self.flags);
+    }
+
+    /// One RK4 step of `h` from `z` (`n` states; `K` `m x n` row-major) with references
+    /// `refs` at the step's start, middle and end, in `zn` (a scratch of `n`); returns the
+    /// lanes whose states all stay within `limit`.
+    #[inline(always)]
+    pub(super) fn step(
+        &mut self,
+        k: &[V],
+        z: &mut [V],
+        zn: &mut [V],
+        h: f64,
+        refs: [&[f64]; 3],
+        limit: f64,
+    ) -> Mask {
+        let n = z.len();
+        let m = self.cmd.len();
+        for a in zn.iter_mut() {
+            *a = V::splat(0.0);
+        }
+        for (s, (c, b, rs)) in rk4_stages(refs[0], refs[1], refs[2])
+            .into_iter()
+            .enumerate()
+        {
+            let ch = c * h;
+            for ((st, &zi), &ai) in self.stage[..n].iter_mut().zip(z.iter()).zip(&self.acc) {
+                *st = if s > 0 { ai * ch + zi } else { zi };
+            }
+            for j in 0..m {
+                self.cmd[j] = dot(n, &k[j * n..(j + 1) * n], &self.stage[..n]) * -1.0;
+            }
+            self.limits
+                .apply(&self.cmd, &mut self.f, &mut self.applied, &mut self.flags);
+            let acc = &mut self.acc[..n];
+            column_products(&self.az, &self.stage[..n], acc);
+            for (col, &u) in self.bz.chunks_exact(n).zip(&self.applied) {
+                for (a, &bi) in acc.iter_mut().zip(col) {
+                    *a = bi * u + *a;
+                }
+            }
+            for (col, &r) in self.gz.chunks_exact(n).zip(rs) {
+                for (a, &gi) in acc.iter_mut().zip(col) {
+                    *a = gi * r + *a;
+                }
+            }
+            for (a, &ki) in zn.iter_mut().zip(acc.iter()) {
+                *a = ki * b + *a;
+            }
+        }
+        let h6 = h / 6.0;
+        let mut within = Mask::splat(true);
+        for (zi, &a) in z.iter_mut().zip(zn.iter()) {
+            *zi = a * h6 + *zi;
+            within = within.and(zi.within(limit));
+        }
+        within
+    }
+}
