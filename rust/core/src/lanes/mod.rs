@@ -1,5 +1,5 @@
-//! Lane-batched tracking runs: [`LANES`] collapsed linear loops flown together on one
-//! reference grid, each bit for bit as [`simulate`] flies it alone.
+//! Lane-batched tracking runs: [`LANES`] loops (collapsed linear ones, or saturated ones)
+//! flown together on one reference grid, each bit for bit as [`simulate`] flies it alone.
 //!
 //! One sample's collapsed RK4 step ([`crate::simulate`]: `z' = P z + G0 r0 + G1 rh + G2 r1
 //! (+ G3 r' + G4 r_s)`) is a short chain of dependent 7-element products, too narrow for the
@@ -34,6 +34,8 @@
 mod metrics;
 mod saturated;
 mod vector;
+
+use std::ops::Mul;
 
 use nalgebra::{DefaultAllocator, Dim};
 
@@ -227,14 +229,15 @@ impl Group {
             Some(FeedforwardKind::Ramp) => 5,
         };
         let zero = V::splat(0.0);
+        let collapsed = shape.saturation.is_none();
         let ff = if shape.feedforward.is_some() {
             m * p
         } else {
             0
         };
         for (v, len) in [
-            (&mut self.pm, n * n),
-            (&mut self.g, n * self.cols),
+            (&mut self.pm, if collapsed { n * n } else { 0 }),
+            (&mut self.g, if collapsed { n * self.cols } else { 0 }),
             (&mut self.k, m * n),
             (&mut self.f0, ff),
             (&mut self.f1, ff),
@@ -249,7 +252,10 @@ impl Group {
         self.coef.resize(self.cols, 0.0);
         self.rate.resize(p, 0.0);
         self.ff_ref.resize(p, 0.0);
-        self.sat = shape.saturation.map(|kind| Saturated::new(kind, n, m, p));
+        match (shape.saturation, &self.sat) {
+            (Some(kind), Some(sat)) if sat.fits(kind, n, m, p) => {}
+            (kind, _) => self.sat = kind.map(|kind| Saturated::new(kind, n, m, p)),
+        }
         self.shape = shape;
     }
 
@@ -393,6 +399,31 @@ fn column_products(mm: &[V], x: &[V], out: &mut [V]) {
     }
 }
 
+/// `out += sum_c coef_c M_c` (`M`'s columns of `out.len()`, column-major), as the scalar
+/// kernel's `add_cols`: one nalgebra `axpy` per column. A coefficient is a lane's own (`V`)
+/// or shared by every lane (`f64`).
+#[inline(always)]
+fn add_columns<T: Copy>(mm: &[V], coef: &[T], out: &mut [V])
+where
+    V: Mul<T, Output = V>,
+{
+    for (col, &c) in mm.chunks_exact(out.len()).zip(coef) {
+        for (a, &mij) in out.iter_mut().zip(col) {
+            *a = mij * c + *a;
+        }
+    }
+}
+
+/// The commands `u = -K z` (`K` `u.len() x z.len()` row-major), each in nalgebra's `dot`
+/// order, as the scalar kernel's `mul_rows` with scale -1.
+#[inline(always)]
+fn commands(k: &[V], z: &[V], u: &mut [V]) {
+    let n = z.len();
+    for (uj, row) in u.iter_mut().zip(k.chunks_exact(n)) {
+        *uj = dot(n, row, z) * -1.0;
+    }
+}
+
 /// One step of the states, `z <- P z + G coef` (`P` `n x n` and `G` `n x cols`
 /// column-major, `n` = `z.len()`), each state's sum in the scalar kernel's order: column by
 /// column, as nalgebra's `gemv` and `axpy` go. The `n` sums advance together in `zn` (a
@@ -401,13 +432,8 @@ fn column_products(mm: &[V], x: &[V], out: &mut [V]) {
 /// `limit`.
 #[inline(always)]
 fn advance(pm: &[V], gm: &[V], coef: &[f64], z: &mut [V], zn: &mut [V], limit: f64) -> Mask {
-    let n = z.len();
     column_products(pm, z, zn);
-    for (col, &rc) in gm.chunks_exact(n).zip(coef) {
-        for (a, &gic) in zn.iter_mut().zip(col) {
-            *a = gic * rc + *a;
-        }
-    }
+    add_columns(gm, coef, zn);
     let mut within = Mask::splat(true);
     for (zi, &a) in z.iter_mut().zip(zn.iter()) {
         *zi = a;
@@ -461,9 +487,7 @@ fn fly<S: Size>(
             ramp.begin(r_k);
             g.ff_ref.copy_from_slice(ramp.at(r_k, 0.0, &g.rate));
         }
-        for j in 0..m {
-            g.u[j] = dot(n, &g.k[j * n..(j + 1) * n], &g.z) * -1.0;
-        }
+        commands(&g.k, &g.z[..n], &mut g.u);
         if ff {
             for c in 0..p {
                 let (rc, vc) = (g.ff_ref[c], g.rate[c]);
@@ -494,29 +518,29 @@ fn fly<S: Size>(
         if k == steps {
             break;
         }
-        // Step: collapsed, `z' = P z + [G0 G1 G2 G3 G4] [r0; rh; r1; r'; r_s]`, or the
-        // saturated loop's four stages.
-        if ff {
-            ramp.begin(r_k);
-        }
-        // Element by element: a `copy_from_slice` of a few values is a call to `memcpy`.
-        let (mid, end) = (&refs.mid[k * p..], &refs.end[k * p..]);
-        for c in 0..p {
-            (g.coef[c], g.coef[p + c], g.coef[2 * p + c]) = (r_k[c], mid[c], end[c]);
-            if ff {
-                g.coef[3 * p + c] = g.rate[c];
-            }
-        }
-        if ramp.is_ramp() {
-            for (c, &v) in ramp.begin(r_k).iter().enumerate() {
-                g.coef[4 * p + c] = v;
-            }
-        }
+        let (mid, end) = (&refs.mid[k * p..(k + 1) * p], &refs.end[k * p..(k + 1) * p]);
         let within = match &mut g.sat {
-            None => advance(&g.pm, &g.g, &g.coef[..cols], &mut g.z[..n], zn, limit),
-            Some(sat) => {
-                let stage_refs = [r_k, &mid[..p], &end[..p]];
-                sat.step(&g.k, &mut g.z[..n], zn, refs.h, stage_refs, limit)
+            // The saturated loop's four stages.
+            Some(sat) => sat.step(&g.k, &mut g.z[..n], zn, refs.h, [r_k, mid, end], limit),
+            // Collapsed: `z' = P z + [G0 G1 G2 G3 G4] [r0; rh; r1; r'; r_s]`.
+            None => {
+                if ff {
+                    ramp.begin(r_k);
+                }
+                // Element by element: a `copy_from_slice` of a few values is a call to
+                // `memcpy`.
+                for c in 0..p {
+                    (g.coef[c], g.coef[p + c], g.coef[2 * p + c]) = (r_k[c], mid[c], end[c]);
+                    if ff {
+                        g.coef[3 * p + c] = g.rate[c];
+                    }
+                }
+                if ramp.is_ramp() {
+                    for (c, &v) in ramp.begin(r_k).iter().enumerate() {
+                        g.coef[4 * p + c] = v;
+                    }
+                }
+                advance(&g.pm, &g.g, &g.coef[..cols], &mut g.z[..n], zn, limit)
             }
         };
         ramp.end_step(refs.h, &g.rate);
@@ -692,6 +716,12 @@ impl Lanes {
         for (lane, &i) in members.iter().enumerate() {
             loaded &= self.group.load(lane, loops[i], refs.h);
         }
+        // Never for accepted loops of one shape; in release a mismatch still gives the scalar
+        // results, in the tests it fails (so they cannot pass through this fallback).
+        debug_assert!(
+            loaded,
+            "a lane-batched loop had no kernel of its group's form"
+        );
         if !loaded {
             for &i in members {
                 results[i] = simulate(loops[i], refs, opts, None, &mut metrics[i]);
@@ -918,7 +948,7 @@ mod tests {
     #[test]
     fn saturated_lanes_are_simulate_bit_for_bit() {
         let refs = slope();
-        // The thrusters at 10 N (saturated much of the time) and at 60 N (rarely), and box
+        // The thrusters at 10 N (saturated much of the time) and at 12 N (less), and box
         // limits on the inputs; 11 loops: a full group and a padded one.
         for limits in [
             thrusters(10.0),
@@ -947,8 +977,9 @@ mod tests {
                 assert_eq!(flown_on(backend, &loops, &refs, 1e10), want, "{backend:?}");
             }
         }
-        // Every state dimension's form, fixed and dynamic, under box limits.
-        for n in [1, 3, 7, 11] {
+        // Every state dimension's form, fixed and dynamic (the scalar kernel's too, above 16),
+        // under box limits.
+        for n in [1, 3, 7, 11, 17] {
             let loops: Vec<_> = (0..9)
                 .map(|i| {
                     let mut cl = chain_loop(n, i);
@@ -957,12 +988,19 @@ mod tests {
                 })
                 .collect();
             let want = alone(&loops, &step(600), 1e10);
-            assert!(saturated_fractions(&want, 3).iter().any(|&f| f > 0.0));
-            assert_eq!(
-                flown_on(Backend::detected(), &loops, &step(600), 1e10),
-                want,
-                "n = {n}"
+            let fractions = saturated_fractions(&want, 3);
+            assert!(
+                fractions.iter().any(|&f| f > 0.0),
+                "n = {n}: never saturated"
             );
+            assert!(
+                fractions.iter().any(|&f| f < 1.0),
+                "n = {n}: always saturated"
+            );
+            for backend in Backend::available() {
+                let got = flown_on(backend, &loops, &step(600), 1e10);
+                assert_eq!(got, want, "n = {n}, {backend:?}");
+            }
         }
     }
 
@@ -982,7 +1020,10 @@ mod tests {
         }
         let want = alone(&loops, &refs, 50.0);
         assert_eq!(want[6][1], 1, "the unstable plant diverges");
-        assert_eq!(flown_on(Backend::detected(), &loops, &refs, 50.0), want);
+        assert!(want.iter().filter(|w| w[1] == 0).count() == 7);
+        for backend in Backend::available() {
+            assert_eq!(flown_on(backend, &loops, &refs, 50.0), want, "{backend:?}");
+        }
     }
 
     #[test]
@@ -1041,7 +1082,24 @@ mod tests {
         });
         // Another feedforward law: a shape of its own.
         loops[2] = mares_loop(2, Some(FeedforwardKind::Full));
+        // Limits alone: a saturated group of its own beside the unsaturated one.
+        loops[3].saturation = thrusters(10.0);
         assert!(!Lanes::accepts(&loops[1]));
+        assert!(Lanes::accepts(&loops[3]));
+        // Limits with a lag, with a control period, or with feedforward fly alone too.
+        let mut lagged = loops[3].clone();
+        lagged.lag = Some(vec![0.2; lagged.m]);
+        let mut fed = mares_loop(3, Some(FeedforwardKind::Ramp));
+        fed.saturation = thrusters(10.0);
+        let mut sampled = loops[3].clone();
+        sampled.sampling = Some(crate::sampled::Sampling {
+            period: 0.1,
+            delay: 0,
+            measured: 5,
+        });
+        for refused in [&lagged, &fed, &sampled] {
+            assert!(!Lanes::accepts(refused));
+        }
         assert_eq!(
             flown_on(Backend::detected(), &loops, &refs, 1e10),
             alone(&loops, &refs, 1e10)

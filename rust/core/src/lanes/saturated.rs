@@ -10,7 +10,7 @@
 use nalgebra::{DefaultAllocator, Dim};
 
 use super::vector::{Mask, V};
-use super::{column_products, dot};
+use super::{add_columns, column_products, commands};
 use crate::simulate::{rk4_stages, Kernel, KernelAlloc, Saturation};
 
 /// The kind of limits a group's loops share (with the allocation's actuator count).
@@ -126,6 +126,15 @@ impl Saturated {
         }
     }
 
+    /// Whether the buffers are those of [`Saturated::new`] for these arguments (a group of
+    /// the same shape reuses them).
+    pub(super) fn fits(&self, kind: Kind, n: usize, m: usize, p: usize) -> bool {
+        self.limits.kind == kind
+            && self.stage.len() == n
+            && self.cmd.len() == m
+            && self.gz.len() == n * p
+    }
+
     /// Put a loop's kernel matrices and limits (of this group's kind) in lane `l`.
     pub(super) fn load<D: Dim>(&mut self, l: usize, kernel: &Kernel<D>, limits: &Saturation)
     where
@@ -210,7 +219,6 @@ impl Saturated {
         limit: f64,
     ) -> Mask {
         let n = z.len();
-        let m = self.cmd.len();
         for a in zn.iter_mut() {
             *a = V::splat(0.0);
         }
@@ -222,23 +230,13 @@ impl Saturated {
             for ((st, &zi), &ai) in self.stage[..n].iter_mut().zip(z.iter()).zip(&self.acc) {
                 *st = if s > 0 { ai * ch + zi } else { zi };
             }
-            for j in 0..m {
-                self.cmd[j] = dot(n, &k[j * n..(j + 1) * n], &self.stage[..n]) * -1.0;
-            }
+            commands(k, &self.stage[..n], &mut self.cmd);
             self.limits
                 .apply(&self.cmd, &mut self.f, &mut self.applied, &mut self.flags);
             let acc = &mut self.acc[..n];
             column_products(&self.az, &self.stage[..n], acc);
-            for (col, &u) in self.bz.chunks_exact(n).zip(&self.applied) {
-                for (a, &bi) in acc.iter_mut().zip(col) {
-                    *a = bi * u + *a;
-                }
-            }
-            for (col, &r) in self.gz.chunks_exact(n).zip(rs) {
-                for (a, &gi) in acc.iter_mut().zip(col) {
-                    *a = gi * r + *a;
-                }
-            }
+            add_columns(&self.bz, &self.applied, acc);
+            add_columns(&self.gz, rs, acc);
             for (a, &ki) in zn.iter_mut().zip(acc.iter()) {
                 *a = ki * b + *a;
             }

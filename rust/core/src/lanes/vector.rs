@@ -151,7 +151,7 @@ impl V {
         }))
     }
 
-    /// `f64::max(self, v)` lane-wise: `v` for a NaN lane.
+    /// `f64::max(self, v)` lane-wise for a number `v` (not NaN): `v` for a NaN lane.
     #[inline(always)]
     pub(crate) fn at_least(self, v: f64) -> V {
         V(std::array::from_fn(|l| {
