@@ -5,6 +5,7 @@
 use criterion::{criterion_group, criterion_main, Criterion};
 use std::hint::black_box;
 
+use mares_ea_core::antiwindup::{self, AntiWindup, Law};
 use mares_ea_core::bottom::{follow, Follow, Profile};
 use mares_ea_core::lanes::{Lanes, LANES};
 use mares_ea_core::metrics::MetricsAccumulator;
@@ -214,6 +215,7 @@ fn slope_sweep(
     distributions: Vec<Distribution>,
     gain: GainMode,
     saturation: SweepSaturation,
+    anti_windup: Option<AntiWindup>,
 ) -> Plan {
     Plan::new(Plan {
         family,
@@ -237,7 +239,7 @@ fn slope_sweep(
         ),
         saturation,
         sampling: None,
-        anti_windup: None,
+        anti_windup,
         feedforward: None,
     })
     .unwrap()
@@ -271,21 +273,27 @@ fn bench_montecarlo(c: &mut Criterion) {
         free: Free::MinNorm,
     };
     let none = || SweepSaturation::None;
+    let limited = || SweepSaturation::Fixed(thrusters());
+    let fixed = || GainMode::Fixed(cl.k.clone());
+    // Back-calculation with the default gain on the paper's two integrators.
+    let back_calculation = AntiWindup {
+        law: Law::BackCalculation {
+            gain: antiwindup::DEFAULT_GAIN,
+        },
+        measured: 5,
+    };
     let sweeps = [
-        ("fixed", linear(), GainMode::Fixed(cl.k.clone()), none()),
-        ("redesign", linear(), redesign, none()),
+        ("fixed", linear(), fixed(), none(), None),
+        ("redesign", linear(), redesign, none(), None),
+        ("thrusters_fixed", linear(), fixed(), limited(), None),
         (
-            "thrusters_fixed",
+            "thrusters_back_calculation_fixed",
             linear(),
-            GainMode::Fixed(cl.k.clone()),
-            SweepSaturation::Fixed(thrusters()),
+            fixed(),
+            limited(),
+            Some(back_calculation),
         ),
-        (
-            "nonlinear_fixed",
-            nonlinear(),
-            GainMode::Fixed(cl.k.clone()),
-            none(),
-        ),
+        ("nonlinear_fixed", nonlinear(), fixed(), none(), None),
     ];
     let mut threads = vec![1, cores];
     threads.dedup();
@@ -301,8 +309,8 @@ fn bench_montecarlo(c: &mut Criterion) {
             )
         })
         .collect();
-    for (name, (family, distributions), gain, saturation) in sweeps {
-        let plan = slope_sweep(&cl, family, distributions, gain, saturation);
+    for (name, (family, distributions), gain, saturation, anti_windup) in sweeps {
+        let plan = slope_sweep(&cl, family, distributions, gain, saturation, anti_windup);
         let layout = plan.layout();
         let mut out = vec![0.0; samples * layout.width];
         // A sweep whose samples failed (no trim, no design) or diverged would be fast and

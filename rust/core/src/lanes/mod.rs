@@ -45,7 +45,7 @@ use crate::metrics::MetricsAccumulator;
 use crate::reference::GridReference;
 use crate::simulate::{
     check_run, simulate, with_kernel, ClosedLoop, Kernel, KernelAlloc, KernelJob, RunOptions,
-    RunSummary, Saturation,
+    RunSummary,
 };
 use metrics::LaneMetrics;
 use saturated::{Kind, Saturated};
@@ -103,6 +103,8 @@ struct Shape {
     e: Vec<f64>,
     feedforward: Option<FeedforwardKind>,
     saturation: Option<Kind>,
+    /// With limits and back-calculation, the plant states it leaves alone.
+    windup: Option<usize>,
 }
 
 impl Shape {
@@ -114,7 +116,16 @@ impl Shape {
             e: cl.e.clone(),
             feedforward: cl.feedforward.as_ref().map(|f| f.kind),
             saturation: Kind::of(&cl.saturation),
+            windup: Self::windup_of(cl),
         }
+    }
+
+    fn windup_of(cl: &ClosedLoop) -> Option<usize> {
+        let limited = Kind::of(&cl.saturation).is_some();
+        cl.anti_windup
+            .as_ref()
+            .filter(|_| limited)
+            .map(|aw| aw.measured)
     }
 
     fn matches(&self, cl: &ClosedLoop) -> bool {
@@ -124,6 +135,7 @@ impl Shape {
             && self.e == cl.e
             && self.feedforward == cl.feedforward.as_ref().map(|f| f.kind)
             && self.saturation == Kind::of(&cl.saturation)
+            && self.windup == Self::windup_of(cl)
     }
 }
 
@@ -167,7 +179,7 @@ struct Group {
 struct Load<'a> {
     group: &'a mut Group,
     lane: usize,
-    limits: &'a Saturation,
+    cl: &'a ClosedLoop,
 }
 
 impl KernelJob for Load<'_> {
@@ -192,7 +204,7 @@ impl KernelJob for Load<'_> {
                     }
                 }
             }
-            (None, Some(sat)) => sat.load(l, kernel, self.limits),
+            (None, Some(sat)) => sat.load(l, kernel, self.cl),
             _ => return false,
         }
         if l == 0 {
@@ -252,9 +264,10 @@ impl Group {
         self.coef.resize(self.cols, 0.0);
         self.rate.resize(p, 0.0);
         self.ff_ref.resize(p, 0.0);
+        let measured = shape.windup;
         match (shape.saturation, &self.sat) {
-            (Some(kind), Some(sat)) if sat.fits(kind, n, m, p) => {}
-            (kind, _) => self.sat = kind.map(|kind| Saturated::new(kind, n, m, p)),
+            (Some(kind), Some(sat)) if sat.fits(kind, n, m, p, measured) => {}
+            (kind, _) => self.sat = kind.map(|kind| Saturated::new(kind, n, m, p, measured)),
         }
         self.shape = shape;
     }
@@ -267,14 +280,13 @@ impl Group {
                 self.f1[i].0[lane] = *b;
             }
         }
-        let limits = &cl.saturation;
         with_kernel(
             cl,
             h,
             Load {
                 group: self,
                 lane,
-                limits,
+                cl,
             },
         )
     }
@@ -628,10 +640,9 @@ impl Lanes {
 
     /// Whether `cl` can fly in lanes: it has states and no actuator lag, and its loop
     /// collapses ([`ClosedLoop::collapses`]) or is a continuous saturated one without
-    /// anti-windup or feedforward (the four-stage step).
+    /// feedforward (the four-stage step; with or without back-calculation).
     pub fn accepts(cl: &ClosedLoop) -> bool {
-        let four_stage =
-            cl.sampling.is_none() && cl.anti_windup.is_none() && cl.feedforward.is_none();
+        let four_stage = cl.sampling.is_none() && cl.feedforward.is_none();
         cl.n > 0 && cl.lag.is_none() && (cl.collapses() || four_stage)
     }
 
@@ -950,15 +961,25 @@ mod tests {
         let refs = slope();
         // The thrusters at 10 N (saturated much of the time) and at 12 N (less), and box
         // limits on the inputs; 11 loops: a full group and a padded one.
-        for limits in [
-            thrusters(10.0),
-            thrusters(12.0),
-            Saturation::boxed(vec![-10.0, -12.0, -4.0], vec![10.0, 12.0, 4.0]).unwrap(),
+        // Some also with back-calculation anti-windup (the default gain, and a strong one).
+        let back_calculation = |gain| AntiWindup {
+            law: Law::BackCalculation { gain },
+            measured: 5,
+        };
+        let boxed = Saturation::boxed(vec![-10.0, -12.0, -4.0], vec![10.0, 12.0, 4.0]).unwrap();
+        let mut wants = Vec::new();
+        for (limits, windup) in [
+            (thrusters(10.0), None),
+            (thrusters(12.0), None),
+            (boxed.clone(), None),
+            (thrusters(10.0), Some(back_calculation(2.0))),
+            (boxed, Some(back_calculation(20.0))),
         ] {
             let loops: Vec<_> = (0..11)
                 .map(|i| {
                     let mut cl = mares_loop(i, None);
                     cl.saturation = limits.clone();
+                    cl.anti_windup = windup.clone();
                     cl
                 })
                 .collect();
@@ -976,7 +997,11 @@ mod tests {
             for backend in Backend::available() {
                 assert_eq!(flown_on(backend, &loops, &refs, 1e10), want, "{backend:?}");
             }
+            wants.push(want);
         }
+        // The anti-windup changes the runs (so the lanes' correction is tested).
+        assert_ne!(wants[3], wants[0]);
+        assert_ne!(wants[4], wants[2]);
         // Every state dimension's form, fixed and dynamic (the scalar kernel's too, above 16),
         // under box limits.
         for n in [1, 3, 7, 11, 17] {
@@ -1074,12 +1099,9 @@ mod tests {
     fn loops_the_lanes_do_not_take_fly_alone_and_bad_loops_keep_their_error() {
         let refs = slope();
         let mut loops: Vec<_> = (0..4).map(|i| mares_loop(i, None)).collect();
-        // Limits with anti-windup: the four-stage step, but not the lanes'.
+        // Limits with an actuator lag: the four-stage step, but not the lanes'.
         loops[1].saturation = thrusters(10.0);
-        loops[1].anti_windup = Some(AntiWindup {
-            law: Law::BackCalculation { gain: 2.0 },
-            measured: 5,
-        });
+        loops[1].lag = Some(vec![0.2; loops[1].m]);
         // Another feedforward law: a shape of its own.
         loops[2] = mares_loop(2, Some(FeedforwardKind::Full));
         // Limits alone: a saturated group of its own beside the unsaturated one.
@@ -1087,8 +1109,6 @@ mod tests {
         assert!(!Lanes::accepts(&loops[1]));
         assert!(Lanes::accepts(&loops[3]));
         // Limits with a lag, with a control period, or with feedforward fly alone too.
-        let mut lagged = loops[3].clone();
-        lagged.lag = Some(vec![0.2; lagged.m]);
         let mut fed = mares_loop(3, Some(FeedforwardKind::Ramp));
         fed.saturation = thrusters(10.0);
         let mut sampled = loops[3].clone();
@@ -1097,7 +1117,7 @@ mod tests {
             delay: 0,
             measured: 5,
         });
-        for refused in [&lagged, &fed, &sampled] {
+        for refused in [&fed, &sampled] {
             assert!(!Lanes::accepts(refused));
         }
         assert_eq!(

@@ -5,13 +5,15 @@
 //! evaluates `z' = Az z + Bz sat(-K z) + Gz r`. Lane by lane the operations are the scalar
 //! stepper's, in its order: nalgebra's `gemv` for `Az z`, its `axpy`s for the `Bz` and `Gz`
 //! columns and the stage combinations, its `dot` for `K z`, and `Saturation::apply`'s clamps,
-//! sums (folded from `-0.0`, as the standard library's `Sum` of `f64`) and tolerance.
+//! sums (folded from `-0.0`, as the standard library's `Sum` of `f64`) and tolerance, and
+//! back-calculation anti-windup as [`crate::antiwindup::Windup`] adds it.
 
 use nalgebra::{DefaultAllocator, Dim};
 
 use super::vector::{Mask, V};
 use super::{add_columns, column_products, commands};
-use crate::simulate::{rk4_stages, Kernel, KernelAlloc, Saturation};
+use crate::antiwindup::Windup;
+use crate::simulate::{rk4_stages, ClosedLoop, Kernel, KernelAlloc, Saturation};
 
 /// The kind of limits a group's loops share (with the allocation's actuator count).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -80,10 +82,21 @@ impl Limits {
     }
 }
 
-/// A saturated group's matrices and limits, and the four-stage step's working values.
+/// Every lane's back-calculation: the integrators' rate correction `map (u_sat - u_cmd)`.
+#[derive(Clone, Debug)]
+struct BackCalculation {
+    /// The leading plant states; the integrators follow.
+    measured: usize,
+    /// `ni x m` column-major.
+    map: Vec<V>,
+}
+
+/// A saturated group's matrices, limits and anti-windup, and the four-stage step's working
+/// values.
 #[derive(Clone, Debug)]
 pub(super) struct Saturated {
     limits: Limits,
+    windup: Option<BackCalculation>,
     /// `Az` (`n x n`), `Bz` (`n x m`), `Gz` (`n x p`), column-major.
     az: Vec<V>,
     bz: Vec<V>,
@@ -99,8 +112,15 @@ pub(super) struct Saturated {
 }
 
 impl Saturated {
-    /// Buffers for loops of `n` states, `m` inputs, `p` references and limits `kind`.
-    pub(super) fn new(kind: Kind, n: usize, m: usize, p: usize) -> Saturated {
+    /// Buffers for loops of `n` states, `m` inputs, `p` references, limits `kind` and, with
+    /// back-calculation, `measured` plant states.
+    pub(super) fn new(
+        kind: Kind,
+        n: usize,
+        m: usize,
+        p: usize,
+        measured: Option<usize>,
+    ) -> Saturated {
         let zero = V::splat(0.0);
         let (bounds, q) = match kind {
             Kind::Box => (m, 0),
@@ -114,6 +134,10 @@ impl Saturated {
                 pinv: vec![zero; q * m],
                 alloc: vec![zero; m * q],
             },
+            windup: measured.map(|measured| BackCalculation {
+                measured,
+                map: vec![zero; (n - measured) * m],
+            }),
             az: vec![zero; n * n],
             bz: vec![zero; n * m],
             gz: vec![zero; n * p],
@@ -128,15 +152,24 @@ impl Saturated {
 
     /// Whether the buffers are those of [`Saturated::new`] for these arguments (a group of
     /// the same shape reuses them).
-    pub(super) fn fits(&self, kind: Kind, n: usize, m: usize, p: usize) -> bool {
+    pub(super) fn fits(
+        &self,
+        kind: Kind,
+        n: usize,
+        m: usize,
+        p: usize,
+        measured: Option<usize>,
+    ) -> bool {
         self.limits.kind == kind
             && self.stage.len() == n
             && self.cmd.len() == m
             && self.gz.len() == n * p
+            && self.windup.as_ref().map(|w| w.measured) == measured
     }
 
-    /// Put a loop's kernel matrices and limits (of this group's kind) in lane `l`.
-    pub(super) fn load<D: Dim>(&mut self, l: usize, kernel: &Kernel<D>, limits: &Saturation)
+    /// Put a loop's kernel matrices, limits and anti-windup (of this group's kinds) in lane
+    /// `l`.
+    pub(super) fn load<D: Dim>(&mut self, l: usize, kernel: &Kernel<D>, cl: &ClosedLoop)
     where
         DefaultAllocator: KernelAlloc<D>,
     {
@@ -159,7 +192,10 @@ impl Saturated {
         let lim = &mut self.limits;
         let put =
             |to: &mut [V], from: &[f64]| to.iter_mut().zip(from).for_each(|(t, v)| t.0[l] = *v);
-        match limits {
+        if let (Some(w), Some(of)) = (&mut self.windup, Windup::of(cl)) {
+            put(&mut w.map, of.map());
+        }
+        match &cl.saturation {
             Saturation::None => {}
             Saturation::Box { lo, hi } => {
                 put(&mut lim.lo, lo);
@@ -191,7 +227,10 @@ impl Saturated {
             &mut lim.hi,
             &mut lim.pinv,
             &mut lim.alloc,
-        ] {
+        ]
+        .into_iter()
+        .chain(self.windup.as_mut().map(|w| &mut w.map))
+        {
             for x in v.iter_mut() {
                 x.0[to] = x.0[from];
             }
@@ -237,6 +276,18 @@ impl Saturated {
             column_products(&self.az, &self.stage[..n], acc);
             add_columns(&self.bz, &self.applied, acc);
             add_columns(&self.gz, rs, acc);
+            if let Some(w) = &self.windup {
+                // Only where the limits changed a command, as `Windup::add` skips a zero
+                // difference (adding `map * 0` could turn a `-0.0` rate into `+0.0`).
+                let rates = &mut acc[w.measured..];
+                for (r, col) in w.map.chunks_exact(rates.len()).enumerate() {
+                    let d = self.applied[r] - self.cmd[r];
+                    let moved = d.ne(V::splat(0.0));
+                    for (o, &mi) in rates.iter_mut().zip(col) {
+                        *o = V::select(moved, *o + mi * d, *o);
+                    }
+                }
+            }
             for (a, &ki) in zn.iter_mut().zip(acc.iter()) {
                 *a = ki * b + *a;
             }
