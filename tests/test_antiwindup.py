@@ -274,6 +274,21 @@ def test_bad_anti_windup_is_a_typed_error_everywhere(design, kw, match):
         follow(design, Seabed.flat(), altitude=3.0, duration=1.0, **kw)
 
 
+def test_anti_windup_without_integrators_is_a_typed_error_not_a_panic():
+    # A plant without integrators: every controller state is the plant's (this panicked in
+    # the core's pseudo-inverse of an empty matrix before it was checked).
+    plant = ea.LinearPlant(A=[[-1.0]], B=[[1.0]], E=[[1.0]], G=[[1.0]])
+    with pytest.raises(ea.SimulationError, match="augment the plant with integrators"):
+        ea.simulate(
+            plant,
+            [[1.0]],
+            ea.Reference.step(0.5, 1.0),
+            2.0,
+            saturation=ea.Saturation.box([-0.1], [0.1]),
+            anti_windup="back_calculation",
+        )
+
+
 def test_anti_windup_needs_a_scenario_in_a_sweep(design):
     with pytest.raises(ea.SweepError, match="needs a scenario"):
         ea.monte_carlo(design, mares.uncertainty(0.2), n_samples=2, seed=0, **AW)
@@ -287,6 +302,8 @@ def test_the_core_rejects_bad_anti_windup_without_panicking(design):
         _core.simulate(*args, anti_windup=(bc, -1.0, 5))
     with pytest.raises(ea.SimulationError, match="plant states for a controller of 7 states"):
         _core.simulate(*args, anti_windup=(bc, 1.0, 6 + P.n_states))
+    with pytest.raises(ea.SimulationError, match="this loop has none"):
+        _core.simulate(*args, anti_windup=(bc, 1.0, P.n_states))
     with pytest.raises(ea.SimulationError, match="the sampled controller measures"):
         _core.simulate(*args, sampling=(0.1, 0, 5), anti_windup=(bc, 1.0, 4))
     with pytest.raises(ea.SimulationError, match="conditioning anti-windup needs a sampled"):

@@ -112,6 +112,13 @@ impl AntiWindup {
                 self.measured
             )));
         }
+        if self.measured == n {
+            return Err(CoreError::simulation(format!(
+                "anti-windup acts on the controller's integrators, and this loop has none (all \
+                 {n} states are the plant's): drop the anti-windup, or augment the plant with \
+                 integrators (augment_integrators)"
+            )));
+        }
         Ok(())
     }
 }
@@ -270,10 +277,17 @@ mod tests {
             measured: 4,
         };
         assert!(aw.validate(3, false).is_err());
+        // Every state the plant's: no integrators to unwind.
         for sampled in [false, true] {
             let aw = AntiWindup {
                 law: back(0.0),
                 measured: 3,
+            };
+            let e = aw.validate(3, sampled).unwrap_err();
+            assert!(e.message.contains("has none"), "{}", e.message);
+            let aw = AntiWindup {
+                law: back(0.0),
+                measured: 2,
             };
             assert!(aw.validate(3, sampled).is_ok());
         }

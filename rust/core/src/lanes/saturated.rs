@@ -279,6 +279,7 @@ impl Saturated {
             if let Some(w) = &self.windup {
                 // Only where the limits changed a command, as `Windup::add` skips a zero
                 // difference (adding `map * 0` could turn a `-0.0` rate into `+0.0`).
+                // A validated loop has integrators after its `measured` plant states.
                 let rates = &mut acc[w.measured..];
                 for (r, col) in w.map.chunks_exact(rates.len()).enumerate() {
                     let d = self.applied[r] - self.cmd[r];
