@@ -946,14 +946,31 @@ mod tests {
         Saturation::allocation(3, p, vec![-limit; 4], vec![limit; 4]).unwrap()
     }
 
-    /// The saturated-sample fraction of each input of each run (bits from [`bits`]).
-    fn saturated_fractions(runs: &[Vec<u64>], inputs: usize) -> Vec<f64> {
-        runs.iter()
-            .flat_map(|r| {
-                let at = r.len() - 2 * inputs;
-                (0..inputs).map(move |j| f64::from_bits(r[at + 2 * j + 1]))
-            })
-            .collect()
+    /// `loops` (of 3 inputs) through the lanes on every backend equal each alone through
+    /// `simulate`, and some input saturates without every one saturating all the time (so
+    /// both branches of the limits run); the runs' bits.
+    fn lanes_equal_alone(loops: &[ClosedLoop], refs: &GridReference, what: &str) -> Vec<Vec<u64>> {
+        let want = alone(loops, refs, 1e10);
+        let fractions: Vec<f64> = want
+            .iter()
+            .flat_map(|r| (0..3).map(|j| f64::from_bits(r[r.len() - 6 + 2 * j + 1])))
+            .collect();
+        assert!(
+            fractions.iter().any(|&f| f > 0.0),
+            "{what}: never saturated"
+        );
+        assert!(
+            fractions.iter().any(|&f| f < 1.0),
+            "{what}: always saturated"
+        );
+        for backend in Backend::available() {
+            assert_eq!(
+                flown_on(backend, loops, refs, 1e10),
+                want,
+                "{what}, {backend:?}"
+            );
+        }
+        want
     }
 
     #[test]
@@ -984,20 +1001,7 @@ mod tests {
                 })
                 .collect();
             assert!(loops.iter().all(Lanes::accepts));
-            let want = alone(&loops, &refs, 1e10);
-            let fractions = saturated_fractions(&want, 3);
-            assert!(
-                fractions.iter().any(|&f| f > 0.0),
-                "{limits:?}: never saturated"
-            );
-            assert!(
-                fractions.iter().any(|&f| f < 1.0),
-                "{limits:?}: always saturated"
-            );
-            for backend in Backend::available() {
-                assert_eq!(flown_on(backend, &loops, &refs, 1e10), want, "{backend:?}");
-            }
-            wants.push(want);
+            wants.push(lanes_equal_alone(&loops, &refs, &format!("{limits:?}")));
         }
         // The anti-windup changes the runs (so the lanes' correction is tested).
         assert_ne!(wants[3], wants[0]);
@@ -1012,20 +1016,7 @@ mod tests {
                     cl
                 })
                 .collect();
-            let want = alone(&loops, &step(600), 1e10);
-            let fractions = saturated_fractions(&want, 3);
-            assert!(
-                fractions.iter().any(|&f| f > 0.0),
-                "n = {n}: never saturated"
-            );
-            assert!(
-                fractions.iter().any(|&f| f < 1.0),
-                "n = {n}: always saturated"
-            );
-            for backend in Backend::available() {
-                let got = flown_on(backend, &loops, &step(600), 1e10);
-                assert_eq!(got, want, "n = {n}, {backend:?}");
-            }
+            lanes_equal_alone(&loops, &step(600), &format!("n = {n}"));
         }
     }
 
