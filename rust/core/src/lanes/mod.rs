@@ -436,6 +436,27 @@ fn commands(k: &[V], z: &[V], u: &mut [V]) {
     }
 }
 
+/// `u += F0 r + F1 r'` (`F0`, `F1` `m x p` column-major per lane; `r`, `r'` shared), as
+/// [`Feedforward::add`] does it.
+#[inline(always)]
+fn add_feedforward(f0: &[V], f1: &[V], r: &[f64], rate: &[f64], u: &mut [V]) {
+    let m = u.len();
+    for (c, (&rc, &vc)) in r.iter().zip(rate).enumerate() {
+        for (j, uj) in u.iter_mut().enumerate() {
+            *uj = *uj + (f0[j + c * m] * rc + f1[j + c * m] * vc);
+        }
+    }
+}
+
+/// A saturated group's feedforward over one step: every lane's `F0`, `F1`, and the shared
+/// reference part `F0` acts on ([`RampPart`], begun at the step's start) and rate.
+struct StepFeedforward<'a> {
+    f0: &'a [V],
+    f1: &'a [V],
+    ramp: &'a mut RampPart,
+    rate: &'a [f64],
+}
+
 /// One step of the states, `z <- P z + G coef` (`P` `n x n` and `G` `n x cols`
 /// column-major, `n` = `z.len()`), each state's sum in the scalar kernel's order: column by
 /// column, as nalgebra's `gemv` and `axpy` go. The `n` sums advance together in `zn` (a
@@ -469,7 +490,7 @@ fn fly<S: Size>(
     lm: &mut LaneMetrics,
     accs: &mut [MetricsAccumulator],
 ) -> Ends {
-    let (n, m, p) = (size.get(), g.shape.m, g.shape.p);
+    let (n, p) = (size.get(), g.shape.p);
     let ff = g.shape.feedforward.is_some();
     let cols = g.cols;
     let steps = refs.n_steps;
@@ -501,12 +522,7 @@ fn fly<S: Size>(
         }
         commands(&g.k, &g.z[..n], &mut g.u);
         if ff {
-            for c in 0..p {
-                let (rc, vc) = (g.ff_ref[c], g.rate[c]);
-                for j in 0..m {
-                    g.u[j] = g.u[j] + (g.f0[j + c * m] * rc + g.f1[j + c * m] * vc);
-                }
-            }
+            add_feedforward(&g.f0, &g.f1, &g.ff_ref, &g.rate, &mut g.u);
         }
         match &g.select {
             Some(idx) => {
@@ -533,7 +549,20 @@ fn fly<S: Size>(
         let (mid, end) = (&refs.mid[k * p..(k + 1) * p], &refs.end[k * p..(k + 1) * p]);
         let within = match &mut g.sat {
             // The saturated loop's four stages.
-            Some(sat) => sat.step(&g.k, &mut g.z[..n], zn, refs.h, [r_k, mid, end], limit),
+            Some(sat) => {
+                let ff = if ff {
+                    ramp.begin(r_k);
+                    Some(StepFeedforward {
+                        f0: &g.f0,
+                        f1: &g.f1,
+                        ramp: &mut *ramp,
+                        rate: &g.rate,
+                    })
+                } else {
+                    None
+                };
+                sat.step(&g.k, &mut g.z[..n], zn, refs.h, [r_k, mid, end], limit, ff)
+            }
             // Collapsed: `z' = P z + [G0 G1 G2 G3 G4] [r0; rh; r1; r'; r_s]`.
             None => {
                 if ff {
@@ -639,11 +668,10 @@ impl Lanes {
     }
 
     /// Whether `cl` can fly in lanes: it has states and no actuator lag, and its loop
-    /// collapses ([`ClosedLoop::collapses`]) or is a continuous saturated one without
-    /// feedforward (the four-stage step; with or without back-calculation).
+    /// collapses ([`ClosedLoop::collapses`]) or is a continuous saturated one (the
+    /// four-stage step; with or without back-calculation and feedforward).
     pub fn accepts(cl: &ClosedLoop) -> bool {
-        let four_stage = cl.sampling.is_none() && cl.feedforward.is_none();
-        cl.n > 0 && cl.lag.is_none() && (cl.collapses() || four_stage)
+        cl.n > 0 && cl.lag.is_none() && cl.sampling.is_none()
     }
 
     /// Simulate each of `loops` on `refs` from `opts` as [`simulate`] does without a
@@ -985,16 +1013,21 @@ mod tests {
         };
         let boxed = Saturation::boxed(vec![-10.0, -12.0, -4.0], vec![10.0, 12.0, 4.0]).unwrap();
         let mut wants = Vec::new();
-        for (limits, windup) in [
-            (thrusters(10.0), None),
-            (thrusters(12.0), None),
-            (boxed.clone(), None),
-            (thrusters(10.0), Some(back_calculation(2.0))),
-            (boxed, Some(back_calculation(20.0))),
+        // And with each feedforward law, alone and with back-calculation.
+        let (full, ramp) = (Some(FeedforwardKind::Full), Some(FeedforwardKind::Ramp));
+        for (limits, windup, ff) in [
+            (thrusters(10.0), None, None),
+            (thrusters(12.0), None, None),
+            (boxed.clone(), None, None),
+            (thrusters(10.0), Some(back_calculation(2.0)), None),
+            (boxed.clone(), Some(back_calculation(20.0)), None),
+            (thrusters(10.0), None, full),
+            (thrusters(10.0), None, ramp),
+            (boxed, Some(back_calculation(2.0)), ramp),
         ] {
             let loops: Vec<_> = (0..11)
                 .map(|i| {
-                    let mut cl = mares_loop(i, None);
+                    let mut cl = mares_loop(i, ff);
                     cl.saturation = limits.clone();
                     cl.anti_windup = windup.clone();
                     cl
@@ -1006,6 +1039,8 @@ mod tests {
         // The anti-windup changes the runs (so the lanes' correction is tested).
         assert_ne!(wants[3], wants[0]);
         assert_ne!(wants[4], wants[2]);
+        assert_ne!(wants[5], wants[0]);
+        assert_ne!(wants[6], wants[5]);
         // Every state dimension's form, fixed and dynamic (the scalar kernel's too, above 16),
         // under box limits.
         for n in [1, 3, 7, 11, 17] {
@@ -1099,18 +1134,14 @@ mod tests {
         loops[3].saturation = thrusters(10.0);
         assert!(!Lanes::accepts(&loops[1]));
         assert!(Lanes::accepts(&loops[3]));
-        // Limits with a lag, with a control period, or with feedforward fly alone too.
-        let mut fed = mares_loop(3, Some(FeedforwardKind::Ramp));
-        fed.saturation = thrusters(10.0);
+        // Limits with a lag or with a control period fly alone too.
         let mut sampled = loops[3].clone();
         sampled.sampling = Some(crate::sampled::Sampling {
             period: 0.1,
             delay: 0,
             measured: 5,
         });
-        for refused in [&fed, &sampled] {
-            assert!(!Lanes::accepts(refused));
-        }
+        assert!(!Lanes::accepts(&sampled));
         assert_eq!(
             flown_on(Backend::detected(), &loops, &refs, 1e10),
             alone(&loops, &refs, 1e10)

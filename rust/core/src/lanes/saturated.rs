@@ -11,7 +11,7 @@
 use nalgebra::{DefaultAllocator, Dim};
 
 use super::vector::{Mask, V};
-use super::{add_columns, column_products, commands};
+use super::{add_columns, add_feedforward, column_products, commands, StepFeedforward};
 use crate::antiwindup::Windup;
 use crate::simulate::{rk4_stages, ClosedLoop, Kernel, KernelAlloc, Saturation};
 
@@ -245,9 +245,11 @@ impl Saturated {
     }
 
     /// One RK4 step of `h` from `z` (`n` states; `K` `m x n` row-major) with references
-    /// `refs` at the step's start, middle and end, in `zn` (a scratch of `n`); returns the
-    /// lanes whose states all stay within `limit`.
+    /// `refs` at the step's start, middle and end and, with `ff`, the feedforward in each
+    /// stage's command, in `zn` (a scratch of `n`); returns the lanes whose states all stay
+    /// within `limit`.
     #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
     pub(super) fn step(
         &mut self,
         k: &[V],
@@ -256,6 +258,7 @@ impl Saturated {
         h: f64,
         refs: [&[f64]; 3],
         limit: f64,
+        mut ff: Option<StepFeedforward>,
     ) -> Mask {
         let n = z.len();
         for a in zn.iter_mut() {
@@ -270,6 +273,10 @@ impl Saturated {
                 *st = if s > 0 { ai * ch + zi } else { zi };
             }
             commands(k, &self.stage[..n], &mut self.cmd);
+            if let Some(ff) = ff.as_mut() {
+                let r = ff.ramp.at(rs, ch, ff.rate);
+                add_feedforward(ff.f0, ff.f1, r, ff.rate, &mut self.cmd);
+            }
             self.limits
                 .apply(&self.cmd, &mut self.f, &mut self.applied, &mut self.flags);
             let acc = &mut self.acc[..n];
