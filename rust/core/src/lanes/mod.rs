@@ -8,9 +8,9 @@
 //! structure-of-arrays data (lane `l` of every value belongs to loop `l`): `P`, `G`, `K` and
 //! the feedforward gains differ per lane, the references are the same for every lane and are
 //! broadcast. The outputs `y`, the command `u = -K z (+ F0 r + F1 r')`, the divergence check
-//! and the metrics ([`metrics`]) are lane-wise too. A saturated loop (continuous, without
-//! anti-windup or feedforward) does not collapse: its lanes take the four-stage step with the
-//! limits lane-wise (module `saturated`).
+//! and the metrics ([`metrics`]) are lane-wise too. A saturated loop (continuous, with or
+//! without back-calculation and feedforward) does not collapse: its lanes take the
+//! four-stage step with the limits lane-wise (module `saturated`).
 //!
 //! **Bit-identity.** Each lane does the IEEE operations of the scalar [`Stepper`] in its
 //! order: `P z` in nalgebra's `gemv` order (column by column), the reference columns as its

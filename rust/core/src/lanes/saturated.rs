@@ -2,11 +2,12 @@
 //! step ([`crate::simulate`]'s `Stepper::step` without a collapsed form) lane-wise.
 //!
 //! A saturated loop does not collapse to one product per step: each of the four stages
-//! evaluates `z' = Az z + Bz sat(-K z) + Gz r`. Lane by lane the operations are the scalar
+//! evaluates `z' = Az z + Bz sat(-K z (+ F0 r_s + F1 r')) + Gz r`. Lane by lane the operations are the scalar
 //! stepper's, in its order: nalgebra's `gemv` for `Az z`, its `axpy`s for the `Bz` and `Gz`
 //! columns and the stage combinations, its `dot` for `K z`, and `Saturation::apply`'s clamps,
 //! sums (folded from `-0.0`, as the standard library's `Sum` of `f64`) and tolerance, and
-//! back-calculation anti-windup as [`crate::antiwindup::Windup`] adds it.
+//! back-calculation anti-windup as [`crate::antiwindup::Windup`] adds it and the feedforward
+//! as `Feedforward::add` does.
 
 use nalgebra::{DefaultAllocator, Dim};
 
