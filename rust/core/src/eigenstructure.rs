@@ -2106,6 +2106,29 @@ mod tests {
         worst
     }
 
+    /// A pole placement (no desired eigenvectors or weights, CLS, `min_norm`, no state
+    /// names): the problem the tests vary with struct-update syntax.
+    fn placement<'a>(
+        n: usize,
+        m: usize,
+        a: &'a [f64],
+        b: &'a [f64],
+        eigenvalues: &'a [Complex],
+    ) -> Problem<'a> {
+        Problem {
+            n,
+            m,
+            a,
+            b,
+            eigenvalues,
+            desired: None,
+            weights: None,
+            method: Method::Cls,
+            free: Free::MinNorm,
+            state_names: &[],
+        }
+    }
+
     /// `A - B K` and its eigenvalues from an eigensolve, matched to the requested order.
     fn solved_closed_loop(
         a: &[f64],
@@ -2141,16 +2164,9 @@ mod tests {
         for method in [Method::Cls, Method::Projection] {
             let d = Designer::new()
                 .design(&Problem {
-                    n: 7,
-                    m: 3,
-                    a: &a,
-                    b: &b,
-                    eigenvalues: &lams,
                     desired: Some(&desired),
-                    weights: None,
                     method,
-                    free: Free::MinNorm,
-                    state_names: &[],
+                    ..placement(7, 3, &a, &b, &lams)
                 })
                 .unwrap();
             for (got, want) in d.eigenvalues.iter().zip(&lams) {
@@ -2175,18 +2191,7 @@ mod tests {
         let b = [0.0, 1.0];
         let lams = [Complex::new(-1.0, -1.0), Complex::new(-1.0, 1.0)];
         let d = Designer::new()
-            .design(&Problem {
-                n: 2,
-                m: 1,
-                a: &a,
-                b: &b,
-                eigenvalues: &lams,
-                desired: None,
-                weights: None,
-                method: Method::Cls,
-                free: Free::MinNorm,
-                state_names: &[],
-            })
+            .design(&placement(2, 1, &a, &b, &lams))
             .unwrap();
         // Characteristic polynomial s^2 + 2 s + 2: K = [2, 2].
         assert!(
@@ -2203,18 +2208,7 @@ mod tests {
         let b = [0.0, 1.0];
         let lams = [Complex::new(-1.0, 0.0), Complex::new(-1.0, 0.0)];
         let e = Designer::new()
-            .design(&Problem {
-                n: 2,
-                m: 1,
-                a: &a,
-                b: &b,
-                eigenvalues: &lams,
-                desired: None,
-                weights: None,
-                method: Method::Cls,
-                free: Free::MinNorm,
-                state_names: &[],
-            })
+            .design(&placement(2, 1, &a, &b, &lams))
             .unwrap_err();
         assert!(e.message.contains("rank(B) = 1"), "{e}");
     }
@@ -2224,18 +2218,8 @@ mod tests {
         // x2 is decoupled from the input with eigenvalue 3.
         let a = [-1.0, 0.0, 0.0, 3.0];
         let b = [1.0, 0.0];
-        let mut p = Problem {
-            n: 2,
-            m: 1,
-            a: &a,
-            b: &b,
-            eigenvalues: &[Complex::new(-2.0, 0.0), Complex::new(-4.0, 0.0)],
-            desired: None,
-            weights: None,
-            method: Method::Cls,
-            free: Free::MinNorm,
-            state_names: &[],
-        };
+        let lams = [Complex::new(-2.0, 0.0), Complex::new(-4.0, 0.0)];
+        let mut p = placement(2, 1, &a, &b, &lams);
         let e = Designer::new().design(&p).unwrap_err();
         assert!(e.message.contains("uncontrollable"), "{e}");
         let lams = [Complex::new(-2.0, 0.0), Complex::new(3.0, 0.0)];
@@ -2310,16 +2294,9 @@ mod tests {
                 let lams = real(order);
                 let d = designer
                     .design(&Problem {
-                        n: 6,
-                        m: 1,
-                        a: &a,
-                        b: &b,
-                        eigenvalues: &lams,
-                        desired: None,
-                        weights: None,
-                        method: Method::Cls,
                         free,
                         state_names: &names,
+                        ..placement(6, 1, &a, &b, &lams)
                     })
                     .unwrap_or_else(|e| panic!("{order:?}: {e}"));
                 for (got, want) in d.eigenvalues.iter().zip(&lams) {
@@ -2346,16 +2323,8 @@ mod tests {
         let lams = real(&[-1.0, -1.5, -2.0, -2.5, -3.0, -3.5]);
         let e = Designer::new()
             .design(&Problem {
-                n: 6,
-                m: 1,
-                a: &a,
-                b: &b,
-                eigenvalues: &lams,
-                desired: None,
-                weights: None,
-                method: Method::Cls,
-                free: Free::MinNorm,
                 state_names: &names,
+                ..placement(6, 1, &a, &b, &lams)
             })
             .unwrap_err();
         assert!(
@@ -2371,18 +2340,7 @@ mod tests {
         // although rank(B) = 1, because the undriven modes need no input.
         let a = [0.0; 9];
         let b = [1.0, 0.0, 0.0];
-        let mut p = Problem {
-            n: 3,
-            m: 1,
-            a: &a,
-            b: &b,
-            eigenvalues: &[],
-            desired: None,
-            weights: None,
-            method: Method::Cls,
-            free: Free::MinNorm,
-            state_names: &[],
-        };
+        let mut p = placement(3, 1, &a, &b, &[]);
         let lams = real(&[0.0, -1.0, 0.0]);
         p.eigenvalues = &lams;
         let d = Designer::new().design(&p).unwrap();
@@ -2396,18 +2354,7 @@ mod tests {
         let chain = [0.0, 0.0, 1.0, 0.0];
         let lams = real(&[0.0, 0.0]);
         let e = Designer::new()
-            .design(&Problem {
-                n: 2,
-                m: 1,
-                a: &chain,
-                b: &[0.0, 0.0],
-                eigenvalues: &lams,
-                desired: None,
-                weights: None,
-                method: Method::Cls,
-                free: Free::MinNorm,
-                state_names: &[],
-            })
+            .design(&placement(2, 1, &chain, &[0.0, 0.0], &lams))
             .unwrap_err();
         assert!(e.message.contains("Jordan block"), "{e}");
     }
@@ -2425,16 +2372,8 @@ mod tests {
         desired[2] = Complex::new(0.0, 0.0);
         let d = Designer::new()
             .design(&Problem {
-                n: 3,
-                m: 2,
-                a: &a,
-                b: &b,
-                eigenvalues: &lams,
                 desired: Some(&desired),
-                weights: None,
-                method: Method::Cls,
-                free: Free::MinNorm,
-                state_names: &[],
+                ..placement(3, 2, &a, &b, &lams)
             })
             .unwrap();
         assert!(d.residuals[0] < 1e-14, "{:?}", d.residuals);
@@ -2516,16 +2455,9 @@ mod tests {
                 Free::Robust
             };
             let problem = |eigenvalues, desired| Problem {
-                n,
-                m,
-                a: &a,
-                b: &b,
-                eigenvalues,
                 desired: Some(desired),
-                weights: None,
-                method: Method::Cls,
                 free,
-                state_names: &[],
+                ..placement(n, m, &a, &b, eigenvalues)
             };
             let one = designer.design(&problem(&lams, &desired));
             let two = designer.design(&problem(&lams_p, &desired_p));
@@ -2609,16 +2541,9 @@ mod tests {
             }
             let run = |designer: &mut Designer, free| {
                 designer.design(&Problem {
-                    n,
-                    m,
-                    a: &a,
-                    b: &b,
-                    eigenvalues: &lams,
                     desired: Some(&desired),
-                    weights: None,
-                    method: Method::Cls,
                     free,
-                    state_names: &[],
+                    ..placement(n, m, &a, &b, &lams)
                 })
             };
             let Ok(base) = run(&mut designer, Free::MinNorm) else {
@@ -2664,18 +2589,7 @@ mod tests {
             if trial % 3 == 0 && m >= 2 && lams[0].im == 0.0 && lams[1].im == 0.0 {
                 lams[1] = lams[0];
             }
-            let problem = Problem {
-                n,
-                m,
-                a: &a,
-                b: &b,
-                eigenvalues: &lams,
-                desired: None,
-                weights: None,
-                method: Method::Cls,
-                free: Free::MinNorm,
-                state_names: &[],
-            };
+            let problem = placement(n, m, &a, &b, &lams);
             let Ok(d) = designer.design(&problem) else {
                 continue;
             };
@@ -2718,18 +2632,7 @@ mod tests {
         let b = [-2.2485813984777625e-10, 1.1387261577566558e-11];
         let z = Complex::new(-8.589145337930585e-11, 1.0854930152398885e-11);
         let lams = [z, Complex::new(z.re, -z.im)];
-        let problem = Problem {
-            n: 2,
-            m: 1,
-            a: &a,
-            b: &b,
-            eigenvalues: &lams,
-            desired: None,
-            weights: None,
-            method: Method::Cls,
-            free: Free::MinNorm,
-            state_names: &[],
-        };
+        let problem = placement(2, 1, &a, &b, &lams);
         let d = Designer::new().design(&problem).unwrap();
         let (closed, matched) = solved_closed_loop(&a, &b, 2, 1, &d, &lams);
         for (got, want) in d.eigenvalues.iter().zip(&matched) {
@@ -2776,16 +2679,10 @@ mod tests {
                 Free::MinNorm
             };
             let problem = Problem {
-                n,
-                m,
-                a: &a,
-                b: &b,
-                eigenvalues: &lams,
                 desired: Some(&desired),
-                weights: None,
                 method,
                 free,
-                state_names: &[],
+                ..placement(n, m, &a, &b, &lams)
             };
             let expected = full.design(&problem);
             let mut got = Design::default();
