@@ -475,21 +475,31 @@ fn advance(pm: &[V], gm: &[V], coef: &[f64], z: &mut [V], zn: &mut [V], limit: f
     within
 }
 
-/// Fly the group's lanes (of `size` states) on `refs` from `x0` with divergence limit
-/// `limit`; each lane's metrics go to `accs[lane]` (started from `accs[0]`, which the run's
-/// check reset).
-#[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn fly<S: Size>(
-    size: S,
-    g: &mut Group,
-    refs: &GridReference,
-    x0: &[f64],
+/// What a group's run flies on and where its metrics go: the reference grid, the start
+/// `x0`, the divergence limit, the feedforward's reference part (shared by the lanes), the
+/// lane metrics and each lane's accumulator.
+struct Flight<'a> {
+    refs: &'a GridReference,
+    x0: &'a [f64],
     limit: f64,
-    ramp: &mut RampPart,
-    lm: &mut LaneMetrics,
-    accs: &mut [MetricsAccumulator],
-) -> Ends {
+    ramp: &'a mut RampPart,
+    lm: &'a mut LaneMetrics,
+    accs: &'a mut [MetricsAccumulator],
+}
+
+/// Fly the group's lanes (of `size` states) on the flight's `refs` from `x0` with divergence
+/// limit `limit`; each lane's metrics go to `accs[lane]` (started from `accs[0]`, which the
+/// run's check reset).
+#[inline(always)]
+fn fly<S: Size>(size: S, g: &mut Group, flight: Flight) -> Ends {
+    let Flight {
+        refs,
+        x0,
+        limit,
+        ramp,
+        lm,
+        accs,
+    } = flight;
     let (n, p) = (size.get(), g.shape.p);
     let ff = g.shape.feedforward.is_some();
     let cols = g.cols;
@@ -614,18 +624,8 @@ fn fly<S: Size>(
 macro_rules! fly_for {
     ($(#[$attr:meta])* $name:ident $($unsafe:ident)?) => {
         $(#[$attr])*
-        #[allow(clippy::too_many_arguments)]
-        $($unsafe)? fn $name<S: Size>(
-            size: S,
-            g: &mut Group,
-            refs: &GridReference,
-            x0: &[f64],
-            limit: f64,
-            ramp: &mut RampPart,
-            lm: &mut LaneMetrics,
-            accs: &mut [MetricsAccumulator],
-        ) -> Ends {
-            fly(size, g, refs, x0, limit, ramp, lm, accs)
+        $($unsafe)? fn $name<S: Size>(size: S, g: &mut Group, flight: Flight) -> Ends {
+            fly(size, g, flight)
         }
     };
 }
@@ -778,21 +778,24 @@ impl Lanes {
             .collect();
         self.metrics.start(&mut accs[0], first.m, refs.h);
         let mut ramp = RampPart::of(first);
-        let (g, lm) = (&mut self.group, &mut self.metrics);
-        let (x0, limit) = (opts.x0, opts.divergence_limit);
+        let g = &mut self.group;
+        let flight = Flight {
+            refs,
+            x0: opts.x0,
+            limit: opts.divergence_limit,
+            ramp: &mut ramp,
+            lm: &mut self.metrics,
+            accs: &mut accs,
+        };
         macro_rules! on_backend {
             ($size:expr) => {
                 match backend {
                     // SAFETY: `runs` checked that the CPU has the instructions.
                     #[cfg(target_arch = "x86_64")]
-                    Backend::Avx512 if backend.runs() => unsafe {
-                        fly_avx512($size, g, refs, x0, limit, &mut ramp, lm, &mut accs)
-                    },
+                    Backend::Avx512 if backend.runs() => unsafe { fly_avx512($size, g, flight) },
                     #[cfg(target_arch = "x86_64")]
-                    Backend::Avx2 if backend.runs() => unsafe {
-                        fly_avx2($size, g, refs, x0, limit, &mut ramp, lm, &mut accs)
-                    },
-                    _ => fly_baseline($size, g, refs, x0, limit, &mut ramp, lm, &mut accs),
+                    Backend::Avx2 if backend.runs() => unsafe { fly_avx2($size, g, flight) },
+                    _ => fly_baseline($size, g, flight),
                 }
             };
         }
