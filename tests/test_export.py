@@ -335,7 +335,12 @@ def test_bad_anti_windup_and_feedforward_are_typed_errors(design, tmp_path):
         ({"anti_windup": "back_calculation", "anti_windup_gain": -1.0}, "finite and >= 0"),
         ({"anti_windup": "back_calculation", "anti_windup_gain": "2"}, "must be a number"),
         ({"anti_windup": "conditioning", "anti_windup_gain": 1.0}, "conditioning' has no gain"),
-        ({"feedforward": "yes"}, "feedforward must be True, False, 'ramp' or a Feedforward"),
+        ({"feedforward": "yes"}, "feedforward must be True, False, 'ramp', 'model' or a"),
+        ({"feedforward": "model"}, "the model law's reference model is not exported"),
+        (
+            {"feedforward": ea.feedforward(design, kind="model", tau=0.1)},
+            "the model law's reference model is not exported",
+        ),
     ]
     for options, message in bad:
         with pytest.raises(ExportError, match=message):

@@ -1,6 +1,7 @@
 """Two-degree-of-freedom ramp feedforward (``feedforward=True``): ``u = -K x + F0 r + F1 r'``
-with the plant's steady state ``x_ff = N_x0 r + N_x1 r'`` for a reference and its rate; and
-its ramp law (``feedforward="ramp"``), ``F0`` on the references' ramp part."""
+with the plant's steady state ``x_ff = N_x0 r + N_x1 r'`` for a reference and its rate; its
+ramp law (``feedforward="ramp"``), ``F0`` on the references' ramp part; and its model law
+(``feedforward="model"``), the feedback around a reference model of the ramp part."""
 
 from __future__ import annotations
 
@@ -16,6 +17,17 @@ from mares_ea.report import consistent_design
 
 FF = {"feedforward": True}
 LAWS = [True, "ramp"]
+# The model law's time constant: its ramp lag tau |v| (v = 0.259 m/s) meets the ramp-end
+# target below tau = 0.0386 s.
+TAU = 0.02
+ALL_LAWS = [*LAWS, "model"]
+
+
+def law_kw(law) -> dict:
+    """The keywords that fly ``law`` (a value of ``ALL_LAWS``)."""
+    return {"feedforward": law, **({"feedforward_tau": TAU} if law == "model" else {})}
+
+
 # The issue's targets on the slope scenario, unsaturated.
 RAMP_END, RAMP_AFTER_3S, OVERSHOOT = 0.01, 0.05, 0.5  # m, m, %
 RAMP = (5.0, 20.0)  # s, the slope scenario's depth ramp
@@ -104,11 +116,11 @@ def test_the_error_from_the_ramp_steady_state_decays_with_the_closed_loop(design
         assert np.max(abs(tr.error)) < 1e-9 and np.max(abs(tr.x[:, 5:])) < 1e-9
 
 
-@pytest.mark.parametrize("law", LAWS)
+@pytest.mark.parametrize("law", ALL_LAWS)
 @pytest.mark.parametrize("Ts", [None, 0.1])
 def test_the_ramp_targets_are_met(design, Ts, law):
     assert min(depth_errors(slope(design, Ts=Ts))) > RAMP_AFTER_3S  # the paper's lag
-    end, ramp = depth_errors(slope(design, Ts=Ts, feedforward=law))
+    end, ramp = depth_errors(slope(design, Ts=Ts, **law_kw(law)))
     assert end <= RAMP_END and ramp <= RAMP_AFTER_3S
 
 
@@ -142,19 +154,75 @@ def test_the_ramp_law_leaves_the_pitch_step_to_the_integrators(design, Ts):
     assert ramp["theta"]["overshoot"] < 0.2 * full["theta"]["overshoot"]
 
 
-@pytest.mark.xfail(
+ZERO_RAMP_ERROR_OVERSHOOTS = pytest.mark.xfail(
     strict=True,
     reason="measured: the full law's +F0 r on the 15-degree pitch step and both laws' "
     "F1 r' on the depth ramp's rate jumps overshoot (full: pitch 21.5 %, depth 0.72 %; "
     "ramp law, steps left to the integrators: pitch 2.1 %, depth 0.72 %); a loop with zero "
     "ramp error in a channel overshoots a step in it (integral of the step error is "
-    "-T'(0) = 0); benches/feedforward_variants.py measures the two-degree-of-freedom "
-    "alternatives",
+    "-T'(0) = 0); the model law trades the zero steady ramp error for the lag tau |v|",
 )
-@pytest.mark.parametrize("law", LAWS)
+
+
+@pytest.mark.parametrize(
+    "law", [pytest.param(law, marks=ZERO_RAMP_ERROR_OVERSHOOTS) for law in LAWS] + ["model"]
+)
 def test_the_overshoot_target_is_met(design, law):
-    m = slope(design, feedforward=law).metrics().outputs
+    tr = slope(design, **law_kw(law))
+    m = tr.metrics().outputs
     assert m["z"]["overshoot"] <= OVERSHOOT and m["theta"]["overshoot"] <= OVERSHOOT
+    end, ramp = depth_errors(tr)
+    assert end <= RAMP_END and ramp <= RAMP_AFTER_3S
+
+
+def test_the_model_law_follows_its_reference_model(design):
+    # From rest, a 0.3 m/s depth ramp from t = 0: on the nominal plant the state is the
+    # model's, x_m = N_x0 r_m + N_x1 v_f with v_f = v (1 - e^(-t/tau)) and
+    # r_m = v (t - tau (1 - e^(-t/tau))), and the integrators see no error.
+    tau, v = 0.2, np.array([0.0, 0.3])
+    ff = ea.feedforward(design, kind="model", tau=tau)
+    assert (ff.kind, ff.tau) == ("model", tau)
+    base = design.plant.base
+    np.testing.assert_allclose(base.B @ ff.N_u2, ff.N_x1, atol=1e-12)
+    ref = {"theta": 0.0, "z": ea.Reference.ramp(0.0, v[1])}
+
+    def off_the_model(**kw) -> tuple[ea.Trajectory, float, float]:
+        tr = ea.simulate(design, None, ref, 6.0, **kw)
+        decay = 1.0 - np.exp(-tr.t / tau)
+        x_m = np.outer(tr.t - tau * decay, v) @ ff.N_x0.T + np.outer(decay, v) @ ff.N_x1.T
+        nb = base.n_states
+        return tr, np.max(abs(tr.x[:, :nb] - x_m)), np.max(abs(tr.x[:, nb:]))
+
+    # What is left is RK4's own error: 2.4e-9 at h = 0.01 s, 16 times less at half the step
+    # (fourth order; a law whose model is not a plant trajectory would not shrink). The
+    # ramp law on the same run is 0.01 m off the model at the start.
+    tr, dx, xi = off_the_model(feedforward=ff)
+    _, dx_half, xi_half = off_the_model(feedforward=ff, dt=0.005)
+    assert dx < 1e-8 and xi < 1e-9
+    assert dx_half < dx / 10 and xi_half < xi / 10
+    assert off_the_model(feedforward="ramp")[1] > 1e-2
+    # The lag behind the ramp settles at tau v.
+    assert tr.error[-1, tr.output_names.index("z")] == pytest.approx(tau * v[1], rel=1e-9)
+
+
+@pytest.mark.parametrize(
+    "kw",
+    [{}, {"Ts": 0.1}, {"saturation": "thrusters", "anti_windup": "back_calculation"}],
+    ids=["continuous", "Ts=0.1", "saturated"],
+)
+def test_the_model_law_flies_a_step_as_the_ramp_law(design, kw):
+    # No ramp part, so the reference model rests: the same command as the ramp law's, on
+    # the four-stage step (wide bounds) where the ramp law would collapse.
+    if kw.get("saturation") == "thrusters":
+        kw = {**kw, "saturation": mares.thruster_saturation()}
+    kw.setdefault("saturation", ea.Saturation.symmetric(1e9))
+    sc = mares.scenario("depth_step")
+    ramp, model = (
+        ea.simulate(design, None, sc.reference, sc.t_final, **law_kw(f), **kw)
+        for f in ("ramp", "model")
+    )
+    for k in ("x", "u", "u_commanded"):
+        assert np.array_equal(getattr(ramp, k), getattr(model, k))
 
 
 def test_an_output_the_plant_cannot_hold_is_named():
@@ -178,28 +246,76 @@ def test_an_output_the_plant_cannot_hold_is_named():
         ea.feedforward(two, np.zeros((1, 4)))
 
 
+def test_the_model_law_needs_the_rate_reachable_through_the_inputs():
+    # A triple integrator tracking its position: the rate's steady state (velocity 1) is
+    # not an input's direct effect, so the reference model would not be a plant trajectory.
+    plant = ea.LinearPlant(np.eye(3, k=1), [[0.0], [0.0], [1.0]], ["p", "v", "a"], ["F"])
+    aug = ea.augment_integrators(plant, ["p"])
+    K = np.zeros((1, 4))
+    assert ea.feedforward(aug, K).kind == "full"
+    with pytest.raises(
+        ea.SimulationError, match=r"steady state of tracked output 0 \(p\) for a unit rate"
+    ):
+        ea.feedforward(aug, K, kind="model", tau=0.1)
+    with pytest.raises(ea.SimulationError, match="reachable through the inputs"):
+        ea.simulate(aug, K, [1.0], 1.0, feedforward="model", feedforward_tau=0.1)
+
+
 def test_bad_feedforward_arguments_are_typed_errors(design):
-    with pytest.raises(ea.SimulationError, match="True, False, 'ramp' or a Feedforward"):
+    with pytest.raises(ea.SimulationError, match="True, False, 'ramp', 'model' or a Feedforward"):
         ea.simulate(design, None, [0.0, 0.0], 1.0, feedforward="yes")
-    with pytest.raises(ea.SimulationError, match="kind must be 'full' or 'ramp'"):
+    with pytest.raises(ea.SimulationError, match="kind must be 'full', 'ramp' or 'model'"):
         ea.feedforward(design, kind="step")
+    with pytest.raises(ea.SimulationError, match="'model' law needs tau"):
+        ea.feedforward(design, kind="model")
+    with pytest.raises(ea.SimulationError, match="the 'ramp' law has none"):
+        ea.feedforward(design, kind="ramp", tau=0.1)
+    for tau in (0.0, -1.0, float("nan"), float("inf"), "0.1"):
+        with pytest.raises(ea.SimulationError, match="tau must be a positive finite number"):
+            ea.feedforward(design, kind="model", tau=tau)
+    with pytest.raises(ea.SimulationError, match="feedforward='model' needs feedforward_tau"):
+        ea.simulate(design, None, [0.0, 0.0], 1.0, feedforward="model")
+    with pytest.raises(ea.SimulationError, match="not of feedforward=True"):
+        ea.simulate(design, None, [0.0, 0.0], 1.0, feedforward=True, feedforward_tau=0.1)
+    with pytest.raises(ea.SimulationError, match="a Feedforward has its own"):
+        ea.simulate(
+            design, None, [0.0, 0.0], 1.0, feedforward=ea.feedforward(design), feedforward_tau=1
+        )
+    with pytest.raises(ea.SweepError, match="needs feedforward_tau"):
+        ea.monte_carlo(
+            design,
+            mares.uncertainty(0.1),
+            scenario="slope",
+            n_samples=2,
+            seed=1,
+            feedforward="model",
+        )
+    with pytest.raises(ea.BottomFollowingError, match="tau must be a positive finite"):
+        follow(
+            design,
+            Seabed.flat(),
+            altitude=2.0,
+            duration=1.0,
+            feedforward="model",
+            feedforward_tau=0.0,
+        )
     other = ea.feedforward(mares.surge_hold_design())
     with pytest.raises(ea.SimulationError, match="this plant has 5 plant states"):
         ea.simulate(design, None, [0.0, 0.0], 1.0, feedforward=other)
-    with pytest.raises(ea.SweepError, match="True, False or 'ramp'"):
+    with pytest.raises(ea.SweepError, match="True, False, 'ramp' or 'model'"):
         ea.monte_carlo(
             design, mares.uncertainty(0.1), scenario="slope", n_samples=2, seed=1, feedforward=1
         )
-    with pytest.raises(ea.BottomFollowingError, match="True, False, 'ramp' or a Feedforward"):
+    with pytest.raises(ea.BottomFollowingError, match="'ramp', 'model' or a Feedforward"):
         follow(design, Seabed.flat(), altitude=2.0, duration=1.0, feedforward=None)
 
 
-@pytest.mark.parametrize("law", LAWS)
+@pytest.mark.parametrize("law", ALL_LAWS)
 @pytest.mark.parametrize("Ts", [None, 0.1])
 def test_the_nonlinear_mares_flies_the_feedforward(Ts, law):
     d = consistent_design()
     plain = slope(d, truth=vehicles.mares(), Ts=Ts)
-    tr = slope(d, truth=vehicles.mares(), Ts=Ts, feedforward=law)
+    tr = slope(d, truth=vehicles.mares(), Ts=Ts, **law_kw(law))
     assert not tr.diverged and np.all(np.isfinite(tr.x))
     # The vehicle is not its linearisation, but the ramp lag is mostly gone.
     assert depth_errors(tr)[0] < 0.2 * depth_errors(plain)[0]
@@ -219,17 +335,16 @@ def test_a_given_feedforward_is_flown_as_given(design):
     assert depth_errors(a)[0] < 0.02 and depth_errors(b)[0] < 1e-3
 
 
-@pytest.mark.parametrize("law", LAWS)
+@pytest.mark.parametrize("law", ALL_LAWS)
 @pytest.mark.parametrize("mode", ["fixed", "redesign"])
 def test_sweeps_with_feedforward_are_deterministic(design, mode, law):
-    kw = {"scenario": "slope", "n_samples": 24, "seed": 5, "mode": mode, "feedforward": law}
+    run = {"scenario": "slope", "n_samples": 24, "seed": 5, "mode": mode}
+    kw = {**run, **law_kw(law)}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         a = ea.monte_carlo(design, mares.uncertainty(0.2), workers=1, **kw).to_pandas()
         b = ea.monte_carlo(design, mares.uncertainty(0.2), workers=2, chunk_size=5, **kw)
-        plain = ea.monte_carlo(
-            design, mares.uncertainty(0.2), workers=2, **{**kw, **{"feedforward": False}}
-        )
+        plain = ea.monte_carlo(design, mares.uncertainty(0.2), workers=2, **run, **law_kw(False))
     assert a.equals(b.to_pandas())
     ramp_end = "ramp_end_error_z"
     assert abs(a[ramp_end]).median() < 0.1 * abs(plain.to_pandas()[ramp_end]).median()
@@ -239,19 +354,20 @@ def test_sweeps_with_feedforward_are_deterministic(design, mode, law):
         k = ea.monte_carlo(design, mares.uncertainty(0.2), keep_trajectories=[3], **kw)
     tr = k.trajectories[3]
     assert tr.metrics().outputs["z"]["ramp_end_error"] == pytest.approx(a[ramp_end][3], abs=1e-12)
-    # The two laws fly different runs (the pitch step reaches F0 under the full law only).
+    # The laws fly different runs (the pitch step reaches F0 under the full law only, the
+    # model law rounds the ramp's corners).
     other = ea.monte_carlo(
-        design, mares.uncertainty(0.2), **{**kw, "feedforward": "ramp" if law is True else True}
+        design, mares.uncertainty(0.2), **run, **law_kw("ramp" if law is True else True)
     ).to_pandas()
     assert not a["overshoot_theta"].equals(other["overshoot_theta"])
 
 
-@pytest.mark.parametrize("law", LAWS)
+@pytest.mark.parametrize("law", ALL_LAWS)
 def test_bottom_following_flies_the_feedforward(design, law):
     quiet = Altimeter(noise_std=0.0)
     bed = Seabed.slope(10.0, depth=20.0, start=10.0)
     runs = [
-        follow(design, bed, altitude=3.0, duration=60.0, altimeter=quiet, feedforward=f)
+        follow(design, bed, altitude=3.0, duration=60.0, altimeter=quiet, **law_kw(f))
         for f in (False, law)
     ]
     # On the slope the references ramp: the feedforward removes most of the depth lag (what
@@ -274,21 +390,21 @@ def test_a_sweep_on_the_nonlinear_mares_flies_the_feedforward():
     assert len(ff) == 6 and np.all(ff < 0.05 * plain.min())
 
 
-@pytest.mark.parametrize("law", LAWS)
+@pytest.mark.parametrize("law", ALL_LAWS)
 def test_the_feedforward_does_not_depend_on_the_order_of_the_outputs(design, law):
     # The same loop with the tracked outputs (and so the integrators) listed the other way
     # round: the gains' columns swap and the run is the same up to rounding.
     swapped = ea.augment_integrators(design.plant.base, ["z", "theta"])
     perm = [0, 1, 2, 3, 4, 6, 5]
     K = design.K[:, perm]
-    kind = "full" if law is True else law
-    a, b = ea.feedforward(design, kind=kind), ea.feedforward(swapped, K, kind=kind)
-    for name in ("N_x0", "N_x1", "N_u0", "N_u1", "F0", "F1"):
+    kind = {"kind": "full" if law is True else law, "tau": TAU if law == "model" else None}
+    a, b = ea.feedforward(design, **kind), ea.feedforward(swapped, K, **kind)
+    for name in ("N_x0", "N_x1", "N_u0", "N_u1", "N_u2", "F0", "F1"):
         np.testing.assert_allclose(getattr(b, name), getattr(a, name)[:, ::-1], atol=1e-12)
     sc = mares.scenario("slope")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        ra = ea.simulate(design, None, sc.reference, sc.t_final, feedforward=law, Ts=0.1)
-        rb = ea.simulate(swapped, K, sc.reference, sc.t_final, feedforward=law, Ts=0.1)
+        ra = ea.simulate(design, None, sc.reference, sc.t_final, **law_kw(law), Ts=0.1)
+        rb = ea.simulate(swapped, K, sc.reference, sc.t_final, **law_kw(law), Ts=0.1)
     np.testing.assert_allclose(rb.x[:, perm], ra.x, atol=1e-9)
     np.testing.assert_allclose(rb.u, ra.u, atol=1e-7)

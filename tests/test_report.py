@@ -130,6 +130,11 @@ def test_reproduce_flies_the_designs_on_the_nonlinear_mares(tmp_path):
     assert same.keys() == paper.keys()
     assert all(same[k] == paper[k] or (math.isnan(same[k]) and math.isnan(paper[k])) for k in same)
     assert tv["slope_hold_force"] > 20
+    # The model law meets the slope targets continuous (issue 13's overshoot target).
+    model = tv["model_law/continuous"]
+    assert max(model["overshoot_z"], model["overshoot_theta"]) <= 0.5
+    assert abs(model["ramp_end_error_z"]) <= 0.01 and model["ramp_error_z"] <= 0.05
+    assert "`feedforward='model'`" in text
     assert "## Towards the vehicle" in text and "{" not in text.split("## Towards")[1]
     assert "## Monte Carlo on the nonlinear MARES" in text
     assert "{" not in text and "}" not in text  # every placeholder filled

@@ -899,6 +899,7 @@ def follow(
     anti_windup: str | None = None,
     anti_windup_gain: float | None = None,
     feedforward: bool | str = False,
+    feedforward_tau: float | None = None,
 ) -> FollowResult:
     """Fly ``design`` over ``seabed`` at ``altitude`` for ``duration`` seconds.
 
@@ -960,12 +961,16 @@ def follow(
     anti_windup_gain : float, optional
         The back-calculation gain ``Kb`` (1/s, >= 0; default
         :data:`mares_ea.simulate.ANTI_WINDUP_GAIN`). Needs ``anti_windup="back_calculation"``.
-    feedforward : bool or "ramp", default False
+    feedforward : bool, "ramp" or "model", default False
         Two-degree-of-freedom ramp feedforward (:func:`mares_ea.feedforward`; True: the
-        full law, "ramp": the ramp law), as in :func:`mares_ea.simulate`. The references
-        are held between the generator's updates, so their rate is the generator's: its
-        change over its last update per second; the ramp law's ramp part integrates these
-        rates from the first reference (the held references' staircase never enters it).
+        full law, "ramp": the ramp law, "model": the model law with time constant
+        ``feedforward_tau``), as in :func:`mares_ea.simulate`. The references are held
+        between the generator's updates, so their rate is the generator's: its change over
+        its last update per second; the ramp law's ramp part (and the model law's reference
+        model) integrates these rates from the first reference (the held references'
+        staircase never enters it).
+    feedforward_tau : float, optional
+        The model law's time constant (s, > 0). Needs ``feedforward="model"``.
 
     Returns
     -------
@@ -1027,7 +1032,7 @@ def follow(
     aw = anti_windup_args(
         anti_windup, anti_windup_gain, plant, sampling is not None, BottomFollowingError
     )
-    ff = feedforward_args(feedforward, plant, design.K, BottomFollowingError)
+    ff = feedforward_args(feedforward, plant, design.K, BottomFollowingError, tau=feedforward_tau)
     bed, alt, est, gui, channels, timing = scenario.core_args(plant)
     raw = _core.follow(
         plant.A,

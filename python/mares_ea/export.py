@@ -204,7 +204,8 @@ class SampledController:
             The two-degree-of-freedom ramp feedforward (as ``simulate(..., feedforward=)``:
             True the full law, "ramp" the ramp law). With it the controller also reads the
             references' rates; with the ramp law it integrates them into the references'
-            ramp part.
+            ramp part. The model law is not exported (its reference model would need the
+            rates inside a period, which ``step`` does not see).
 
         Raises
         ------
@@ -213,8 +214,8 @@ class SampledController:
             limits that do not fit the design's inputs, exclude zero, or an allocation
             without full row rank; a trim for a plant whose states are not a vehicle's; an
             unknown anti-windup law, a bad gain or a gain without back-calculation; a
-            feedforward that is not a bool, "ramp" or a Feedforward of this plant, or that
-            the plant cannot hold (the message names the output).
+            feedforward that is not a bool, "ramp" or a Feedforward of this plant, that
+            the plant cannot hold (the message names the output), or of the model law.
 
         Examples
         --------
@@ -281,6 +282,13 @@ class SampledController:
                 )
         K = np.array(design.K, dtype=np.float64)
         aw = anti_windup_args(anti_windup, anti_windup_gain, plant, True, ExportError)
+        if (isinstance(feedforward, str) and feedforward == "model") or (
+            isinstance(feedforward, Feedforward) and feedforward.kind == "model"
+        ):
+            raise ExportError(
+                "the model law's reference model is not exported (the exported controller "
+                "runs the 'full' and 'ramp' laws): export with feedforward=True or 'ramp'"
+            )
         ff = feedforward_args(feedforward, plant, K, ExportError)
         windup = (
             None

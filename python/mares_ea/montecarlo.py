@@ -50,6 +50,7 @@ from .simulate import (
     saturation_args,
     simulate,
 )
+from .simulate import feedforward as feedforward_of
 from .vehicle import LINEAR_STATE_NAMES, TruthMapping
 
 if TYPE_CHECKING:
@@ -570,6 +571,7 @@ def monte_carlo(
     anti_windup: str | None = None,
     anti_windup_gain: float | None = None,
     feedforward: bool | str = False,
+    feedforward_tau: float | None = None,
     store: str | Path | None = None,
     overwrite: bool = False,
 ) -> SweepResult | StoredSweep:
@@ -660,14 +662,18 @@ def monte_carlo(
     anti_windup_gain : float, optional
         The back-calculation gain ``Kb`` (1/s, >= 0; default
         :data:`mares_ea.simulate.ANTI_WINDUP_GAIN`). Needs ``anti_windup="back_calculation"``.
-    feedforward : bool or "ramp", default False
+    feedforward : bool, "ramp" or "model", default False
         Two-degree-of-freedom ramp feedforward in every sample's scenario run, as in
         :func:`~mares_ea.simulate` (:func:`~mares_ea.feedforward`; True: the full law,
-        "ramp": the ramp law, ``F0`` on the references' ramp part). ``mode='fixed'``: the
+        "ramp": the ramp law, ``F0`` on the references' ramp part, "model": the model law
+        with time constant ``feedforward_tau``; it flies each sample alone, not in lanes).
+        ``mode='fixed'``: the
         design model's (nominal) feedforward on every sample, as a vehicle would fly it (the
         integrators absorb the sample's mismatch); ``mode='redesign'``: recomputed per sample
         from its model and gain (a sample whose steady state does not exist counts as a
         failed design). Needs a scenario.
+    feedforward_tau : float, optional
+        The model law's time constant (s, > 0). Needs ``feedforward="model"``.
     store : str or Path, optional
         Stream the per-sample results to a Parquet dataset in this directory, one file per
         chunk written where the chunk runs (on the Dask backend by the worker: the directory
@@ -777,11 +783,11 @@ def monte_carlo(
         raise SweepError("anti_windup needs a scenario to simulate")
     if not (
         isinstance(feedforward, (bool, np.bool_))
-        or (isinstance(feedforward, str) and feedforward == "ramp")
+        or (isinstance(feedforward, str) and feedforward in ("ramp", "model"))
     ):
         # A sweep computes its own (the design's, or each redesign's): no given one.
-        raise SweepError(f"feedforward must be True, False or 'ramp', got {feedforward!r}")
-    ff = feedforward_args(feedforward, plant, design.K, SweepError)
+        raise SweepError(f"feedforward must be True, False, 'ramp' or 'model', got {feedforward!r}")
+    ff = feedforward_args(feedforward, plant, design.K, SweepError, tau=feedforward_tau)
     if ff is not None and sc is None:
         raise SweepError("feedforward needs a scenario to simulate")
     if mode == "fixed":
@@ -828,7 +834,15 @@ def monte_carlo(
         # The core object is rebuilt from its inputs on each worker (it does not pickle).
         "feedforward": None
         if ff is None
-        else (plant.A, plant.B, plant.E, np.asarray(design.K, dtype=float), ff.measured, ff.kind),
+        else (
+            plant.A,
+            plant.B,
+            plant.E,
+            np.asarray(design.K, dtype=float),
+            ff.measured,
+            ff.kind,
+            ff.tau,
+        ),
     }
     plan = _plan(spec)  # validates before any work starts
     width = len(plan.columns)
@@ -960,7 +974,9 @@ def _resimulate(
         anti_windup_gain=aw[1] if aw is not None and aw[0] == "back_calculation" else None,
         feedforward=False
         if ff is None
-        else (ff if mode == "fixed" else "ramp" if ff.kind == "ramp" else True),
+        else ff
+        if mode == "fixed"
+        else feedforward_of(plant, K, kind=ff.kind, tau=ff.tau, error=SweepError),
     )
 
 

@@ -508,6 +508,11 @@ ON_BOARD_VARIANTS: dict[str, dict[str, Any]] = {
 }
 
 
+#: The model law's time constant in "Towards the vehicle", s: its lag behind the slope's
+#: 0.26 m/s depth ramp, ``tau |v|``, is 0.0052 m, inside the ramp-end target of 0.01 m.
+MODEL_LAW_TAU = 0.02
+
+
 def _ramp_error(tr: Trajectory, after: float = 3.0) -> float:
     """Largest depth error (m) during the slope's ramp, from ``after`` s into it to its end."""
     start, end = 5.0, 20.0
@@ -562,6 +567,27 @@ def _towards_vehicle(
                         }
                     facts[f"{flight}/{limits}/{sc_name}/{variant}"] = cell
     facts["slope_hold_force"] = _hold_force(consistent, math.radians(15.0))
+    sc = mares.scenario("slope")
+    for Ts in (None, ON_BOARD_PERIOD):
+        tr = simulate(
+            design,
+            None,
+            sc.reference,
+            sc.t_final,
+            Ts=Ts,
+            feedforward="model",
+            feedforward_tau=MODEL_LAW_TAU,
+        )
+        out = tr.metrics().outputs
+        facts[f"model_law/{'continuous' if Ts is None else 'sampled'}"] = {
+            "overshoot_z": out["z"]["overshoot"],
+            "overshoot_theta": out["theta"]["overshoot"],
+            "ramp_end_error_z": out["z"]["ramp_end_error"],
+            "ramp_error_z": _ramp_error(tr),
+            "peak_heave_force": float(
+                np.max(np.abs(tr.u_commanded[:, design.plant.input_names.index("Z")]))
+            ),
+        }
     return facts
 
 
@@ -628,6 +654,7 @@ def _towards_vehicle_text(facts: Mapping[str, Any]) -> str:
     lin_sat = {v: facts[f"linear/paper/10 N/depth_step/{v}"] for v in columns}
     lin_step = {v: facts[f"linear/paper/unlimited/depth_step/{v}"] for v in columns}
     hold_force = facts["slope_hold_force"]
+    model, model_sampled = facts["model_law/continuous"], facts["model_law/sampled"]
     lines = [
         "",
         "## Towards the vehicle",
@@ -669,7 +696,19 @@ def _towards_vehicle_text(facts: Mapping[str, Any]) -> str:
         f"error (to {_fmt(abs(lin['both_ramp']['ramp_end_error_z']))} m), with pitch overshoot "
         f"{_pct(lin['both_ramp']['overshoot_theta'])} and depth "
         f"{_pct(lin['both_ramp']['overshoot_z'])} on the slope, still above 0.5 %: the rate "
-        "jumps at the ramp's start and end. With the 10 N "
+        "jumps at the ramp's start and end. The model law (`feedforward='model'`, "
+        f"`feedforward_tau={MODEL_LAW_TAU}`: the feedback around a reference model whose rate "
+        "follows the reference's with that time constant, the integrators on the model) "
+        "gives up the zero steady ramp error for the lag `tau |v|` and then does not "
+        "overshoot: continuous and unlimited, depth "
+        f"{_pct(model['overshoot_z'])} and pitch {_pct(model['overshoot_theta'])}, depth "
+        f"error {_fmt(abs(model['ramp_end_error_z']))} m at the ramp's end and at most "
+        f"{_fmt(model['ramp_error_z'])} m during it; the price is a heave force of "
+        f"{_fmt(model['peak_heave_force'])} N at the rate jumps, far beyond the thrusters. "
+        f"Sampled at {ON_BOARD_PERIOD} s the held command is not the model's (depth "
+        f"{_pct(model_sampled['overshoot_z'])}, pitch "
+        f"{_pct(model_sampled['overshoot_theta'])}; `benches/feedforward.py` has the "
+        "trade-off over `tau`). With the 10 N "
         "thrusters anti-windup takes the depth step's overshoot from "
         f"{_pct(lin_sat['paper']['overshoot_z'])} to "
         f"{_pct(lin_sat['anti_windup']['overshoot_z'])}, and with the feedforward from "

@@ -414,6 +414,7 @@ def feedforward(
     K: ArrayLike | None = None,
     *,
     kind: str = "full",
+    tau: float | None = None,
     error: type[ValueError] = SimulationError,
 ) -> Feedforward:
     """The two-degree-of-freedom ramp feedforward of a tracking design.
@@ -450,14 +451,38 @@ def feedforward(
     ``benches/feedforward_variants.py``). Use the full law where references ramp
     smoothly from the start, the ramp law where they also step.
 
+    Neither law can hold a ramp without steady error and also not overshoot its end: the
+    ramp's end is a step in rate. The model law (``kind="model"``, ``feedforward="model"``
+    with ``feedforward_tau``) gives up the first for the second. It feeds back around a
+    reference model of the ramp part whose rate follows the references' with time constant
+    ``tau``, ``tau v_f' = r' - v_f``, ``r_m = r(0) + integral v_f dt``:
+    ``u = -K x + F0 r_m + F1 v_f + N_u2 v_f'`` with ``B_p N_u2 = N_x1`` (the rate's steady
+    state must be an input's direct effect, as MARES's heave velocity and pitch rate are),
+    the integrators on ``r - r_s + r_m``. The model's state ``N_x0 r_m + N_x1 v_f`` is then
+    exactly a plant trajectory, so on the nominal plant the output is ``r_m``: a ramp with
+    its corners rounded, which never overshoots and lags the ramp by ``tau |r'|``. The price
+    is a command pulse of about ``N_u2 |dr'| / tau`` when the rate jumps. On the slope scenario
+    (continuous, unsaturated) ``tau = 0.02`` s gives 0 % overshoot in depth and pitch and
+    a depth lag of 0.0052 m, with a peak heave force of 806 N (ramp law: 103 N, paper
+    design: 33 N); ``tau = 0.2`` s, 81 N and 0.052 m. Over ``mares.uncertainty(0.2)`` with
+    the nominal gain and feedforward, 95 % of the plants stay within 0.5 % of pitch
+    overshoot (all of them in depth; redesigned per sample, all in both). Sampled, the
+    command held over a period is not the model's: at ``Ts = 0.1`` s, ``tau = 0.02`` s
+    overshoots 0.98 % in depth and 3.4 % in pitch, ``tau = 0.2`` s 0.04 % and 0.15 %
+    (``benches/feedforward.py``). Its reference model is not linear inside a step, so a
+    loop with it takes the four-stage RK4 step and a sweep flies it alone, not in lanes;
+    :meth:`SampledController.of` does not export it.
+
     Parameters
     ----------
     plant : EigenstructureDesign or LinearPlant
         A design (its plant and gain), or a plant with the gain ``K``.
     K : (m, n) array_like, optional
         The gain, when ``plant`` is a :class:`~mares_ea.LinearPlant`.
-    kind : {"full", "ramp"}, default "full"
-        The law: ``F0`` on the references or on their ramp part.
+    kind : {"full", "ramp", "model"}, default "full"
+        The law: ``F0`` on the references, on their ramp part, or on the reference model.
+    tau : float, optional
+        The model law's time constant, s (> 0); needed by ``kind="model"`` only.
     error : type, default SimulationError
         The exception raised on failure.
 
@@ -465,16 +490,19 @@ def feedforward(
     -------
     Feedforward
         Attributes ``N_x0``, ``N_x1`` (plant states x outputs: state per unit reference,
-        m per m/s), ``N_u0``, ``N_u1`` (inputs x outputs) and ``F0``, ``F1`` (inputs x
-        outputs, the command per unit reference and per unit reference rate), numpy
-        arrays, ``measured`` (the plant states) and ``kind``.
+        m per m/s), ``N_u0``, ``N_u1``, ``N_u2`` (inputs x outputs; ``N_u2`` the model law's
+        input per unit reference acceleration) and ``F0``, ``F1`` (inputs x outputs, the
+        command per unit reference and per unit reference rate), numpy arrays,
+        ``measured`` (the plant states), ``kind`` and ``tau`` (None but for the model law).
 
     Raises
     ------
     SimulationError (or ``error``)
         A tracked output that no steady state can hold at a constant value or rate (the
-        steady-state system is singular in it; the message names it), outputs that involve
-        integrator states, bad shapes, or a ``kind`` other than "full" and "ramp".
+        steady-state system is singular in it; the message names it), for the model law one
+        whose rate's steady state no input reaches directly (named too), outputs that involve
+        integrator states, bad shapes, a ``kind`` other than "full", "ramp" and "model", or a
+        ``tau`` that is not positive and finite or not for the model law.
 
     Examples
     --------
@@ -487,12 +515,23 @@ def feedforward(
     array([0., 1., 0., 0., 0.])
     >>> feedforward(mares.paper_design(), kind="ramp").kind
     'ramp'
+    >>> model = feedforward(mares.paper_design(), kind="model", tau=0.02)
+    >>> np.round(model.N_u2[1, 1], 2)  # heave force per m/s^2 of depth acceleration
+    np.float64(62.25)
     """
     plant, Kmat = _plant_and_gain(plant, K, error)
-    if kind not in ("full", "ramp"):
-        raise error(f"the feedforward kind must be 'full' or 'ramp', got {kind!r}")
+    if kind not in ("full", "ramp", "model"):
+        raise error(f"the feedforward kind must be 'full', 'ramp' or 'model', got {kind!r}")
+    if (kind == "model") != (tau is not None):
+        raise error(
+            "the 'model' law needs tau, the reference model's time constant in s"
+            if kind == "model"
+            else f"tau is the 'model' law's time constant; the {kind!r} law has none"
+        )
+    if tau is not None:
+        tau = positive_finite(tau, "tau", error)
     try:
-        return _core.Feedforward(plant.A, plant.B, plant.E, Kmat, _measured(plant), kind)
+        return _core.Feedforward(plant.A, plant.B, plant.E, Kmat, _measured(plant), kind, tau)
     except SimulationError as e:
         names = plant.output_names
         message = str(e)
@@ -506,11 +545,24 @@ def feedforward_args(
     plant: LinearPlant,
     K: ArrayLike,
     error: type[ValueError] = SimulationError,
+    tau: float | None = None,
 ) -> Feedforward | None:
     """The core's feedforward for ``plant`` with gain ``K``: computed if ``enabled`` is
-    True (the full law) or "ramp" (the ramp law), None if False, or a given
+    True (the full law), "ramp" (the ramp law) or "model" (the model law with time constant
+    ``tau``, the caller's ``feedforward_tau``), None if False, or a given
     :class:`Feedforward` checked against the plant; failures raise ``error``."""
+    model = isinstance(enabled, str) and enabled == "model"
+    if model != (tau is not None) and not isinstance(enabled, Feedforward):
+        raise error(
+            "feedforward='model' needs feedforward_tau, the reference model's time constant "
+            "in s (it trades the lag tau |r'| behind a ramp against a command pulse ~ 1/tau)"
+            if tau is None
+            else f"feedforward_tau is the model law's time constant (feedforward='model'), "
+            f"not of feedforward={enabled!r}"
+        )
     if isinstance(enabled, Feedforward):
+        if tau is not None:
+            raise error("feedforward_tau is for feedforward='model'; a Feedforward has its own")
         measured = _measured(plant)
         want = (plant.n_inputs, len(plant.output_names))
         if enabled.measured != measured or enabled.F0.shape != want:
@@ -520,10 +572,12 @@ def feedforward_args(
                 f"has {measured} plant states and {want[0]} inputs x {want[1]} outputs"
             )
         return enabled
-    if isinstance(enabled, str) and enabled == "ramp":
-        return feedforward(plant, K, kind="ramp", error=error)
+    if isinstance(enabled, str) and enabled in ("ramp", "model"):
+        return feedforward(plant, K, kind=enabled, tau=tau, error=error)
     if not isinstance(enabled, (bool, np.bool_)):
-        raise error(f"feedforward must be True, False, 'ramp' or a Feedforward, got {enabled!r}")
+        raise error(
+            f"feedforward must be True, False, 'ramp', 'model' or a Feedforward, got {enabled!r}"
+        )
     return feedforward(plant, K, error=error) if enabled else None
 
 
@@ -710,6 +764,7 @@ def simulate(
     anti_windup: str | None = None,
     anti_windup_gain: float | None = None,
     feedforward: bool | str | Feedforward = False,
+    feedforward_tau: float | None = None,
 ) -> Trajectory:
     """Simulate the closed loop ``x' = A x + B u + G r``, ``u = -K x`` with classic RK4, or
     the same controller on a nonlinear vehicle (``truth``), continuous or sampled (``Ts``).
@@ -790,18 +845,23 @@ def simulate(
         constant, of the order of the paper design's slowest eigenvalue, -1.5 1/s; the
         fastest settling of the 10 N depth step among 1, 2, 5 and 20). Needs
         ``anti_windup="back_calculation"``.
-    feedforward : bool, "ramp" or Feedforward, default False
+    feedforward : bool, "ramp", "model" or Feedforward, default False
         Two-degree-of-freedom ramp feedforward (True: the full law of :func:`feedforward`
-        of ``plant`` and ``K``; "ramp": its ramp law; or a given :class:`Feedforward`, e.g.
-        a nominal design's): the command becomes ``u = -K x + F0 r + F1 r'`` (with
-        ``truth``: plus ``tau0``), ``r'`` the references' rate over each RK4 step (they are
-        linear inside a step), ``r`` replaced by its ramp part
-        ``r_s = r(0) + integral r' dt`` under the ramp law; a sampled controller adds
-        ``F0 r(t_k) + F1 r'`` (``F0 r_s(t_k)``) of the step starting at ``t_k``. Ramps are
-        then tracked without steady error and the feedback keeps its eigenstructure. The
-        collapsed linear form of RK4 includes both exactly. With the full law a reference
-        step overshoots; the ramp law flies steps as without feedforward (measured
-        trade-off in :func:`feedforward`).
+        of ``plant`` and ``K``; "ramp": its ramp law; "model": its model law with time
+        constant ``feedforward_tau``; or a given :class:`Feedforward`, e.g. a nominal
+        design's): the command becomes ``u = -K x + F0 r + F1 r'`` (with ``truth``: plus
+        ``tau0``), ``r'`` the references' rate over each RK4 step (they are linear inside a
+        step), ``r`` replaced by its ramp part ``r_s = r(0) + integral r' dt`` under the
+        ramp law; a sampled controller adds ``F0 r(t_k) + F1 r'`` (``F0 r_s(t_k)``) of the
+        step starting at ``t_k``. Ramps are then tracked without steady error and the
+        feedback keeps its eigenstructure. The collapsed linear form of RK4 includes both
+        exactly. With the full law a reference step overshoots; the ramp law flies steps as
+        without feedforward. The model law follows a reference model of the ramp part
+        (``u = -K x + F0 r_m + F1 v_f + N_u2 a``, the integrators on ``r - r_s + r_m``): no
+        overshoot on the nominal plant and a lag ``tau |r'|`` behind a ramp; it takes the
+        four-stage RK4 step (measured trade-offs in :func:`feedforward`).
+    feedforward_tau : float, optional
+        The model law's time constant ``tau`` (s, > 0). Needs ``feedforward="model"``.
 
     Returns
     -------
@@ -873,7 +933,7 @@ def simulate(
     bounds, allocation, lag_v = saturation_args(saturation, lag, m)
     sampling = sampling_args(Ts, delay, float(dt), plant)
     aw = anti_windup_args(anti_windup, anti_windup_gain, plant, sampling is not None)
-    ff = feedforward_args(feedforward, plant, Kmat)
+    ff = feedforward_args(feedforward, plant, Kmat, tau=feedforward_tau)
     on_truth = TruthMapping.of(plant, truth, trim)
     raw = _core.simulate(
         plant.A,

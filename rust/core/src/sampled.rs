@@ -22,6 +22,7 @@
 
 use crate::antiwindup::Windup;
 use crate::error::{CoreError, ErrorKind};
+use crate::feedforward::RampPart;
 use crate::simulate::ClosedLoop;
 use crate::spectrum::Complex;
 use nalgebra::DMatrix;
@@ -135,15 +136,15 @@ impl SampledController {
 
     /// Take the sample of the current period if it is due and not taken: the controller's
     /// state `x` (plant part, then integrators), with the feedforward of the reference `r`
-    /// (the one its `F0` acts on: the reference, or its ramp part) and rate `rate` at the
-    /// sample if the loop has one, gives the command `u_cmd` and,
-    /// through the saturation, the applied `u_sat`. Outside a sample instant the buffers keep
-    /// the held command.
+    /// and rate `rate` at the sample if the loop has one (through `ramp`, the law's
+    /// reference), gives the command `u_cmd` and, through the saturation, the applied
+    /// `u_sat`. Outside a sample instant the buffers keep the held command.
     #[allow(clippy::too_many_arguments)]
     pub(crate) fn sample(
         &mut self,
         cl: &ClosedLoop,
         x: &[f64],
+        ramp: &mut RampPart,
         r: &[f64],
         rate: &[f64],
         u_cmd: &mut [f64],
@@ -170,7 +171,7 @@ impl SampledController {
                     .sum::<f64>();
         }
         if let Some(ff) = &cl.feedforward {
-            ff.add(r, rate, u_cmd);
+            ramp.add(ff, r, 0.0, rate, u_cmd);
         }
         cl.saturation.apply(u_cmd, u_sat, saturated, scratch);
         self.fresh = true;
@@ -178,12 +179,14 @@ impl SampledController {
 
     /// Account for one grid step whose reference at its start is `r0`; at the first step of
     /// a period this computes `xi_{k+1}` from the sample, its command `u_cmd` and the
-    /// applied `u_sat`. Returns the integrators to hold from now on when the step ends the
-    /// period.
+    /// applied `u_sat`, the integrators' reference `r0 - lag` (`lag`: the model law's at the
+    /// sample, [`RampPart::lag`]; empty for the other laws). Returns the integrators to hold
+    /// from now on when the step ends the period.
     pub(crate) fn tick(
         &mut self,
         cl: &ClosedLoop,
         r0: &[f64],
+        lag: &[f64],
         u_cmd: &[f64],
         u_sat: &[f64],
     ) -> Option<&[f64]> {
@@ -209,6 +212,9 @@ impl SampledController {
                 }
                 for c in 0..cl.p {
                     v += cl.g[i + c * n] * r0[c];
+                }
+                for (c, &l) in lag.iter().enumerate() {
+                    v -= cl.g[i + c * n] * l;
                 }
                 *slot = self.meas[i] + self.period * v;
             }

@@ -290,7 +290,17 @@ impl ClosedLoop {
     /// step collapses to one matrix-vector product (see the module docs): continuous control
     /// (a sampled loop holds its command and takes the four-stage path) and no saturation.
     pub fn collapses(&self) -> bool {
-        self.sampling.is_none() && matches!(self.saturation, Saturation::None)
+        self.sampling.is_none()
+            && matches!(self.saturation, Saturation::None)
+            && !self.follows_a_model()
+    }
+
+    /// Whether the feedforward follows a reference model, whose exponentials make the loop
+    /// time-varying inside a step ([`crate::feedforward`]).
+    pub fn follows_a_model(&self) -> bool {
+        self.feedforward
+            .as_ref()
+            .is_some_and(|ff| matches!(ff.kind, FeedforwardKind::Model { .. }))
     }
 
     /// State dimension integrated (plant states plus lag states).
@@ -561,7 +571,8 @@ where
                         // `G2/c` of the stages at tau = 0, h/2 and h give `r_s0` their sum,
                         // `h sum` again, and `v` the weights times tau,
                         // `c h (m1/2 + I)`.
-                        FeedforwardKind::Ramp => vec![
+                        // The model law does not collapse (`ClosedLoop::collapses`).
+                        FeedforwardKind::Ramp | FeedforwardKind::Model { .. } => vec![
                             &m0 * &gz * c,
                             &m1 * &gz * c,
                             &gz * c,
@@ -678,10 +689,11 @@ where
         if self.sampled.is_none() {
             mul_rows(&k.k_rows, &self.stage, -1.0, self.u_cmd.as_mut_slice());
             if let Some(ff) = &self.cl.feedforward {
-                let rate = self.rate.as_slice();
-                ff.add(
-                    self.ramp.at(self.r.as_slice(), tau, rate),
-                    rate,
+                self.ramp.add(
+                    ff,
+                    self.r.as_slice(),
+                    tau,
+                    self.rate.as_slice(),
                     self.u_cmd.as_mut_slice(),
                 );
             }
@@ -695,6 +707,11 @@ where
         self.acc.gemv(1.0, &k.az, &self.stage, 0.0);
         add_cols(&k.b_cols, self.u_sat.as_slice(), &mut self.acc);
         add_cols(&k.g_cols, self.r.as_slice(), &mut self.acc);
+        if let (Some(ff), None) = (&self.cl.feedforward, &self.sampled) {
+            let (cl, nb) = (self.cl, ff.measured);
+            let rates = &mut self.acc.as_mut_slice()[nb..cl.n];
+            self.ramp.correct_integrators(&cl.g, cl.n, nb, rates);
+        }
         if let (Some(w), Some(aw)) = (&self.windup, &self.cl.anti_windup) {
             let rates = &mut self.acc.as_mut_slice()[aw.measured..self.cl.n];
             w.add(self.u_cmd.as_slice(), self.u_sat.as_slice(), rates);
@@ -705,12 +722,12 @@ where
     /// due.
     fn sample(&mut self, r: &[f64]) {
         if let Some(c) = self.sampled.as_mut() {
-            let rate = self.rate.as_slice();
             c.sample(
                 self.cl,
                 self.z.as_slice(),
-                self.ramp.at(r, 0.0, rate),
-                rate,
+                &mut self.ramp,
+                r,
+                self.rate.as_slice(),
                 self.u_cmd.as_mut_slice(),
                 self.u_sat.as_mut_slice(),
                 &mut self.saturated,
@@ -789,7 +806,7 @@ where
         } else {
             mul_rows(&k.k_rows, &self.z, -1.0, self.u_cmd.as_mut_slice());
             if let Some(ff) = &self.cl.feedforward {
-                ff.add(self.ramp.at(r, 0.0, rate), rate, self.u_cmd.as_mut_slice());
+                self.ramp.add(ff, r, 0.0, rate, self.u_cmd.as_mut_slice());
             }
         }
         if k.lti.is_none() && self.sampled.is_none() {
@@ -889,7 +906,14 @@ where
         std::mem::swap(&mut self.z, &mut self.z_next);
         self.ramp.end_step(h, rate);
         if let Some(c) = self.sampled.as_mut() {
-            if let Some(xi) = c.tick(self.cl, r0, self.u_cmd.as_slice(), self.u_sat.as_slice()) {
+            let lag = self.ramp.lag();
+            if let Some(xi) = c.tick(
+                self.cl,
+                r0,
+                lag,
+                self.u_cmd.as_slice(),
+                self.u_sat.as_slice(),
+            ) {
                 let n = self.cl.n;
                 self.z.as_mut_slice()[n - xi.len()..n].copy_from_slice(xi);
             }

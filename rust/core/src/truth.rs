@@ -229,11 +229,7 @@ impl<'a> TruthStepper<'a> {
                     .sum::<f64>();
         }
         if let Some(ff) = &cl.feedforward {
-            ff.add(
-                self.ramp.at(&self.r, tau, &self.rate),
-                &self.rate,
-                &mut self.u_cmd,
-            );
+            self.ramp.add(ff, &self.r, tau, &self.rate, &mut self.u_cmd);
         }
         cl.saturation.apply(
             &self.u_cmd,
@@ -254,7 +250,8 @@ impl<'a> TruthStepper<'a> {
             c.sample(
                 self.cl,
                 &self.xc,
-                self.ramp.at(&self.r, 0.0, &self.rate),
+                &mut self.ramp,
+                &self.r,
                 &self.rate,
                 &mut self.u_cmd,
                 &mut self.u_sat,
@@ -294,6 +291,10 @@ impl<'a> TruthStepper<'a> {
                 v += cl.g[i + c * n] * self.r[c];
             }
             self.acc[nt + i - nb] = v;
+        }
+        if !sampled {
+            self.ramp
+                .correct_integrators(&cl.g, n, nb, &mut self.acc[nt..lag]);
         }
         if let Some(w) = &self.windup {
             w.add(&self.u_cmd, &self.u_sat, &mut self.acc[nt..lag]);
@@ -390,7 +391,7 @@ impl Step for TruthStepper<'_> {
         std::mem::swap(&mut self.z, &mut self.z_next);
         self.ramp.end_step(h, rate);
         if let Some(c) = self.sampled.as_mut() {
-            if let Some(xi) = c.tick(self.cl, r0, &self.u_cmd, &self.u_sat) {
+            if let Some(xi) = c.tick(self.cl, r0, self.ramp.lag(), &self.u_cmd, &self.u_sat) {
                 let start = self.nt;
                 self.z[start..start + xi.len()].copy_from_slice(xi);
             }

@@ -113,9 +113,10 @@ pub fn anti_windup_law(name: &str, gain: f64) -> PyResult<Law> {
 }
 
 /// The reference feedforward of a loop `(A, B, E, K)` whose first `measured` states are the
-/// plant's (see `mares_ea.feedforward`): `N_x0, N_x1, N_u0, N_u1` and the command gains
-/// `F0, F1` of `u = -K x + F0 r + F1 r'` (`kind` "full") or `u = -K x + F0 r_s + F1 r'`
-/// (`kind` "ramp", `r_s` the reference's ramp part).
+/// plant's (see `mares_ea.feedforward`): `N_x0, N_x1, N_u0, N_u1, N_u2` and the command gains
+/// `F0, F1` of `u = -K x + F0 r + F1 r'` (`kind` "full"), `u = -K x + F0 r_s + F1 r'`
+/// (`kind` "ramp", `r_s` the reference's ramp part) or the reference model's
+/// `u = -K x + F0 r_m + F1 v_f + N_u2 a` (`kind` "model", time constant `tau`).
 #[pyclass(frozen, name = "Feedforward", module = "mares_ea._core")]
 pub struct PyFeedforward {
     pub inner: Feedforward,
@@ -126,7 +127,8 @@ pub struct PyFeedforward {
 #[pymethods]
 impl PyFeedforward {
     #[new]
-    #[pyo3(signature = (a, b, e, k, measured, kind="full"))]
+    #[pyo3(signature = (a, b, e, k, measured, kind="full", tau=None))]
+    #[allow(clippy::too_many_arguments)]
     fn new(
         a: PyReadonlyArray2<'_, f64>,
         b: PyReadonlyArray2<'_, f64>,
@@ -134,13 +136,25 @@ impl PyFeedforward {
         k: PyReadonlyArray2<'_, f64>,
         measured: i64,
         kind: &str,
+        tau: Option<f64>,
     ) -> PyResult<Self> {
-        let law = match kind {
-            "full" => FeedforwardKind::Full,
-            "ramp" => FeedforwardKind::Ramp,
+        let law = match (kind, tau) {
+            ("full", None) => FeedforwardKind::Full,
+            ("ramp", None) => FeedforwardKind::Ramp,
+            ("model", Some(tau)) => FeedforwardKind::Model { tau },
+            ("model", None) => {
+                return Err(SimulationError::new_err(
+                    "the 'model' feedforward needs the reference model's time constant tau (s)",
+                ))
+            }
+            ("full" | "ramp", Some(_)) => {
+                return Err(SimulationError::new_err(format!(
+                    "tau is the 'model' law's time constant; the {kind:?} law has none"
+                )))
+            }
             _ => {
                 return Err(SimulationError::new_err(format!(
-                    "the feedforward kind must be 'full' or 'ramp', got {kind:?}"
+                    "the feedforward kind must be 'full', 'ramp' or 'model', got {kind:?}"
                 )))
             }
         };
@@ -173,16 +187,34 @@ impl PyFeedforward {
         let inner = Feedforward::new(&cl, measured, ErrorKind::Simulation)
             .map_err(to_py_err)?
             .with_kind(law);
+        inner.validate(n, m, p).map_err(to_py_err)?;
         Ok(Self { inner, m, p })
     }
 
-    /// The law: "full" (`F0` on the reference) or "ramp" (on its ramp part).
+    /// The law: "full" (`F0` on the reference), "ramp" (on its ramp part) or "model" (on
+    /// the reference model).
     #[getter]
     fn kind(&self) -> &'static str {
         match self.inner.kind {
             FeedforwardKind::Full => "full",
             FeedforwardKind::Ramp => "ramp",
+            FeedforwardKind::Model { .. } => "model",
         }
+    }
+
+    /// The model law's time constant, s (`None` for the other laws).
+    #[getter]
+    fn tau(&self) -> Option<f64> {
+        match self.inner.kind {
+            FeedforwardKind::Model { tau } => Some(tau),
+            _ => None,
+        }
+    }
+
+    #[getter]
+    #[allow(non_snake_case)]
+    fn N_u2<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        to_numpy(py, self.m, self.p, &self.inner.nu2)
     }
 
     /// Plant states the feedforward holds.

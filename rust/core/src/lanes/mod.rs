@@ -238,7 +238,8 @@ impl Group {
         self.cols = p * match shape.feedforward {
             None => 3,
             Some(FeedforwardKind::Full) => 4,
-            Some(FeedforwardKind::Ramp) => 5,
+            // The model law never flies in lanes (`Lanes::accepts`).
+            Some(FeedforwardKind::Ramp | FeedforwardKind::Model { .. }) => 5,
         };
         let zero = V::splat(0.0);
         let collapsed = shape.saturation.is_none();
@@ -669,9 +670,10 @@ impl Lanes {
 
     /// Whether `cl` can fly in lanes: it has states and no actuator lag, and its loop
     /// collapses ([`ClosedLoop::collapses`]) or is a continuous saturated one (the
-    /// four-stage step; with or without back-calculation and feedforward).
+    /// four-stage step; with or without back-calculation and feedforward). The model law's
+    /// feedforward flies alone ([`ClosedLoop::follows_a_model`]).
     pub fn accepts(cl: &ClosedLoop) -> bool {
-        cl.n > 0 && cl.lag.is_none() && cl.sampling.is_none()
+        cl.n > 0 && cl.lag.is_none() && cl.sampling.is_none() && !cl.follows_a_model()
     }
 
     /// Simulate each of `loops` on `refs` from `opts` as [`simulate`] does without a
@@ -1133,6 +1135,9 @@ mod tests {
         loops[1].lag = Some(vec![0.2; loops[1].m]);
         // Another feedforward law: a shape of its own.
         loops[2] = mares_loop(2, Some(FeedforwardKind::Full));
+        // The model law: alone (its reference model is not linear inside a step).
+        loops.push(mares_loop(4, Some(FeedforwardKind::Model { tau: 0.05 })));
+        assert!(!Lanes::accepts(&loops[4]));
         // Limits alone: a saturated group of its own beside the unsaturated one.
         loops[3].saturation = thrusters(10.0);
         assert!(!Lanes::accepts(&loops[1]));
@@ -1155,7 +1160,7 @@ mod tests {
             x0: &x0,
             divergence_limit: 1e10,
         };
-        let mut accs = vec![MetricsAccumulator::default(); 4];
+        let mut accs = vec![MetricsAccumulator::default(); loops.len()];
         let mut results = Vec::new();
         let loops_of: Vec<&ClosedLoop> = loops.iter().collect();
         Lanes::new().simulate(&loops_of, &refs, &opts, &mut accs, &mut results);
