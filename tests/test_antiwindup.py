@@ -1,7 +1,8 @@
 """Anti-windup: while the saturation clips the command, back-calculation
 (``anti_windup="back_calculation"``) drives the integrators back by
-``-Kb pinv(K_xi) (u_sat - u_cmd)``; conditioning (``"conditioning"``, sampled only) moves
-them at each sample by ``-G_i pinv(K_xi G_i) (u_sat - u_cmd)``."""
+``-Kb pinv(K_xi) (u_sat - u_cmd)``; conditioning (``"conditioning"``) moves them at each
+sample by ``-G_i pinv(K_xi G_i) (u_sat - u_cmd)``, or, continuous with a feedforward, has
+them integrate the realisable reference ``r + pinv(F0) (u_sat - u_cmd)``."""
 
 from __future__ import annotations
 
@@ -174,6 +175,29 @@ def test_conditioning_meets_the_depth_step_targets_on_the_nonlinear_mares():
     assert z["overshoot"] <= TARGET_OVERSHOOT and z["settling_time"] <= TARGET_SETTLING
 
 
+@pytest.mark.parametrize("law", [True, "ramp"])
+def test_continuous_conditioning_integrates_the_realisable_reference(design, law):
+    # Measured (the issue's 5 % is met on the slope, not on the depth step): the
+    # feedforward's F0 is a weak feedthrough for the paper design, so the correction acts
+    # like back-calculation with a small gain.
+    cond = {"anti_windup": "conditioning", "feedforward": law}
+    _, wound = depth(design, "depth_step", feedforward=law)
+    tr, z = depth(design, "depth_step", **cond)
+    _, back = depth(design, "depth_step", **AW, feedforward=law)
+    assert wound["overshoot"] > 50 and not wound["settling_time"] < TARGET_SETTLING
+    assert back["overshoot"] < 1 < z["overshoot"] < 12 and z["settling_time"] < 9
+    assert np.any(tr.u != tr.u_commanded)
+    _, slope = depth(design, "slope", **cond)
+    assert slope["overshoot"] <= 0.2 and slope["settling_time"] <= 5
+    # Nothing clipped, nothing corrected: the run without limits is the one without it.
+    sc = mares.scenario("depth_step")
+    free = [
+        ea.simulate(design, None, sc.reference, sc.t_final, feedforward=law, anti_windup=a)
+        for a in (None, "conditioning")
+    ]
+    assert np.array_equal(free[0].x, free[1].x)
+
+
 def test_sweep_with_anti_windup_is_deterministic_and_matches_its_kept_runs(design):
     unc = mares.uncertainty(0.2)
     kw = dict(scenario="depth_step", n_samples=40, seed=3, saturation=mares.thruster_saturation())
@@ -188,17 +212,20 @@ def test_sweep_with_anti_windup_is_deterministic_and_matches_its_kept_runs(desig
     assert np.median(a.metrics["overshoot_z"]) < np.median(wound.metrics["overshoot_z"])
 
 
-def test_sweep_with_conditioning_is_deterministic_and_matches_its_kept_runs(design):
+@pytest.mark.parametrize(
+    "cond", [COND, {"anti_windup": "conditioning", "feedforward": "ramp"}], ids=["Ts", "F0"]
+)
+def test_sweep_with_conditioning_is_deterministic_and_matches_its_kept_runs(design, cond):
     unc = mares.uncertainty(0.2)
     kw = dict(scenario="depth_step", n_samples=24, seed=5, saturation=mares.thruster_saturation())
-    a = ea.monte_carlo(design, unc, workers=1, keep_trajectories=[3], **kw, **COND)
-    b = ea.monte_carlo(design, unc, workers=2, chunk_size=5, **kw, **COND)
+    a = ea.monte_carlo(design, unc, workers=1, keep_trajectories=[3], **kw, **cond)
+    b = ea.monte_carlo(design, unc, workers=2, chunk_size=5, **kw, **cond)
     for k in a.metrics:
         assert np.array_equal(a.metrics[k], b.metrics[k], equal_nan=True), k
     flat = a.trajectories[3].metrics().flat()
     for name in ("overshoot_z", "settling_time_z", "peak_Z"):
         assert flat[name] == a.metrics[name][3], name
-    wound = ea.monte_carlo(design, unc, workers=2, Ts=0.1, **kw)
+    wound = ea.monte_carlo(design, unc, workers=2, **kw, **{**cond, "anti_windup": None})
     assert np.median(a.metrics["overshoot_z"]) < np.median(wound.metrics["overshoot_z"])
 
 
@@ -252,7 +279,10 @@ def test_bottom_following_with_anti_windup(design):
     [
         ({"anti_windup": "clamp"}, "anti_windup must be None, 'back_calculation'"),
         ({"anti_windup": True}, "anti_windup must be None, 'back_calculation'"),
-        ({"anti_windup": "conditioning"}, "'conditioning' needs a sampled controller: pass Ts="),
+        (
+            {"anti_windup": "conditioning"},
+            "'conditioning' needs a sampled controller or a feedforward: pass Ts= or",
+        ),
         ({**COND, "anti_windup_gain": 2.0}, "'conditioning' has no gain"),
         ({**AW, "anti_windup_gain": -1.0}, "anti_windup_gain must be finite and >= 0"),
         ({**AW, "anti_windup_gain": float("nan")}, "anti_windup_gain must be finite"),

@@ -957,7 +957,7 @@ def follow(
     anti_windup : {None, "back_calculation", "conditioning"}, optional
         Anti-windup of the integrators while the saturation clips the command, as in
         :func:`mares_ea.simulate` (continuous or sampled, linear plant or ``truth``;
-        ``"conditioning"`` needs ``Ts``).
+        ``"conditioning"`` needs ``Ts`` or ``feedforward``).
     anti_windup_gain : float, optional
         The back-calculation gain ``Kb`` (1/s, >= 0; default
         :data:`mares_ea.simulate.ANTI_WINDUP_GAIN`). Needs ``anti_windup="back_calculation"``.
@@ -1029,10 +1029,15 @@ def follow(
     )
     bounds, allocation, lag_v = saturation_args(saturation, lag, plant.n_inputs)
     sampling = sampling_args(Ts, delay, scenario.dt, plant, BottomFollowingError)
-    aw = anti_windup_args(
-        anti_windup, anti_windup_gain, plant, sampling is not None, BottomFollowingError
-    )
     ff = feedforward_args(feedforward, plant, design.K, BottomFollowingError, tau=feedforward_tau)
+    aw = anti_windup_args(
+        anti_windup,
+        anti_windup_gain,
+        plant,
+        sampling is not None,
+        BottomFollowingError,
+        feedthrough=ff is not None,
+    )
     bed, alt, est, gui, channels, timing = scenario.core_args(plant)
     raw = _core.follow(
         plant.A,

@@ -658,7 +658,7 @@ def monte_carlo(
     anti_windup : {None, "back_calculation", "conditioning"}, optional
         Anti-windup of every sample's integrators while its saturation clips the command,
         as in :func:`~mares_ea.simulate` (with its own ``K``, so a redesign gets its own
-        correction). Needs a scenario (``"conditioning"``: also ``Ts``).
+        correction). Needs a scenario (``"conditioning"``: also ``Ts`` or ``feedforward``).
     anti_windup_gain : float, optional
         The back-calculation gain ``Kb`` (1/s, >= 0; default
         :data:`mares_ea.simulate.ANTI_WINDUP_GAIN`). Needs ``anti_windup="back_calculation"``.
@@ -778,9 +778,6 @@ def monte_carlo(
     if (Ts is not None or delay) and sc is None:
         raise SweepError("Ts and delay need a scenario to simulate")
     sampling = None if sc is None else sampling_args(Ts, delay, sc.dt, plant, SweepError)
-    aw = anti_windup_args(anti_windup, anti_windup_gain, plant, sampling is not None, SweepError)
-    if aw is not None and sc is None:
-        raise SweepError("anti_windup needs a scenario to simulate")
     if not (
         isinstance(feedforward, (bool, np.bool_))
         or (isinstance(feedforward, str) and feedforward in ("ramp", "model"))
@@ -790,6 +787,16 @@ def monte_carlo(
     ff = feedforward_args(feedforward, plant, design.K, SweepError, tau=feedforward_tau)
     if ff is not None and sc is None:
         raise SweepError("feedforward needs a scenario to simulate")
+    aw = anti_windup_args(
+        anti_windup,
+        anti_windup_gain,
+        plant,
+        sampling is not None,
+        SweepError,
+        feedthrough=ff is not None,
+    )
+    if aw is not None and sc is None:
+        raise SweepError("anti_windup needs a scenario to simulate")
     if mode == "fixed":
         gain: dict[str, Any] = {"mode": "fixed", "k": design.K}
     else:

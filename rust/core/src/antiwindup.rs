@@ -20,7 +20,7 @@
 //!
 //! Default gain: [`DEFAULT_GAIN`].
 //!
-//! # Conditioning (realisable reference), sampled controllers only
+//! # Conditioning (realisable reference)
 //!
 //! Hanus' conditioning replaces the reference by the realisable one, the reference that
 //! would have produced the applied command, `r^r = r + D^-1 (u_sat - u_cmd)` with `D` the
@@ -46,10 +46,18 @@
 //! of the error), and when integrators enter the rates (conditioning's update continues
 //! from the corrected state).
 //!
-//! A continuous controller has no realisable reference: the correction is a one-period
-//! deadbeat, its continuous limit is back-calculation with infinite gain (an algebraic
-//! constraint, not an ODE), so conditioning is rejected without a control period. A direct
-//! feedthrough of the reference (a feedforward `F0 r`) would define it continuously.
+//! Without a feedforward a continuous controller has no realisable reference: the
+//! correction is a one-period deadbeat, its continuous limit is back-calculation with
+//! infinite gain (an algebraic constraint, not an ODE), so conditioning is rejected without
+//! a control period. With a feedforward the command has the direct feedthrough `D = F0`
+//! (on the reference, its ramp part or the reference model, [`crate::feedforward`]), and
+//! Hanus' form applies as it stands: the realisable reference
+//! `r^r = r + pinv(F0) (u_sat - u_cmd)` would have commanded the applied input (exactly when
+//! `F0` has full row rank, least squares otherwise), and the integrators integrate it
+//! instead of `r`, so their rates gain `G_i pinv(F0) (u_sat - u_cmd)`: a rate correction,
+//! like back-calculation's, with no gain. A sampled controller keeps the per-sample form
+//! above, with or without a feedforward: its update of the integrators is what reaches the
+//! next command.
 
 use nalgebra::DMatrix;
 
@@ -73,7 +81,8 @@ pub enum Law {
         /// `Kb`, 1/s.
         gain: f64,
     },
-    /// Conditioning (realisable reference) of a sampled controller: no gain.
+    /// Conditioning (realisable reference) of a sampled controller, or of a continuous one
+    /// with a feedforward: no gain.
     Conditioning,
 }
 
@@ -88,20 +97,26 @@ pub struct AntiWindup {
 
 impl AntiWindup {
     /// Check the law and the split of the loop's `n` states; `sampled` tells whether the
-    /// loop has a control period (conditioning needs one).
-    pub(crate) fn validate(&self, n: usize, sampled: bool) -> Result<(), CoreError> {
+    /// loop has a control period and `feedthrough` whether it has a feedforward
+    /// (conditioning needs one of them).
+    pub(crate) fn validate(
+        &self,
+        n: usize,
+        sampled: bool,
+        feedthrough: bool,
+    ) -> Result<(), CoreError> {
         match self.law {
             Law::BackCalculation { gain } if !(gain >= 0.0 && gain.is_finite()) => {
                 return Err(CoreError::simulation(format!(
                     "the anti-windup gain must be finite and >= 0 (1/s), got {gain}"
                 )));
             }
-            Law::Conditioning if !sampled => {
+            Law::Conditioning if !sampled && !feedthrough => {
                 return Err(CoreError::simulation(
                     "conditioning anti-windup needs a sampled controller (give a control \
-                     period Ts): without a direct feedthrough from the reference to the \
-                     command the realisable reference exists only per sample; use \
-                     back-calculation for a continuous controller",
+                     period Ts) or a feedforward: without a direct feedthrough from the \
+                     reference to the command the realisable reference exists only per \
+                     sample; use back-calculation for a continuous controller without one",
                 ));
             }
             _ => {}
@@ -124,7 +139,8 @@ impl AntiWindup {
 }
 
 /// The correction of one loop's gain, `ni x m` column-major: back-calculation's rate
-/// `-Kb pinv(K_xi)` or conditioning's jump `-G_i pinv(K_xi G_i)`.
+/// `-Kb pinv(K_xi)`, conditioning's jump `-G_i pinv(K_xi G_i)` (sampled) or its rate
+/// `G_i pinv(F0)` (continuous, with a feedforward).
 pub struct Windup {
     map: Vec<f64>,
     ni: usize,
@@ -143,23 +159,33 @@ fn pinv(a: DMatrix<f64>) -> DMatrix<f64> {
 
 impl Windup {
     /// The correction for `cl`'s anti-windup (`None` without anti-windup). `cl` must be
-    /// validated (finite `K` and `G`).
+    /// validated (finite `K`, `G` and feedforward; a continuous conditioning loop has a
+    /// feedforward).
     pub fn of(cl: &ClosedLoop) -> Option<Self> {
         let aw = cl.anti_windup.as_ref()?;
         let (m, nb) = (cl.m, aw.measured);
         let ni = cl.n - nb;
         let k_xi = DMatrix::from_fn(m, ni, |r, i| cl.k[r + (nb + i) * m]);
-        let map = match aw.law {
-            Law::BackCalculation { gain } => -gain * pinv(k_xi),
-            Law::Conditioning => {
-                let g_i = DMatrix::from_fn(ni, cl.p, |i, c| cl.g[nb + i + c * cl.n]);
+        let g_i = || DMatrix::from_fn(ni, cl.p, |i, c| cl.g[nb + i + c * cl.n]);
+        let jump = aw.law == Law::Conditioning && cl.sampling.is_some();
+        let map = match (aw.law, &cl.feedforward) {
+            (Law::BackCalculation { gain }, _) => -gain * pinv(k_xi),
+            (Law::Conditioning, _) if jump => {
+                let g_i = g_i();
                 -(&g_i * pinv(&k_xi * &g_i))
+            }
+            (Law::Conditioning, Some(ff)) => {
+                g_i() * pinv(DMatrix::from_column_slice(m, cl.p, &ff.f0))
+            }
+            (Law::Conditioning, None) => {
+                debug_assert!(false, "continuous conditioning without feedforward");
+                DMatrix::zeros(ni, m)
             }
         };
         Some(Windup {
             map: map.iter().copied().collect(),
             ni,
-            jump: aw.law == Law::Conditioning,
+            jump,
         })
     }
 
@@ -238,6 +264,11 @@ mod tests {
         cl.p = 2;
         cl.g = vec![0.0, 1.0, 0.0, 2.0, 0.0, -1.0, 1.0, 0.5];
         cl.anti_windup.as_mut().unwrap().law = Law::Conditioning;
+        cl.sampling = Some(crate::sampled::Sampling {
+            period: 0.1,
+            delay: 0,
+            measured: 1,
+        });
         let w = Windup::of(&cl).unwrap();
         assert!(w.jump);
         let (cmd, sat) = ([4.0, -2.0], [1.0, -1.5]);
@@ -263,40 +294,95 @@ mod tests {
     }
 
     #[test]
-    fn bad_gains_splits_and_continuous_conditioning_are_errors() {
+    fn continuous_conditioning_integrates_the_realisable_reference() {
+        // Two inputs, two references (one plant state, two integrators), a feedforward with
+        // an invertible F0: the integrators' rate correction c = G_i pinv(F0) d is the
+        // change of reference that makes F0 r command the applied input, F0 c = d for
+        // G_i = I, and along G_i's columns otherwise.
+        let k = vec![5.0, -1.0, 2.0, 1.0, 0.5, 3.0];
+        let mut cl = loop_with(k, 2, 3, 1);
+        cl.p = 2;
+        cl.anti_windup.as_mut().unwrap().law = Law::Conditioning;
+        let f0 = vec![4.0, 1.0, -2.0, 3.0];
+        cl.feedforward = Some(crate::feedforward::Feedforward {
+            kind: crate::feedforward::FeedforwardKind::Ramp,
+            measured: 1,
+            nx0: vec![0.0; 2],
+            nx1: vec![0.0; 2],
+            nu0: vec![0.0; 4],
+            nu1: vec![0.0; 4],
+            f0: f0.clone(),
+            f1: vec![0.0; 4],
+            nu2: vec![0.0; 4],
+            rate_unreachable: None,
+        });
+        let (cmd, sat) = ([4.0, -2.0], [1.0, -1.5]);
+        for g in [
+            vec![0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+            vec![0.0, 1.0, 2.0, 0.0, -1.0, 1.0],
+        ] {
+            cl.g = g.clone();
+            let w = Windup::of(&cl).unwrap();
+            assert!(!w.jump, "a rate, not a jump");
+            let mut c = [0.0; 2];
+            w.add(&cmd, &sat, &mut c);
+            // c = G_i v with F0 v = d: solve G_i v = c, then check F0 v.
+            let (a, b, cc, dd) = (g[1], g[4], g[2], g[5]);
+            let det = a * dd - b * cc;
+            let v = [(dd * c[0] - b * c[1]) / det, (a * c[1] - cc * c[0]) / det];
+            for r in 0..2 {
+                let got = f0[r] * v[0] + f0[r + 2] * v[1];
+                assert!((got - (sat[r] - cmd[r])).abs() < 1e-12, "{got}");
+            }
+        }
+        // With a control period the per-sample jump applies, feedforward or not.
+        cl.sampling = Some(crate::sampled::Sampling {
+            period: 0.1,
+            delay: 0,
+            measured: 1,
+        });
+        assert!(Windup::of(&cl).unwrap().jump);
+    }
+
+    #[test]
+    fn bad_gains_splits_and_continuous_conditioning_without_feedforward_are_errors() {
         let back = |gain| Law::BackCalculation { gain };
         for gain in [-1.0, f64::NAN, f64::INFINITY] {
             let aw = AntiWindup {
                 law: back(gain),
                 measured: 1,
             };
-            assert!(aw.validate(3, true).is_err());
+            assert!(aw.validate(3, true, false).is_err());
         }
         let aw = AntiWindup {
             law: back(0.0),
             measured: 4,
         };
-        assert!(aw.validate(3, false).is_err());
+        assert!(aw.validate(3, false, false).is_err());
         // Every state the plant's: no integrators to unwind.
         for sampled in [false, true] {
             let aw = AntiWindup {
                 law: back(0.0),
                 measured: 3,
             };
-            let e = aw.validate(3, sampled).unwrap_err();
+            let e = aw.validate(3, sampled, false).unwrap_err();
             assert!(e.message.contains("has none"), "{}", e.message);
             let aw = AntiWindup {
                 law: back(0.0),
                 measured: 2,
             };
-            assert!(aw.validate(3, sampled).is_ok());
+            assert!(aw.validate(3, sampled, false).is_ok());
         }
         let cond = AntiWindup {
             law: Law::Conditioning,
             measured: 1,
         };
-        let e = cond.validate(3, false).unwrap_err();
+        let e = cond.validate(3, false, false).unwrap_err();
         assert!(e.message.contains("Ts"), "{}", e.message);
-        assert!(cond.validate(3, true).is_ok());
+        assert!(cond.validate(3, true, false).is_ok());
+        assert!(
+            cond.validate(3, false, true).is_ok(),
+            "a feedforward is a feedthrough"
+        );
     }
 }

@@ -263,7 +263,7 @@ impl ClosedLoop {
             s.validate(n)?;
         }
         if let Some(aw) = &self.anti_windup {
-            aw.validate(n, self.sampling.is_some())?;
+            aw.validate(n, self.sampling.is_some(), self.feedforward.is_some())?;
             if let Some(s) = self.sampling.as_ref().filter(|s| s.measured != aw.measured) {
                 return Err(CoreError::simulation(format!(
                     "anti-windup splits {} plant states but the sampled controller measures {}",

@@ -1016,6 +1016,10 @@ mod tests {
             law: Law::BackCalculation { gain },
             measured: 5,
         };
+        let conditioning = AntiWindup {
+            law: Law::Conditioning,
+            measured: 5,
+        };
         let boxed = Saturation::boxed(vec![-10.0, -12.0, -4.0], vec![10.0, 12.0, 4.0]).unwrap();
         let mut wants = Vec::new();
         // And with each feedforward law, alone and with back-calculation.
@@ -1029,6 +1033,8 @@ mod tests {
             (thrusters(10.0), None, full),
             (thrusters(10.0), None, ramp),
             (boxed, Some(back_calculation(2.0)), ramp),
+            // Continuous conditioning through the feedforward's feedthrough: a rate too.
+            (thrusters(10.0), Some(conditioning.clone()), ramp),
         ] {
             let loops: Vec<_> = (0..11)
                 .map(|i| {
@@ -1046,6 +1052,7 @@ mod tests {
         assert_ne!(wants[4], wants[2]);
         assert_ne!(wants[5], wants[0]);
         assert_ne!(wants[6], wants[5]);
+        assert_ne!(wants[8], wants[6]);
         // Every state dimension's form, fixed and dynamic (the scalar kernel's too, above 16),
         // under box limits.
         for n in [1, 3, 7, 11, 17] {

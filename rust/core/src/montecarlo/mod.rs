@@ -262,8 +262,12 @@ impl Plan {
                     aw.measured
                 )));
             }
-            aw.validate(plan.n_aug, plan.sampling.is_some())
-                .map_err(|e| CoreError::sweep(e.message))?;
+            aw.validate(
+                plan.n_aug,
+                plan.sampling.is_some(),
+                plan.feedforward.is_some(),
+            )
+            .map_err(|e| CoreError::sweep(e.message))?;
         }
         if let Some(ff) = &plan.feedforward {
             if !plan.scenario.simulates() {
