@@ -19,6 +19,7 @@ from mares_ea.simulate import ANTI_WINDUP_GAIN
 from mares_ea.vehicle import STATE_NAMES
 
 TS, DT, T_FINAL = 0.1, 0.01, 40.0
+MODEL_TAU = 0.1  # s, the model law's time constant where a test flies it
 CC = shutil.which("cc") or shutil.which("gcc")
 needs_cc = pytest.mark.skipif(CC is None, reason="no C compiler (cc or gcc) on PATH")
 
@@ -124,6 +125,8 @@ def grid_references(reference, tr, k, with_rates):
         ("slope", "back_calculation", False, 0, "ramp"),
         ("depth_step", "conditioning", False, 0, "ramp"),
         ("slope", "conditioning", True, 1, "ramp"),
+        ("slope", "back_calculation", False, 0, "model"),
+        ("slope", "conditioning", True, 1, "model"),
     ],
 )
 def test_the_c_controller_with_anti_windup_and_feedforward_commands_what_the_simulation_applies(
@@ -138,6 +141,7 @@ def test_the_c_controller_with_anti_windup_and_feedforward_commands_what_the_sim
         "saturation": saturation,
         "anti_windup": law,
         "feedforward": ff,
+        "feedforward_tau": MODEL_TAU if ff == "model" else None,
     }
     tr = ea.simulate(design, None, reference, T_FINAL, dt=DT, truth=truth, **options)
     assert not tr.diverged
@@ -152,8 +156,10 @@ def test_the_c_controller_with_anti_windup_and_feedforward_commands_what_the_sim
     # The limits acted, so the anti-windup correction is part of what was compared.
     assert np.any(tr.u[k] != tr.u_commanded[k])
     # The C controller's ramp part adds Ts r'_k per period where the simulation adds dt r'
-    # per step (the scenarios' rates are constant over each period): equal up to the
-    # rounding of these sums, so 1e-12 relative to the commands (measured: 7e-14).
+    # per step, and its reference model decays by exp(-Ts / tau) per period where the
+    # simulation decays by exp(-dt / tau) per step (the scenarios' rates are constant over
+    # each period): equal up to the rounding of these sums, so 1e-12 relative to the
+    # commands (measured: 7e-14).
     tol = 1e-12 * (1.0 if ff is True else np.abs(tr.u[k]).max())
     if ff is True:
         # The core's own map and gains, summed in its order: bit for bit, beyond the 1e-12
@@ -167,7 +173,10 @@ def test_the_c_controller_with_anti_windup_and_feedforward_commands_what_the_sim
     assert np.abs(forces @ mares.allocation_matrix().T - tr.u[k]).max() <= tol
     # The law and the feedforward change the run, so the comparison checks both (the ramp
     # law flies the depth step as no feedforward: against the full law, which does not).
-    for other in ({"anti_windup": None}, {"feedforward": ff == "ramp"}):
+    other_law = {True: {"feedforward": False}, "ramp": {"feedforward": True}}.get(
+        ff, {"feedforward": "ramp", "feedforward_tau": None}
+    )
+    for other in ({"anti_windup": None}, other_law):
         changed = ea.simulate(
             design, None, reference, T_FINAL, dt=DT, truth=truth, **(options | other)
         )
@@ -211,6 +220,7 @@ def test_the_c_controller_restarts_from_given_integrators(design, tmp_path):
         ("thrusters", "conditioning", None, True),
         ("thrusters", "back_calculation", None, False),
         ("thrusters", "conditioning", None, "ramp"),
+        ("box", "back_calculation", None, "model"),
     ],
 )
 def test_the_json_export_reads_back_as_written(design, tmp_path, limits, law, gain, feedforward):
@@ -229,6 +239,7 @@ def test_the_json_export_reads_back_as_written(design, tmp_path, limits, law, ga
         "anti_windup": law,
         "anti_windup_gain": gain,
         "feedforward": feedforward,
+        "feedforward_tau": MODEL_TAU if feedforward == "model" else None,
     }
     design.export(path, **options)
     a = SampledController.of(design, **options)
@@ -257,6 +268,7 @@ def test_the_json_export_reads_back_as_written(design, tmp_path, limits, law, ga
         "windup",
         "F0",
         "F1",
+        "N_u2",
         "eigenvalues",
         "requested_eigenvalues",
     ):
@@ -272,6 +284,7 @@ def test_the_json_export_reads_back_as_written(design, tmp_path, limits, law, ga
     assert np.array_equal(b.K, design.K) and np.any(b.tau0 != 0)
     # The file carries everything the C controller is generated from.
     assert b.c_sources("ctl") == a.c_sources("ctl")
+    assert b.feedforward_tau == a.feedforward_tau == options["feedforward_tau"]
 
 
 def test_the_exported_maps_are_the_laws(design):
@@ -305,9 +318,9 @@ def test_a_version_1_file_loads_as_no_anti_windup_and_no_feedforward(design, tmp
     (tmp_path / "v2.json").write_text(json.dumps(data))
     with pytest.raises(ExportError, match="malformed mares-ea controller: missing 'anti_windup'"):
         SampledController.load(tmp_path / "v2.json")
-    (tmp_path / "v4.json").write_text(json.dumps(data | {"version": 4}))
-    with pytest.raises(ExportError, match="version 4; this mares-ea reads version 1 or 2 or 3"):
-        SampledController.load(tmp_path / "v4.json")
+    (tmp_path / "v5.json").write_text(json.dumps(data | {"version": 5}))
+    with pytest.raises(ExportError, match="version 5; this mares-ea reads version 1 or 2 or 3"):
+        SampledController.load(tmp_path / "v5.json")
 
 
 def test_a_version_2_ramp_feedforward_is_the_full_law(design, tmp_path):
@@ -325,6 +338,16 @@ def test_a_version_2_ramp_feedforward_is_the_full_law(design, tmp_path):
     assert ramp.c_sources("ctl") == SampledController.of(
         design, Ts=0.1, feedforward="ramp"
     ).c_sources("ctl")
+    # Version 3 had no model law.
+    model = SampledController.of(design, Ts=0.1, feedforward="model", feedforward_tau=0.1)
+    data = model.to_dict()
+    (tmp_path / "v3m.json").write_text(json.dumps(data | {"version": 3}))
+    with pytest.raises(ExportError, match="unknown feedforward kind 'model'"):
+        SampledController.load(tmp_path / "v3m.json")
+    data["feedforward"]["tau"] = -1.0
+    (tmp_path / "v4.json").write_text(json.dumps(data))
+    with pytest.raises(ExportError, match="the model law's tau must be a positive finite"):
+        SampledController.load(tmp_path / "v4.json")
 
 
 def test_bad_anti_windup_and_feedforward_are_typed_errors(design, tmp_path):
@@ -336,11 +359,8 @@ def test_bad_anti_windup_and_feedforward_are_typed_errors(design, tmp_path):
         ({"anti_windup": "back_calculation", "anti_windup_gain": "2"}, "must be a number"),
         ({"anti_windup": "conditioning", "anti_windup_gain": 1.0}, "conditioning' has no gain"),
         ({"feedforward": "yes"}, "feedforward must be True, False, 'ramp', 'model' or a"),
-        ({"feedforward": "model"}, "the model law's reference model is not exported"),
-        (
-            {"feedforward": ea.feedforward(design, kind="model", tau=0.1)},
-            "the model law's reference model is not exported",
-        ),
+        ({"feedforward": "model"}, "feedforward='model' needs feedforward_tau"),
+        ({"feedforward": True, "feedforward_tau": 0.1}, "not of feedforward=True"),
     ]
     for options, message in bad:
         with pytest.raises(ExportError, match=message):
@@ -441,7 +461,16 @@ def test_the_command_line_exports_a_saved_design(design, tmp_path, capsys):
     ramp = tmp_path / "ramp.json"
     assert cli.main([*common, "--format", "json", "--out", str(ramp), "--feedforward", "ramp"]) == 0
     assert SampledController.load(ramp).feedforward_kind == "ramp"
+    model = tmp_path / "model.json"
+    flags = ["--feedforward", "model", "--feedforward-tau", "0.25"]
+    assert cli.main([*common, "--format", "json", "--out", str(model), *flags]) == 0
+    got = SampledController.load(model)
+    assert (got.feedforward_kind, got.feedforward_tau) == ("model", 0.25)
     assert "wrote" in capsys.readouterr().err
+    # The model law without its time constant: an error message, exit status 1.
+    flags = ["--feedforward", "model"]
+    assert cli.main([*common, "--format", "json", "--out", str(model), *flags]) == 1
+    assert "needs feedforward_tau" in capsys.readouterr().err
     assert (
         cli.main(
             [

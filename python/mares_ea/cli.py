@@ -229,6 +229,7 @@ def _export(args: argparse.Namespace) -> int:
         anti_windup=args.anti_windup,
         anti_windup_gain=args.anti_windup_gain,
         feedforward=args.feedforward,
+        feedforward_tau=args.feedforward_tau,
     )
     print(f"wrote {', '.join(str(p) for p in written)}", file=sys.stderr)
     return 0
@@ -424,10 +425,18 @@ def build_parser() -> argparse.ArgumentParser:
         nargs="?",
         const=True,
         default=False,
-        choices=["ramp"],
+        choices=["ramp", "model"],
         help="two-degree-of-freedom ramp feedforward (step then reads references and rates); "
         "--feedforward ramp: its ramp law, F0 on the references' ramp part, which the "
-        "controller integrates from the rates",
+        "controller integrates from the rates; --feedforward model: its model law, with "
+        "--feedforward-tau",
+    )
+    p.add_argument(
+        "--feedforward-tau",
+        type=float,
+        default=None,
+        metavar="TAU",
+        help="the model law's time constant, s (with --feedforward model)",
     )
     p.set_defaults(func=_export)
     return parser

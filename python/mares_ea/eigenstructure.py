@@ -243,12 +243,14 @@ class EigenstructureDesign:
         anti_windup: str | None = None,
         anti_windup_gain: float | None = None,
         feedforward: Any = False,
+        feedforward_tau: float | None = None,
     ) -> list[Path]:
         """Write the sampled controller of this design for a vehicle's computer.
 
         The controller is the one ``simulate(design, ..., Ts=Ts, delay=delay,
         saturation=saturation, anti_windup=anti_windup, anti_windup_gain=anti_windup_gain,
-        feedforward=feedforward)`` runs (with ``truth=vehicle``: pass
+        feedforward=feedforward, feedforward_tau=feedforward_tau)`` runs (with
+        ``truth=vehicle``: pass
         ``trim=vehicle.trim()``); its law is in :mod:`mares_ea.export`.
 
         Parameters
@@ -277,10 +279,13 @@ class EigenstructureDesign:
             back-calculation (as in :func:`~mares_ea.simulate`).
         anti_windup_gain : float, optional
             Back-calculation's gain, 1/s.
-        feedforward : bool, "ramp" or Feedforward, default False
+        feedforward : bool, "ramp", "model" or Feedforward, default False
             The two-degree-of-freedom ramp feedforward (True the full law, "ramp" the ramp
-            law); the C ``step`` then reads the references followed by their rates (the
-            ramp law integrates them into the references' ramp part).
+            law, "model" the model law); the C ``step`` then reads the references followed
+            by their rates (the ramp law integrates them into the references' ramp part,
+            the model law runs its reference model from them).
+        feedforward_tau : float, optional
+            The model law's time constant, s. Needs ``feedforward="model"``.
 
         Returns
         -------
@@ -322,6 +327,7 @@ class EigenstructureDesign:
             anti_windup=anti_windup,
             anti_windup_gain=anti_windup_gain,
             feedforward=feedforward,
+            feedforward_tau=feedforward_tau,
         )
 
     def report(self) -> str:

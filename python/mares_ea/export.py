@@ -17,6 +17,11 @@ The exported law is the one :func:`mares_ea.simulate` runs with ``Ts`` (see
    ``r_s,k+1 = r_s,k + Ts r'_k`` (the simulation's ``r_s(t_k)``, the integral of its
    in-step rates, up to rounding when the rates are constant over each period; a rate
    that changes inside a period reaches the exported controller only at the samples);
+   with its model law ``F0 r_m,k + F1 v_f,k + N_u2 a_k`` of the reference model
+   (``v_f,0 = 0``, ``l_0 = 0``; ``d = r'_k - v_f,k``, ``a_k = d / tau``,
+   ``r_m,k = r_s,k - l_k``; after the sample ``v_f,k+1 = r'_k - d e``,
+   ``l_k+1 = l_k + d tau (1 - e)`` with ``e = exp(-Ts / tau)``, the simulation's closed
+   form over the period, up to rounding), and the integrators integrate ``r_k - l_k``;
 3. limits it: per-input bounds (box), or through the allocation ``tau = P f``: ``f = P^+
    tau`` (minimum norm), each actuator clipped to its bounds and, if any was clipped,
    ``u_k = P f`` applied (else ``u_k = tau_k``); the vehicle holds ``u_k`` until ``t_{k+1}``;
@@ -66,10 +71,11 @@ if TYPE_CHECKING:
 __all__ = ["ExportError", "SampledController", "export"]
 
 FORMAT_NAME = "mares-ea-controller"
-FORMAT_VERSION = 3
+FORMAT_VERSION = 4
 """Version 2 added the anti-windup law and the feedforward (its kind ``"ramp"`` was the full
 law); version 3 names the feedforward laws ``"full"`` and ``"ramp"`` (``F0`` on the ramp
-part); version 1 files have neither."""
+part); version 4 adds the law ``"model"`` (with ``N_u2`` and ``tau``); version 1 files have
+neither."""
 Format = Literal["json", "c"]
 _IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
 
@@ -116,8 +122,13 @@ class SampledController:
     F0, F1 : (m, p) ndarray or None
         The feedforward's command per unit reference and per unit reference rate (None
         without feedforward).
-    feedforward_kind : {None, "full", "ramp"}
-        The feedforward's law: ``F0`` on the references or on their ramp part.
+    feedforward_kind : {None, "full", "ramp", "model"}
+        The feedforward's law: ``F0`` on the references, on their ramp part, or on the
+        reference model.
+    N_u2 : (m, p) ndarray or None
+        The model law's command per unit reference acceleration (None for the others).
+    feedforward_tau : float or None
+        The model law's time constant, s (None for the others).
     plant : LinearPlant
         The model the design was made on.
     eigenvalues, requested_eigenvalues : (n,) ndarray of complex
@@ -142,6 +153,8 @@ class SampledController:
     F0: NDArray[np.float64] | None
     F1: NDArray[np.float64] | None
     feedforward_kind: str | None
+    N_u2: NDArray[np.float64] | None
+    feedforward_tau: float | None
     plant: LinearPlant
     eigenvalues: NDArray[np.complex128]
     requested_eigenvalues: NDArray[np.complex128]
@@ -178,6 +191,7 @@ class SampledController:
         anti_windup: str | None = None,
         anti_windup_gain: float | None = None,
         feedforward: bool | str | Feedforward = False,
+        feedforward_tau: float | None = None,
     ) -> SampledController:
         """The sampled controller of ``design`` with period ``Ts`` (s).
 
@@ -204,8 +218,10 @@ class SampledController:
             The two-degree-of-freedom ramp feedforward (as ``simulate(..., feedforward=)``:
             True the full law, "ramp" the ramp law). With it the controller also reads the
             references' rates; with the ramp law it integrates them into the references'
-            ramp part. The model law is not exported (its reference model would need the
-            rates inside a period, which ``step`` does not see).
+            ramp part; with the model law ("model", time constant ``feedforward_tau``) it
+            runs the reference model from them.
+        feedforward_tau : float, optional
+            The model law's time constant, s. Needs ``feedforward="model"``.
 
         Raises
         ------
@@ -214,8 +230,8 @@ class SampledController:
             limits that do not fit the design's inputs, exclude zero, or an allocation
             without full row rank; a trim for a plant whose states are not a vehicle's; an
             unknown anti-windup law, a bad gain or a gain without back-calculation; a
-            feedforward that is not a bool, "ramp" or a Feedforward of this plant, that
-            the plant cannot hold (the message names the output), or of the model law.
+            feedforward that is not a bool, "ramp", "model" or a Feedforward of this plant,
+            or that the plant cannot hold (the message names the output).
 
         Examples
         --------
@@ -282,14 +298,7 @@ class SampledController:
                 )
         K = np.array(design.K, dtype=np.float64)
         aw = anti_windup_args(anti_windup, anti_windup_gain, plant, True, ExportError)
-        if (isinstance(feedforward, str) and feedforward == "model") or (
-            isinstance(feedforward, Feedforward) and feedforward.kind == "model"
-        ):
-            raise ExportError(
-                "the model law's reference model is not exported (the exported controller "
-                "runs the 'full' and 'ramp' laws): export with feedforward=True or 'ramp'"
-            )
-        ff = feedforward_args(feedforward, plant, K, ExportError)
+        ff = feedforward_args(feedforward, plant, K, ExportError, tau=feedforward_tau)
         windup = (
             None
             if aw is None
@@ -316,6 +325,8 @@ class SampledController:
             F0=None if ff is None else np.array(ff.F0, dtype=np.float64),
             F1=None if ff is None else np.array(ff.F1, dtype=np.float64),
             feedforward_kind=None if ff is None else ff.kind,
+            N_u2=None if ff is None or ff.tau is None else np.array(ff.N_u2, dtype=np.float64),
+            feedforward_tau=None if ff is None else ff.tau,
             plant=plant,
             eigenvalues=np.array(design.eigenvalues, dtype=np.complex128),
             requested_eigenvalues=np.array(design.requested_eigenvalues, dtype=np.complex128),
@@ -344,6 +355,8 @@ class SampledController:
                 "F0": _encode(self.F0),
                 "F1": _encode(self.F1),
             }
+            if self.N_u2 is not None:
+                feedforward |= {"N_u2": _encode(self.N_u2), "tau": self.feedforward_tau}
         return {
             "format": FORMAT_NAME,
             "version": FORMAT_VERSION,
@@ -381,6 +394,9 @@ class SampledController:
             None: "",
             "full": " + F0 r_k + F1 r'_k",
             "ramp": " + F0 r_s,k + F1 r'_k (r_s,0 = r_0, r_s,k+1 = r_s,k + Ts r'_k)",
+            "model": " + F0 (r_s,k - l_k) + F1 v_f,k + N_u2 a_k (the reference model of the "
+            "ramp part: d = r'_k - v_f,k, a_k = d / tau, v_f,k+1 = r'_k - d e, l_k+1 = l_k + "
+            "d tau (1 - e), e = exp(-Ts / tau), v_f,0 = l_0 = 0)",
         }[self.feedforward_kind]
         jump = (
             "xi_k += map (u_k - tau_k) (conditioning); "
@@ -388,15 +404,16 @@ class SampledController:
             else ""
         )
         rate = " + map (u_k - tau_k)" if self.anti_windup == "back_calculation" else ""
+        r_k = "(r_k - l_k)" if self.feedforward_kind == "model" else "r_k"
         return (
             f"tau_k = tau0 - K m_k{ff}; u_k = limits(tau_k), held over [t_k, t_k + Ts); "
-            f"{jump}xi_{{k+1}} = xi_k + Ts (A_int m_k + B_int (u_k - tau0) + G_int r_k{rate})"
+            f"{jump}xi_{{k+1}} = xi_k + Ts (A_int m_k + B_int (u_k - tau0) + G_int {r_k}{rate})"
         )
 
     def save(self, path: str | Path) -> None:
         """Write the controller as JSON (read back by :meth:`load`).
 
-        One object: ``format = "mares-ea-controller"``, ``version`` (3), ``law`` (the text
+        One object: ``format = "mares-ea-controller"``, ``version`` (4), ``law`` (the text
         of the law), ``Ts`` (s), ``delay`` (periods), the names (``state_names`` measured,
         ``integrator_names``, ``input_names``, ``reference_names``), ``K``, ``tau0``,
         ``x_trim``, ``integrator`` (``law = "forward_euler"``, its rows ``A``, ``B``, ``G``),
@@ -404,9 +421,10 @@ class SampledController:
         ``"allocation"`` with ``lower``/``upper`` per actuator, ``allocation`` ``P`` and
         ``pinv``), ``anti_windup`` (``law`` ``"none"``, ``"back_calculation"`` with its
         ``gain`` ``Kb`` (1/s) and ``map``, or ``"conditioning"`` with its ``map``; the map
-        is integrators x inputs), ``feedforward`` (``kind`` ``"none"``, or ``"full"`` or
-        ``"ramp"`` (the laws of :func:`mares_ea.feedforward`) with ``F0`` and ``F1``, inputs
-        x references) and ``model`` (the design's ``plant`` as
+        is integrators x inputs), ``feedforward`` (``kind`` ``"none"``, or ``"full"``,
+        ``"ramp"`` or ``"model"`` (the laws of :func:`mares_ea.feedforward`) with ``F0`` and
+        ``F1``, inputs x references, and for ``"model"`` its ``N_u2`` and ``tau`` (s)) and
+        ``model`` (the design's ``plant`` as
         :meth:`LinearPlant.to_dict`, its achieved and ``requested_eigenvalues`` as
         ``[re, im]`` pairs). Matrices are lists of rows; every float is written exactly.
         Version 1 files (without ``anti_windup`` and ``feedforward``) load as a controller
@@ -424,13 +442,13 @@ class SampledController:
         Raises
         ------
         ExportError
-            The file is not a mares-ea controller of version 1, 2 or 3, or is malformed.
+            The file is not a mares-ea controller of version 1 to 4, or is malformed.
         OSError
             The file cannot be read.
         """
         from .eigenstructure import _decode
 
-        data = read_format(path, FORMAT_NAME, (1, 2, FORMAT_VERSION), "controller", ExportError)
+        data = read_format(path, FORMAT_NAME, (1, 2, 3, FORMAT_VERSION), "controller", ExportError)
         try:
             plant = LinearPlant.from_dict(data["model"]["plant"])
             base = plant.base if plant.base is not None else plant
@@ -469,14 +487,20 @@ class SampledController:
                 raise ValueError(f"unknown anti-windup law {law!r}")
             if law != "none":
                 windup = _decode(aw, "map", real, (ni, m))
-            F0 = F1 = None
-            # Version 2 had the full law only, and called it "ramp".
-            kinds = {"ramp": "full"} if data["version"] == 2 else {"full": "full", "ramp": "ramp"}
+            F0 = F1 = N_u2 = ff_tau = None
+            # Version 2 had the full law only, and called it "ramp"; version 4 added "model".
+            kinds = {
+                2: {"ramp": "full"},
+                3: {"full": "full", "ramp": "ramp"},
+            }.get(data["version"], {"full": "full", "ramp": "ramp", "model": "model"})
             ff_kind = kinds.get(ffd["kind"])
             if ff_kind is not None:
                 F0, F1 = _decode(ffd, "F0", real, (m, p)), _decode(ffd, "F1", real, (m, p))
             elif ffd["kind"] != "none":
                 raise ValueError(f"unknown feedforward kind {ffd['kind']!r}")
+            if ff_kind == "model":
+                N_u2 = _decode(ffd, "N_u2", real, (m, p))
+                ff_tau = positive_finite(ffd["tau"], "the model law's tau", ValueError)
             return cls(
                 Ts=positive_finite(data["Ts"], "Ts", ExportError),
                 delay=delay,
@@ -496,6 +520,8 @@ class SampledController:
                 F0=F0,
                 F1=F1,
                 feedforward_kind=ff_kind,
+                N_u2=N_u2,
+                feedforward_tau=ff_tau,
                 plant=plant,
                 eigenvalues=_decode(data["model"], "eigenvalues", cplx, (n,)),
                 requested_eigenvalues=_decode(data["model"], "requested_eigenvalues", cplx, (n,)),
@@ -610,6 +636,11 @@ def _c_header(c: SampledController, name: str) -> str:
             ";\n *              F0 acts on their ramp part r_s: the first call's references,"
             "\n *              then + TS * rate after each call"
         )
+    if c.feedforward_kind == "model":
+        refs += (
+            ";\n *              F0 acts on the reference model of their ramp part, run from"
+            f"\n *              the rates (time constant {c.feedforward_tau!r} s)"
+        )
     windup = {
         None: "none",
         "back_calculation": f"back-calculation, Kb = {c.anti_windup_gain!r} 1/s",
@@ -619,6 +650,7 @@ def _c_header(c: SampledController, name: str) -> str:
         None: "none",
         "full": "two-degree-of-freedom ramp feedforward, F0 r + F1 r'",
         "ramp": "two-degree-of-freedom ramp feedforward, ramp law F0 r_s + F1 r'",
+        "model": "two-degree-of-freedom ramp feedforward, model law F0 r_m + F1 v_f + N_u2 a",
     }[c.feedforward_kind]
     return f"""\
 /* {name}: sampled eigenstructure-assignment controller exported by mares-ea
@@ -678,28 +710,78 @@ def _c_source(c: SampledController, name: str) -> str:
         tables.append(_c_array("WINDUP", c.windup, (ni, m)))
     if c.F0 is not None and c.F1 is not None:
         tables += [_c_array("F0", c.F0, (m, p)), _c_array("F1", c.F1, (m, p))]
-    ramp = c.feedforward_kind == "ramp"
-    label, values = ("r_s", "ramp") if ramp else ("r", "reference")
+    model = c.feedforward_kind == "model"
+    if model and c.N_u2 is not None and c.feedforward_tau is not None:
+        tables += [
+            _c_array("N_U2", c.N_u2, (m, p)),
+            f"/* The reference model's time constant (s) and its decay over a period, "
+            f"exp(-TS / TAU). */\nstatic const double TAU = {_c_number(c.feedforward_tau)};"
+            f"\nstatic const double DECAY = {_c_number(math.exp(-c.Ts / c.feedforward_tau))};",
+        ]
+    ramp = c.feedforward_kind in ("ramp", "model")
+    label, values, rate = {
+        "ramp": ("r_s", "ramp", "reference[N_REF + j]"),
+        "model": ("r_m", "rm", "vfs[j]"),
+    }.get(c.feedforward_kind or "", ("r", "reference", "reference[N_REF + j]"))
+    model_stage = (
+        """
+    /* The reference model at the sample, as the simulation evaluates its closed form there
+     * (at s = 0: e = 1). */
+    for (j = 0; j < N_REF; ++j) {
+        double v = reference[N_REF + j], d = v - vf[j];
+        vfs[j] = v - d * 1.0;
+        acc[j] = d * 1.0 / TAU;
+        lags[j] = lag[j] + d * TAU * (1.0 - 1.0);
+        rm[j] = ramp[j] + 0.0 * v;
+        rm[j] -= lags[j];
+    }"""
+        if model
+        else ""
+    )
+    acceleration = (
+        """    for (r = 0; r < N_IN; ++r)
+        for (j = 0; j < N_REF; ++j) tau[r] += N_U2[r][j] * acc[j];
+"""
+        if model
+        else ""
+    )
     feedforward = (
         ""
         if c.F0 is None
-        else f"""
-    /* Feedforward F0 {label} + F1 r', added per reference as the simulation adds it. */
+        else f"""{model_stage}
+    /* Feedforward F0 {label} + F1 {"v_f" if model else "r'"}, added per reference as the
+     * simulation adds it. */
     for (r = 0; r < N_IN; ++r)
         for (j = 0; j < N_REF; ++j)
-            tau[r] += F0[r][j] * {values}[j] + F1[r][j] * reference[N_REF + j];
-"""
+            tau[r] += F0[r][j] * {values}[j] + F1[r][j] * {rate};
+{acceleration}"""
     )
     ramp_state, ramp_start, ramp_advance = "", "", ""
     if ramp:
         ramp_state = (
-            "/* The references' ramp part r_s, which F0 acts on: the first sample's references,"
-            "\n * then advanced by TS times each sample's rates. */\nstatic double ramp[N_REF];\n"
+            "/* The references' ramp part r_s: the first sample's references, then advanced by"
+            "\n * TS times each sample's rates. */\nstatic double ramp[N_REF];\n"
         )
         ramp_start = "        for (j = 0; j < N_REF; ++j) ramp[j] = reference[j];\n"
         ramp_advance = (
             f"    for (j = 0; j < N_REF; ++j) ramp[j] += {up}_TS * reference[N_REF + j];\n"
         )
+    model_decl, model_lag = "", ""
+    if model:
+        ramp_state += (
+            "/* The reference model: its rate v_f and its lag l behind r_s, at rest at the "
+            "start. */\nstatic double vf[N_REF], lag[N_REF];\n"
+        )
+        ramp_start += "        for (j = 0; j < N_REF; ++j) vf[j] = lag[j] = 0.0;\n"
+        ramp_advance += """    /* The model over the period (the rate constant over it). */
+    for (j = 0; j < N_REF; ++j) {
+        double v = reference[N_REF + j], d = v - vf[j];
+        vf[j] = v - d * DECAY;
+        lag[j] += d * TAU * (1.0 - DECAY);
+    }
+"""
+        model_decl = "    double rm[N_REF], vfs[N_REF], acc[N_REF], lags[N_REF];\n"
+        model_lag = "\n        for (r = 0; r < N_REF; ++r) v -= G_INT[i][r] * lags[r];"
     # Both laws act on what the limits removed, u - tau; an unclipped input adds nothing
     # (skipped, as in the simulation, so no -0.0 or NaN product can enter).
     correct = """\
@@ -790,7 +872,7 @@ void {name}_init(const double *integrators)
 void {name}_step(const double *state, const double *reference, double *out)
 {{
     double meas[N_ALL], tau[N_IN];
-{rate_decl}    double *u = out;
+{rate_decl}{model_decl}    double *u = out;
 {act}    int i, j, r, s;
     unsigned long now = samples % SLOTS, old = (samples + 1) % SLOTS;
 
@@ -817,7 +899,7 @@ void {name}_step(const double *state, const double *reference, double *out)
         double v = {rate0};
         for (j = 0; j < N_ALL; ++j) v += A_INT[i][j] * meas[j];
         for (r = 0; r < N_IN; ++r) v += B_INT[i][r] * (u[r] - TAU0[r]);
-        for (r = 0; r < N_REF; ++r) v += G_INT[i][r] * reference[r];
+        for (r = 0; r < N_REF; ++r) v += G_INT[i][r] * reference[r];{model_lag}
         xi[i] = meas[N_MEAS + i] + {up}_TS * v;
     }}
 {ramp_advance}}}
@@ -836,6 +918,7 @@ def export(
     anti_windup: str | None = None,
     anti_windup_gain: float | None = None,
     feedforward: bool | str | Feedforward = False,
+    feedforward_tau: float | None = None,
 ) -> list[Path]:
     """Write the sampled controller of ``design``; see :meth:`EigenstructureDesign.export`."""
     if format not in ("json", "c"):
@@ -849,6 +932,7 @@ def export(
         anti_windup=anti_windup,
         anti_windup_gain=anti_windup_gain,
         feedforward=feedforward,
+        feedforward_tau=feedforward_tau,
     )
     out = Path(path)
     if format == "json":

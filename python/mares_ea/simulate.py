@@ -470,8 +470,9 @@ def feedforward(
     command held over a period is not the model's: at ``Ts = 0.1`` s, ``tau = 0.02`` s
     overshoots 0.98 % in depth and 3.4 % in pitch, ``tau = 0.2`` s 0.04 % and 0.15 %
     (``benches/feedforward.py``). Its reference model is not linear inside a step, so a
-    loop with it takes the four-stage RK4 step and a sweep flies it alone, not in lanes;
-    :meth:`SampledController.of` does not export it.
+    loop with it takes the four-stage RK4 step and a sweep flies it alone, not in lanes.
+    :meth:`SampledController.of <mares_ea.export.SampledController.of>` exports it: the
+    C controller runs the reference model once per period.
 
     Parameters
     ----------
