@@ -189,10 +189,14 @@ def test_continuous_conditioning_integrates_the_realisable_reference(design, law
     assert np.any(tr.u != tr.u_commanded)
     _, slope = depth(design, "slope", **cond)
     assert slope["overshoot"] <= 0.2 and slope["settling_time"] <= 5
-    # Nothing clipped, nothing corrected: the run without limits is the one without it.
+    # Nothing clipped, nothing corrected: under bounds never reached (the four-stage step,
+    # where the correction is evaluated) the run is the one without it.
     sc = mares.scenario("depth_step")
+    wide = ea.Saturation.symmetric(1e9)
     free = [
-        ea.simulate(design, None, sc.reference, sc.t_final, feedforward=law, anti_windup=a)
+        ea.simulate(
+            design, None, sc.reference, sc.t_final, saturation=wide, feedforward=law, anti_windup=a
+        )
         for a in (None, "conditioning")
     ]
     assert np.array_equal(free[0].x, free[1].x)

@@ -205,6 +205,41 @@ def test_the_model_law_follows_its_reference_model(design):
     assert tr.error[-1, tr.output_names.index("z")] == pytest.approx(tau * v[1], rel=1e-9)
 
 
+def test_the_model_law_follows_its_model_through_rate_changes(design):
+    # Rates that change mid-run in both channels: the model is the sum of one first-order
+    # response per rate jump dv_j at t_j, v_f = sum dv_j (1 - e_j), r_m = sum dv_j
+    # (t - t_j - tau (1 - e_j)), e_j = exp(-(t - t_j) / tau) after t_j.
+    tau = 0.1
+    jumps = {"theta": [(1.0, 0.05), (2.5, -0.05)], "z": [(0.5, 0.3), (2.0, -0.5), (3.0, 0.2)]}
+    ref = {
+        name: sum((ea.Reference.ramp(t_j, dv) for t_j, dv in js), ea.Reference.constant(0.0))
+        for name, js in jumps.items()
+    }
+    ff = ea.feedforward(design, kind="model", tau=tau)
+    tr = ea.simulate(design, None, ref, 5.0, feedforward=ff)
+    r_m, v_f = np.zeros((len(tr.t), 2)), np.zeros((len(tr.t), 2))
+    for c, name in enumerate(tr.output_names):
+        for t_j, dv in jumps[name]:
+            after = np.clip(tr.t - t_j, 0.0, None)
+            decay = 1.0 - np.exp(-after / tau)
+            r_m[:, c] += dv * (after - tau * decay)
+            v_f[:, c] += dv * decay
+    x_m = r_m @ ff.N_x0.T + v_f @ ff.N_x1.T
+    nb = design.plant.base.n_states
+    # RK4's error at h = 0.01 s (a wrong rate or lag at a jump leaves 1e-3 or more).
+    assert np.max(abs(tr.x[:, :nb] - x_m)) < 1e-7
+    assert np.max(abs(tr.x[:, nb:])) < 1e-8
+
+
+def test_a_model_faster_than_the_step_warns(design):
+    sc = mares.scenario("slope")
+    with pytest.warns(ea.ReferenceWarning, match="below 2 dt"):
+        ea.simulate(design, None, sc.reference, 25.0, feedforward="model", feedforward_tau=0.015)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        ea.simulate(design, None, sc.reference, 25.0, feedforward="model", feedforward_tau=0.02)
+
+
 @pytest.mark.parametrize(
     "kw",
     [{}, {"Ts": 0.1}, {"saturation": "thrusters", "anti_windup": "back_calculation"}],

@@ -1029,7 +1029,9 @@ def follow(
     )
     bounds, allocation, lag_v = saturation_args(saturation, lag, plant.n_inputs)
     sampling = sampling_args(Ts, delay, scenario.dt, plant, BottomFollowingError)
-    ff = feedforward_args(feedforward, plant, design.K, BottomFollowingError, tau=feedforward_tau)
+    ff = feedforward_args(
+        feedforward, plant, design.K, BottomFollowingError, tau=feedforward_tau, dt=scenario.dt
+    )
     aw = anti_windup_args(
         anti_windup,
         anti_windup_gain,

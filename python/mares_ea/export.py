@@ -714,9 +714,12 @@ def _c_source(c: SampledController, name: str) -> str:
     if model and c.N_u2 is not None and c.feedforward_tau is not None:
         tables += [
             _c_array("N_U2", c.N_u2, (m, p)),
-            f"/* The reference model's time constant (s) and its decay over a period, "
-            f"exp(-TS / TAU). */\nstatic const double TAU = {_c_number(c.feedforward_tau)};"
-            f"\nstatic const double DECAY = {_c_number(math.exp(-c.Ts / c.feedforward_tau))};",
+            f"/* The reference model's time constant (s), its decay over a period,"
+            f" exp(-TS / TAU),\n * and 1 - exp(-TS / TAU) (by expm1, as the simulation forms "
+            f"it). */\nstatic const double TAU = {_c_number(c.feedforward_tau)};"
+            f"\nstatic const double DECAY = {_c_number(math.exp(-c.Ts / c.feedforward_tau))};"
+            f"\nstatic const double REST = "
+            f"{_c_number(-math.expm1(-c.Ts / c.feedforward_tau))};",
         ]
     ramp = c.feedforward_kind in ("ramp", "model")
     label, values, rate = {
@@ -731,7 +734,7 @@ def _c_source(c: SampledController, name: str) -> str:
         double v = reference[N_REF + j], d = v - vf[j];
         vfs[j] = v - d * 1.0;
         acc[j] = d * 1.0 / TAU;
-        lags[j] = lag[j] + d * TAU * (1.0 - 1.0);
+        lags[j] = lag[j] + d * TAU * 0.0;
         rm[j] = ramp[j] + 0.0 * v;
         rm[j] -= lags[j];
     }"""
@@ -777,7 +780,7 @@ def _c_source(c: SampledController, name: str) -> str:
     for (j = 0; j < N_REF; ++j) {
         double v = reference[N_REF + j], d = v - vf[j];
         vf[j] = v - d * DECAY;
-        lag[j] += d * TAU * (1.0 - DECAY);
+        lag[j] += d * TAU * REST;
     }
 """
         model_decl = "    double rm[N_REF], vfs[N_REF], acc[N_REF], lags[N_REF];\n"

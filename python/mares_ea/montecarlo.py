@@ -784,7 +784,14 @@ def monte_carlo(
     ):
         # A sweep computes its own (the design's, or each redesign's): no given one.
         raise SweepError(f"feedforward must be True, False, 'ramp' or 'model', got {feedforward!r}")
-    ff = feedforward_args(feedforward, plant, design.K, SweepError, tau=feedforward_tau)
+    ff = feedforward_args(
+        feedforward,
+        plant,
+        design.K,
+        SweepError,
+        tau=feedforward_tau,
+        dt=None if sc is None else sc.dt,
+    )
     if ff is not None and sc is None:
         raise SweepError("feedforward needs a scenario to simulate")
     aw = anti_windup_args(

@@ -547,11 +547,33 @@ def feedforward_args(
     K: ArrayLike,
     error: type[ValueError] = SimulationError,
     tau: float | None = None,
+    dt: float | None = None,
 ) -> Feedforward | None:
     """The core's feedforward for ``plant`` with gain ``K``: computed if ``enabled`` is
     True (the full law), "ramp" (the ramp law) or "model" (the model law with time constant
     ``tau``, the caller's ``feedforward_tau``), None if False, or a given
-    :class:`Feedforward` checked against the plant; failures raise ``error``."""
+    :class:`Feedforward` checked against the plant; failures raise ``error``. A model law
+    faster than RK4's step ``dt`` can follow warns (:class:`ReferenceWarning`)."""
+    ff = _feedforward_of(enabled, plant, K, error, tau)
+    if ff is not None and ff.tau is not None and dt is not None and ff.tau < 2.0 * dt:
+        warnings.warn(
+            f"the reference model's time constant tau = {ff.tau!r} s is below 2 dt = "
+            f"{2.0 * dt!r} s: RK4 at this step does not resolve its command pulse (the run "
+            "leaves the model's trajectory by 1e-3 of the ramp at tau = dt / 2, 2e-6 at "
+            "tau = 2 dt); use dt <= tau / 2",
+            ReferenceWarning,
+            stacklevel=3,
+        )
+    return ff
+
+
+def _feedforward_of(
+    enabled: bool | str | Feedforward,
+    plant: LinearPlant,
+    K: ArrayLike,
+    error: type[ValueError],
+    tau: float | None,
+) -> Feedforward | None:
     model = isinstance(enabled, str) and enabled == "model"
     if model != (tau is not None) and not isinstance(enabled, Feedforward):
         raise error(
@@ -864,7 +886,8 @@ def simulate(
         ``tau0``), ``r'`` the references' rate over each RK4 step (they are linear inside a
         step), ``r`` replaced by its ramp part ``r_s = r(0) + integral r' dt`` under the
         ramp law; a sampled controller adds ``F0 r(t_k) + F1 r'`` (``F0 r_s(t_k)``) of the
-        step starting at ``t_k``. Ramps are then tracked without steady error and the
+        step starting at ``t_k`` (the model law: its command at ``t_k``, the integrators
+        updated with ``r(t_k) - l(t_k)``). Ramps are then tracked without steady error and the
         feedback keeps its eigenstructure. The collapsed linear form of RK4 includes both
         exactly. With the full law a reference step overshoots; the ramp law flies steps as
         without feedforward. The model law follows a reference model of the ramp part
@@ -888,8 +911,16 @@ def simulate(
         unknown ``anti_windup``, a negative or non-finite ``anti_windup_gain``, a gain
         without back-calculation, or conditioning without ``Ts`` or ``feedforward``;
         ``feedforward`` on a
-        plant whose steady state cannot hold an output (named), or not a bool, "ramp" or a
-        Feedforward.
+        plant whose steady state cannot hold an output (named), or not a bool, "ramp",
+        "model" or a Feedforward; ``feedforward="model"`` without a positive finite
+        ``feedforward_tau``, a ``feedforward_tau`` without it, or a plant whose rate steady
+        state no input reaches directly (named).
+
+    Warns
+    -----
+    ReferenceWarning
+        A reference that changes after the run or ends before it; a model law whose
+        ``feedforward_tau`` is below ``2 dt``, which RK4 does not resolve.
 
     Examples
     --------
@@ -944,7 +975,7 @@ def simulate(
     _warn_outside_run(refs, plant.output_names, n_steps * dt, dt)
     bounds, allocation, lag_v = saturation_args(saturation, lag, m)
     sampling = sampling_args(Ts, delay, float(dt), plant)
-    ff = feedforward_args(feedforward, plant, Kmat, tau=feedforward_tau)
+    ff = feedforward_args(feedforward, plant, Kmat, tau=feedforward_tau, dt=float(dt))
     aw = anti_windup_args(
         anti_windup, anti_windup_gain, plant, sampling is not None, feedthrough=ff is not None
     )

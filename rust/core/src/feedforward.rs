@@ -47,9 +47,10 @@
 //! in closed form at every stage (`e^(-s / tau)`); the loop no longer collapses to one
 //! product per step and flies the four-stage step.
 //!
-//! Every stepper (linear four-stage and collapsed, truth model, sampled controller) adds the
-//! same command through [`RampPart::add`]; the lanes, which fly the full and ramp laws only,
-//! take [`RampPart::at`] and [`Feedforward::add`] directly.
+//! Every four-stage stepper (linear, truth model, sampled controller) adds the same command
+//! through [`RampPart::add`]; the collapsed step folds the full and ramp laws into its
+//! reference columns, and the lanes, which fly those two laws only, take [`RampPart::at`]
+//! and [`Feedforward::add`] directly.
 
 use nalgebra::DMatrix;
 
@@ -298,14 +299,23 @@ impl Model {
     /// `v_f = v + (v_f0 - v) e`, `a = (v - v_f0) e / tau`, `l = l0 + (v - v_f0) tau (1 - e)`
     /// with `e = exp(-s / tau)`.
     fn at(&mut self, s: f64, v: &[f64]) {
-        let e = (-s / self.tau).exp();
+        let (e, rest) = decay(s, self.tau);
         for c in 0..v.len() {
             let d = v[c] - self.rate[c];
             self.stage_rate[c] = v[c] - d * e;
             self.stage_acceleration[c] = d * e / self.tau;
-            self.stage_lag[c] = self.lag[c] + d * self.tau * (1.0 - e);
+            self.stage_lag[c] = self.lag[c] + d * self.tau * rest;
         }
     }
+}
+
+/// `(e, 1 - e)` with `e = exp(-s / tau)`, the second by `exp_m1`: `1 - e` formed by
+/// subtraction loses every digit once `s / tau` is below the rounding of 1 (a slow model
+/// would then never lag).
+#[inline]
+fn decay(s: f64, tau: f64) -> (f64, f64) {
+    let x = -s / tau;
+    (x.exp(), -x.exp_m1())
 }
 
 impl RampPart {
@@ -421,11 +431,11 @@ impl RampPart {
         if let Some(model) = self.model.as_mut() {
             // As `Model::at(h)`, leaving the stage values (a sampled controller's update
             // still reads the lag of its sample).
-            let e = (-h / model.tau).exp();
+            let (e, rest) = decay(h, model.tau);
             for c in 0..rate.len() {
                 let d = rate[c] - model.rate[c];
                 model.rate[c] = rate[c] - d * e;
-                model.lag[c] += d * model.tau * (1.0 - e);
+                model.lag[c] += d * model.tau * rest;
             }
         }
     }
@@ -545,6 +555,19 @@ mod tests {
         }
         // The lag settles at tau v, the model's rate at v.
         assert!((part.lag()[0] - v[0] * tau * (1.0 - (-t / tau).exp())).abs() < 1e-12);
+        // A model far slower than the run lags by all of the ramp (1 - e by subtraction
+        // would be 0 here, and the lag with it).
+        cl.feedforward = Some(ff.with_kind(FeedforwardKind::Model { tau: 1e17 }));
+        let mut slow = RampPart::of(&cl);
+        slow.begin(&r0);
+        slow.end_step(h, &v);
+        let mut u = [0.0];
+        slow.add(cl.feedforward.as_ref().unwrap(), &r0, 0.0, &v, &mut u);
+        assert!(
+            (slow.lag()[0] - v[0] * h).abs() < 1e-15,
+            "{}",
+            slow.lag()[0]
+        );
     }
 
     #[test]

@@ -6,9 +6,12 @@
 //! measured state `m_k = [x_p(t_{k-d}); xi_k]` (before the start the delayed measurement is
 //! the initial state). It commands `tau_k = tau0 - K m_k` (`tau0` the trim input, zero on a
 //! linear plant; plus `F0 r(t_k) + F1 r'` with feedforward, `r'` the rate of the grid step
-//! starting at `t_k`, `r_s(t_k)` for `r(t_k)` with the ramp law, [`crate::feedforward`]), which the saturation or allocation limits and a zero-order hold applies
-//! over `[t_k, t_k + Ts)`. Its integrators advance by forward Euler of their rows of the
-//! augmented `(A, B, G)`: `xi_{k+1} = xi_k + Ts (A_i m_k + B_i (u_k - tau0) + G_i r(t_k))`,
+//! starting at `t_k`, `r_s(t_k)` for `r(t_k)` with the ramp law, the reference model's
+//! `F0 r_m(t_k) + F1 v_f(t_k) + N_u2 a(t_k)` with the model law, [`crate::feedforward`]),
+//! which the saturation or allocation limits and a zero-order hold applies over
+//! `[t_k, t_k + Ts)`. Its integrators advance by forward Euler of their rows of the
+//! augmented `(A, B, G)`: `xi_{k+1} = xi_k + Ts (A_i m_k + B_i (u_k - tau0) + G_i r(t_k))`
+//! (`r(t_k) - l(t_k)` with the model law, its lag at the sample),
 //! which for the usual first-order integrator `xi' = r - y` is exactly
 //! `xi_{k+1} = xi_k + Ts (r(t_k) - y_k)`, plus `Ts` times the back-calculation correction of
 //! the sample's command ([`crate::antiwindup`]) when the loop has one. Conditioning instead

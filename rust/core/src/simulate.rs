@@ -198,8 +198,9 @@ fn check_bounds(lo: &[f64], hi: &[f64], what: &str) -> Result<(), CoreError> {
 /// tracked outputs `E`, gain `K`, saturation, optional per-input lag time constants and
 /// optional sampled control ([`crate::sampled`]; `None`: continuous `u = -K x`), optional
 /// anti-windup ([`crate::antiwindup`]) and optional reference feedforward
-/// ([`crate::feedforward`]: `u = -K x + F0 r + F1 r'`, or `F0 r_s` on the reference's ramp
-/// part).
+/// ([`crate::feedforward`]: `u = -K x + F0 r + F1 r'`, `F0 r_s` on the reference's ramp
+/// part, or the reference model's `F0 r_m + F1 v_f + N_u2 a` with the integrators on
+/// `r - l`).
 #[derive(Clone, Debug)]
 pub struct ClosedLoop {
     pub n: usize,
@@ -683,7 +684,8 @@ where
     }
 
     /// `acc = Az stage + Bz sat(-Kz stage + F0 r + F1 r') + Gz r` at `tau` into the step (a
-    /// sampled loop: its held `u_sat`).
+    /// sampled loop: its held `u_sat`; the model law: its command, and `-G_i l` on the
+    /// integrator rows).
     fn deriv(&mut self, tau: f64) {
         let k = self.kernel;
         if self.sampled.is_none() {

@@ -604,8 +604,13 @@ impl<'p> Worker<'p> {
                 row[at] = self.design.condition_number;
                 row[at + 1..at + 1 + na].copy_from_slice(&self.design.residuals);
                 if let Some(nominal) = &plan.feedforward {
-                    match Feedforward::new(cl, n, ErrorKind::Sweep) {
-                        Ok(ff) => cl.feedforward = Some(ff.with_kind(nominal.kind)),
+                    // A redesign whose steady state does not exist (or, for the model law,
+                    // whose rate no input reaches) is a failed design.
+                    match Feedforward::new(cl, n, ErrorKind::Sweep)
+                        .map(|ff| ff.with_kind(nominal.kind))
+                        .and_then(|ff| ff.validate(na, cl.m, cl.p).map(|()| ff))
+                    {
+                        Ok(ff) => cl.feedforward = Some(ff),
                         Err(_) => return false,
                     }
                 }
