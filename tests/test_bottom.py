@@ -558,3 +558,16 @@ def test_from_limits_takes_the_speed_from_the_depth_row():
     assert ReferenceGenerator.from_limits(fast, sat) != ReferenceGenerator.from_limits(
         fast, sat, speed=1.0
     )
+
+
+@pytest.mark.parametrize("law", [True, "ramp"])
+def test_a_sampled_controller_samples_the_references_of_its_instant(design, law):
+    # Starting 1 m above the target altitude, the generator's first update already moves
+    # the references: the sampled controller's first command (held over the first period)
+    # is the one the continuous controller commands at t = 0, from the same references.
+    kw = dict(altitude=3.0, duration=1.0, initial_altitude=4.0, feedforward=law)
+    quiet = Altimeter(noise_std=0.0)
+    sampled = follow(design, Seabed.flat(), altimeter=quiet, Ts=0.1, **kw)
+    continuous = follow(design, Seabed.flat(), altimeter=quiet, **kw)
+    assert np.max(abs(continuous.u[0])) > 1.0
+    np.testing.assert_allclose(sampled.u[:10], np.tile(continuous.u[0], (10, 1)), atol=1e-9)

@@ -763,6 +763,10 @@ pub(crate) trait Step {
     /// Evaluate the commanded and applied inputs and the tracked outputs at the current state,
     /// with the reference `r` and the rate `rate` of the step that starts here.
     fn observe(&mut self, r: &[f64], rate: &[f64]);
+    /// Bring [`state`](Self::state) and [`plant_value`](Self::plant_value) to the current
+    /// state without a command (a caller that computes the references from the state, then
+    /// observes with them).
+    fn read_state(&mut self) {}
     /// The controller's state (plant deviations, then integrators), as `K` multiplies it.
     fn state(&self) -> &[f64];
     /// The state written to a recording (the truth model records its own physical state).

@@ -325,6 +325,11 @@ impl Step for TruthStepper<'_> {
         }
     }
 
+    fn read_state(&mut self) {
+        self.stage.copy_from_slice(&self.z);
+        self.measure();
+    }
+
     fn state(&self) -> &[f64] {
         &self.xc
     }

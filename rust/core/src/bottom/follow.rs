@@ -419,7 +419,7 @@ impl Run<'_> {
         let mut diverged = false;
         for k in 0..=n_steps {
             let t = k as f64 * h;
-            s.observe(&r, &rate);
+            s.read_state();
             let depth = z0 + s.state()[c.depth];
             let pitch = s.plant_value(c.pitch);
             let bottom = seabed.depth(x);
@@ -434,10 +434,6 @@ impl Run<'_> {
             let pitch_err = pitch - seabed.angle(x);
             tally.pitch2 += pitch_err * pitch_err;
             tally.pitch_max = tally.pitch_max.max(pitch_err.abs());
-            for j in 0..m {
-                peak[j] = peak[j].max(s.applied()[j].abs());
-                saturated[j] += s.saturated()[j] as u64;
-            }
             tally.samples += 1;
 
             // Sensor and estimator at the ping rate (grid points at or after each ping time).
@@ -512,6 +508,18 @@ impl Run<'_> {
                     },
                 );
             }
+            r[c.depth_reference] = guidance.depth() - z0;
+            r[c.pitch_reference] = guidance.pitch();
+            // The references are held between updates, so the step's own difference is no
+            // rate: the feedforward takes the generator's.
+            [rate[c.depth_reference], rate[c.pitch_reference]] = guidance.rates();
+            // The controller (a sampled one takes its sample here) sees the references
+            // generated from this instant's state, as `simulate`'s sees `r(t_k)`.
+            s.observe(&r, &rate);
+            for j in 0..m {
+                peak[j] = peak[j].max(s.applied()[j].abs());
+                saturated[j] += s.saturated()[j] as u64;
+            }
             // Times count the intervals that start at this sample.
             if k < n_steps {
                 tally.lost_steps += lost as u64;
@@ -543,11 +551,6 @@ impl Run<'_> {
             if k == n_steps {
                 break;
             }
-            r[c.depth_reference] = guidance.depth() - z0;
-            r[c.pitch_reference] = guidance.pitch();
-            // The references are held between updates, so the step's own difference is no
-            // rate: the feedforward takes the generator's.
-            [rate[c.depth_reference], rate[c.pitch_reference]] = guidance.rates();
             let u_before = surge(&s);
             if !s.step(h, [&r, &r, &r], &rate, spec.divergence_limit) {
                 diverged = true;
