@@ -13,6 +13,7 @@ use mares_ea_core::montecarlo::{
     Distribution, Family, GainMode, MaresFamily, Plan, SweepSaturation, Tracking, VehicleFamily,
 };
 use mares_ea_core::reference::{GridReference, Signal};
+use mares_ea_core::sampled::Sampling;
 use mares_ea_core::simulate::{simulate, ClosedLoop, RunOptions, Saturation};
 use mares_ea_core::truth::{simulate_truth, Truth};
 use mares_ea_core::vehicle::{Model, Vehicle, HULL_PARAMETERS, N_LINEAR_STATES};
@@ -216,6 +217,7 @@ fn slope_sweep(
     gain: GainMode,
     saturation: SweepSaturation,
     anti_windup: Option<AntiWindup>,
+    sampling: Option<Sampling>,
 ) -> Plan {
     Plan::new(Plan {
         family,
@@ -238,7 +240,7 @@ fn slope_sweep(
             .unwrap(),
         ),
         saturation,
-        sampling: None,
+        sampling,
         anti_windup,
         feedforward: None,
     })
@@ -282,18 +284,33 @@ fn bench_montecarlo(c: &mut Criterion) {
         },
         measured: 5,
     };
+    // The on-board controller: sampled at 0.1 s (each sample flies alone, not in lanes).
+    let on_board = Sampling {
+        period: 0.1,
+        delay: 0,
+        measured: 5,
+    };
     let sweeps = [
-        ("fixed", linear(), fixed(), none(), None),
-        ("redesign", linear(), redesign, none(), None),
-        ("thrusters_fixed", linear(), fixed(), limited(), None),
+        ("fixed", linear(), fixed(), none(), None, None),
+        ("redesign", linear(), redesign, none(), None, None),
+        ("thrusters_fixed", linear(), fixed(), limited(), None, None),
         (
             "thrusters_back_calculation_fixed",
             linear(),
             fixed(),
             limited(),
-            Some(back_calculation),
+            Some(back_calculation.clone()),
+            None,
         ),
-        ("nonlinear_fixed", nonlinear(), fixed(), none(), None),
+        (
+            "sampled_thrusters_back_calculation_fixed",
+            linear(),
+            fixed(),
+            limited(),
+            Some(back_calculation),
+            Some(on_board),
+        ),
+        ("nonlinear_fixed", nonlinear(), fixed(), none(), None, None),
     ];
     let mut threads = vec![1, cores];
     threads.dedup();
@@ -309,8 +326,16 @@ fn bench_montecarlo(c: &mut Criterion) {
             )
         })
         .collect();
-    for (name, (family, distributions), gain, saturation, anti_windup) in sweeps {
-        let plan = slope_sweep(&cl, family, distributions, gain, saturation, anti_windup);
+    for (name, (family, distributions), gain, saturation, anti_windup, sampling) in sweeps {
+        let plan = slope_sweep(
+            &cl,
+            family,
+            distributions,
+            gain,
+            saturation,
+            anti_windup,
+            sampling,
+        );
         let layout = plan.layout();
         let mut out = vec![0.0; samples * layout.width];
         // A sweep whose samples failed (no trim, no design) or diverged would be fast and

@@ -7,7 +7,10 @@
 //! `P = I + H + H^2/2 + H^3/6 + H^4/24`, `G0 = h/6 (I + H + H^2/2 + H^3/4) G`,
 //! `G1 = h/6 (4I + 2H + H^2/2) G` and `G2 = h/6 G`: one matrix-vector product per step
 //! instead of four stages. With saturation the four-stage form is used. Both give the same
-//! numbers up to rounding (tested).
+//! numbers up to rounding (tested). A sampled loop collapses too, limited or not: between
+//! samples its plant runs open loop (`H = h A`, the integrator rows frozen) under the held
+//! command, a constant input that RK4 integrates with the stage weights' sum
+//! `h (I + H/2 + H^2/6 + H^3/24) B`.
 //!
 //! A lag `T_j u_j' = sat(u_cmd)_j - u_j` is integrated as extra states (applied input `u` in
 //! the plant), so the lagged but unsaturated loop is still linear and collapses too.
@@ -288,12 +291,12 @@ impl ClosedLoop {
     }
 
     /// Whether the loop is linear and time-invariant between grid points, so that its RK4
-    /// step collapses to one matrix-vector product (see the module docs): continuous control
-    /// (a sampled loop holds its command and takes the four-stage path) and no saturation.
+    /// step collapses to one matrix-vector product (see the module docs): a sampled loop
+    /// (its plant runs open loop under the held command, whatever limited it at the
+    /// sample), or continuous control without saturation and without a reference model.
     pub fn collapses(&self) -> bool {
-        self.sampling.is_none()
-            && matches!(self.saturation, Saturation::None)
-            && !self.follows_a_model()
+        self.sampling.is_some()
+            || (matches!(self.saturation, Saturation::None) && !self.follows_a_model())
     }
 
     /// Whether the feedforward follows a reference model, whose exponentials make the loop
@@ -491,9 +494,10 @@ where
     pub(crate) e_rows: Vec<OVector<f64, D>>,
     /// When every output is a single state (the usual `E`), its index: a copy, not a dot.
     pub(crate) e_select: Option<Vec<usize>>,
-    /// Collapsed LTI form `(P, [G0 G1 G2 G3 G4])`, when there is no saturation (`G3`, the
-    /// reference rate's column block, only with feedforward; `G4`, the ramp part's at the
-    /// step's start, only with the ramp law).
+    /// Collapsed LTI form `(P, [G0 G1 G2 G3 G4])` of a continuous loop without saturation
+    /// (`G3`, the reference rate's column block, only with feedforward; `G4`, the ramp
+    /// part's at the step's start, only with the ramp law), or `(P, [G0 G1 G2 Gu])` of a
+    /// sampled loop (`P` and `G` of the open loop, `Gu` the held command's columns).
     pub(crate) lti: Option<Collapsed<D>>,
     dim: D,
 }
@@ -539,8 +543,15 @@ where
             gz.row_mut(i).fill(0.0);
         }
         let ez = embed(Dyn(p), dim, &cl.e, p, n);
+        let sampled = cl.sampling.is_some();
         let lti = cl.collapses().then(|| {
-            let hm = (&az - &bz * &kz) * h;
+            // A sampled loop's plant runs open loop between samples, the held command a
+            // constant input (its integrator rows are frozen: rows of zeros).
+            let hm = if sampled {
+                &az * h
+            } else {
+                (&az - &bz * &kz) * h
+            };
             let h2 = &hm * &hm;
             let h3 = &h2 * &hm;
             let h4 = &h3 * &hm;
@@ -550,6 +561,16 @@ where
             let m0 = &eye + &hm + &h2 * 0.5 + &h3 * 0.25;
             let m1 = &eye * 4.0 + &hm * 2.0 + &h2 * 0.5;
             let gall = match &cl.feedforward {
+                // The held command is constant over the step: RK4 integrates it with the
+                // stage weights' sum `h (I + H/2 + H^2/6 + H^3/24)`, a column per input
+                // after `G0 G1 G2` (the feedforward is in the command).
+                _ if sampled => {
+                    let sum = &eye + &hm * 0.5 + &h2 * (1.0 / 6.0) + &h3 * (1.0 / 24.0);
+                    [&m0 * &gz * c, &m1 * &gz * c, &gz * c, &sum * &bz * h]
+                        .iter()
+                        .flat_map(columns)
+                        .collect()
+                }
                 None => [&m0 * &gz * c, &m1 * &gz * c, &gz * c]
                     .iter()
                     .flat_map(columns)
@@ -683,33 +704,31 @@ where
         s
     }
 
-    /// `acc = Az stage + Bz sat(-Kz stage + F0 r + F1 r') + Gz r` at `tau` into the step (a
-    /// sampled loop: its held `u_sat`; the model law: its command, and `-G_i l` on the
-    /// integrator rows).
+    /// `acc = Az stage + Bz sat(-Kz stage + F0 r + F1 r') + Gz r` at `tau` into the step of
+    /// a continuous loop (the model law: its command, and `-G_i l` on the integrator rows).
     fn deriv(&mut self, tau: f64) {
         let k = self.kernel;
-        if self.sampled.is_none() {
-            mul_rows(&k.k_rows, &self.stage, -1.0, self.u_cmd.as_mut_slice());
-            if let Some(ff) = &self.cl.feedforward {
-                self.ramp.add(
-                    ff,
-                    self.r.as_slice(),
-                    tau,
-                    self.rate.as_slice(),
-                    self.u_cmd.as_mut_slice(),
-                );
-            }
-            self.cl.saturation.apply(
-                self.u_cmd.as_slice(),
-                self.u_sat.as_mut_slice(),
-                &mut self.saturated,
-                &mut self.scratch,
+        debug_assert!(self.sampled.is_none(), "a sampled loop collapses");
+        mul_rows(&k.k_rows, &self.stage, -1.0, self.u_cmd.as_mut_slice());
+        if let Some(ff) = &self.cl.feedforward {
+            self.ramp.add(
+                ff,
+                self.r.as_slice(),
+                tau,
+                self.rate.as_slice(),
+                self.u_cmd.as_mut_slice(),
             );
         }
+        self.cl.saturation.apply(
+            self.u_cmd.as_slice(),
+            self.u_sat.as_mut_slice(),
+            &mut self.saturated,
+            &mut self.scratch,
+        );
         self.acc.gemv(1.0, &k.az, &self.stage, 0.0);
         add_cols(&k.b_cols, self.u_sat.as_slice(), &mut self.acc);
         add_cols(&k.g_cols, self.r.as_slice(), &mut self.acc);
-        if let (Some(ff), None) = (&self.cl.feedforward, &self.sampled) {
+        if let Some(ff) = &self.cl.feedforward {
             let (cl, nb) = (self.cl, ff.measured);
             let rates = &mut self.acc.as_mut_slice()[nb..cl.n];
             self.ramp.correct_integrators(&cl.g, cl.n, nb, rates);
@@ -815,7 +834,7 @@ where
                 self.ramp.add(ff, r, 0.0, rate, self.u_cmd.as_mut_slice());
             }
         }
-        if k.lti.is_none() && self.sampled.is_none() {
+        if k.lti.is_none() {
             self.cl.saturation.apply(
                 self.u_cmd.as_slice(),
                 self.u_sat.as_mut_slice(),
@@ -843,7 +862,7 @@ where
         let (n, m) = (self.cl.n, self.cl.m);
         if self.cl.lag.is_some() {
             &self.z.as_slice()[n..n + m]
-        } else if self.kernel.lti.is_none() {
+        } else if self.kernel.lti.is_none() || self.sampled.is_some() {
             self.u_sat.as_slice()
         } else {
             // Without saturation nothing is ever clipped (`saturated` stays false).
@@ -883,19 +902,23 @@ where
             self.rate.as_mut_slice().copy_from_slice(rate);
             self.ramp.begin(r0);
         }
+        self.sample(r0);
         match &k.lti {
             Some((pm, gall)) => {
                 self.z_next.gemv(1.0, pm, &self.z, 0.0);
                 add_cols(&gall[..p], r0, &mut self.z_next);
                 add_cols(&gall[p..2 * p], rh, &mut self.z_next);
                 add_cols(&gall[2 * p..3 * p], r1, &mut self.z_next);
-                add_cols(&gall[3 * p..], rate, &mut self.z_next);
-                if self.ramp.is_ramp() {
-                    add_cols(&gall[4 * p..], self.ramp.begin(r0), &mut self.z_next);
+                if self.sampled.is_some() {
+                    add_cols(&gall[3 * p..], self.u_sat.as_slice(), &mut self.z_next);
+                } else {
+                    add_cols(&gall[3 * p..], rate, &mut self.z_next);
+                    if self.ramp.is_ramp() {
+                        add_cols(&gall[4 * p..], self.ramp.begin(r0), &mut self.z_next);
+                    }
                 }
             }
             None => {
-                self.sample(r0);
                 self.z_next.fill(0.0);
                 for (s, (c, b, rs)) in rk4_stages(r0, rh, r1).into_iter().enumerate() {
                     self.stage.copy_from(&self.z);
@@ -1106,6 +1129,52 @@ mod tests {
         let mut m = Metrics::default();
         acc.finish(&mut m);
         (x, m)
+    }
+
+    #[test]
+    fn a_sampled_loop_collapses_to_rk4_under_its_held_command() {
+        // Limits that clip, a period of 5 steps: the collapsed step is RK4's four stages of
+        // x0' = x1, x1' = u_k with the held, clipped u_k, the integrator frozen between
+        // samples and advanced by forward Euler at them.
+        let mut cl = tracking_loop(Saturation::boxed(vec![-0.5], vec![0.5]).unwrap());
+        let (h, per) = (0.01, 5);
+        cl.sampling = Some(Sampling {
+            period: h * per as f64,
+            delay: 0,
+            measured: 2,
+        });
+        assert!(cl.collapses());
+        let (x, _) = run(&cl, h, 400);
+        let (mut z, mut u, mut xi_next, mut clipped) = ([0.0f64; 3], 0.0, 0.0, false);
+        for k in 0..400 {
+            let r = if k >= 100 { 1.0 } else { 0.0 };
+            if k % per == 0 {
+                let cmd = -(11.0 * z[0] + 6.0 * z[1] - 6.0 * z[2]);
+                u = cmd.clamp(-0.5, 0.5);
+                clipped |= u != cmd;
+                xi_next = z[2] + h * per as f64 * (r - z[0]);
+            }
+            let f = |x1: f64| [x1, u];
+            let k1 = f(z[1]);
+            let k2 = f(z[1] + 0.5 * h * k1[1]);
+            let k3 = f(z[1] + 0.5 * h * k2[1]);
+            let k4 = f(z[1] + h * k3[1]);
+            for i in 0..2 {
+                z[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+            }
+            if (k + 1) % per == 0 {
+                z[2] = xi_next;
+            }
+            for i in 0..3 {
+                let got = x[(k + 1) * 3 + i];
+                assert!(
+                    (got - z[i]).abs() < 1e-12,
+                    "step {k}, state {i}: {got} != {}",
+                    z[i]
+                );
+            }
+        }
+        assert!(clipped, "the limits acted");
     }
 
     #[test]
