@@ -23,6 +23,21 @@ TAU = 0.02
 ALL_LAWS = [*LAWS, "model"]
 
 
+# A depth step flown continuous, sampled, and with the 10 N thrusters and anti-windup.
+STEP_FLIGHTS = pytest.mark.parametrize(
+    "kw",
+    [{}, {"Ts": 0.1}, {"saturation": "thrusters", "anti_windup": "back_calculation"}],
+    ids=["continuous", "Ts=0.1", "saturated"],
+)
+
+
+def flight(kw: dict) -> dict:
+    """``kw`` of ``STEP_FLIGHTS`` with the thrusters' saturation object."""
+    if kw.get("saturation") == "thrusters":
+        return {**kw, "saturation": mares.thruster_saturation()}
+    return kw
+
+
 def law_kw(law) -> dict:
     """The keywords that fly ``law`` (a value of ``ALL_LAWS``)."""
     return {"feedforward": law, **({"feedforward_tau": TAU} if law == "model" else {})}
@@ -124,15 +139,10 @@ def test_the_ramp_targets_are_met(design, Ts, law):
     assert end <= RAMP_END and ramp <= RAMP_AFTER_3S
 
 
-@pytest.mark.parametrize(
-    "kw",
-    [{}, {"Ts": 0.1}, {"saturation": "thrusters", "anti_windup": "back_calculation"}],
-    ids=["continuous", "Ts=0.1", "saturated"],
-)
+@STEP_FLIGHTS
 def test_the_ramp_law_flies_a_step_as_the_feedback_alone(design, kw):
     # The depth step has no ramp part: F0 r_s + F1 r' is zero throughout.
-    if kw.get("saturation") == "thrusters":
-        kw = {**kw, "saturation": mares.thruster_saturation()}
+    kw = flight(kw)
     sc = mares.scenario("depth_step")
     runs = [
         ea.simulate(design, None, sc.reference, sc.t_final, feedforward=f, **kw)
@@ -240,16 +250,11 @@ def test_a_model_faster_than_the_step_warns(design):
         ea.simulate(design, None, sc.reference, 25.0, feedforward="model", feedforward_tau=0.02)
 
 
-@pytest.mark.parametrize(
-    "kw",
-    [{}, {"Ts": 0.1}, {"saturation": "thrusters", "anti_windup": "back_calculation"}],
-    ids=["continuous", "Ts=0.1", "saturated"],
-)
+@STEP_FLIGHTS
 def test_the_model_law_flies_a_step_as_the_ramp_law(design, kw):
-    # No ramp part, so the reference model rests: the same command as the ramp law's, on
-    # the four-stage step (wide bounds) where the ramp law would collapse.
-    if kw.get("saturation") == "thrusters":
-        kw = {**kw, "saturation": mares.thruster_saturation()}
+    # No ramp part, so the reference model rests: the same command as the ramp law's (wide
+    # bounds: a continuous ramp law takes the four-stage step too, not its collapsed form).
+    kw = flight(kw)
     kw.setdefault("saturation", ea.Saturation.symmetric(1e9))
     sc = mares.scenario("depth_step")
     ramp, model = (
