@@ -470,7 +470,8 @@ def feedforward(
     command held over a period is not the model's: at ``Ts = 0.1`` s, ``tau = 0.02`` s
     overshoots 0.98 % in depth and 3.4 % in pitch, ``tau = 0.2`` s 0.04 % and 0.15 %
     (``benches/feedforward.py``). Its reference model is not linear inside a step, so a
-    loop with it takes the four-stage RK4 step and a sweep flies it alone, not in lanes.
+    continuous loop with it takes the four-stage RK4 step, and a sweep flies it alone, not
+    in lanes.
     :meth:`SampledController.of <mares_ea.export.SampledController.of>` exports it: the
     C controller runs the reference model once per period.
 
@@ -892,8 +893,9 @@ def simulate(
         exactly. With the full law a reference step overshoots; the ramp law flies steps as
         without feedforward. The model law follows a reference model of the ramp part
         (``u = -K x + F0 r_m + F1 v_f + N_u2 a``, the integrators on ``r - r_s + r_m``): no
-        overshoot on the nominal plant and a lag ``tau |r'|`` behind a ramp; it takes the
-        four-stage RK4 step (measured trade-offs in :func:`feedforward`).
+        overshoot on the nominal plant and a lag ``tau |r'|`` behind a ramp; a continuous
+        loop with it takes the four-stage RK4 step (measured trade-offs in
+        :func:`feedforward`).
     feedforward_tau : float, optional
         The model law's time constant ``tau`` (s, > 0). Needs ``feedforward="model"``.
 

@@ -44,8 +44,9 @@
 //! a ramp whose corners are rounded with time constant `tau`, which never overshoots; the
 //! price is the lag `tau |v|` behind a ramp and a command pulse of about `N_u2 |dv| / tau`
 //! when the rate jumps. `v` is constant inside a step, so `v_f`, `l` and `a` are evaluated
-//! in closed form at every stage (`e^(-s / tau)`); the loop no longer collapses to one
-//! product per step and flies the four-stage step.
+//! in closed form at every stage (`e^(-s / tau)`); a continuous loop then no longer
+//! collapses to one product per step and flies the four-stage step (a sampled one still
+//! collapses: its command, model included, is held between samples).
 //!
 //! Every four-stage stepper (linear, truth model, sampled controller) adds the same command
 //! through [`RampPart::add`]; the collapsed step folds the full and ramp laws into its
