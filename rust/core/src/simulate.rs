@@ -593,7 +593,7 @@ where
                         // `G2/c` of the stages at tau = 0, h/2 and h give `r_s0` their sum,
                         // `h sum` again, and `v` the weights times tau,
                         // `c h (m1/2 + I)`.
-                        // The model law does not collapse (`ClosedLoop::collapses`).
+                        // A continuous model law does not collapse (`ClosedLoop::collapses`).
                         FeedforwardKind::Ramp | FeedforwardKind::Model { .. } => vec![
                             &m0 * &gz * c,
                             &m1 * &gz * c,
