@@ -48,10 +48,10 @@
 //! collapses to one product per step and flies the four-stage step (a sampled one still
 //! collapses: its command, model included, is held between samples).
 //!
-//! Every four-stage stepper (linear, truth model, sampled controller) adds the same command
-//! through [`RampPart::add`]; the collapsed step folds the full and ramp laws into its
-//! reference columns, and the lanes, which fly those two laws only, take [`RampPart::at`]
-//! and [`Feedforward::add`] directly.
+//! Every stepper that evaluates a command (the four-stage linear step, the truth model, a
+//! sampled controller at its samples) adds it through [`RampPart::add`]; the collapsed
+//! continuous step folds the full and ramp laws into its reference columns, and the lanes,
+//! which fly those two laws only, take [`RampPart::at`] and [`Feedforward::add`] directly.
 
 use nalgebra::DMatrix;
 
