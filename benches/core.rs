@@ -284,7 +284,7 @@ fn bench_montecarlo(c: &mut Criterion) {
         },
         measured: 5,
     };
-    // The on-board controller: sampled at 0.1 s (each sample flies alone, not in lanes).
+    // The on-board controller: sampled at 0.1 s.
     let on_board = Sampling {
         period: 0.1,
         delay: 0,

@@ -10,7 +10,8 @@
 //! broadcast. The outputs `y`, the command `u = -K z (+ F0 r + F1 r')`, the divergence check
 //! and the metrics ([`metrics`]) are lane-wise too. A saturated loop (continuous, with or
 //! without back-calculation and feedforward) does not collapse: its lanes take the
-//! four-stage step with the limits lane-wise (module `saturated`).
+//! four-stage step with the limits lane-wise (module `saturated`). A sampled loop collapses
+//! under its held command; its controller's samples are lane-wise too (module `sampled`).
 //!
 //! **Bit-identity.** Each lane does the IEEE operations of the scalar [`Stepper`] in its
 //! order: `P z` in nalgebra's `gemv` order (column by column), the reference columns as its
@@ -32,6 +33,7 @@
 //! [`Feedforward::add`]: crate::feedforward::Feedforward
 
 mod metrics;
+mod sampled;
 mod saturated;
 mod vector;
 
@@ -39,15 +41,18 @@ use std::ops::Mul;
 
 use nalgebra::{DefaultAllocator, Dim};
 
+use crate::antiwindup::{AntiWindup, Law};
 use crate::error::CoreError;
 use crate::feedforward::{FeedforwardKind, RampPart};
 use crate::metrics::MetricsAccumulator;
 use crate::reference::GridReference;
+use crate::sampled::Sampling;
 use crate::simulate::{
     check_run, simulate, with_kernel, ClosedLoop, Kernel, KernelAlloc, KernelJob, RunOptions,
     RunSummary,
 };
 use metrics::LaneMetrics;
+use sampled::{SampleFeedforward, SampledLanes};
 use saturated::{Kind, Saturated};
 use vector::{Mask, V};
 
@@ -105,6 +110,8 @@ struct Shape {
     saturation: Option<Kind>,
     /// With limits and back-calculation, the plant states it leaves alone.
     windup: Option<usize>,
+    /// The control period, delay, plant states and anti-windup law of a sampled loop.
+    sampling: Option<(Sampling, Option<Law>)>,
 }
 
 impl Shape {
@@ -117,15 +124,29 @@ impl Shape {
             feedforward: cl.feedforward.as_ref().map(|f| f.kind),
             saturation: Kind::of(&cl.saturation),
             windup: Self::windup_of(cl),
+            sampling: Self::sampling_of(cl),
         }
     }
 
+    /// A continuous saturated loop's back-calculation (a sampled loop's anti-windup is its
+    /// controller's, [`Self::sampling_of`]).
     fn windup_of(cl: &ClosedLoop) -> Option<usize> {
         let limited = Kind::of(&cl.saturation).is_some();
         cl.anti_windup
             .as_ref()
-            .filter(|_| limited)
+            .filter(|_| limited && cl.sampling.is_none())
             .map(|aw| aw.measured)
+    }
+
+    fn sampling_of(cl: &ClosedLoop) -> Option<(Sampling, Option<Law>)> {
+        let law = |aw: &AntiWindup| match aw.law {
+            // Every gain flies in one group: the map is each lane's.
+            Law::BackCalculation { .. } => Law::BackCalculation { gain: 0.0 },
+            Law::Conditioning => Law::Conditioning,
+        };
+        cl.sampling
+            .clone()
+            .map(|s| (s, cl.anti_windup.as_ref().map(law)))
     }
 
     fn matches(&self, cl: &ClosedLoop) -> bool {
@@ -136,6 +157,7 @@ impl Shape {
             && self.feedforward == cl.feedforward.as_ref().map(|f| f.kind)
             && self.saturation == Kind::of(&cl.saturation)
             && self.windup == Self::windup_of(cl)
+            && self.sampling == Self::sampling_of(cl)
     }
 }
 
@@ -152,6 +174,9 @@ struct Group {
     /// A saturated group's matrices, limits and four-stage working values (the collapsed
     /// `P` and `G` are then unused).
     sat: Option<Saturated>,
+    /// A sampled group's controller (its step is the collapsed one, with the held inputs'
+    /// columns after the references').
+    sampled: Option<SampledLanes>,
     /// `P`, `n x n` column-major.
     pm: Vec<V>,
     /// `[G0 G1 G2 G3 G4]`, `n x cols` column-major.
@@ -232,17 +257,19 @@ impl KernelJob for Load<'_> {
 
 impl Group {
     /// Size the buffers for loops of `cl`'s shape (`E`'s, once lane 0 is loaded).
-    fn reset(&mut self, cl: &ClosedLoop) {
+    fn reset(&mut self, cl: &ClosedLoop, h: f64) {
         let shape = Shape::of(cl);
         let (n, m, p) = (shape.n, shape.m, shape.p);
-        self.cols = p * match shape.feedforward {
-            None => 3,
-            Some(FeedforwardKind::Full) => 4,
+        self.cols = match (&shape.sampling, shape.feedforward) {
+            // `G0 G1 G2` and the held command's columns (the feedforward is in the command).
+            (Some(_), _) => 3 * p + m,
+            (None, None) => 3 * p,
+            (None, Some(FeedforwardKind::Full)) => 4 * p,
             // The model law never flies in lanes (`Lanes::accepts`).
-            Some(FeedforwardKind::Ramp | FeedforwardKind::Model { .. }) => 5,
+            (None, Some(FeedforwardKind::Ramp | FeedforwardKind::Model { .. })) => 5 * p,
         };
         let zero = V::splat(0.0);
-        let collapsed = shape.saturation.is_none();
+        let collapsed = shape.saturation.is_none() || shape.sampling.is_some();
         let ff = if shape.feedforward.is_some() {
             m * p
         } else {
@@ -266,15 +293,26 @@ impl Group {
         self.rate.resize(p, 0.0);
         self.ff_ref.resize(p, 0.0);
         let measured = shape.windup;
-        match (shape.saturation, &self.sat) {
+        let four_stage = shape.saturation.filter(|_| shape.sampling.is_none());
+        match (four_stage, &self.sat) {
             (Some(kind), Some(sat)) if sat.fits(kind, n, m, p, measured) => {}
             (kind, _) => self.sat = kind.map(|kind| Saturated::new(kind, n, m, p, measured)),
         }
+        self.sampled = shape.sampling.as_ref().map(|(s, _)| {
+            // Checked by the run's setup (`check_run`).
+            let steps = s
+                .steps_per_period(h, crate::ErrorKind::Simulation)
+                .unwrap_or(1);
+            SampledLanes::new(cl, shape.saturation, steps)
+        });
         self.shape = shape;
     }
 
     /// Put `cl` (of the group's shape, accepted) in lane `lane` for steps of `h`.
     fn load(&mut self, lane: usize, cl: &ClosedLoop, h: f64) -> bool {
+        if let Some(s) = self.sampled.as_mut() {
+            s.load(lane, cl);
+        }
         if let Some(ff) = &cl.feedforward {
             for (i, (a, b)) in ff.f0.iter().zip(&ff.f1).enumerate() {
                 self.f0[i].0[lane] = *a;
@@ -308,6 +346,9 @@ impl Group {
         }
         if let Some(sat) = &mut self.sat {
             sat.copy_lane(from, to);
+        }
+        if let Some(s) = &mut self.sampled {
+            s.copy_lane(from, to);
         }
     }
 }
@@ -518,6 +559,9 @@ fn fly<S: Size>(size: S, g: &mut Group, flight: Flight) -> Ends {
     for (z, &v) in g.z.iter_mut().zip(x0) {
         *z = V::splat(v);
     }
+    if let Some(smp) = g.sampled.as_mut() {
+        smp.start(x0);
+    }
     for k in 0..=steps {
         let r_k = &refs.start[k * p..(k + 1) * p];
         if k < steps {
@@ -531,9 +575,25 @@ fn fly<S: Size>(size: S, g: &mut Group, flight: Flight) -> Ends {
             ramp.begin(r_k);
             g.ff_ref.copy_from_slice(ramp.at(r_k, 0.0, &g.rate));
         }
-        commands(&g.k, &g.z[..n], &mut g.u);
-        if ff {
-            add_feedforward(&g.f0, &g.f1, &g.ff_ref, &g.rate, &mut g.u);
+        match g.sampled.as_mut() {
+            // A sampled loop's command is its sample's, held over the period.
+            Some(smp) => {
+                if smp.due() {
+                    let gains = ff.then_some(SampleFeedforward {
+                        f0: &g.f0,
+                        f1: &g.f1,
+                        r: &g.ff_ref,
+                        rate: &g.rate,
+                    });
+                    smp.sample(&g.k, &g.z[..n], gains);
+                }
+            }
+            None => {
+                commands(&g.k, &g.z[..n], &mut g.u);
+                if ff {
+                    add_feedforward(&g.f0, &g.f1, &g.ff_ref, &g.rate, &mut g.u);
+                }
+            }
         }
         match &g.select {
             Some(idx) => {
@@ -547,20 +607,21 @@ fn fly<S: Size>(size: S, g: &mut Group, flight: Flight) -> Ends {
                 }
             }
         }
-        match &mut g.sat {
-            Some(sat) => {
+        match (&mut g.sat, &g.sampled) {
+            (Some(sat), _) => {
                 sat.limit(&g.u);
                 lm.push(k, &g.y, r_k, &sat.applied, Some(&sat.flags));
             }
-            None => lm.push(k, &g.y, r_k, &g.u, None),
+            (None, Some(smp)) => lm.push(k, &g.y, r_k, &smp.applied, Some(&smp.flags)),
+            (None, None) => lm.push(k, &g.y, r_k, &g.u, None),
         }
         if k == steps {
             break;
         }
         let (mid, end) = (&refs.mid[k * p..(k + 1) * p], &refs.end[k * p..(k + 1) * p]);
-        let within = match &mut g.sat {
+        let within = match (&mut g.sat, g.sampled.as_mut()) {
             // The saturated loop's four stages.
-            Some(sat) => {
+            (Some(sat), _) => {
                 let ff = if ff {
                     ramp.begin(r_k);
                     Some(StepFeedforward {
@@ -574,8 +635,30 @@ fn fly<S: Size>(size: S, g: &mut Group, flight: Flight) -> Ends {
                 };
                 sat.step(&g.k, &mut g.z[..n], zn, refs.h, [r_k, mid, end], limit, ff)
             }
+            // Sampled: the open loop under the held command, `z' = P z + [G0 G1 G2 Gu]
+            // [r0; rh; r1; u]`, then the controller's update of the integrators.
+            (None, Some(smp)) => {
+                if ff {
+                    ramp.begin(r_k);
+                }
+                for c in 0..p {
+                    (g.coef[c], g.coef[p + c], g.coef[2 * p + c]) = (r_k[c], mid[c], end[c]);
+                }
+                let z = &mut g.z[..n];
+                column_products(&g.pm, z, zn);
+                let refs_cols = 3 * p * n;
+                add_columns(&g.g[..refs_cols], &g.coef[..3 * p], zn);
+                add_columns(&g.g[refs_cols..], &smp.applied, zn);
+                z.copy_from_slice(zn);
+                smp.tick(r_k, z);
+                let mut within = Mask::splat(true);
+                for zi in z.iter() {
+                    within = within.and(zi.within(limit));
+                }
+                within
+            }
             // Collapsed: `z' = P z + [G0 G1 G2 G3 G4] [r0; rh; r1; r'; r_s]`.
-            None => {
+            (None, None) => {
                 if ff {
                     ramp.begin(r_k);
                 }
@@ -669,11 +752,12 @@ impl Lanes {
     }
 
     /// Whether `cl` can fly in lanes: it has states and no actuator lag, and its loop
-    /// collapses ([`ClosedLoop::collapses`]) or is a continuous saturated one (the
+    /// collapses ([`ClosedLoop::collapses`]: continuous unlimited, or sampled with or
+    /// without limits, anti-windup and feedforward) or is a continuous saturated one (the
     /// four-stage step; with or without back-calculation and feedforward). The model law's
     /// feedforward flies alone ([`ClosedLoop::follows_a_model`]).
     pub fn accepts(cl: &ClosedLoop) -> bool {
-        cl.n > 0 && cl.lag.is_none() && cl.sampling.is_none() && !cl.follows_a_model()
+        cl.n > 0 && cl.lag.is_none() && !cl.follows_a_model()
     }
 
     /// Simulate each of `loops` on `refs` from `opts` as [`simulate`] does without a
@@ -752,7 +836,7 @@ impl Lanes {
     ) {
         let members = &self.members;
         let first = loops[members[0]];
-        self.group.reset(first);
+        self.group.reset(first, refs.h);
         let mut loaded = true;
         for (lane, &i) in members.iter().enumerate() {
             loaded &= self.group.load(lane, loops[i], refs.h);
@@ -1068,6 +1152,61 @@ mod tests {
     }
 
     #[test]
+    fn sampled_lanes_are_simulate_bit_for_bit() {
+        let refs = slope();
+        let sampling = |period, delay| crate::sampled::Sampling {
+            period,
+            delay,
+            measured: 5,
+        };
+        let back = AntiWindup {
+            law: Law::BackCalculation { gain: 2.0 },
+            measured: 5,
+        };
+        let cond = AntiWindup {
+            law: Law::Conditioning,
+            measured: 5,
+        };
+        let boxed = Saturation::boxed(vec![-10.0, -12.0, -4.0], vec![10.0, 12.0, 4.0]).unwrap();
+        let (full, ramp) = (Some(FeedforwardKind::Full), Some(FeedforwardKind::Ramp));
+        let mut wants = Vec::new();
+        // Unlimited and limited, each anti-windup law, each feedforward law, delays; 11
+        // loops: a full group and a padded one.
+        for (limits, windup, ff, period, delay) in [
+            (Saturation::None, None, None, 0.1, 0),
+            (Saturation::None, None, ramp, 0.05, 2),
+            (thrusters(10.0), Some(back.clone()), None, 0.1, 0),
+            (thrusters(10.0), Some(cond.clone()), ramp, 0.1, 1),
+            (boxed, Some(cond), full, 0.2, 0),
+            (thrusters(10.0), None, None, 0.1, 0),
+            (thrusters(12.0), Some(back), full, 0.1, 3),
+        ] {
+            let loops: Vec<_> = (0..11)
+                .map(|i| {
+                    let mut cl = mares_loop(i, ff);
+                    cl.saturation = limits.clone();
+                    cl.anti_windup = windup.clone();
+                    cl.sampling = Some(sampling(period, delay));
+                    cl
+                })
+                .collect();
+            assert!(loops.iter().all(Lanes::accepts));
+            let want = alone(&loops, &refs, 1e10);
+            for backend in Backend::available() {
+                assert_eq!(
+                    flown_on(backend, &loops, &refs, 1e10),
+                    want,
+                    "{limits:?}, {windup:?}, {ff:?}, {backend:?}"
+                );
+            }
+            wants.push(want);
+        }
+        // The anti-windup and the limits change the runs (so the lanes' are tested).
+        assert_ne!(wants[2], wants[5]);
+        assert_ne!(wants[5], wants[0]);
+    }
+
+    #[test]
     fn a_saturated_diverging_lane_stops_where_simulate_stops() {
         let refs = slope();
         let mut loops: Vec<_> = (0..8)
@@ -1149,13 +1288,15 @@ mod tests {
         loops[3].saturation = thrusters(10.0);
         assert!(!Lanes::accepts(&loops[1]));
         assert!(Lanes::accepts(&loops[3]));
-        // Limits with a lag or with a control period fly alone too.
+        // A control period with a lag flies alone too; without one it has lanes of its own.
         let mut sampled = loops[3].clone();
         sampled.sampling = Some(crate::sampled::Sampling {
             period: 0.1,
             delay: 0,
             measured: 5,
         });
+        assert!(Lanes::accepts(&sampled));
+        sampled.lag = Some(vec![0.2; sampled.m]);
         assert!(!Lanes::accepts(&sampled));
         assert_eq!(
             flown_on(Backend::detected(), &loops, &refs, 1e10),

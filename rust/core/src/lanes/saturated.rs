@@ -36,7 +36,7 @@ impl Kind {
 
 /// Every lane's limits, structure of arrays.
 #[derive(Clone, Debug)]
-struct Limits {
+pub(super) struct Limits {
     kind: Kind,
     /// Bounds per input (box) or per actuator (allocation).
     lo: Vec<V>,
@@ -47,10 +47,68 @@ struct Limits {
 }
 
 impl Limits {
+    /// Limits of `kind` for `m` inputs, every lane's bounds zero until loaded.
+    pub(super) fn new(kind: Kind, m: usize) -> Limits {
+        let zero = V::splat(0.0);
+        let (bounds, q) = match kind {
+            Kind::Box => (m, 0),
+            Kind::Allocation { q } => (q, q),
+        };
+        Limits {
+            kind,
+            lo: vec![zero; bounds],
+            hi: vec![zero; bounds],
+            pinv: vec![zero; q * m],
+            alloc: vec![zero; m * q],
+        }
+    }
+
+    /// The allocation's actuator count (0 for a box).
+    pub(super) fn actuators(&self) -> usize {
+        match self.kind {
+            Kind::Box => 0,
+            Kind::Allocation { q } => q,
+        }
+    }
+
+    /// Put `saturation` (of this kind) in lane `l`.
+    pub(super) fn load(&mut self, l: usize, saturation: &Saturation) {
+        let put =
+            |to: &mut [V], from: &[f64]| to.iter_mut().zip(from).for_each(|(t, v)| t.0[l] = *v);
+        match saturation {
+            Saturation::None => {}
+            Saturation::Box { lo, hi } => {
+                put(&mut self.lo, lo);
+                put(&mut self.hi, hi);
+            }
+            Saturation::Allocation {
+                alloc,
+                pinv,
+                lo,
+                hi,
+                ..
+            } => {
+                put(&mut self.lo, lo);
+                put(&mut self.hi, hi);
+                put(&mut self.pinv, pinv);
+                put(&mut self.alloc, alloc);
+            }
+        }
+    }
+
+    /// Every value of lane `from` into lane `to`.
+    pub(super) fn copy_lane(&mut self, from: usize, to: usize) {
+        for v in [&mut self.lo, &mut self.hi, &mut self.pinv, &mut self.alloc] {
+            for x in v.iter_mut() {
+                x.0[to] = x.0[from];
+            }
+        }
+    }
+
     /// `u = sat(cmd)` and which commands were changed, as [`Saturation::apply`] gives them;
     /// `f` holds the allocation's `q` actuator forces.
     #[inline(always)]
-    fn apply(&self, cmd: &[V], f: &mut [V], u: &mut [V], flags: &mut [Mask]) {
+    pub(super) fn apply(&self, cmd: &[V], f: &mut [V], u: &mut [V], flags: &mut [Mask]) {
         match self.kind {
             Kind::Box => {
                 for j in 0..cmd.len() {
@@ -123,18 +181,10 @@ impl Saturated {
         measured: Option<usize>,
     ) -> Saturated {
         let zero = V::splat(0.0);
-        let (bounds, q) = match kind {
-            Kind::Box => (m, 0),
-            Kind::Allocation { q } => (q, q),
-        };
+        let limits = Limits::new(kind, m);
+        let q = limits.actuators();
         Saturated {
-            limits: Limits {
-                kind,
-                lo: vec![zero; bounds],
-                hi: vec![zero; bounds],
-                pinv: vec![zero; q * m],
-                alloc: vec![zero; m * q],
-            },
+            limits,
             windup: measured.map(|measured| BackCalculation {
                 measured,
                 map: vec![zero; (n - measured) * m],
@@ -190,52 +240,25 @@ impl Saturated {
                 }
             }
         }
-        let lim = &mut self.limits;
-        let put =
-            |to: &mut [V], from: &[f64]| to.iter_mut().zip(from).for_each(|(t, v)| t.0[l] = *v);
         if let (Some(w), Some(of)) = (&mut self.windup, Windup::of(cl)) {
-            put(&mut w.map, of.map());
-        }
-        match &cl.saturation {
-            Saturation::None => {}
-            Saturation::Box { lo, hi } => {
-                put(&mut lim.lo, lo);
-                put(&mut lim.hi, hi);
-            }
-            Saturation::Allocation {
-                alloc,
-                pinv,
-                lo,
-                hi,
-                ..
-            } => {
-                put(&mut lim.lo, lo);
-                put(&mut lim.hi, hi);
-                put(&mut lim.pinv, pinv);
-                put(&mut lim.alloc, alloc);
+            for (t, v) in w.map.iter_mut().zip(of.map()) {
+                t.0[l] = *v;
             }
         }
+        self.limits.load(l, &cl.saturation);
     }
 
     /// Every value of lane `from` into lane `to` (padding a short group).
     pub(super) fn copy_lane(&mut self, from: usize, to: usize) {
-        let lim = &mut self.limits;
-        for v in [
-            &mut self.az,
-            &mut self.bz,
-            &mut self.gz,
-            &mut lim.lo,
-            &mut lim.hi,
-            &mut lim.pinv,
-            &mut lim.alloc,
-        ]
-        .into_iter()
-        .chain(self.windup.as_mut().map(|w| &mut w.map))
+        for v in [&mut self.az, &mut self.bz, &mut self.gz]
+            .into_iter()
+            .chain(self.windup.as_mut().map(|w| &mut w.map))
         {
             for x in v.iter_mut() {
                 x.0[to] = x.0[from];
             }
         }
+        self.limits.copy_lane(from, to);
     }
 
     /// Limit the commands `cmd` into [`Self::applied`] and [`Self::flags`].
