@@ -179,7 +179,7 @@ struct Group {
     sampled: Option<SampledLanes>,
     /// `P`, `n x n` column-major.
     pm: Vec<V>,
-    /// `[G0 G1 G2 G3 G4]`, `n x cols` column-major.
+    /// `[G0 G1 G2 G3 G4]` (a sampled group: `[G0 G1 G2 Gu]`), `n x cols` column-major.
     g: Vec<V>,
     /// `K`, `m x n` row-major.
     k: Vec<V>,
@@ -208,8 +208,8 @@ struct Load<'a> {
 }
 
 impl KernelJob for Load<'_> {
-    /// `false` if the kernel is not of the group's form, collapsed or saturated (never for
-    /// a loop [`Lanes::accepts`] of the group's shape).
+    /// `false` if the kernel is not of the group's form, collapsed (continuous or sampled)
+    /// or saturated (never for a loop [`Lanes::accepts`] of the group's shape).
     type Output = bool;
 
     fn run<D: Dim>(self, kernel: &Kernel<D>) -> bool
@@ -1185,7 +1185,16 @@ mod tests {
                 .map(|i| {
                     let mut cl = mares_loop(i, ff);
                     cl.saturation = limits.clone();
-                    cl.anti_windup = windup.clone();
+                    // Back-calculation gains differ per lane: one group, each lane's map.
+                    cl.anti_windup = windup.clone().map(|aw| match aw.law {
+                        Law::BackCalculation { gain } => AntiWindup {
+                            law: Law::BackCalculation {
+                                gain: gain + 0.5 * i as f64,
+                            },
+                            ..aw
+                        },
+                        Law::Conditioning => aw,
+                    });
                     cl.sampling = Some(sampling(period, delay));
                     cl
                 })
@@ -1219,6 +1228,20 @@ mod tests {
         let n = loops[6].n;
         for i in 0..5 {
             loops[6].a[i + i * n] += 2.0;
+        }
+        let want = alone(&loops, &refs, 50.0);
+        assert_eq!(want[6][1], 1, "the unstable plant diverges");
+        assert!(want.iter().filter(|w| w[1] == 0).count() == 7);
+        for backend in Backend::available() {
+            assert_eq!(flown_on(backend, &loops, &refs, 50.0), want, "{backend:?}");
+        }
+        // Sampled, the same lane diverges among the others (whose periods go on).
+        for cl in loops.iter_mut() {
+            cl.sampling = Some(crate::sampled::Sampling {
+                period: 0.1,
+                delay: 1,
+                measured: 5,
+            });
         }
         let want = alone(&loops, &refs, 50.0);
         assert_eq!(want[6][1], 1, "the unstable plant diverges");
