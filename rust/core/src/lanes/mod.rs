@@ -303,7 +303,7 @@ impl Group {
             let steps = s
                 .steps_per_period(h, crate::ErrorKind::Simulation)
                 .unwrap_or(1);
-            SampledLanes::new(cl, shape.saturation, steps)
+            SampledLanes::new(cl, s.clone(), shape.saturation, steps)
         });
         self.shape = shape;
     }

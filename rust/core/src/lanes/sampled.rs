@@ -65,10 +65,14 @@ pub(super) struct SampledLanes {
 }
 
 impl SampledLanes {
-    /// Buffers for loops like `cl` (sampled, `n` states, `m` inputs, `p` references) flown
-    /// with steps of `h`.
-    pub(super) fn new(cl: &ClosedLoop, limits: Option<Kind>, steps: usize) -> SampledLanes {
-        let s = cl.sampling.clone().expect("a sampled loop");
+    /// Buffers for loops like `cl` (`n` states, `m` inputs, `p` references) sampled by `s`
+    /// every `steps` grid steps, with limits of `limits`' kind.
+    pub(super) fn new(
+        cl: &ClosedLoop,
+        s: Sampling,
+        limits: Option<Kind>,
+        steps: usize,
+    ) -> SampledLanes {
         let (n, m, p, nb) = (cl.n, cl.m, cl.p, s.measured);
         let ni = n - nb;
         let zero = V::splat(0.0);
