@@ -559,9 +559,9 @@ def feedforward_args(
     if ff is not None and ff.tau is not None and dt is not None and ff.tau < 2.0 * dt:
         warnings.warn(
             f"the reference model's time constant tau = {ff.tau!r} s is below 2 dt = "
-            f"{2.0 * dt!r} s: RK4 at this step does not resolve its command pulse (the run "
-            "leaves the model's trajectory by 1e-3 of the ramp at tau = dt / 2, 2e-6 at "
-            "tau = 2 dt); use dt <= tau / 2",
+            f"{2.0 * dt!r} s: RK4 at this step does not resolve its command pulse (on a "
+            "0.3 m/s depth ramp the paper design's state leaves the model's by 1.1e-3 at "
+            "tau = dt / 2, by 2.1e-6 at tau = 2 dt); use dt <= tau / 2",
             ReferenceWarning,
             stacklevel=3,
         )
