@@ -159,6 +159,10 @@ pub(crate) struct TruthStepper<'a> {
     sampled: Option<SampledController>,
     /// Continuous anti-windup (a sampled controller applies its own).
     windup: Option<Windup>,
+    /// `K` row by row, and each integrator row's `[A | B | G]` entries: the stage's products
+    /// run over contiguous rows (the same products, summed in the same order).
+    k_rows: Vec<f64>,
+    integrator_rows: Vec<f64>,
 }
 
 impl<'a> TruthStepper<'a> {
@@ -196,6 +200,18 @@ impl<'a> TruthStepper<'a> {
                 .as_ref()
                 .map(|smp| SampledController::new(cl, smp, h, x0, truth.u_trim)),
             windup: cl.sampling.is_none().then(|| Windup::of(cl)).flatten(),
+            k_rows: (0..m)
+                .flat_map(|r| (0..cl.n).map(move |j| cl.k[r + j * m]))
+                .collect(),
+            integrator_rows: (nb..cl.n)
+                .flat_map(|i| {
+                    let n = cl.n;
+                    let a = (0..n).map(move |j| cl.a[i + j * n]);
+                    let b = (0..m).map(move |r| cl.b[i + r * n]);
+                    let g = (0..cl.p).map(move |c| cl.g[i + c * n]);
+                    a.chain(b).chain(g)
+                })
+                .collect(),
         };
         if cl.lag.is_some() {
             // Lag states start at the applied input, as in the linear loop.
@@ -210,8 +226,8 @@ impl<'a> TruthStepper<'a> {
     /// The controller's state at `stage`.
     fn measure(&mut self) {
         let t = self.truth;
-        for (i, &s) in t.states.iter().enumerate() {
-            self.xc[i] = self.stage[s] - t.x_trim[s];
+        for (x, &s) in self.xc.iter_mut().zip(t.states) {
+            *x = self.stage[s] - t.x_trim[s];
         }
         let lag = self.lag_start();
         self.xc[self.nb..].copy_from_slice(&self.stage[self.nt..lag]);
@@ -222,11 +238,9 @@ impl<'a> TruthStepper<'a> {
     fn command(&mut self, tau: f64) {
         let (cl, t) = (self.cl, self.truth);
         self.measure();
-        for r in 0..cl.m {
-            self.u_cmd[r] = t.u_trim[r]
-                - (0..cl.n)
-                    .map(|j| cl.k[r + j * cl.m] * self.xc[j])
-                    .sum::<f64>();
+        let rows = self.k_rows.chunks_exact(cl.n);
+        for ((u, row), &trim) in self.u_cmd.iter_mut().zip(rows).zip(t.u_trim) {
+            *u = trim - row.iter().zip(&self.xc).map(|(k, x)| k * x).sum::<f64>();
         }
         if let Some(ff) = &cl.feedforward {
             self.ramp.add(ff, &self.r, tau, &self.rate, &mut self.u_cmd);
@@ -278,19 +292,24 @@ impl<'a> TruthStepper<'a> {
         let n = cl.n;
         if sampled {
             self.acc[nt..lag].fill(0.0);
-        }
-        for i in (nb..n).filter(|_| !sampled) {
-            let mut v = 0.0;
-            for j in 0..n {
-                v += cl.a[i + j * n] * self.xc[j];
+        } else {
+            let width = n + cl.m + cl.p;
+            let rows = self.integrator_rows.chunks_exact(width);
+            for (row, out) in rows.zip(&mut self.acc[nt..lag]) {
+                let (ra, rest) = row.split_at(n);
+                let (rb, rg) = rest.split_at(cl.m);
+                let mut v = 0.0;
+                for (a, x) in ra.iter().zip(&self.xc) {
+                    v += a * x;
+                }
+                for ((b, ui), trim) in rb.iter().zip(u).zip(t.u_trim) {
+                    v += b * (ui - trim);
+                }
+                for (g, rc) in rg.iter().zip(&self.r) {
+                    v += g * rc;
+                }
+                *out = v;
             }
-            for r in 0..cl.m {
-                v += cl.b[i + r * n] * (u[r] - t.u_trim[r]);
-            }
-            for c in 0..cl.p {
-                v += cl.g[i + c * n] * self.r[c];
-            }
-            self.acc[nt + i - nb] = v;
         }
         if !sampled {
             self.ramp
@@ -377,12 +396,13 @@ impl Step for TruthStepper<'_> {
         }
         self.z_next.fill(0.0);
         for (s, (c, b, rs)) in rk4_stages(r0, rh, r1).into_iter().enumerate() {
-            for i in 0..self.z.len() {
-                self.stage[i] = if s > 0 {
-                    self.z[i] + c * h * self.acc[i]
-                } else {
-                    self.z[i]
-                };
+            if s > 0 {
+                let ch = c * h;
+                for ((st, z), a) in self.stage.iter_mut().zip(&self.z).zip(&self.acc) {
+                    *st = z + ch * a;
+                }
+            } else {
+                self.stage.copy_from_slice(&self.z);
             }
             self.r.copy_from_slice(rs);
             self.deriv(c * h);
