@@ -163,6 +163,9 @@ pub(crate) struct TruthStepper<'a> {
     /// run over contiguous rows (the same products, summed in the same order).
     k_rows: Vec<f64>,
     integrator_rows: Vec<f64>,
+    /// Whether the command in `u_cmd`, `u_sat` is that of `z`, `r` and `rate`, computed by
+    /// `observe`: a step's first stage is at that state and reference and reuses it.
+    fresh: bool,
 }
 
 impl<'a> TruthStepper<'a> {
@@ -212,6 +215,7 @@ impl<'a> TruthStepper<'a> {
                     a.chain(b).chain(g)
                 })
                 .collect(),
+            fresh: false,
         };
         if cl.lag.is_some() {
             // Lag states start at the applied input, as in the linear loop.
@@ -275,11 +279,11 @@ impl<'a> TruthStepper<'a> {
         }
     }
 
-    /// `acc = f(stage, r)` at `tau` into the step; a sampled controller's command is held
-    /// and its integrators frozen.
-    fn deriv(&mut self, tau: f64) {
+    /// `acc = f(stage, r)` at `tau` into the step, with the command already at `stage` if
+    /// `commanded`; a sampled controller's command is held and its integrators frozen.
+    fn deriv(&mut self, tau: f64, commanded: bool) {
         let sampled = self.sampled.is_some();
-        if !sampled {
+        if !sampled && !commanded {
             self.command(tau);
         }
         let (cl, t, nt, nb, lag) = (self.cl, self.truth, self.nt, self.nb, self.lag_start());
@@ -338,6 +342,7 @@ impl Step for TruthStepper<'_> {
         } else {
             self.command(0.0);
         }
+        self.fresh = self.sampled.is_none();
         let (cl, n) = (self.cl, self.cl.n);
         for i in 0..cl.p {
             self.y[i] = (0..n).map(|j| cl.e[i + j * cl.p] * self.xc[j]).sum();
@@ -345,6 +350,7 @@ impl Step for TruthStepper<'_> {
     }
 
     fn read_state(&mut self) {
+        self.fresh = false;
         self.stage.copy_from_slice(&self.z);
         self.measure();
     }
@@ -386,6 +392,9 @@ impl Step for TruthStepper<'_> {
 
     fn step(&mut self, h: f64, refs: [&[f64]; 3], rate: &[f64], limit: f64) -> bool {
         let [r0, rh, r1] = refs;
+        // The first stage is at `z` and `r0`: unless the references changed since `observe`,
+        // its command is the one observed (computed again, it is the same to the bit).
+        let observed = std::mem::take(&mut self.fresh) && self.r == r0 && self.rate == rate;
         self.rate.copy_from_slice(rate);
         self.ramp.begin(r0);
         if self.sampled.is_some() {
@@ -405,7 +414,7 @@ impl Step for TruthStepper<'_> {
                 self.stage.copy_from_slice(&self.z);
             }
             self.r.copy_from_slice(rs);
-            self.deriv(c * h);
+            self.deriv(c * h, s == 0 && observed);
             for (zn, a) in self.z_next.iter_mut().zip(&self.acc) {
                 *zn += b * a;
             }
