@@ -454,10 +454,12 @@ impl Step for TruthStepper<'_> {
 mod tests {
     use super::*;
     use crate::antiwindup::{AntiWindup, Law};
+    use crate::feedforward::Feedforward;
     use crate::metrics::Metrics;
     use crate::reference::Signal;
     use crate::sampled::Sampling;
     use crate::simulate::{simulate, Saturation};
+    use crate::ErrorKind;
 
     /// A linear plant `x' = A (x - x_trim) + B (u - u_trim)` as a truth model: the truth loop
     /// around it is the linear loop shifted by the trim.
@@ -614,6 +616,69 @@ mod tests {
         };
         check_equals_linear(wide(), None, sampled(0), None, None);
         check_equals_linear(wide(), Some(vec![0.05]), sampled(2), None, None);
+    }
+
+    #[test]
+    fn a_step_after_observe_is_the_step_without_it_to_the_bit() {
+        // The first stage reuses the observed command; without `observe` (or with other
+        // references) it computes it. Clipped by the bounds, lagged, with anti-windup and the
+        // full feedforward law, so that every part of the command is in play.
+        let (x_trim, u_trim) = (vec![3.0, -0.5, 7.0], vec![2.0]);
+        let plant = Lti {
+            n: 3,
+            m: 1,
+            a: vec![0.0, 0.0, 0.0, 1.0, 0.0, -0.3, 0.0, 0.0, -1.0],
+            b: vec![0.0, 1.0, 0.5],
+            x_trim: x_trim.clone(),
+            u_trim: u_trim.clone(),
+        };
+        let truth = Truth {
+            plant: &plant,
+            x_trim: &x_trim,
+            u_trim: &u_trim,
+            states: &[0, 1],
+        };
+        for lag in [None, Some(vec![0.05])] {
+            let cl = ClosedLoop {
+                anti_windup: Some(AntiWindup {
+                    law: Law::BackCalculation { gain: 4.0 },
+                    measured: 2,
+                }),
+                feedforward: Some(
+                    Feedforward::new(
+                        &tracking_loop(Saturation::None, None),
+                        2,
+                        ErrorKind::Simulation,
+                    )
+                    .unwrap(),
+                ),
+                ..tracking_loop(Saturation::boxed(vec![-1.0], vec![2.6]).unwrap(), lag)
+            };
+            let x0 = [-0.5, 0.2, 0.05];
+            let (mut a, mut b) = (
+                TruthStepper::new(&cl, &truth, 0.01, &x0),
+                TruthStepper::new(&cl, &truth, 0.01, &x0),
+            );
+            let rate = [0.3];
+            let mut clipped = false;
+            for k in 0..200 {
+                let r = [0.3 * 0.01 * k as f64];
+                let r1 = [r[0] + 0.003];
+                let rh = [r[0] + 0.0015];
+                a.observe(&r, &rate);
+                clipped |= a.saturated[0];
+                // References other than the step's since the observation: computed again.
+                if k % 3 == 0 {
+                    a.observe(&[r[0] - 1.0], &rate);
+                } else if k % 3 == 1 {
+                    a.observe(&r, &[rate[0] + 1.0]);
+                }
+                let ok = a.step(0.01, [&r, &rh, &r1], &rate, 1e10);
+                assert_eq!(ok, b.step(0.01, [&r, &rh, &r1], &rate, 1e10));
+                assert_eq!(a.z, b.z, "step {k}");
+            }
+            assert!(clipped);
+        }
     }
 
     #[test]
