@@ -510,6 +510,29 @@ mod tests {
         }
     }
 
+    /// The plant of [`tracking_loop`] as a truth model, trimmed at `x = [3, -0.5, 7]` (its
+    /// third state unused) and `u = 2`.
+    fn trimmed_plant() -> Lti {
+        Lti {
+            n: 3,
+            m: 1,
+            a: vec![0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            b: vec![0.0, 1.0, 0.0],
+            x_trim: vec![3.0, -0.5, 7.0],
+            u_trim: vec![2.0],
+        }
+    }
+
+    /// `plant` seen by a controller of its first two states.
+    fn truth_of(plant: &Lti) -> Truth<'_> {
+        Truth {
+            plant,
+            x_trim: &plant.x_trim,
+            u_trim: &plant.u_trim,
+            states: &[0, 1],
+        }
+    }
+
     fn run(
         cl: &ClosedLoop,
         truth: Option<&Truth>,
@@ -564,22 +587,10 @@ mod tests {
             saturation: truth_saturation.unwrap_or_else(|| cl.saturation.clone()),
             ..cl.clone()
         };
-        let (x_trim, u_trim) = (vec![3.0, -0.5, 7.0], vec![2.0]);
         // Truth states [x0, x1, unused]; the controller's plant states are x0, x1.
-        let plant = Lti {
-            n: 3,
-            m: 1,
-            a: vec![0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-            b: vec![0.0, 1.0, 0.0],
-            x_trim: x_trim.clone(),
-            u_trim: u_trim.clone(),
-        };
-        let truth = Truth {
-            plant: &plant,
-            x_trim: &x_trim,
-            u_trim: &u_trim,
-            states: &[0, 1],
-        };
+        let plant = trimmed_plant();
+        let truth = truth_of(&plant);
+        let (x_trim, u_trim) = (&plant.x_trim, &plant.u_trim);
         let x0 = [0.2, -0.1, 0.05];
         let (xl, ul, ml) = run(&cl, None, 3, &x0);
         let (xt, ut, mt) = run(&tcl, Some(&truth), 4, &x0);
@@ -623,21 +634,8 @@ mod tests {
         // The first stage reuses the observed command; without `observe` (or with other
         // references) it computes it. Clipped by the bounds, lagged, with anti-windup and the
         // full feedforward law, so that every part of the command is in play.
-        let (x_trim, u_trim) = (vec![3.0, -0.5, 7.0], vec![2.0]);
-        let plant = Lti {
-            n: 3,
-            m: 1,
-            a: vec![0.0, 0.0, 0.0, 1.0, 0.0, -0.3, 0.0, 0.0, -1.0],
-            b: vec![0.0, 1.0, 0.5],
-            x_trim: x_trim.clone(),
-            u_trim: u_trim.clone(),
-        };
-        let truth = Truth {
-            plant: &plant,
-            x_trim: &x_trim,
-            u_trim: &u_trim,
-            states: &[0, 1],
-        };
+        let plant = trimmed_plant();
+        let truth = truth_of(&plant);
         for lag in [None, Some(vec![0.05])] {
             let cl = ClosedLoop {
                 anti_windup: Some(AntiWindup {
