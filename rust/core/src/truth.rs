@@ -163,8 +163,9 @@ pub(crate) struct TruthStepper<'a> {
     /// run over contiguous rows (the same products, summed in the same order).
     k_rows: Vec<f64>,
     integrator_rows: Vec<f64>,
-    /// Whether the command in `u_cmd`, `u_sat` is that of `z`, `r` and `rate`, computed by
-    /// `observe`: a step's first stage is at that state and reference and reuses it.
+    /// Whether `observe` left the command (`u_cmd`, `u_sat`, `saturated`), the controller's
+    /// state `xc` and the feedforward's stage values at `z`, `r` and `rate`, untouched since:
+    /// a step's first stage is at that state and reference and reuses them.
     fresh: bool,
 }
 
@@ -172,8 +173,8 @@ impl<'a> TruthStepper<'a> {
     /// Start at the controller state `x0` (deviations and integrators); `truth` must be
     /// validated against `cl`, a sampled loop's period against the step `h`.
     pub(crate) fn new(cl: &'a ClosedLoop, truth: &'a Truth<'a>, h: f64, x0: &[f64]) -> Self {
-        let (nt, nb, m) = (truth.plant.n_states(), truth.states.len(), cl.m);
-        let dim = nt + cl.n - nb + if cl.lag.is_some() { m } else { 0 };
+        let (nt, nb, n, m) = (truth.plant.n_states(), truth.states.len(), cl.n, cl.m);
+        let dim = nt + n - nb + if cl.lag.is_some() { m } else { 0 };
         let mut z = vec![0.0; dim];
         z[..nt].copy_from_slice(truth.x_trim);
         for (i, &s) in truth.states.iter().enumerate() {
@@ -204,11 +205,10 @@ impl<'a> TruthStepper<'a> {
                 .map(|smp| SampledController::new(cl, smp, h, x0, truth.u_trim)),
             windup: cl.sampling.is_none().then(|| Windup::of(cl)).flatten(),
             k_rows: (0..m)
-                .flat_map(|r| (0..cl.n).map(move |j| cl.k[r + j * m]))
+                .flat_map(|r| (0..n).map(move |j| cl.k[r + j * m]))
                 .collect(),
-            integrator_rows: (nb..cl.n)
+            integrator_rows: (nb..n)
                 .flat_map(|i| {
-                    let n = cl.n;
                     let a = (0..n).map(move |j| cl.a[i + j * n]);
                     let b = (0..m).map(move |r| cl.b[i + r * n]);
                     let g = (0..cl.p).map(move |c| cl.g[i + c * n]);
@@ -242,8 +242,9 @@ impl<'a> TruthStepper<'a> {
     fn command(&mut self, tau: f64) {
         let (cl, t) = (self.cl, self.truth);
         self.measure();
-        let rows = self.k_rows.chunks_exact(cl.n);
-        for ((u, row), &trim) in self.u_cmd.iter_mut().zip(rows).zip(t.u_trim) {
+        let n = cl.n;
+        for (r, (u, &trim)) in self.u_cmd.iter_mut().zip(t.u_trim).enumerate() {
+            let row = &self.k_rows[r * n..(r + 1) * n];
             *u = trim - row.iter().zip(&self.xc).map(|(k, x)| k * x).sum::<f64>();
         }
         if let Some(ff) = &cl.feedforward {
@@ -298,8 +299,8 @@ impl<'a> TruthStepper<'a> {
             self.acc[nt..lag].fill(0.0);
         } else {
             let width = n + cl.m + cl.p;
-            let rows = self.integrator_rows.chunks_exact(width);
-            for (row, out) in rows.zip(&mut self.acc[nt..lag]) {
+            for (i, out) in self.acc[nt..lag].iter_mut().enumerate() {
+                let row = &self.integrator_rows[i * width..(i + 1) * width];
                 let (ra, rest) = row.split_at(n);
                 let (rb, rg) = rest.split_at(cl.m);
                 let mut v = 0.0;
@@ -394,7 +395,9 @@ impl Step for TruthStepper<'_> {
         let [r0, rh, r1] = refs;
         // The first stage is at `z` and `r0`: unless the references changed since `observe`,
         // its command is the one observed (computed again, it is the same to the bit).
-        let observed = std::mem::take(&mut self.fresh) && self.r == r0 && self.rate == rate;
+        let same = |a: &[f64], b: &[f64]| a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits());
+        let observed =
+            std::mem::take(&mut self.fresh) && same(&self.r, r0) && same(&self.rate, rate);
         self.rate.copy_from_slice(rate);
         self.ramp.begin(r0);
         if self.sampled.is_some() {
@@ -454,7 +457,7 @@ impl Step for TruthStepper<'_> {
 mod tests {
     use super::*;
     use crate::antiwindup::{AntiWindup, Law};
-    use crate::feedforward::Feedforward;
+    use crate::feedforward::{Feedforward, FeedforwardKind};
     use crate::metrics::Metrics;
     use crate::reference::Signal;
     use crate::sampled::Sampling;
@@ -632,24 +635,30 @@ mod tests {
     #[test]
     fn a_step_after_observe_is_the_step_without_it_to_the_bit() {
         // The first stage reuses the observed command; without `observe` (or with other
-        // references) it computes it. Clipped by the bounds, lagged, with anti-windup and the
-        // full feedforward law, so that every part of the command is in play.
+        // references since) it computes it. Clipped by the bounds, lagged, with anti-windup
+        // and each feedforward law, so that every part of the command is in play.
         let plant = trimmed_plant();
         let truth = truth_of(&plant);
-        for lag in [None, Some(vec![0.05])] {
+        let laws = [
+            FeedforwardKind::Full,
+            FeedforwardKind::Ramp,
+            FeedforwardKind::Model { tau: 0.05 },
+        ];
+        for (lag, kind) in [None, Some(vec![0.05])]
+            .into_iter()
+            .flat_map(|lag| laws.map(|kind| (lag.clone(), kind)))
+        {
+            let ff = Feedforward::new(
+                &tracking_loop(Saturation::None, None),
+                2,
+                ErrorKind::Simulation,
+            );
             let cl = ClosedLoop {
                 anti_windup: Some(AntiWindup {
                     law: Law::BackCalculation { gain: 4.0 },
                     measured: 2,
                 }),
-                feedforward: Some(
-                    Feedforward::new(
-                        &tracking_loop(Saturation::None, None),
-                        2,
-                        ErrorKind::Simulation,
-                    )
-                    .unwrap(),
-                ),
+                feedforward: Some(ff.unwrap().with_kind(kind)),
                 ..tracking_loop(Saturation::boxed(vec![-1.0], vec![2.6]).unwrap(), lag)
             };
             let x0 = [-0.5, 0.2, 0.05];
@@ -673,9 +682,20 @@ mod tests {
                 }
                 let ok = a.step(0.01, [&r, &rh, &r1], &rate, 1e10);
                 assert_eq!(ok, b.step(0.01, [&r, &rh, &r1], &rate, 1e10));
-                assert_eq!(a.z, b.z, "step {k}");
+                assert_eq!(a.z, b.z, "{kind:?}, step {k}");
             }
-            assert!(clipped);
+            assert!(clipped, "{kind:?}");
+            // Steps without an observation between them, at constant references: the next
+            // step's start is the last one's end, but the command there was not observed.
+            let (r, still) = ([0.6], [0.0]);
+            a.observe(&r, &still);
+            b.observe(&r, &still);
+            for k in 0..50 {
+                a.step(0.01, [&r, &r, &r], &still, 1e10);
+                b.observe(&r, &still);
+                b.step(0.01, [&r, &r, &r], &still, 1e10);
+                assert_eq!(a.z, b.z, "{kind:?}, unobserved step {k}");
+            }
         }
     }
 
