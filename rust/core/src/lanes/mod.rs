@@ -633,7 +633,8 @@ fn fly<S: Size>(size: S, g: &mut Group, flight: Flight) -> Ends {
                 } else {
                     None
                 };
-                sat.step(&g.k, &mut g.z[..n], zn, refs.h, [r_k, mid, end], limit, ff)
+                let at = [r_k, mid, end];
+                sat.step(&g.k, &mut g.z[..n], zn, refs.h, at, limit, ff, &g.u)
             }
             // Sampled: the open loop under the held command, `z' = P z + [G0 G1 G2 Gu]
             // [r0; rh; r1; u]`, then the controller's update of the integrators.

@@ -271,7 +271,9 @@ impl Saturated {
     /// One RK4 step of `h` from `z` (`n` states; `K` `m x n` row-major) with references
     /// `refs` at the step's start, middle and end and, with `ff`, the feedforward in each
     /// stage's command, in `zn` (a scratch of `n`); returns the lanes whose states all stay
-    /// within `limit`.
+    /// within `limit`. `observed` is the command at `z` and `refs[0]`, which [`Self::limit`]
+    /// has just limited: the first stage's, to the bit, so that stage does not compute it
+    /// again.
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
     pub(super) fn step(
@@ -283,6 +285,7 @@ impl Saturated {
         refs: [&[f64]; 3],
         limit: f64,
         mut ff: Option<StepFeedforward>,
+        observed: &[V],
     ) -> Mask {
         let n = z.len();
         for a in zn.iter_mut() {
@@ -296,13 +299,17 @@ impl Saturated {
             for ((st, &zi), &ai) in self.stage[..n].iter_mut().zip(z.iter()).zip(&self.acc) {
                 *st = if s > 0 { ai * ch + zi } else { zi };
             }
-            commands(k, &self.stage[..n], &mut self.cmd);
-            if let Some(ff) = ff.as_mut() {
-                let r = ff.ramp.at(rs, ch, ff.rate);
-                add_feedforward(ff.f0, ff.f1, r, ff.rate, &mut self.cmd);
+            if s == 0 {
+                self.cmd.copy_from_slice(observed);
+            } else {
+                commands(k, &self.stage[..n], &mut self.cmd);
+                if let Some(ff) = ff.as_mut() {
+                    let r = ff.ramp.at(rs, ch, ff.rate);
+                    add_feedforward(ff.f0, ff.f1, r, ff.rate, &mut self.cmd);
+                }
+                self.limits
+                    .apply(&self.cmd, &mut self.f, &mut self.applied, &mut self.flags);
             }
-            self.limits
-                .apply(&self.cmd, &mut self.f, &mut self.applied, &mut self.flags);
             let acc = &mut self.acc[..n];
             column_products(&self.az, &self.stage[..n], acc);
             add_columns(&self.bz, &self.applied, acc);
