@@ -654,6 +654,10 @@ where
     sampled: Option<SampledController>,
     /// Continuous anti-windup (a sampled controller applies its own).
     windup: Option<Windup>,
+    /// Whether `observe` left the command (`u_cmd`, `u_sat`, `saturated`) and the
+    /// feedforward's stage values of a four-stage loop at `z`, `r` and `rate`, untouched
+    /// since: a step's first stage is at that state and reference and reuses them.
+    fresh: bool,
 }
 
 impl<'a, D: Dim> Stepper<'a, D>
@@ -685,6 +689,7 @@ where
                 .as_ref()
                 .map(|smp| SampledController::new(cl, smp, h, x0, &vec![0.0; m])),
             windup: cl.sampling.is_none().then(|| Windup::of(cl)).flatten(),
+            fresh: false,
         };
         for i in 0..n {
             s.z[i] = x0[i];
@@ -705,26 +710,29 @@ where
     }
 
     /// `acc = Az stage + Bz sat(-Kz stage + F0 r + F1 r') + Gz r` at `tau` into the step of
-    /// a continuous loop (the model law: its command, and `-G_i l` on the integrator rows).
-    fn deriv(&mut self, tau: f64) {
+    /// a continuous loop (the model law: its command, and `-G_i l` on the integrator rows),
+    /// with the command already at `stage` if `commanded`.
+    fn deriv(&mut self, tau: f64, commanded: bool) {
         let k = self.kernel;
         debug_assert!(self.sampled.is_none(), "a sampled loop collapses");
-        mul_rows(&k.k_rows, &self.stage, -1.0, self.u_cmd.as_mut_slice());
-        if let Some(ff) = &self.cl.feedforward {
-            self.ramp.add(
-                ff,
-                self.r.as_slice(),
-                tau,
-                self.rate.as_slice(),
-                self.u_cmd.as_mut_slice(),
+        if !commanded {
+            mul_rows(&k.k_rows, &self.stage, -1.0, self.u_cmd.as_mut_slice());
+            if let Some(ff) = &self.cl.feedforward {
+                self.ramp.add(
+                    ff,
+                    self.r.as_slice(),
+                    tau,
+                    self.rate.as_slice(),
+                    self.u_cmd.as_mut_slice(),
+                );
+            }
+            self.cl.saturation.apply(
+                self.u_cmd.as_slice(),
+                self.u_sat.as_mut_slice(),
+                &mut self.saturated,
+                &mut self.scratch,
             );
         }
-        self.cl.saturation.apply(
-            self.u_cmd.as_slice(),
-            self.u_sat.as_mut_slice(),
-            &mut self.saturated,
-            &mut self.scratch,
-        );
         self.acc.gemv(1.0, &k.az, &self.stage, 0.0);
         add_cols(&k.b_cols, self.u_sat.as_slice(), &mut self.acc);
         add_cols(&k.g_cols, self.r.as_slice(), &mut self.acc);
@@ -756,6 +764,53 @@ where
             );
         }
     }
+}
+
+/// Whether two vectors hold the same values to the bit (`-0.0` is not `0.0`).
+#[inline]
+pub(crate) fn same_bits(a: &[f64], b: &[f64]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
+}
+
+/// Step `a` after an `observe` (sometimes one with other references since) and `b` without
+/// one, then both without an observation between steps at constant references; their states
+/// and applied inputs must agree to the bit. Returns whether `a` ever clipped its command. The
+/// check of a stepper's reuse of the observed command in a step's first stage.
+#[cfg(test)]
+pub(crate) fn check_observed_reuse(a: &mut impl Step, b: &mut impl Step, what: &str) -> bool {
+    let (h, rate) = (0.01, [0.3]);
+    let mut clipped = false;
+    for k in 0..200 {
+        let r = [rate[0] * h * k as f64];
+        let (rh, r1) = ([r[0] + 0.5 * h * rate[0]], [r[0] + h * rate[0]]);
+        a.observe(&r, &rate);
+        clipped |= a.saturated()[0];
+        if k % 3 == 0 {
+            a.observe(&[r[0] - 1.0], &rate);
+        } else if k % 3 == 1 {
+            a.observe(&r, &[rate[0] + 1.0]);
+        }
+        let ok = a.step(h, [&r, &rh, &r1], &rate, 1e10);
+        assert_eq!(
+            ok,
+            b.step(h, [&r, &rh, &r1], &rate, 1e10),
+            "{what}, step {k}"
+        );
+        assert_eq!(a.recorded(), b.recorded(), "{what}, step {k}");
+        assert_eq!(a.applied(), b.applied(), "{what}, step {k}");
+    }
+    // The next step's start is the last one's end, but the command there was not observed.
+    let (r, still) = ([0.6], [0.0]);
+    a.observe(&r, &still);
+    b.observe(&r, &still);
+    for k in 0..50 {
+        a.step(h, [&r, &r, &r], &still, 1e10);
+        b.observe(&r, &still);
+        b.step(h, [&r, &r, &r], &still, 1e10);
+        assert_eq!(a.recorded(), b.recorded(), "{what}, unobserved step {k}");
+        assert_eq!(a.applied(), b.applied(), "{what}, unobserved step {k}");
+    }
+    clipped
 }
 
 /// Classic RK4's stages `(c_s, b_s, r(t + c_s h))`: stage `s` evaluates `f` at
@@ -841,6 +896,10 @@ where
                 &mut self.saturated,
                 &mut self.scratch,
             );
+            // The four-stage step's first stage is at this state and reference.
+            self.fresh = self.sampled.is_none();
+            self.r.as_mut_slice().copy_from_slice(r);
+            self.rate.as_mut_slice().copy_from_slice(rate);
         }
         match &k.e_select {
             Some(idx) => self
@@ -898,6 +957,11 @@ where
         let [r0, rh, r1] = refs;
         let k = self.kernel;
         let p = self.cl.p;
+        // Unless the references changed since `observe`, its command is the first stage's
+        // (computed again, it is the same to the bit).
+        let observed = std::mem::take(&mut self.fresh)
+            && same_bits(self.r.as_slice(), r0)
+            && same_bits(self.rate.as_slice(), rate);
         if self.cl.feedforward.is_some() {
             self.rate.as_mut_slice().copy_from_slice(rate);
             self.ramp.begin(r0);
@@ -926,7 +990,7 @@ where
                         self.stage.axpy(c * h, &self.acc, 1.0);
                     }
                     self.r.as_mut_slice().copy_from_slice(rs);
-                    self.deriv(c * h);
+                    self.deriv(c * h, s == 0 && observed);
                     self.z_next.axpy(b, &self.acc, 1.0);
                 }
                 self.z_next.axpy(1.0, &self.z, h / 6.0);
@@ -1074,8 +1138,51 @@ impl GridRun<'_, '_> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::antiwindup::{AntiWindup, Law};
+    use crate::feedforward::{Feedforward, FeedforwardKind};
     use crate::metrics::Metrics;
     use crate::reference::Signal;
+    use crate::ErrorKind;
+
+    #[test]
+    fn a_four_stage_step_after_observe_is_the_step_without_it_to_the_bit() {
+        // Clipped, with and without a lag, with anti-windup and each feedforward law.
+        struct Check<'a>(&'a ClosedLoop, String);
+        impl KernelJob for Check<'_> {
+            type Output = ();
+            fn run<D: Dim>(self, kernel: &Kernel<D>)
+            where
+                DefaultAllocator: KernelAlloc<D>,
+            {
+                assert!(kernel.lti.is_none(), "{}: the four-stage step", self.1);
+                let x0 = [-0.5, 0.2, 0.05];
+                let mut a = Stepper::new(kernel, self.0, 0.01, &x0);
+                let mut b = Stepper::new(kernel, self.0, 0.01, &x0);
+                assert!(check_observed_reuse(&mut a, &mut b, &self.1), "{}", self.1);
+            }
+        }
+        let laws = [
+            FeedforwardKind::Full,
+            FeedforwardKind::Ramp,
+            FeedforwardKind::Model { tau: 0.05 },
+        ];
+        for lag in [None, Some(vec![0.05])] {
+            for kind in laws {
+                let plain = tracking_loop(Saturation::None);
+                let ff = Feedforward::new(&plain, 2, ErrorKind::Simulation).unwrap();
+                let cl = ClosedLoop {
+                    lag: lag.clone(),
+                    anti_windup: Some(AntiWindup {
+                        law: Law::BackCalculation { gain: 4.0 },
+                        measured: 2,
+                    }),
+                    feedforward: Some(ff.with_kind(kind)),
+                    ..tracking_loop(Saturation::boxed(vec![-3.0], vec![0.6]).unwrap())
+                };
+                with_kernel(&cl, 0.01, Check(&cl, format!("{kind:?}, lag {lag:?}")));
+            }
+        }
+    }
 
     /// Double integrator with an integrator on x0: states [x0, x1, xi], u = -K x.
     fn tracking_loop(saturation: Saturation) -> ClosedLoop {

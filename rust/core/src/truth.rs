@@ -19,7 +19,9 @@ use crate::feedforward::RampPart;
 use crate::metrics::MetricsAccumulator;
 use crate::reference::GridReference;
 use crate::sampled::SampledController;
-use crate::simulate::{rk4_stages, ClosedLoop, GridRun, Recording, RunOptions, RunSummary, Step};
+use crate::simulate::{
+    rk4_stages, same_bits, ClosedLoop, GridRun, Recording, RunOptions, RunSummary, Step,
+};
 
 /// A truth model and the operating point the controller was designed at.
 #[derive(Clone, Copy)]
@@ -395,9 +397,9 @@ impl Step for TruthStepper<'_> {
         let [r0, rh, r1] = refs;
         // The first stage is at `z` and `r0`: unless the references changed since `observe`,
         // its command is the one observed (computed again, it is the same to the bit).
-        let same = |a: &[f64], b: &[f64]| a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits());
-        let observed =
-            std::mem::take(&mut self.fresh) && same(&self.r, r0) && same(&self.rate, rate);
+        let observed = std::mem::take(&mut self.fresh)
+            && same_bits(&self.r, r0)
+            && same_bits(&self.rate, rate);
         self.rate.copy_from_slice(rate);
         self.ramp.begin(r0);
         if self.sampled.is_some() {
@@ -461,7 +463,7 @@ mod tests {
     use crate::metrics::Metrics;
     use crate::reference::Signal;
     use crate::sampled::Sampling;
-    use crate::simulate::{simulate, Saturation};
+    use crate::simulate::{check_observed_reuse, simulate, Saturation};
     use crate::ErrorKind;
 
     /// A linear plant `x' = A (x - x_trim) + B (u - u_trim)` as a truth model: the truth loop
@@ -662,40 +664,9 @@ mod tests {
                 ..tracking_loop(Saturation::boxed(vec![-1.0], vec![2.6]).unwrap(), lag)
             };
             let x0 = [-0.5, 0.2, 0.05];
-            let (mut a, mut b) = (
-                TruthStepper::new(&cl, &truth, 0.01, &x0),
-                TruthStepper::new(&cl, &truth, 0.01, &x0),
-            );
-            let rate = [0.3];
-            let mut clipped = false;
-            for k in 0..200 {
-                let r = [0.3 * 0.01 * k as f64];
-                let r1 = [r[0] + 0.003];
-                let rh = [r[0] + 0.0015];
-                a.observe(&r, &rate);
-                clipped |= a.saturated[0];
-                // References other than the step's since the observation: computed again.
-                if k % 3 == 0 {
-                    a.observe(&[r[0] - 1.0], &rate);
-                } else if k % 3 == 1 {
-                    a.observe(&r, &[rate[0] + 1.0]);
-                }
-                let ok = a.step(0.01, [&r, &rh, &r1], &rate, 1e10);
-                assert_eq!(ok, b.step(0.01, [&r, &rh, &r1], &rate, 1e10));
-                assert_eq!(a.z, b.z, "{kind:?}, step {k}");
-            }
-            assert!(clipped, "{kind:?}");
-            // Steps without an observation between them, at constant references: the next
-            // step's start is the last one's end, but the command there was not observed.
-            let (r, still) = ([0.6], [0.0]);
-            a.observe(&r, &still);
-            b.observe(&r, &still);
-            for k in 0..50 {
-                a.step(0.01, [&r, &r, &r], &still, 1e10);
-                b.observe(&r, &still);
-                b.step(0.01, [&r, &r, &r], &still, 1e10);
-                assert_eq!(a.z, b.z, "{kind:?}, unobserved step {k}");
-            }
+            let mut a = TruthStepper::new(&cl, &truth, 0.01, &x0);
+            let mut b = TruthStepper::new(&cl, &truth, 0.01, &x0);
+            assert!(check_observed_reuse(&mut a, &mut b, &format!("{kind:?}")));
         }
     }
 
