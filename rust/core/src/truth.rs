@@ -650,6 +650,7 @@ mod tests {
             .into_iter()
             .flat_map(|lag| laws.map(|kind| (lag.clone(), kind)))
         {
+            let what = format!("{kind:?}, lag {lag:?}");
             let ff = Feedforward::new(
                 &tracking_loop(Saturation::None, None),
                 2,
@@ -666,7 +667,7 @@ mod tests {
             let x0 = [-0.5, 0.2, 0.05];
             let mut a = TruthStepper::new(&cl, &truth, 0.01, &x0);
             let mut b = TruthStepper::new(&cl, &truth, 0.01, &x0);
-            assert!(check_observed_reuse(&mut a, &mut b, &format!("{kind:?}")));
+            assert!(check_observed_reuse(&mut a, &mut b, &what));
         }
     }
 
