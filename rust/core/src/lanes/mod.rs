@@ -35,6 +35,7 @@
 mod metrics;
 mod sampled;
 mod saturated;
+mod truth;
 mod vector;
 
 use std::ops::Mul;
@@ -54,6 +55,7 @@ use crate::simulate::{
 use metrics::LaneMetrics;
 use sampled::{SampleFeedforward, SampledLanes};
 use saturated::{Kind, Saturated};
+pub use truth::TruthLanes;
 use vector::{Mask, V};
 
 /// Loops flown together: one 512-bit vector, two AVX2 or four SSE2/NEON vectors per value.
@@ -680,29 +682,41 @@ fn fly<S: Size>(size: S, g: &mut Group, flight: Flight) -> Ends {
             }
         };
         ramp.end_step(refs.h, &g.rate);
-        let stopped = alive.and_not(within);
-        if stopped.any() {
-            // A lane stops where the scalar run stops: its metrics are those of the
-            // samples so far.
-            for l in (0..LANES).filter(|&l| stopped.get(l)) {
-                alive.set(l, false);
-                ends[l] = RunSummary {
-                    samples: k + 1,
-                    diverged: true,
-                };
-                if let Some(acc) = accs.get_mut(l) {
-                    lm.hand_back(l, k + 1, acc);
-                }
-            }
-            if !alive.any() {
-                break;
-            }
+        if !stop_diverged(k, within, &mut alive, &mut ends, lm, accs) {
+            break;
         }
     }
     for (l, acc) in accs.iter_mut().enumerate().filter(|(l, _)| alive.get(*l)) {
         lm.hand_back(l, steps + 1, acc);
     }
     ends
+}
+
+/// Stop the `alive` lanes not `within` the limit after step `k` where the scalar run stops:
+/// each one's metrics are those of the samples so far. Whether any lane is still alive.
+#[inline(always)]
+fn stop_diverged(
+    k: usize,
+    within: Mask,
+    alive: &mut Mask,
+    ends: &mut Ends,
+    lm: &LaneMetrics,
+    accs: &mut [MetricsAccumulator],
+) -> bool {
+    let stopped = alive.and_not(within);
+    if stopped.any() {
+        for l in (0..LANES).filter(|&l| stopped.get(l)) {
+            alive.set(l, false);
+            ends[l] = RunSummary {
+                samples: k + 1,
+                diverged: true,
+            };
+            if let Some(acc) = accs.get_mut(l) {
+                lm.hand_back(l, k + 1, acc);
+            }
+        }
+    }
+    alive.any()
 }
 
 /// `fly` compiled for one instruction set: the same body, so the same IEEE operations.
@@ -913,7 +927,7 @@ mod tests {
     use crate::simulate::Saturation;
 
     /// The paper's slope scenario, shortened to 25 s: pitch step at 5 s, depth ramp 5..20 s.
-    fn slope() -> GridReference {
+    pub(super) fn slope() -> GridReference {
         let angle = 15f64.to_radians();
         let pitch = Signal::new(vec![5.0], vec![0.0], vec![angle], 0.0).unwrap();
         let end = -angle.sin() * 15.0;
@@ -982,7 +996,10 @@ mod tests {
     }
 
     /// Bits of a run: its outcome and its finished metrics (NaN compared as bits too).
-    fn bits(result: &Result<RunSummary, CoreError>, acc: &MetricsAccumulator) -> Vec<u64> {
+    pub(super) fn bits(
+        result: &Result<RunSummary, CoreError>,
+        acc: &MetricsAccumulator,
+    ) -> Vec<u64> {
         let summary = result.as_ref().expect("a run");
         let mut m = Metrics::default();
         acc.finish(&mut m);

@@ -141,6 +141,21 @@ impl Limits {
     }
 }
 
+/// `rates += map (applied - cmd)` for the integrators' rates (`map` `rates.len() x m`
+/// column-major, each lane's own), as [`Windup::add`] adds it: only where the limits changed a
+/// command, as it skips a zero difference (adding `map * 0` could turn a `-0.0` rate into
+/// `+0.0`).
+#[inline(always)]
+pub(super) fn back_calculate(map: &[V], cmd: &[V], applied: &[V], rates: &mut [V]) {
+    for (r, col) in map.chunks_exact(rates.len()).enumerate() {
+        let d = applied[r] - cmd[r];
+        let moved = d.ne(V::splat(0.0));
+        for (o, &mi) in rates.iter_mut().zip(col) {
+            *o = V::select(moved, *o + mi * d, *o);
+        }
+    }
+}
+
 /// Every lane's back-calculation: the integrators' rate correction `map (u_sat - u_cmd)`.
 #[derive(Clone, Debug)]
 struct BackCalculation {
@@ -315,17 +330,8 @@ impl Saturated {
             add_columns(&self.bz, &self.applied, acc);
             add_columns(&self.gz, rs, acc);
             if let Some(w) = &self.windup {
-                // Only where the limits changed a command, as `Windup::add` skips a zero
-                // difference (adding `map * 0` could turn a `-0.0` rate into `+0.0`).
                 // A validated loop has integrators after its `measured` plant states.
-                let rates = &mut acc[w.measured..];
-                for (r, col) in w.map.chunks_exact(rates.len()).enumerate() {
-                    let d = self.applied[r] - self.cmd[r];
-                    let moved = d.ne(V::splat(0.0));
-                    for (o, &mi) in rates.iter_mut().zip(col) {
-                        *o = V::select(moved, *o + mi * d, *o);
-                    }
-                }
+                back_calculate(&w.map, &self.cmd, &self.applied, &mut acc[w.measured..]);
             }
             for (a, &ki) in zn.iter_mut().zip(acc.iter()) {
                 *a = ki * b + *a;

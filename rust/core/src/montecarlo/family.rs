@@ -74,6 +74,14 @@ pub trait Sampler {
         true
     }
 
+    /// The truth model a nonlinear family's [`Sampler::track`] flies `cl` on
+    /// ([`simulate_truth`] of it, whose result `track` must be), if it has one and the sample
+    /// flies: a scenario may then fly the sample together with other samples' truth loops
+    /// ([`crate::lanes::TruthLanes`]).
+    fn truth(&self) -> Option<Truth<'_>> {
+        None
+    }
+
     /// A tracking run of `cl` (the sample's augmented loop with its gain and saturation).
     /// The default integrates the linear loop; a nonlinear family overrides it to integrate
     /// its own dynamics under the controller of `cl`.
@@ -525,6 +533,11 @@ impl Sampler for VehicleSampler<'_> {
 
     fn tracks_linear(&self) -> bool {
         false
+    }
+
+    fn truth(&self) -> Option<Truth<'_>> {
+        let (v, trim) = self.flying().ok()?;
+        Some(self.truth(v, trim))
     }
 
     fn track(

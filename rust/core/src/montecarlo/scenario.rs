@@ -11,11 +11,12 @@ use super::family::Sampler;
 use crate::bottom::follow::{DIVERGED, METRIC_NAMES as FOLLOW_METRICS};
 use crate::bottom::{Follow, Seabed};
 use crate::error::CoreError;
-use crate::lanes::{Lanes, LANES};
+use crate::lanes::{Lanes, TruthLanes, LANES};
 use crate::metrics::{Metrics, MetricsAccumulator, INPUT_METRIC_NAMES, OUTPUT_METRIC_NAMES};
 use crate::random::StreamKey;
 use crate::reference::{GridReference, Signal};
 use crate::simulate::{ClosedLoop, RunOptions, RunSummary};
+use crate::truth::Truth;
 
 /// What each sample runs after its closed-loop spectrum.
 pub trait Scenario: Send + Sync + fmt::Debug {
@@ -208,6 +209,8 @@ impl Scenario for Tracking {
             accs: Vec::new(),
             results: Vec::new(),
             linear: Vec::new(),
+            truth_lanes: TruthLanes::new(),
+            truth: Vec::new(),
         })
     }
 
@@ -228,6 +231,9 @@ struct TrackingRunner<'a> {
     accs: Vec<MetricsAccumulator>,
     results: Vec<Result<RunSummary, CoreError>>,
     linear: Vec<usize>,
+    /// Truth-model runs' buffers, and which slots those are.
+    truth_lanes: TruthLanes,
+    truth: Vec<usize>,
 }
 
 /// The outcome of a run that left `result` and its metrics in `acc`; the metrics of a
@@ -262,16 +268,23 @@ impl Runner for TrackingRunner<'_> {
     }
 
     /// The samples of linear families fly through [`Lanes`], which gives each the run
-    /// [`Sampler::track`]'s default gives it; the others one by one.
+    /// [`Sampler::track`]'s default gives it, those with a truth model through
+    /// [`TruthLanes`], which gives each its [`simulate_truth`] run; the others one by one.
+    ///
+    /// [`simulate_truth`]: crate::truth::simulate_truth
     fn run_group(&mut self, group: &mut [Slot<'_>]) {
         self.linear.clear();
+        self.truth.clear();
         for (i, slot) in group.iter_mut().enumerate() {
             if slot.sample.plant.tracks_linear() {
                 self.linear.push(i);
+            } else if slot.sample.plant.truth().is_some() {
+                self.truth.push(i);
             } else {
                 slot.outcome = self.run(slot.sample.reborrow(), slot.out);
             }
         }
+        self.run_truths(group);
         let loops: Vec<&ClosedLoop> = self.linear.iter().map(|&i| group[i].sample.cl).collect();
         self.accs
             .resize_with(loops.len(), MetricsAccumulator::default);
@@ -283,6 +296,33 @@ impl Runner for TrackingRunner<'_> {
         self.lanes
             .simulate(&loops, &self.scenario.refs, &opts, accs, &mut self.results);
         for (k, &i) in self.linear.iter().enumerate() {
+            let slot = &mut group[i];
+            slot.outcome = conclude(&self.results[k], &self.accs[k], &mut self.metrics, slot.out);
+        }
+    }
+}
+
+impl TrackingRunner<'_> {
+    /// Fly the group's samples `self.truth` on their truth models through [`TruthLanes`].
+    fn run_truths(&mut self, group: &mut [Slot<'_>]) {
+        if self.truth.is_empty() {
+            return;
+        }
+        let (slots, loops): (Vec<usize>, Vec<(&ClosedLoop, Truth)>) = self
+            .truth
+            .iter()
+            .filter_map(|&i| Some((i, (group[i].sample.cl, group[i].sample.plant.truth()?))))
+            .unzip();
+        self.accs
+            .resize_with(loops.len(), MetricsAccumulator::default);
+        let opts = RunOptions {
+            x0: &self.x0,
+            divergence_limit: self.scenario.divergence_limit,
+        };
+        let accs = &mut self.accs[..loops.len()];
+        self.truth_lanes
+            .simulate(&loops, &self.scenario.refs, &opts, accs, &mut self.results);
+        for (k, &i) in slots.iter().enumerate() {
             let slot = &mut group[i];
             slot.outcome = conclude(&self.results[k], &self.accs[k], &mut self.metrics, slot.out);
         }

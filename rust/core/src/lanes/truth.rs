@@ -1,0 +1,868 @@
+//! Truth loops in lanes: [`LANES`] controllers flown together, each on its own nonlinear
+//! truth model ([`Truth`]), each bit for bit as [`simulate_truth`] flies it alone.
+//!
+//! A truth loop's step is [`crate::truth`]'s four-stage RK4 step. Everything but the plant's
+//! derivative is lane-wise, in the scalar stepper's order: the deviations from each lane's
+//! trim, the commands `u_trim - K x_dev` (folded from `-0.0`, as the standard library's
+//! `Sum` of `f64`), the feedforward as `Feedforward::add`, the limits as
+//! [`Saturation::apply`], back-calculation as [`crate::antiwindup::Windup`] and the
+//! integrator rows of `[A | B | G]` from `0.0`. The plant's derivative is each lane's own
+//! [`Dynamics::deriv`], called on that lane's values: the very function the scalar run
+//! calls, so any truth model flies in lanes and gives its own bits.
+//!
+//! [`Saturation::apply`]: crate::simulate::Saturation
+//! [`simulate_truth`]: crate::truth::simulate_truth
+
+use super::saturated::{back_calculate, Limits};
+use super::vector::{Mask, V};
+use super::{add_feedforward, stop_diverged, Backend, LaneMetrics, Shape, LANES};
+use crate::antiwindup::Windup;
+use crate::dynamics::Dynamics;
+use crate::error::CoreError;
+use crate::feedforward::RampPart;
+use crate::metrics::MetricsAccumulator;
+use crate::reference::GridReference;
+use crate::simulate::{check_run, rk4_stages, ClosedLoop, RunOptions, RunSummary};
+use crate::truth::{simulate_truth, Truth};
+
+/// What every loop of a group shares: the controller's shape, the truth model's state
+/// count and which truth states the controller sees.
+#[derive(Clone, Debug, Default, PartialEq)]
+struct TruthShape {
+    shape: Shape,
+    nt: usize,
+    states: Vec<usize>,
+}
+
+impl TruthShape {
+    fn of(cl: &ClosedLoop, truth: &Truth) -> TruthShape {
+        TruthShape {
+            shape: Shape::of(cl),
+            nt: truth.plant.n_states(),
+            states: truth.states.to_vec(),
+        }
+    }
+}
+
+/// A group's loops, structure of arrays, and the step's working values. The integrated
+/// vector is `[truth state; integrators]`, as the scalar stepper's without a lag.
+#[derive(Clone, Debug, Default)]
+struct Group {
+    shape: TruthShape,
+    /// `K`, `m x n` row-major.
+    k: Vec<V>,
+    /// Each integrator row's `[A | B | G]` entries, row after row.
+    rows: Vec<V>,
+    x_trim: Vec<V>,
+    u_trim: Vec<V>,
+    /// `F0`, `F1`, `m x p` column-major (with feedforward).
+    f0: Vec<V>,
+    f1: Vec<V>,
+    limits: Option<Limits>,
+    /// Back-calculation's map, `ni x m` column-major.
+    windup: Option<Vec<V>>,
+    z: Vec<V>,
+    z_next: Vec<V>,
+    stage: Vec<V>,
+    acc: Vec<V>,
+    /// The controller's state at the last command: deviations, then integrators.
+    xc: Vec<V>,
+    cmd: Vec<V>,
+    applied: Vec<V>,
+    flags: Vec<Mask>,
+    /// The allocation's actuator forces.
+    forces: Vec<V>,
+    y: Vec<V>,
+    /// One lane's truth state, inputs and derivative, for its plant.
+    x_lane: Vec<f64>,
+    u_lane: Vec<f64>,
+    dx_lane: Vec<f64>,
+}
+
+impl Group {
+    /// Size the buffers for loops of `shape` (of `cl`).
+    fn reset(&mut self, shape: TruthShape, cl: &ClosedLoop) {
+        let (n, m, p, nt) = (cl.n, cl.m, cl.p, shape.nt);
+        let ni = n - shape.states.len();
+        let zero = V::splat(0.0);
+        let ff = if cl.feedforward.is_some() { m * p } else { 0 };
+        for (v, len) in [
+            (&mut self.k, m * n),
+            (&mut self.rows, ni * (n + m + p)),
+            (&mut self.x_trim, nt),
+            (&mut self.u_trim, m),
+            (&mut self.f0, ff),
+            (&mut self.f1, ff),
+            (&mut self.z, nt + ni),
+            (&mut self.z_next, nt + ni),
+            (&mut self.stage, nt + ni),
+            (&mut self.acc, nt + ni),
+            (&mut self.xc, n),
+            (&mut self.cmd, m),
+            (&mut self.applied, m),
+            (&mut self.y, p),
+        ] {
+            v.clear();
+            v.resize(len, zero);
+        }
+        self.flags.clear();
+        self.flags.resize(m, Mask::splat(false));
+        self.limits = shape.shape.saturation.map(|kind| Limits::new(kind, m));
+        self.forces.clear();
+        self.forces
+            .resize(self.limits.as_ref().map_or(0, Limits::actuators), zero);
+        self.windup = shape.shape.windup.map(|_| vec![zero; ni * m]);
+        self.x_lane.resize(nt, 0.0);
+        self.u_lane.resize(m, 0.0);
+        self.dx_lane.resize(nt, 0.0);
+        self.shape = shape;
+    }
+
+    /// Put `cl` on `truth` (of the group's shape, validated) in lane `l`.
+    fn load(&mut self, l: usize, cl: &ClosedLoop, truth: &Truth) {
+        let (n, m, nb) = (cl.n, cl.m, truth.states.len());
+        let put = |to: &mut [V], from: &mut dyn Iterator<Item = f64>| {
+            to.iter_mut().zip(from).for_each(|(t, v)| t.0[l] = v);
+        };
+        put(
+            &mut self.k,
+            &mut (0..m).flat_map(|r| (0..n).map(move |j| cl.k[r + j * m])),
+        );
+        put(
+            &mut self.rows,
+            &mut (nb..n).flat_map(|i| {
+                let a = (0..n).map(move |j| cl.a[i + j * n]);
+                let b = (0..m).map(move |r| cl.b[i + r * n]);
+                let g = (0..cl.p).map(move |c| cl.g[i + c * n]);
+                a.chain(b).chain(g)
+            }),
+        );
+        put(&mut self.x_trim, &mut truth.x_trim.iter().copied());
+        put(&mut self.u_trim, &mut truth.u_trim.iter().copied());
+        if let Some(ff) = &cl.feedforward {
+            put(&mut self.f0, &mut ff.f0.iter().copied());
+            put(&mut self.f1, &mut ff.f1.iter().copied());
+        }
+        if let Some(limits) = &mut self.limits {
+            limits.load(l, &cl.saturation);
+        }
+        if let (Some(map), Some(w)) = (&mut self.windup, Windup::of(cl)) {
+            put(map, &mut w.map().iter().copied());
+        }
+    }
+
+    /// Copy lane `from` into lane `to` (padding a short group).
+    fn copy_lane(&mut self, from: usize, to: usize) {
+        for v in [
+            &mut self.k,
+            &mut self.rows,
+            &mut self.x_trim,
+            &mut self.u_trim,
+            &mut self.f0,
+            &mut self.f1,
+        ]
+        .into_iter()
+        .chain(self.windup.as_mut())
+        {
+            for x in v.iter_mut() {
+                x.0[to] = x.0[from];
+            }
+        }
+        if let Some(limits) = &mut self.limits {
+            limits.copy_lane(from, to);
+        }
+    }
+
+    /// Every lane's start: the trim, moved by the controller's initial state `x0`.
+    fn start(&mut self, x0: &[f64]) {
+        let (nt, nb) = (self.shape.nt, self.shape.states.len());
+        self.z[..nt].copy_from_slice(&self.x_trim);
+        for (i, &s) in self.shape.states.iter().enumerate() {
+            self.z[s] = self.z[s] + V::splat(x0[i]);
+        }
+        for (z, &v) in self.z[nt..].iter_mut().zip(&x0[nb..]) {
+            *z = V::splat(v);
+        }
+    }
+
+    /// The controller's state and its limited command at `stage`, with the feedforward's
+    /// reference `r` (at the stage) and rate `rate`.
+    #[inline(always)]
+    fn command(&mut self, ff: Option<(&[f64], &[f64])>) {
+        let (nt, n) = (self.shape.nt, self.xc.len());
+        let nb = self.shape.states.len();
+        for (i, &s) in self.shape.states.iter().enumerate() {
+            self.xc[i] = self.stage[s] - self.x_trim[s];
+        }
+        self.xc[nb..].copy_from_slice(&self.stage[nt..]);
+        for (r, u) in self.cmd.iter_mut().enumerate() {
+            let row = &self.k[r * n..(r + 1) * n];
+            let mut sum = V::splat(-0.0);
+            for (&k, &x) in row.iter().zip(&self.xc) {
+                sum = sum + k * x;
+            }
+            *u = self.u_trim[r] - sum;
+        }
+        if let Some((r, rate)) = ff {
+            add_feedforward(&self.f0, &self.f1, r, rate, &mut self.cmd);
+        }
+        match &self.limits {
+            Some(limits) => limits.apply(
+                &self.cmd,
+                &mut self.forces,
+                &mut self.applied,
+                &mut self.flags,
+            ),
+            None => self.applied.copy_from_slice(&self.cmd),
+        }
+    }
+
+    /// `acc = f(stage)` under the command at `stage` and the reference `r` there.
+    #[inline(always)]
+    fn deriv(&mut self, plants: &[&dyn Dynamics; LANES], r: &[f64]) {
+        let nt = self.shape.nt;
+        let (n, m) = (self.xc.len(), self.cmd.len());
+        for (l, plant) in plants.iter().enumerate() {
+            for (x, s) in self.x_lane.iter_mut().zip(&self.stage[..nt]) {
+                *x = s.0[l];
+            }
+            for (u, a) in self.u_lane.iter_mut().zip(&self.applied) {
+                *u = a.0[l];
+            }
+            plant.deriv(&self.x_lane, &self.u_lane, &mut self.dx_lane);
+            for (a, &d) in self.acc[..nt].iter_mut().zip(&self.dx_lane) {
+                a.0[l] = d;
+            }
+        }
+        let width = n + m + r.len();
+        let rates = &mut self.acc[nt..];
+        for (out, row) in rates.iter_mut().zip(self.rows.chunks_exact(width)) {
+            let (ra, rest) = row.split_at(n);
+            let (rb, rg) = rest.split_at(m);
+            let mut v = V::splat(0.0);
+            for (&a, &x) in ra.iter().zip(&self.xc) {
+                v = v + a * x;
+            }
+            for ((&b, &u), &trim) in rb.iter().zip(&self.applied).zip(&self.u_trim) {
+                v = v + b * (u - trim);
+            }
+            for (&g, &rc) in rg.iter().zip(r) {
+                v = v + g * rc;
+            }
+            *out = v;
+        }
+        if let Some(map) = &self.windup {
+            back_calculate(map, &self.cmd, &self.applied, rates);
+        }
+    }
+
+    /// One RK4 step of `h` with references `refs` at the step's start, middle and end and,
+    /// with `ramp`, the feedforward at the step's rate `rate`; the first stage's command is
+    /// the one [`Self::command`] just gave at `z` and `refs[0]`. Returns the lanes whose
+    /// state stays finite and whose controller state stays within `limit`.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn step(
+        &mut self,
+        plants: &[&dyn Dynamics; LANES],
+        h: f64,
+        refs: [&[f64]; 3],
+        rate: &[f64],
+        limit: f64,
+        mut ramp: Option<&mut RampPart>,
+    ) -> Mask {
+        for a in self.z_next.iter_mut() {
+            *a = V::splat(0.0);
+        }
+        for (s, (c, b, rs)) in rk4_stages(refs[0], refs[1], refs[2])
+            .into_iter()
+            .enumerate()
+        {
+            let ch = c * h;
+            if s > 0 {
+                for ((st, &z), &a) in self.stage.iter_mut().zip(&self.z).zip(&self.acc) {
+                    *st = z + a * ch;
+                }
+                match ramp.as_deref_mut() {
+                    Some(ramp) => self.command(Some((ramp.at(rs, ch, rate), rate))),
+                    None => self.command(None),
+                }
+            }
+            self.deriv(plants, rs);
+            for (zn, &a) in self.z_next.iter_mut().zip(&self.acc) {
+                *zn = *zn + a * b;
+            }
+        }
+        let h6 = h / 6.0;
+        for (z, &zn) in self.z.iter_mut().zip(&self.z_next) {
+            *z = *z + zn * h6;
+        }
+        let nt = self.shape.nt;
+        let mut ok = Mask::splat(true);
+        for z in &self.z {
+            ok = ok.and(z.within(f64::MAX));
+        }
+        for &s in &self.shape.states {
+            ok = ok.and((self.z[s] - self.x_trim[s]).within(limit));
+        }
+        for z in &self.z[nt..] {
+            ok = ok.and(z.within(limit));
+        }
+        ok
+    }
+}
+
+/// What a group's run flies on and where its metrics go.
+struct Flight<'a> {
+    plants: &'a [&'a dyn Dynamics; LANES],
+    refs: &'a GridReference,
+    x0: &'a [f64],
+    limit: f64,
+    e: &'a [f64],
+    ramp: &'a mut RampPart,
+    lm: &'a mut LaneMetrics,
+    accs: &'a mut [MetricsAccumulator],
+}
+
+/// Fly the group's lanes; each lane's metrics go to `accs[lane]` (started from `accs[0]`).
+#[inline(always)]
+fn fly(g: &mut Group, flight: Flight) -> [RunSummary; LANES] {
+    let Flight {
+        plants,
+        refs,
+        x0,
+        limit,
+        e,
+        ramp,
+        lm,
+        accs,
+    } = flight;
+    let p = refs.p;
+    let ff = g.shape.shape.feedforward.is_some();
+    let steps = refs.n_steps;
+    let mut ends = [RunSummary {
+        samples: steps + 1,
+        diverged: false,
+    }; LANES];
+    let mut alive = Mask::splat(true);
+    let mut rate = vec![0.0; p];
+    g.start(x0);
+    for k in 0..=steps {
+        let r_k = &refs.start[k * p..(k + 1) * p];
+        if k < steps {
+            let r_end = &refs.end[k * p..(k + 1) * p];
+            for ((v, a), b) in rate.iter_mut().zip(r_k).zip(r_end) {
+                *v = (b - a) / refs.h;
+            }
+        }
+        // Observe: the command at `z` and `y = E x_dev`.
+        g.stage.copy_from_slice(&g.z);
+        ramp.begin(r_k);
+        if ff {
+            g.command(Some((ramp.at(r_k, 0.0, &rate), &rate)));
+        } else {
+            g.command(None);
+        }
+        for (i, y) in g.y.iter_mut().enumerate() {
+            let mut sum = V::splat(-0.0);
+            for (j, &x) in g.xc.iter().enumerate() {
+                sum = sum + x * e[i + j * p];
+            }
+            *y = sum;
+        }
+        let flags = g.limits.is_some().then_some(&g.flags[..]);
+        lm.push(k, &g.y, r_k, &g.applied, flags);
+        if k == steps {
+            break;
+        }
+        let at = [
+            r_k,
+            &refs.mid[k * p..(k + 1) * p],
+            &refs.end[k * p..(k + 1) * p],
+        ];
+        let within = g.step(plants, refs.h, at, &rate, limit, ff.then_some(&mut *ramp));
+        ramp.end_step(refs.h, &rate);
+        if !stop_diverged(k, within, &mut alive, &mut ends, lm, accs) {
+            break;
+        }
+    }
+    for (l, acc) in accs.iter_mut().enumerate().filter(|(l, _)| alive.get(*l)) {
+        lm.hand_back(l, steps + 1, acc);
+    }
+    ends
+}
+
+/// `fly` compiled for one instruction set: the same body, so the same IEEE operations.
+macro_rules! fly_for {
+    ($(#[$attr:meta])* $name:ident $($unsafe:ident)?) => {
+        $(#[$attr])*
+        $($unsafe)? fn $name(g: &mut Group, flight: Flight) -> [RunSummary; LANES] {
+            fly(g, flight)
+        }
+    };
+}
+
+fly_for!(
+    /// [`fly`] compiled for the baseline.
+    fly_baseline
+);
+fly_for!(
+    /// [`fly`] compiled for AVX2.
+    ///
+    /// # Safety
+    /// The CPU must have AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fly_avx2 unsafe
+);
+fly_for!(
+    /// [`fly`] compiled for AVX-512F.
+    ///
+    /// # Safety
+    /// The CPU must have AVX-512F.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f")]
+    fly_avx512 unsafe
+);
+
+/// Reusable buffers of lane-batched truth runs.
+#[derive(Clone, Debug, Default)]
+pub struct TruthLanes {
+    group: Group,
+    metrics: LaneMetrics,
+    members: Vec<usize>,
+}
+
+impl TruthLanes {
+    /// Buffers for the first group.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Whether `cl` can fly on a truth model in lanes: it has states, is continuous, has no
+    /// actuator lag and no reference model ([`ClosedLoop::follows_a_model`]); with or
+    /// without limits, back-calculation and the full or ramp feedforward.
+    pub fn accepts(cl: &ClosedLoop) -> bool {
+        cl.n > 0 && cl.lag.is_none() && cl.sampling.is_none() && !cl.follows_a_model()
+    }
+
+    /// Simulate each loop `loops[i]` on its truth model as [`simulate_truth`] does without a
+    /// recording: its metrics go to `metrics[i]` and its outcome to `results[i]`. Accepted
+    /// loops ([`TruthLanes::accepts`]) of the first accepted one's shape fly together,
+    /// [`LANES`] at a time; any other flies alone. Either way each loop's outcome and metrics
+    /// are [`simulate_truth`]'s, bit for bit, on the [`Backend::detected`] backend.
+    pub fn simulate(
+        &mut self,
+        loops: &[(&ClosedLoop, Truth)],
+        refs: &GridReference,
+        opts: &RunOptions,
+        metrics: &mut [MetricsAccumulator],
+        results: &mut Vec<Result<RunSummary, CoreError>>,
+    ) {
+        self.simulate_on(Backend::detected(), loops, refs, opts, metrics, results)
+    }
+
+    /// [`TruthLanes::simulate`] on `backend`, one of [`Backend::available`] (any other runs
+    /// the baseline).
+    pub fn simulate_on(
+        &mut self,
+        backend: Backend,
+        loops: &[(&ClosedLoop, Truth)],
+        refs: &GridReference,
+        opts: &RunOptions,
+        metrics: &mut [MetricsAccumulator],
+        results: &mut Vec<Result<RunSummary, CoreError>>,
+    ) {
+        assert_eq!(loops.len(), metrics.len(), "one accumulator per loop");
+        results.clear();
+        results.extend(
+            loops
+                .iter()
+                .zip(metrics.iter_mut())
+                .map(|((cl, truth), acc)| {
+                    truth.validate(cl)?;
+                    check_run(cl, refs, opts)?;
+                    acc.reset(&refs.shapes, cl.m, refs.h);
+                    Ok(RunSummary {
+                        samples: 0,
+                        diverged: false,
+                    })
+                }),
+        );
+        let accepted = |i: usize| results[i].is_ok() && Self::accepts(loops[i].0);
+        let together: Vec<usize> = match (0..loops.len()).find(|&i| accepted(i)) {
+            Some(i) => {
+                let shape = TruthShape::of(loops[i].0, &loops[i].1);
+                (i..loops.len())
+                    .filter(|&j| accepted(j) && TruthShape::of(loops[j].0, &loops[j].1) == shape)
+                    .collect()
+            }
+            None => Vec::new(),
+        };
+        for (i, ((cl, truth), acc)) in loops.iter().zip(metrics.iter_mut()).enumerate() {
+            if results[i].is_ok() && !together.contains(&i) {
+                results[i] = simulate_truth(cl, truth, refs, opts, None, acc);
+            }
+        }
+        for chunk in together.chunks(LANES) {
+            self.members.clear();
+            self.members.extend_from_slice(chunk);
+            self.fly_group(backend, loops, refs, opts, metrics, results);
+        }
+    }
+
+    /// Fly the loops `self.members` (at most [`LANES`], accepted, of one shape, checked).
+    fn fly_group(
+        &mut self,
+        backend: Backend,
+        loops: &[(&ClosedLoop, Truth)],
+        refs: &GridReference,
+        opts: &RunOptions,
+        metrics: &mut [MetricsAccumulator],
+        results: &mut [Result<RunSummary, CoreError>],
+    ) {
+        let members = &self.members;
+        let (first, first_truth) = &loops[members[0]];
+        self.group.reset(TruthShape::of(first, first_truth), first);
+        let mut plants = [first_truth.plant; LANES];
+        for (lane, &i) in members.iter().enumerate() {
+            let (cl, truth) = &loops[i];
+            self.group.load(lane, cl, truth);
+            plants[lane] = truth.plant;
+        }
+        for lane in members.len()..LANES {
+            self.group.copy_lane(0, lane);
+        }
+        let mut accs: Vec<MetricsAccumulator> = members
+            .iter()
+            .map(|&i| std::mem::take(&mut metrics[i]))
+            .collect();
+        self.metrics.start(&mut accs[0], first.m, refs.h);
+        let mut ramp = RampPart::of(first);
+        let g = &mut self.group;
+        let flight = Flight {
+            plants: &plants,
+            refs,
+            x0: opts.x0,
+            limit: opts.divergence_limit,
+            e: &first.e,
+            ramp: &mut ramp,
+            lm: &mut self.metrics,
+            accs: &mut accs,
+        };
+        let ends = match backend {
+            // SAFETY: `runs` checked that the CPU has the instructions.
+            #[cfg(target_arch = "x86_64")]
+            Backend::Avx512 if backend.runs() => unsafe { fly_avx512(g, flight) },
+            #[cfg(target_arch = "x86_64")]
+            Backend::Avx2 if backend.runs() => unsafe { fly_avx2(g, flight) },
+            _ => fly_baseline(g, flight),
+        };
+        for ((&i, acc), end) in members.iter().zip(accs).zip(ends) {
+            metrics[i] = acc;
+            results[i] = Ok(end);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::tests::{bits, slope};
+    use super::*;
+    use crate::antiwindup::{AntiWindup, Law};
+    use crate::feedforward::{Feedforward, FeedforwardKind};
+    use crate::mares::paper_closed_loop;
+    use crate::simulate::Saturation;
+    use crate::vehicle::{Model, Trim, Vehicle};
+    use crate::{Complex, Designer, Free, Method, Problem};
+
+    /// `model`'s vehicle with every parameter but its weight and buoyancy scaled by a
+    /// sample-dependent factor within 4 %, trimmed at its nominal speed.
+    fn vehicle(model: Model, i: usize) -> (Vehicle, Trim) {
+        let f = |k: usize| 1.0 + 0.04 * (((i * 7 + k * 3) % 11) as f64 - 5.0) / 5.0;
+        let names = model.parameter_names();
+        let params: Vec<f64> = model
+            .nominal()
+            .iter()
+            .enumerate()
+            .map(|(k, v)| match names[k] {
+                "W" | "B" => *v,
+                _ => v * f(k),
+            })
+            .collect();
+        let v = Vehicle::new(model, &params).unwrap();
+        let trim = v.trim(model.nominal_speed()).unwrap();
+        (v, trim)
+    }
+
+    /// A pitch-depth tracking loop for the REMUS 100 (thrust and stern plane): its
+    /// linearisation with the paper's two integrators, under a pole-placement gain.
+    fn remus_loop() -> ClosedLoop {
+        let (v, trim) = vehicle(Model::Remus100, 0);
+        let (a5, b5) = v.linearize(&trim);
+        let (n, m) = (7, 2);
+        let mut a = vec![0.0; n * n];
+        let mut b = vec![0.0; n * m];
+        for j in 0..5 {
+            a[j * n..j * n + 5].copy_from_slice(&a5[j * 5..(j + 1) * 5]);
+        }
+        for j in 0..m {
+            b[j * n..j * n + 5].copy_from_slice(&b5[j * 5..(j + 1) * 5]);
+        }
+        a[5 + 3 * n] = -1.0;
+        a[6 + 4 * n] = -1.0;
+        let mut g = vec![0.0; n * 2];
+        g[5] = 1.0;
+        g[6 + n] = 1.0;
+        let mut e = vec![0.0; 2 * n];
+        e[3 * 2] = 1.0;
+        e[1 + 4 * 2] = 1.0;
+        let eigenvalues: Vec<Complex> = [-0.3, -0.4, -0.5, -0.6, -0.7, -0.8, -0.9]
+            .map(|r| Complex::new(r, 0.0))
+            .to_vec();
+        let design = Designer::new()
+            .design(&Problem {
+                n,
+                m,
+                a: &a,
+                b: &b,
+                eigenvalues: &eigenvalues,
+                desired: None,
+                weights: None,
+                method: Method::Cls,
+                free: Free::MinNorm,
+                state_names: &[],
+            })
+            .unwrap();
+        ClosedLoop {
+            n,
+            m,
+            p: 2,
+            a,
+            b,
+            g,
+            e,
+            k: design.k,
+            saturation: v.saturation(),
+            lag: None,
+            sampling: None,
+            anti_windup: None,
+            feedforward: None,
+        }
+    }
+
+    const STATES: [usize; 5] = [0, 1, 2, 3, 4];
+
+    /// Loops with their vehicles and trims; `truths` borrows them.
+    struct Fleet {
+        loops: Vec<ClosedLoop>,
+        vehicles: Vec<(Vehicle, Trim)>,
+    }
+
+    impl Fleet {
+        /// `count` vehicles of `model`, each flying `cl` as `tune` changes it for sample `i`.
+        fn new(
+            model: Model,
+            count: usize,
+            cl: &ClosedLoop,
+            tune: impl Fn(usize, &mut ClosedLoop),
+        ) -> Fleet {
+            let vehicles: Vec<_> = (0..count).map(|i| vehicle(model, i)).collect();
+            let loops = (0..count)
+                .map(|i| {
+                    let mut cl = cl.clone();
+                    cl.saturation = vehicles[i].0.saturation();
+                    tune(i, &mut cl);
+                    cl
+                })
+                .collect();
+            Fleet { loops, vehicles }
+        }
+
+        fn truths(&self) -> Vec<(&ClosedLoop, Truth<'_>)> {
+            self.loops
+                .iter()
+                .zip(&self.vehicles)
+                .map(|(cl, (v, trim))| {
+                    let truth = Truth {
+                        plant: v,
+                        x_trim: &trim.state,
+                        u_trim: &trim.inputs,
+                        states: &STATES,
+                    };
+                    (cl, truth)
+                })
+                .collect()
+        }
+
+        /// Each loop through the lanes on `backend`, as bits.
+        fn flown_on(&self, backend: Backend, refs: &GridReference, limit: f64) -> Vec<Vec<u64>> {
+            let x0 = vec![0.0; self.loops[0].n];
+            let opts = RunOptions {
+                x0: &x0,
+                divergence_limit: limit,
+            };
+            let mut accs = vec![MetricsAccumulator::default(); self.loops.len()];
+            let mut results = Vec::new();
+            let loops = self.truths();
+            TruthLanes::new().simulate_on(backend, &loops, refs, &opts, &mut accs, &mut results);
+            results.iter().zip(&accs).map(|(r, a)| bits(r, a)).collect()
+        }
+
+        /// Each loop alone through `simulate_truth`, as bits.
+        fn alone(&self, refs: &GridReference, limit: f64) -> Vec<Vec<u64>> {
+            let x0 = vec![0.0; self.loops[0].n];
+            let opts = RunOptions {
+                x0: &x0,
+                divergence_limit: limit,
+            };
+            self.truths()
+                .iter()
+                .map(|(cl, truth)| {
+                    let mut acc = MetricsAccumulator::default();
+                    let r = simulate_truth(cl, truth, refs, &opts, None, &mut acc);
+                    bits(&r, &acc)
+                })
+                .collect()
+        }
+
+        /// Check that every backend gives every loop its `simulate_truth` bits; those bits.
+        fn lanes_equal_alone(&self, refs: &GridReference, limit: f64, what: &str) -> Vec<Vec<u64>> {
+            let want = self.alone(refs, limit);
+            for backend in Backend::available() {
+                assert_eq!(
+                    self.flown_on(backend, refs, limit),
+                    want,
+                    "{what}, {backend:?}"
+                );
+            }
+            want
+        }
+    }
+
+    fn back_calculation(gain: f64) -> AntiWindup {
+        AntiWindup {
+            law: Law::BackCalculation { gain },
+            measured: 5,
+        }
+    }
+
+    fn with_feedforward(cl: &mut ClosedLoop, kind: FeedforwardKind) {
+        let ff = Feedforward::new(cl, 5, crate::ErrorKind::Simulation).unwrap();
+        cl.feedforward = Some(ff.with_kind(kind));
+    }
+
+    #[test]
+    fn every_truth_lane_is_simulate_truth_bit_for_bit() {
+        let refs = slope();
+        let paper = paper_closed_loop(Saturation::None);
+        let (full, ramp) = (Some(FeedforwardKind::Full), Some(FeedforwardKind::Ramp));
+        let mut wants = Vec::new();
+        // The MARES's thrusters (saturated on the slope), without limits, with
+        // back-calculation (a gain per lane), each feedforward law; 11 vehicles: a full group
+        // and a padded one.
+        // One case's integrators are driven by the inputs too (the paper's are not).
+        for (limited, windup, ff) in [
+            (true, None, None),
+            (false, None, None),
+            (true, Some(2.0), None),
+            (true, None, full),
+            (true, Some(2.0), ramp),
+            (false, None, ramp),
+        ] {
+            let fleet = Fleet::new(Model::Mares, 11, &paper, |i, cl| {
+                if !limited {
+                    cl.saturation = Saturation::None;
+                    if ff.is_none() {
+                        for j in 0..cl.m {
+                            cl.b[5 + j * cl.n] = 1e-3 * (j + i) as f64;
+                        }
+                    }
+                }
+                cl.anti_windup = windup.map(|g| back_calculation(g + 0.5 * i as f64));
+                if let Some(kind) = ff {
+                    with_feedforward(cl, kind);
+                }
+            });
+            assert!(fleet.loops.iter().all(TruthLanes::accepts));
+            let what = format!("MARES, limits {limited}, {windup:?}, {ff:?}");
+            let want = fleet.lanes_equal_alone(&refs, 1e10, &what);
+            assert!(want.iter().all(|w| w[1] == 0), "{what}: a run diverged");
+            wants.push(want);
+        }
+        // The options change the runs, so the lanes' limits, anti-windup and feedforward are
+        // tested; the vehicles differ, so each lane's own plant and trim are.
+        for (a, b) in [(0, 1), (0, 2), (0, 3), (3, 4), (1, 5)] {
+            assert_ne!(wants[a], wants[b], "{a} and {b}");
+        }
+        assert_ne!(wants[0][0], wants[0][1]);
+        // The REMUS 100: its box limits, two inputs.
+        let remus = remus_loop();
+        for windup in [None, Some(4.0)] {
+            let fleet = Fleet::new(Model::Remus100, 9, &remus, |_, cl| {
+                cl.anti_windup = windup.map(back_calculation);
+            });
+            let want = fleet.lanes_equal_alone(&refs, 1e10, &format!("REMUS 100, {windup:?}"));
+            assert!(want.iter().all(|w| w[1] == 0), "REMUS 100: a run diverged");
+        }
+    }
+
+    #[test]
+    fn a_diverging_truth_lane_stops_where_simulate_truth_stops() {
+        let refs = slope();
+        let paper = paper_closed_loop(Saturation::None);
+        // Lanes 2 and 5 with the gain's sign flipped: they diverge, at different steps.
+        let fleet = Fleet::new(Model::Mares, 8, &paper, |i, cl| {
+            cl.saturation = Saturation::None;
+            if i == 2 || i == 5 {
+                cl.k.iter_mut().for_each(|k| *k *= -0.5 - 0.1 * i as f64);
+            }
+        });
+        let want = fleet.lanes_equal_alone(&refs, 50.0, "diverging");
+        let diverged: Vec<usize> = (0..8).filter(|&i| want[i][1] == 1).collect();
+        assert_eq!(diverged, [2, 5]);
+        assert_ne!(want[2][0], want[5][0]);
+    }
+
+    #[test]
+    fn truth_loops_the_lanes_do_not_take_fly_alone_and_bad_ones_keep_their_error() {
+        let refs = slope();
+        let paper = paper_closed_loop(Saturation::None);
+        // A lag, a sampled controller, the model law, a second shape (no limits), and a bad
+        // trim, among loops of the first one's shape.
+        let fleet = Fleet::new(Model::Mares, 10, &paper, |i, cl| match i {
+            1 => cl.lag = Some(vec![0.2; 3]),
+            3 => {
+                cl.sampling = Some(crate::sampled::Sampling {
+                    period: 0.1,
+                    delay: 0,
+                    measured: 5,
+                })
+            }
+            4 => with_feedforward(cl, FeedforwardKind::Model { tau: 0.5 }),
+            6 => cl.saturation = Saturation::None,
+            _ => {}
+        });
+        for i in [1, 3, 4] {
+            assert!(!TruthLanes::accepts(&fleet.loops[i]), "{i}");
+        }
+        let want = fleet.lanes_equal_alone(&refs, 1e10, "mixed");
+        assert!(want.iter().all(|w| w[1] == 0));
+        let mut loops = fleet.truths();
+        let short = [0.0; 2];
+        loops[7].1.u_trim = &short;
+        let x0 = vec![0.0; 7];
+        let opts = RunOptions {
+            x0: &x0,
+            divergence_limit: 1e10,
+        };
+        let mut accs = vec![MetricsAccumulator::default(); loops.len()];
+        let mut results = Vec::new();
+        TruthLanes::new().simulate(&loops, &refs, &opts, &mut accs, &mut results);
+        let err = results[7].as_ref().unwrap_err();
+        assert!(err.message.contains("trim"), "{}", err.message);
+        for i in (0..10).filter(|&i| i != 7) {
+            assert_eq!(bits(&results[i], &accs[i]), want[i], "{i}");
+        }
+    }
+}
