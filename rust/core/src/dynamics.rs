@@ -1,5 +1,7 @@
 //! The nonlinear plant interface the truth-model simulations integrate.
 
+use crate::vehicle::Vehicle;
+
 /// A nonlinear plant `x' = f(x, u)`: the truth model of a closed loop whose controller was
 /// designed on a linearisation. Implementations must not allocate in [`Dynamics::deriv`]
 /// (it runs four times per RK4 step).
@@ -14,6 +16,12 @@ pub trait Dynamics: Sync {
     /// The index of the along-track position state, if the model has one: a run over terrain
     /// then reads where the vehicle is from it.
     fn along_track(&self) -> Option<usize> {
+        None
+    }
+    /// The vehicle this model is, if it is one ([`crate::vehicle`]): lane-batched runs then
+    /// evaluate [`crate::lanes::LANES`] vehicles' derivatives at once, lane-wise, where any
+    /// other model's is evaluated lane by lane.
+    fn vehicle(&self) -> Option<&Vehicle> {
         None
     }
 }

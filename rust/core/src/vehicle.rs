@@ -39,6 +39,10 @@
 //! REMUS 100 takes `[thrust, delta_s]` with the stern-plane force `Z_uu_ds u|u| delta_s` and
 //! moment `M_uu_ds u|u| delta_s`.
 //!
+//! The derivative is one generic body ([`Real`]) for one vehicle and for a lane-batched run's
+//! vehicles, one per lane ([`crate::lanes`]); its sine and cosine of `theta` are therefore
+//! [`crate::real::sin_cos`], within two ulps of the C library's, not the library's own.
+//!
 //! Each vehicle is a flat, named parameter vector (SI units, radians) so that a Monte Carlo
 //! sweep can perturb any coefficient by name or index: [`HULL_PARAMETERS`] followed by the
 //! vehicle's actuator parameters ([`Model::parameter_names`]).
@@ -47,7 +51,9 @@ use nalgebra::{Matrix3, Matrix3x4, Vector3};
 
 use crate::dynamics::Dynamics;
 use crate::error::CoreError;
+use crate::lanes::{LANES, V};
 use crate::mares;
+use crate::real::{sin_cos, Real};
 use crate::simulate::Saturation;
 
 /// Number of states `[u, w, q, theta, z, x]`.
@@ -377,36 +383,66 @@ fn remus100() -> Vec<Parameter> {
     ]
 }
 
-/// Hull coefficients in [`HULL_PARAMETERS`] order (see the module docs for each term).
-#[derive(Clone, Copy, Debug)]
-struct Hull {
-    m: f64,
-    x_g: f64,
-    z_g: f64,
-    weight: f64,
-    buoyancy: f64,
-    x_udot: f64,
-    z_wdot: f64,
-    z_qdot: f64,
-    x_u: f64,
-    x_uu: f64,
-    x_q: f64,
-    x_wq: f64,
-    x_qq: f64,
-    z_w: f64,
-    z_ww: f64,
-    z_q: f64,
-    z_qq: f64,
-    z_uw: f64,
-    z_uq: f64,
-    z_theta: f64,
-    m_u: f64,
-    m_w: f64,
-    m_ww: f64,
-    m_q: f64,
-    m_qq: f64,
-    m_uw: f64,
-    m_uq: f64,
+/// The hull's coefficients (`Hull<f64>`, one vehicle's) and, for lane-batched runs, their
+/// lane-wise form (`Hull<V>`, one vehicle per lane) with what fills its lanes.
+macro_rules! hull {
+    ($($field:ident),* $(,)?) => {
+        /// Hull coefficients in [`HULL_PARAMETERS`] order (see the module docs for each term;
+        /// the inertia and added masses are in the mass matrix).
+        #[derive(Clone, Copy, Debug, Default)]
+        struct Hull<T = f64> {
+            $($field: T,)*
+        }
+
+        impl Hull<V> {
+            /// Lane `l`'s coefficients from `h`.
+            fn set_lane(&mut self, l: usize, h: &Hull) {
+                $(self.$field.0[l] = h.$field;)*
+            }
+        }
+    };
+}
+
+hull!(
+    m, x_g, z_g, weight, buoyancy, x_udot, z_wdot, z_qdot, x_u, x_uu, x_q, x_wq, x_qq, z_w, z_ww,
+    z_q, z_qq, z_uw, z_uq, z_theta, m_u, m_w, m_ww, m_q, m_qq, m_uw, m_uq,
+);
+
+impl<T: Real> Hull<T> {
+    /// `-(C(nu) nu + D(nu) nu + g(eta))`: every generalised force but the actuators', so that
+    /// `M nu' = force + tau`, at pitch `theta` with `s = sin theta`, `c = cos theta`.
+    #[inline(always)]
+    fn force(&self, u: T, w: T, q: T, s: T, c: T) -> [T; 3] {
+        let h = self;
+        let net = h.weight - h.buoyancy;
+        let a3 = h.z_wdot * w + h.z_qdot * q;
+        let surge = h.x_u * u + h.x_uu * u.abs() * u + h.x_q * q + h.x_wq * w * q + h.x_qq * q * q
+            - h.m * (w * q - h.x_g * q * q)
+            + a3 * q
+            - net * s;
+        let heave = h.z_w * w
+            + h.z_ww * w.abs() * w
+            + h.z_q * q
+            + h.z_qq * q.abs() * q
+            + h.z_uw * u * w
+            + h.z_uq * u * q
+            + h.z_theta * s
+            + h.m * (u * q + h.z_g * q * q)
+            - h.x_udot * u * q
+            + net * c;
+        let pitch = h.m_u * u
+            + h.m_w * w
+            + h.m_ww * w.abs() * w
+            + h.m_q * q
+            + h.m_qq * q.abs() * q
+            + h.m_uw * u * w
+            + h.m_uq * u * q
+            - h.m * (h.z_g * w * q + h.x_g * u * q)
+            - (h.z_wdot - h.x_udot) * u * w
+            - h.z_qdot * u * q
+            - h.weight * (h.z_g * s + h.x_g * c);
+        [surge, heave, pitch]
+    }
 }
 
 impl Hull {
@@ -457,45 +493,10 @@ impl Hull {
         (hull, mass)
     }
 
-    /// `-(C(nu) nu + D(nu) nu + g(eta))`: every generalised force but the actuators', so that
-    /// `M nu' = force + tau`.
-    fn force(&self, u: f64, w: f64, q: f64, th: f64) -> Vector3<f64> {
-        let h = self;
-        let (s, c) = th.sin_cos();
-        let net = h.weight - h.buoyancy;
-        let a3 = h.z_wdot * w + h.z_qdot * q;
-        let surge = h.x_u * u + h.x_uu * u.abs() * u + h.x_q * q + h.x_wq * w * q + h.x_qq * q * q
-            - h.m * (w * q - h.x_g * q * q)
-            + a3 * q
-            - net * s;
-        let heave = h.z_w * w
-            + h.z_ww * w.abs() * w
-            + h.z_q * q
-            + h.z_qq * q.abs() * q
-            + h.z_uw * u * w
-            + h.z_uq * u * q
-            + h.z_theta * s
-            + h.m * (u * q + h.z_g * q * q)
-            - h.x_udot * u * q
-            + net * c;
-        let pitch = h.m_u * u
-            + h.m_w * w
-            + h.m_ww * w.abs() * w
-            + h.m_q * q
-            + h.m_qq * q.abs() * q
-            + h.m_uw * u * w
-            + h.m_uq * u * q
-            - h.m * (h.z_g * w * q + h.x_g * u * q)
-            - (h.z_wdot - h.x_udot) * u * w
-            - h.z_qdot * u * q
-            - h.weight * (h.z_g * s + h.x_g * c);
-        Vector3::new(surge, heave, pitch)
-    }
-
     /// Jacobian of [`Hull::force`] with respect to `(u, w, q, theta)`.
     fn force_jacobian(&self, u: f64, w: f64, q: f64, th: f64) -> Matrix3x4<f64> {
         let h = self;
-        let (s, c) = th.sin_cos();
+        let (s, c) = sin_cos(th);
         let net = h.weight - h.buoyancy;
         let munk = h.z_wdot - h.x_udot;
         Matrix3x4::new(
@@ -552,19 +553,6 @@ impl Actuation {
         }
     }
 
-    /// Generalised force `tau` of the inputs at surge speed `u`.
-    fn force(&self, u: f64, inputs: &[f64]) -> Vector3<f64> {
-        match *self {
-            Actuation::Generalised { .. } => Vector3::new(inputs[0], inputs[1], inputs[2]),
-            Actuation::SternPlane {
-                z_uu_ds, m_uu_ds, ..
-            } => {
-                let lift = u * u.abs() * inputs[1];
-                Vector3::new(inputs[0], z_uu_ds * lift, m_uu_ds * lift)
-            }
-        }
-    }
-
     /// `(d tau / d u, d tau / d inputs)`; only the first [`Actuation::n_inputs`] columns of
     /// the second are used.
     fn jacobian(&self, u: f64, inputs: &[f64]) -> (Vector3<f64>, Matrix3<f64>) {
@@ -610,10 +598,85 @@ pub struct Trim {
 pub struct Vehicle {
     model: Model,
     params: Vec<f64>,
-    hull: Hull,
+    body: Body,
     actuation: Actuation,
-    mass_inverse: Matrix3<f64>,
-    current: [f64; 2],
+}
+
+/// What a vehicle's derivative needs, in numbers `T` ([`Real`]): one vehicle's (`f64`), or
+/// one vehicle's per lane (`V`, [`crate::lanes`]), for the same operations either way.
+#[derive(Clone, Copy, Debug, Default)]
+pub(crate) struct Body<T = f64> {
+    hull: Hull<T>,
+    /// `(M_RB + M_A)^-1`, row by row.
+    mass_inverse: [[T; 3]; 3],
+    /// The current `(V_cx, V_cz)`, NED.
+    current: [T; 2],
+    /// `(Z_uu_ds, M_uu_ds)` of a stern plane, whose inputs are `[thrust, delta_s]`; `None`
+    /// for the generalised forces `[X, Z, M]`.
+    stern: Option<[T; 2]>,
+}
+
+impl<T: Real> Body<T> {
+    /// `dx = f(x, u)` ([`Dynamics::deriv`]).
+    #[inline(always)]
+    pub(crate) fn deriv(&self, x: &[T], u: &[T], dx: &mut [T]) {
+        let [surge, w, q, th] = [x[0], x[1], x[2], x[3]];
+        // The module's sine and cosine, not the C library's: the same in lanes.
+        let (s, c) = th.sin_cos();
+        let [north, down] = self.current;
+        let (u_c, w_c) = (north * c - down * s, north * s + down * c);
+        let (u_r, w_r) = (surge - u_c, w - w_c);
+        let hull = self.hull.force(u_r, w_r, q, s, c);
+        let tau = match self.stern {
+            None => [u[0], u[1], u[2]],
+            Some([z_uu_ds, m_uu_ds]) => {
+                let lift = u_r * u_r.abs() * u[1];
+                [u[0], z_uu_ds * lift, m_uu_ds * lift]
+            }
+        };
+        let force = [hull[0] + tau[0], hull[1] + tau[1], hull[2] + tau[2]];
+        let nu_dot = self
+            .mass_inverse
+            .map(|row| row[0] * force[0] + row[1] * force[1] + row[2] * force[2]);
+        dx[0] = nu_dot[0] - q * w_c;
+        dx[1] = nu_dot[1] + q * u_c;
+        dx[2] = nu_dot[2];
+        dx[3] = q;
+        dx[4] = -surge * s + w * c;
+        dx[5] = surge * c + w * s;
+    }
+}
+
+impl Body<V> {
+    /// Put `body` in lane `l`; `false` if its inputs are not this one's kind.
+    pub(crate) fn set_lane(&mut self, l: usize, body: &Body) -> bool {
+        match (&mut self.stern, &body.stern) {
+            (Some(to), Some(from)) => to.iter_mut().zip(from).for_each(|(t, v)| t.0[l] = *v),
+            (None, None) => {}
+            _ => return false,
+        }
+        self.hull.set_lane(l, &body.hull);
+        for (to, from) in self.mass_inverse.iter_mut().zip(&body.mass_inverse) {
+            to.iter_mut().zip(from).for_each(|(t, v)| t.0[l] = *v);
+        }
+        self.current
+            .iter_mut()
+            .zip(&body.current)
+            .for_each(|(t, v)| t.0[l] = *v);
+        true
+    }
+
+    /// Lanes for bodies of `body`'s kind, every lane `body`.
+    pub(crate) fn like(body: &Body) -> Body<V> {
+        let mut lanes = Body::<V> {
+            stern: body.stern.map(|_| [V::splat(0.0); 2]),
+            ..Body::default()
+        };
+        for l in 0..LANES {
+            lanes.set_lane(l, body);
+        }
+        lanes
+    }
 }
 
 impl Vehicle {
@@ -693,13 +756,23 @@ impl Vehicle {
             CoreError::simulation("the mass matrix M_RB + M_A is singular; check the masses")
         })?;
         let current = [params[params.len() - 2], params[params.len() - 1]];
+        let stern = match actuation {
+            Actuation::Generalised { .. } => None,
+            Actuation::SternPlane {
+                z_uu_ds, m_uu_ds, ..
+            } => Some([z_uu_ds, m_uu_ds]),
+        };
+        let body = Body {
+            hull,
+            mass_inverse: std::array::from_fn(|i| std::array::from_fn(|j| mass_inverse[(i, j)])),
+            current,
+            stern,
+        };
         Ok(Vehicle {
             model,
             params: params.to_vec(),
-            hull,
+            body,
             actuation,
-            mass_inverse,
-            current,
         })
     }
 
@@ -716,6 +789,11 @@ impl Vehicle {
     /// The parameter vector it was built from.
     pub fn params(&self) -> &[f64] {
         &self.params
+    }
+
+    /// What its derivative needs.
+    pub(crate) fn body(&self) -> &Body {
+        &self.body
     }
 
     /// Symmetric input bounds `|input_j| <= limit_j` (MARES: the generalised-force box of its
@@ -759,7 +837,7 @@ impl Vehicle {
         let [u, w, q, th] = [x[0], x[1], x[2], x[3]];
         let (u_c, w_c) = self.body_current(th);
         let (u_r, w_r) = (u - u_c, w - w_c);
-        let mut fx = self.hull.force_jacobian(u_r, w_r, q, th);
+        let mut fx = self.body.hull.force_jacobian(u_r, w_r, q, th);
         let (dtau_du, dtau_dinput) = self.actuation.jacobian(u_r, inputs);
         for i in 0..3 {
             fx[(i, 0)] += dtau_du[i];
@@ -768,20 +846,21 @@ impl Vehicle {
         for i in 0..3 {
             fx[(i, 3)] += fx[(i, 0)] * w_c - fx[(i, 1)] * u_c;
         }
-        let mut velocity = self.mass_inverse * fx;
+        let mass_inverse = Matrix3::from_fn(|i, j| self.body.mass_inverse[i][j]);
+        let mut velocity = mass_inverse * fx;
         // nu_c' = [-q w_c, q u_c, 0].
         velocity[(0, 2)] -= w_c;
         velocity[(1, 2)] += u_c;
         velocity[(0, 3)] -= q * u_c;
         velocity[(1, 3)] -= q * w_c;
-        let input = self.mass_inverse * dtau_dinput;
+        let input = mass_inverse * dtau_dinput;
         a.iter_mut().for_each(|v| *v = 0.0);
         for j in 0..4 {
             for i in 0..3 {
                 a[i + j * n] = velocity[(i, j)];
             }
         }
-        let (s, c) = th.sin_cos();
+        let (s, c) = sin_cos(th);
         a[3 + 2 * n] = 1.0;
         // z' = -u sin th + w cos th, x' = u cos th + w sin th.
         a[4] = -s;
@@ -930,8 +1009,8 @@ impl Vehicle {
 
     /// The current in body axes, `(u_c, w_c)`, at pitch `th`.
     fn body_current(&self, th: f64) -> (f64, f64) {
-        let (s, c) = th.sin_cos();
-        let [north, down] = self.current;
+        let (s, c) = sin_cos(th);
+        let [north, down] = self.body.current;
         (north * c - down * s, north * s + down * c)
     }
 
@@ -959,22 +1038,15 @@ impl Dynamics for Vehicle {
     }
 
     fn deriv(&self, x: &[f64], u: &[f64], dx: &mut [f64]) {
-        let [surge, w, q, th] = [x[0], x[1], x[2], x[3]];
-        let (u_c, w_c) = self.body_current(th);
-        let (u_r, w_r) = (surge - u_c, w - w_c);
-        let force = self.hull.force(u_r, w_r, q, th) + self.actuation.force(u_r, u);
-        let nu_dot = self.mass_inverse * force;
-        let (s, c) = th.sin_cos();
-        dx[0] = nu_dot[0] - q * w_c;
-        dx[1] = nu_dot[1] + q * u_c;
-        dx[2] = nu_dot[2];
-        dx[3] = q;
-        dx[4] = -surge * s + w * c;
-        dx[5] = surge * c + w * s;
+        self.body.deriv(x, u, dx);
     }
 
     fn along_track(&self) -> Option<usize> {
         Some(N_STATES - 1)
+    }
+
+    fn vehicle(&self) -> Option<&Vehicle> {
+        Some(self)
     }
 }
 

@@ -56,7 +56,8 @@ use metrics::LaneMetrics;
 use sampled::{SampleFeedforward, SampledLanes};
 use saturated::{Kind, Saturated};
 pub use truth::TruthLanes;
-use vector::{Mask, V};
+use vector::Mask;
+pub(crate) use vector::V;
 
 /// Loops flown together: one 512-bit vector, two AVX2 or four SSE2/NEON vectors per value.
 pub const LANES: usize = 8;

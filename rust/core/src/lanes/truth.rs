@@ -6,9 +6,11 @@
 //! trim, the commands `u_trim - K x_dev` (folded from `-0.0`, as the standard library's
 //! `Sum` of `f64`), the feedforward as `Feedforward::add`, the limits as
 //! [`Saturation::apply`], back-calculation as [`crate::antiwindup::Windup`] and the
-//! integrator rows of `[A | B | G]` from `0.0`. The plant's derivative is each lane's own
-//! [`Dynamics::deriv`], called on that lane's values: the very function the scalar run
-//! calls, so any truth model flies in lanes and gives its own bits.
+//! integrator rows of `[A | B | G]` from `0.0`. The plant's derivative is lane-wise when
+//! every lane flies a vehicle of one kind ([`Dynamics::vehicle`]: the same generic code as
+//! the scalar derivative, [`crate::real`]); any other truth model's is its own
+//! [`Dynamics::deriv`], called lane by lane on that lane's values, the very function the
+//! scalar run calls. Either way a lane gives the scalar run's bits.
 //!
 //! [`Saturation::apply`]: crate::simulate::Saturation
 //! [`simulate_truth`]: crate::truth::simulate_truth
@@ -24,6 +26,7 @@ use crate::metrics::MetricsAccumulator;
 use crate::reference::GridReference;
 use crate::simulate::{check_run, rk4_stages, ClosedLoop, RunOptions, RunSummary};
 use crate::truth::{simulate_truth, Truth};
+use crate::vehicle::Body;
 
 /// What every loop of a group shares: the controller's shape, the truth model's state
 /// count and which truth states the controller sees.
@@ -73,7 +76,10 @@ struct Group {
     /// The allocation's actuator forces.
     forces: Vec<V>,
     y: Vec<V>,
-    /// One lane's truth state, inputs and derivative, for its plant.
+    /// When every lane's truth model is a vehicle of one kind, their coefficients: the
+    /// derivative is then lane-wise too.
+    bodies: Option<Body<V>>,
+    /// One lane's truth state, inputs and derivative, for its plant (any other model).
     x_lane: Vec<f64>,
     u_lane: Vec<f64>,
     dx_lane: Vec<f64>,
@@ -222,7 +228,10 @@ impl Group {
     fn deriv(&mut self, plants: &[&dyn Dynamics; LANES], r: &[f64]) {
         let nt = self.shape.nt;
         let (n, m) = (self.xc.len(), self.cmd.len());
-        for (l, plant) in plants.iter().enumerate() {
+        if let Some(body) = &self.bodies {
+            body.deriv(&self.stage[..nt], &self.applied, &mut self.acc[..nt]);
+        }
+        for (l, plant) in plants.iter().enumerate().filter(|_| self.bodies.is_none()) {
             for (x, s) in self.x_lane.iter_mut().zip(&self.stage[..nt]) {
                 *x = s.0[l];
             }
@@ -525,11 +534,22 @@ impl TruthLanes {
         let (first, first_truth) = &loops[members[0]];
         self.group.reset(TruthShape::of(first, first_truth), first);
         let mut plants = [first_truth.plant; LANES];
+        let mut bodies = first_truth.plant.vehicle().map(|v| Body::like(v.body()));
         for (lane, &i) in members.iter().enumerate() {
             let (cl, truth) = &loops[i];
             self.group.load(lane, cl, truth);
             plants[lane] = truth.plant;
+            if let Some(b) = &mut bodies {
+                if !truth
+                    .plant
+                    .vehicle()
+                    .is_some_and(|v| b.set_lane(lane, v.body()))
+                {
+                    bodies = None;
+                }
+            }
         }
+        self.group.bodies = bodies;
         for lane in members.len()..LANES {
             self.group.copy_lane(0, lane);
         }
@@ -577,7 +597,8 @@ mod tests {
     use crate::{Complex, Designer, Free, Method, Problem};
 
     /// `model`'s vehicle with every parameter but its weight and buoyancy scaled by a
-    /// sample-dependent factor within 4 %, trimmed at its nominal speed.
+    /// sample-dependent factor within 4 % and a current of its own, trimmed at its nominal
+    /// speed.
     fn vehicle(model: Model, i: usize) -> (Vehicle, Trim) {
         let f = |k: usize| 1.0 + 0.04 * (((i * 7 + k * 3) % 11) as f64 - 5.0) / 5.0;
         let names = model.parameter_names();
@@ -587,6 +608,8 @@ mod tests {
             .enumerate()
             .map(|(k, v)| match names[k] {
                 "W" | "B" => *v,
+                "V_cx" => 0.05 * (i % 3) as f64,
+                "V_cz" => 0.01 * (i % 2) as f64,
                 _ => v * f(k),
             })
             .collect();
@@ -653,10 +676,28 @@ mod tests {
 
     const STATES: [usize; 5] = [0, 1, 2, 3, 4];
 
-    /// Loops with their vehicles and trims; `truths` borrows them.
+    /// A vehicle that does not say it is one ([`Dynamics::vehicle`]): the lanes evaluate it
+    /// lane by lane, as any other truth model.
+    struct Opaque(Vehicle);
+
+    impl Dynamics for Opaque {
+        fn n_states(&self) -> usize {
+            self.0.n_states()
+        }
+        fn n_inputs(&self) -> usize {
+            self.0.n_inputs()
+        }
+        fn deriv(&self, x: &[f64], u: &[f64], dx: &mut [f64]) {
+            self.0.deriv(x, u, dx)
+        }
+    }
+
+    /// Loops with their vehicles and trims; `truths` borrows them. The vehicles in `opaque`
+    /// fly as [`Opaque`] models.
     struct Fleet {
         loops: Vec<ClosedLoop>,
         vehicles: Vec<(Vehicle, Trim)>,
+        opaque: Vec<Option<Opaque>>,
     }
 
     impl Fleet {
@@ -676,16 +717,34 @@ mod tests {
                     cl
                 })
                 .collect();
-            Fleet { loops, vehicles }
+            let opaque = (0..count).map(|_| None).collect();
+            Fleet {
+                loops,
+                vehicles,
+                opaque,
+            }
+        }
+
+        /// The same fleet with vehicles `which` opaque.
+        fn with_opaque(mut self, which: impl Fn(usize) -> bool) -> Fleet {
+            for (i, (v, _)) in self.vehicles.iter().enumerate() {
+                self.opaque[i] = which(i).then(|| Opaque(v.clone()));
+            }
+            self
         }
 
         fn truths(&self) -> Vec<(&ClosedLoop, Truth<'_>)> {
             self.loops
                 .iter()
                 .zip(&self.vehicles)
-                .map(|(cl, (v, trim))| {
+                .zip(&self.opaque)
+                .map(|((cl, (v, trim)), opaque)| {
+                    let plant: &dyn Dynamics = match opaque {
+                        Some(o) => o,
+                        None => v,
+                    };
                     let truth = Truth {
-                        plant: v,
+                        plant,
                         x_trim: &trim.state,
                         u_trim: &trim.inputs,
                         states: &STATES,
@@ -796,6 +855,19 @@ mod tests {
             assert_ne!(wants[a], wants[b], "{a} and {b}");
         }
         assert_ne!(wants[0][0], wants[0][1]);
+        // Any other truth model, lane by lane: a whole group of them, and one among
+        // vehicles (which makes its group fly lane by lane).
+        for (what, which) in [
+            ("opaque", &(|_| true) as &dyn Fn(usize) -> bool),
+            ("one opaque", &|i| i == 3),
+        ] {
+            let fleet = Fleet::new(Model::Mares, 11, &paper, |_, _| {}).with_opaque(which);
+            assert_eq!(
+                fleet.lanes_equal_alone(&refs, 1e10, what),
+                wants[0],
+                "{what}"
+            );
+        }
         // The REMUS 100: its box limits, two inputs.
         let remus = remus_loop();
         for windup in [None, Some(4.0)] {

@@ -6,9 +6,10 @@
 //! There is deliberately no fused multiply-add: the scalar kernels have none either, and a
 //! fused product would round differently.
 
-use std::ops::{Add, Mul, Sub};
+use std::ops::{Add, Mul, Neg, Sub};
 
 use super::LANES;
+use crate::real::{reduced_sin_cos, Real, REDUCED_UP_TO};
 
 /// A value per lane, aligned for 512-bit loads.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -82,6 +83,12 @@ impl Mask {
     #[inline(always)]
     pub(crate) fn any(self) -> bool {
         self.0.iter().fold(0, |acc, &v| acc | v) != 0
+    }
+}
+
+impl Default for V {
+    fn default() -> V {
+        V::splat(0.0)
     }
 }
 
@@ -228,5 +235,43 @@ impl Mul<f64> for V {
             *v *= b;
         }
         r
+    }
+}
+
+impl Neg for V {
+    type Output = V;
+    #[inline(always)]
+    fn neg(self) -> V {
+        let mut r = self;
+        for v in &mut r.0 {
+            *v = -*v;
+        }
+        r
+    }
+}
+
+/// A truth model's derivative in lanes ([`crate::real`]).
+impl Real for V {
+    #[inline(always)]
+    fn abs(self) -> V {
+        V::abs(self)
+    }
+
+    /// [`crate::real::sin_cos`] lane by lane: its branch-free reduction in every lane (a loop
+    /// LLVM vectorises), then the standard library's in the rare lane beyond it.
+    #[inline(always)]
+    fn sin_cos(self) -> (V, V) {
+        let mut s = V::splat(0.0);
+        let mut c = V::splat(0.0);
+        for l in 0..LANES {
+            (s.0[l], c.0[l]) = reduced_sin_cos(self.0[l]);
+        }
+        let beyond = self.within(REDUCED_UP_TO).not();
+        if beyond.any() {
+            for l in (0..LANES).filter(|&l| beyond.get(l)) {
+                (s.0[l], c.0[l]) = self.0[l].sin_cos();
+            }
+        }
+        (s, c)
     }
 }
