@@ -36,9 +36,9 @@ impl Real for f64 {
 /// comes near.
 pub(crate) const REDUCED_UP_TO: f64 = 1e5;
 
-/// `(sin x, cos x)` within an ulp or two of the correctly rounded values (the tests measure
-/// it against the standard library's): [`reduced_sin_cos`] for `|x| <= 1e5`, the standard
-/// library's beyond (and for NaN and the infinities).
+/// `(sin x, cos x)`: for `|x| <= 1e5` a branch-free reduction and series, within 2 ulps of
+/// the standard library's (the C library's, measured by the tests); the standard library's
+/// beyond, and for NaN and the infinities.
 #[inline]
 pub fn sin_cos(x: f64) -> (f64, f64) {
     if x.abs() <= REDUCED_UP_TO {

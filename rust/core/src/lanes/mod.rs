@@ -654,7 +654,8 @@ fn fly<S: Size>(size: S, g: &mut Group, flight: Flight) -> Ends {
                 add_columns(&g.g[..refs_cols], &g.coef[..3 * p], zn);
                 add_columns(&g.g[refs_cols..], &smp.applied, zn);
                 z.copy_from_slice(zn);
-                smp.tick(r_k, z);
+                let nb = smp.measured();
+                smp.tick(r_k, &mut z[nb..]);
                 let mut within = Mask::splat(true);
                 for zi in z.iter() {
                     within = within.and(zi.within(limit));

@@ -7,7 +7,8 @@
 //! anti-windup (conditioning's jump or back-calculation's rate, only where the limits
 //! changed a command, as [`Windup::add`](crate::antiwindup::Windup) skips a zero
 //! difference), and the forward-Euler update of the integrators, each in
-//! `SampledController`'s order. A linear loop's trim input `tau0` is zero.
+//! `SampledController`'s order. A linear loop's trim input `tau0` is zero, a truth loop's
+//! each lane's own ([`SampledLanes::set_trim`]).
 
 use super::add_feedforward;
 use super::saturated::{Kind, Limits};
@@ -47,6 +48,8 @@ pub(super) struct SampledLanes {
     a: Vec<V>,
     b: Vec<V>,
     g: Vec<V>,
+    /// The trim input `tau0` (`m`).
+    u0: Vec<V>,
     /// The ring of the last `delay + 1` measured plant states.
     history: Vec<V>,
     samples: usize,
@@ -88,6 +91,7 @@ impl SampledLanes {
             a: vec![zero; ni * n],
             b: vec![zero; ni * m],
             g: vec![zero; ni * p],
+            u0: vec![zero; m],
             history: vec![zero; (s.delay + 1) * nb],
             samples: 0,
             phase: 0,
@@ -129,9 +133,16 @@ impl SampledLanes {
         }
     }
 
+    /// Lane `l`'s trim input `tau0` (zero until set).
+    pub(super) fn set_trim(&mut self, l: usize, u0: &[f64]) {
+        for (t, v) in self.u0.iter_mut().zip(u0) {
+            t.0[l] = *v;
+        }
+    }
+
     /// Every value of lane `from` into lane `to` (padding a short group).
     pub(super) fn copy_lane(&mut self, from: usize, to: usize) {
-        for v in [&mut self.a, &mut self.b, &mut self.g]
+        for v in [&mut self.a, &mut self.b, &mut self.g, &mut self.u0]
             .into_iter()
             .chain(self.correction.as_mut().map(|c| &mut c.map))
         {
@@ -154,15 +165,20 @@ impl SampledLanes {
         self.phase = 0;
     }
 
+    /// How many leading controller states are the plant's (the integrators follow).
+    pub(super) fn measured(&self) -> usize {
+        self.sampling.measured
+    }
+
     /// Whether this grid step starts a period (its sample is due).
     #[inline(always)]
     pub(super) fn due(&self) -> bool {
         self.phase == 0
     }
 
-    /// The sample at the state `z` (`K` `m x n` row-major): the delayed measurement, the
-    /// command with the feedforward (`F0`, `F1` per lane, the reference it acts on and the
-    /// rate shared) and the applied input.
+    /// The sample at the controller's state `z` (plant part, then integrators; `K` `m x n`
+    /// row-major): the delayed measurement, the command with the feedforward (`F0`, `F1` per
+    /// lane, the reference it acts on and the rate shared) and the applied input.
     #[inline(always)]
     pub(super) fn sample(&mut self, k: &[V], z: &[V], ff: Option<SampleFeedforward>) {
         let (n, nb) = (z.len(), self.sampling.measured);
@@ -173,12 +189,12 @@ impl SampledLanes {
         self.meas[..nb].copy_from_slice(&self.history[old * nb..(old + 1) * nb]);
         self.meas[nb..].copy_from_slice(&z[nb..n]);
         self.samples += 1;
-        for (u, row) in self.cmd.iter_mut().zip(k.chunks_exact(n)) {
+        for ((u, row), &u0) in self.cmd.iter_mut().zip(k.chunks_exact(n)).zip(&self.u0) {
             let mut sum = V::splat(-0.0);
             for (&kj, &mj) in row.iter().zip(&self.meas) {
                 sum = sum + kj * mj;
             }
-            *u = V::splat(0.0) - sum;
+            *u = u0 - sum;
         }
         if let Some(ff) = ff {
             add_feedforward(ff.f0, ff.f1, ff.r, ff.rate, &mut self.cmd);
@@ -195,10 +211,10 @@ impl SampledLanes {
     }
 
     /// Account for one grid step whose reference at its start is `r0`: at the first step of
-    /// a period, `xi_{k+1}` from the sample; at the last, the integrators of `z` become it.
+    /// a period, `xi_{k+1}` from the sample; at the last, the integrators `xi` become it.
     #[inline(always)]
-    pub(super) fn tick(&mut self, r0: &[f64], z: &mut [V]) {
-        let (n, nb) = (z.len(), self.sampling.measured);
+    pub(super) fn tick(&mut self, r0: &[f64], xi: &mut [V]) {
+        let (n, nb) = (self.meas.len(), self.sampling.measured);
         let ni = n - nb;
         if self.phase == 0 {
             self.rates.fill(V::splat(0.0));
@@ -222,8 +238,8 @@ impl SampledLanes {
                 for j in 0..n {
                     v = v + self.a[i + j * ni] * self.meas[j];
                 }
-                for (r, &u) in self.applied.iter().enumerate() {
-                    v = v + self.b[i + r * ni] * (u - V::splat(0.0));
+                for (r, (&u, &u0)) in self.applied.iter().zip(&self.u0).enumerate() {
+                    v = v + self.b[i + r * ni] * (u - u0);
                 }
                 for (c, &rc) in r0.iter().enumerate() {
                     v = v + self.g[i + c * ni] * rc;
@@ -234,7 +250,7 @@ impl SampledLanes {
         self.phase += 1;
         if self.phase == self.steps {
             self.phase = 0;
-            z[nb..n].copy_from_slice(&self.next);
+            xi.copy_from_slice(&self.next);
         }
     }
 }

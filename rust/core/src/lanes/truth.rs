@@ -15,6 +15,7 @@
 //! [`Saturation::apply`]: crate::simulate::Saturation
 //! [`simulate_truth`]: crate::truth::simulate_truth
 
+use super::sampled::{SampleFeedforward, SampledLanes};
 use super::saturated::{back_calculate, Limits};
 use super::vector::{Mask, V};
 use super::{add_feedforward, stop_diverged, Backend, LaneMetrics, Shape, LANES};
@@ -79,6 +80,9 @@ struct Group {
     /// When every lane's truth model is a vehicle of one kind, their coefficients: the
     /// derivative is then lane-wise too.
     bodies: Option<Body<V>>,
+    /// A sampled group's controller, whose held command is `applied` (its limits are the
+    /// controller's; `limits` and `windup` are then unused).
+    sampled: Option<SampledLanes>,
     /// One lane's truth state, inputs and derivative, for its plant (any other model).
     x_lane: Vec<f64>,
     u_lane: Vec<f64>,
@@ -86,8 +90,8 @@ struct Group {
 }
 
 impl Group {
-    /// Size the buffers for loops of `shape` (of `cl`).
-    fn reset(&mut self, shape: TruthShape, cl: &ClosedLoop) {
+    /// Size the buffers for loops of `shape` (of `cl`, on a grid of steps `h`).
+    fn reset(&mut self, shape: TruthShape, cl: &ClosedLoop, h: f64) {
         let (n, m, p, nt) = (cl.n, cl.m, cl.p, shape.nt);
         let ni = n - shape.states.len();
         let zero = V::splat(0.0);
@@ -113,7 +117,16 @@ impl Group {
         }
         self.flags.clear();
         self.flags.resize(m, Mask::splat(false));
-        self.limits = shape.shape.saturation.map(|kind| Limits::new(kind, m));
+        self.sampled = shape.shape.sampling.as_ref().map(|(s, _)| {
+            // Checked by the run's setup (`check_run`).
+            let steps = s
+                .steps_per_period(h, crate::ErrorKind::Simulation)
+                .unwrap_or(1);
+            SampledLanes::new(cl, s.clone(), shape.shape.saturation, steps)
+        });
+        self.limits = (shape.shape.saturation)
+            .filter(|_| self.sampled.is_none())
+            .map(|kind| Limits::new(kind, m));
         self.forces.clear();
         self.forces
             .resize(self.limits.as_ref().map_or(0, Limits::actuators), zero);
@@ -155,6 +168,10 @@ impl Group {
         if let (Some(map), Some(w)) = (&mut self.windup, Windup::of(cl)) {
             put(map, &mut w.map().iter().copied());
         }
+        if let Some(smp) = &mut self.sampled {
+            smp.load(l, cl);
+            smp.set_trim(l, truth.u_trim);
+        }
     }
 
     /// Copy lane `from` into lane `to` (padding a short group).
@@ -177,6 +194,9 @@ impl Group {
         if let Some(limits) = &mut self.limits {
             limits.copy_lane(from, to);
         }
+        if let Some(smp) = &mut self.sampled {
+            smp.copy_lane(from, to);
+        }
     }
 
     /// Every lane's start: the trim, moved by the controller's initial state `x0`.
@@ -189,18 +209,27 @@ impl Group {
         for (z, &v) in self.z[nt..].iter_mut().zip(&x0[nb..]) {
             *z = V::splat(v);
         }
+        if let Some(smp) = &mut self.sampled {
+            smp.start(x0);
+        }
     }
 
-    /// The controller's state and its limited command at `stage`, with the feedforward's
-    /// reference `r` (at the stage) and rate `rate`.
+    /// The controller's state at `stage`.
     #[inline(always)]
-    fn command(&mut self, ff: Option<(&[f64], &[f64])>) {
-        let (nt, n) = (self.shape.nt, self.xc.len());
-        let nb = self.shape.states.len();
+    fn measure(&mut self) {
+        let (nt, nb) = (self.shape.nt, self.shape.states.len());
         for (i, &s) in self.shape.states.iter().enumerate() {
             self.xc[i] = self.stage[s] - self.x_trim[s];
         }
         self.xc[nb..].copy_from_slice(&self.stage[nt..]);
+    }
+
+    /// The controller's state and its limited command at `stage`, with the feedforward's
+    /// reference `r` (at the stage) and rate `rate` (a continuous controller's).
+    #[inline(always)]
+    fn command(&mut self, ff: Option<(&[f64], &[f64])>) {
+        self.measure();
+        let n = self.xc.len();
         for (r, u) in self.cmd.iter_mut().enumerate() {
             let row = &self.k[r * n..(r + 1) * n];
             let mut sum = V::splat(-0.0);
@@ -223,7 +252,8 @@ impl Group {
         }
     }
 
-    /// `acc = f(stage)` under the command at `stage` and the reference `r` there.
+    /// `acc = f(stage)` under the command at `stage` (a sampled controller's: the held
+    /// one, its integrators frozen) and the reference `r` there.
     #[inline(always)]
     fn deriv(&mut self, plants: &[&dyn Dynamics; LANES], r: &[f64]) {
         let nt = self.shape.nt;
@@ -243,8 +273,12 @@ impl Group {
                 a.0[l] = d;
             }
         }
-        let width = n + m + r.len();
         let rates = &mut self.acc[nt..];
+        if self.sampled.is_some() {
+            rates.fill(V::splat(0.0));
+            return;
+        }
+        let width = n + m + r.len();
         for (out, row) in rates.iter_mut().zip(self.rows.chunks_exact(width)) {
             let (ra, rest) = row.split_at(n);
             let (rb, rg) = rest.split_at(m);
@@ -267,19 +301,17 @@ impl Group {
 
     /// One RK4 step of `h` with references `refs` at the step's start, middle and end and,
     /// with `ramp`, the feedforward at the step's rate `rate`; the first stage's command is
-    /// the one [`Self::command`] just gave at `z` and `refs[0]`. Returns the lanes whose
-    /// state stays finite and whose controller state stays within `limit`.
+    /// the one the observation just gave at `z` and `refs[0]` (a sampled controller's is
+    /// held over the step).
     #[inline(always)]
-    #[allow(clippy::too_many_arguments)]
     fn step(
         &mut self,
         plants: &[&dyn Dynamics; LANES],
         h: f64,
         refs: [&[f64]; 3],
         rate: &[f64],
-        limit: f64,
         mut ramp: Option<&mut RampPart>,
-    ) -> Mask {
+    ) {
         for a in self.z_next.iter_mut() {
             *a = V::splat(0.0);
         }
@@ -292,6 +324,8 @@ impl Group {
                 for ((st, &z), &a) in self.stage.iter_mut().zip(&self.z).zip(&self.acc) {
                     *st = z + a * ch;
                 }
+            }
+            if s > 0 && self.sampled.is_none() {
                 match ramp.as_deref_mut() {
                     Some(ramp) => self.command(Some((ramp.at(rs, ch, rate), rate))),
                     None => self.command(None),
@@ -306,6 +340,11 @@ impl Group {
         for (z, &zn) in self.z.iter_mut().zip(&self.z_next) {
             *z = *z + zn * h6;
         }
+    }
+
+    /// The lanes whose state is finite and whose controller state is within `limit`.
+    #[inline(always)]
+    fn within(&self, limit: f64) -> Mask {
         let nt = self.shape.nt;
         let mut ok = Mask::splat(true);
         for z in &self.z {
@@ -364,13 +403,29 @@ fn fly(g: &mut Group, flight: Flight) -> [RunSummary; LANES] {
                 *v = (b - a) / refs.h;
             }
         }
-        // Observe: the command at `z` and `y = E x_dev`.
+        // Observe: the command at `z` (a sampled controller's at its sample, else held) and
+        // `y = E x_dev`.
         g.stage.copy_from_slice(&g.z);
         ramp.begin(r_k);
-        if ff {
-            g.command(Some((ramp.at(r_k, 0.0, &rate), &rate)));
-        } else {
-            g.command(None);
+        if g.sampled.is_some() {
+            g.measure();
+        }
+        match g.sampled.as_mut() {
+            Some(smp) => {
+                if smp.due() {
+                    let gains = ff.then(|| SampleFeedforward {
+                        f0: &g.f0,
+                        f1: &g.f1,
+                        r: ramp.at(r_k, 0.0, &rate),
+                        rate: &rate,
+                    });
+                    smp.sample(&g.k, &g.xc, gains);
+                    g.applied.copy_from_slice(&smp.applied);
+                    g.flags.copy_from_slice(&smp.flags);
+                }
+            }
+            None if ff => g.command(Some((ramp.at(r_k, 0.0, &rate), &rate))),
+            None => g.command(None),
         }
         for (i, y) in g.y.iter_mut().enumerate() {
             let mut sum = V::splat(-0.0);
@@ -379,7 +434,7 @@ fn fly(g: &mut Group, flight: Flight) -> [RunSummary; LANES] {
             }
             *y = sum;
         }
-        let flags = g.limits.is_some().then_some(&g.flags[..]);
+        let flags = (g.limits.is_some() || g.sampled.is_some()).then_some(&g.flags[..]);
         lm.push(k, &g.y, r_k, &g.applied, flags);
         if k == steps {
             break;
@@ -389,8 +444,12 @@ fn fly(g: &mut Group, flight: Flight) -> [RunSummary; LANES] {
             &refs.mid[k * p..(k + 1) * p],
             &refs.end[k * p..(k + 1) * p],
         ];
-        let within = g.step(plants, refs.h, at, &rate, limit, ff.then_some(&mut *ramp));
+        g.step(plants, refs.h, at, &rate, ff.then_some(&mut *ramp));
         ramp.end_step(refs.h, &rate);
+        if let Some(smp) = g.sampled.as_mut() {
+            smp.tick(r_k, &mut g.z[g.shape.nt..]);
+        }
+        let within = g.within(limit);
         if !stop_diverged(k, within, &mut alive, &mut ends, lm, accs) {
             break;
         }
@@ -448,11 +507,11 @@ impl TruthLanes {
         Self::default()
     }
 
-    /// Whether `cl` can fly on a truth model in lanes: it has states, is continuous, has no
-    /// actuator lag and no reference model ([`ClosedLoop::follows_a_model`]); with or
-    /// without limits, back-calculation and the full or ramp feedforward.
+    /// Whether `cl` can fly on a truth model in lanes: it has states, no actuator lag and no
+    /// reference model ([`ClosedLoop::follows_a_model`]); continuous or sampled, with or
+    /// without limits, anti-windup and the full or ramp feedforward.
     pub fn accepts(cl: &ClosedLoop) -> bool {
-        cl.n > 0 && cl.lag.is_none() && cl.sampling.is_none() && !cl.follows_a_model()
+        cl.n > 0 && cl.lag.is_none() && !cl.follows_a_model()
     }
 
     /// Simulate each loop `loops[i]` on its truth model as [`simulate_truth`] does without a
@@ -532,7 +591,8 @@ impl TruthLanes {
     ) {
         let members = &self.members;
         let (first, first_truth) = &loops[members[0]];
-        self.group.reset(TruthShape::of(first, first_truth), first);
+        self.group
+            .reset(TruthShape::of(first, first_truth), first, refs.h);
         let mut plants = [first_truth.plant; LANES];
         let mut bodies = first_truth.plant.vehicle().map(|v| Body::like(v.body()));
         for (lane, &i) in members.iter().enumerate() {
@@ -806,6 +866,14 @@ mod tests {
         }
     }
 
+    fn sampling(period: f64, delay: usize) -> crate::sampled::Sampling {
+        crate::sampled::Sampling {
+            period,
+            delay,
+            measured: 5,
+        }
+    }
+
     fn with_feedforward(cl: &mut ClosedLoop, kind: FeedforwardKind) {
         let ff = Feedforward::new(cl, 5, crate::ErrorKind::Simulation).unwrap();
         cl.feedforward = Some(ff.with_kind(kind));
@@ -868,6 +936,38 @@ mod tests {
                 "{what}"
             );
         }
+        // Sampled controllers: the thrusters, each anti-windup law, delays, both feedforward
+        // laws, and without limits.
+        let cond = AntiWindup {
+            law: Law::Conditioning,
+            measured: 5,
+        };
+        for (limited, windup, ff, period, delay) in [
+            (true, None, None, 0.1, 0),
+            (true, Some(back_calculation(2.0)), None, 0.1, 1),
+            (true, Some(cond.clone()), ramp, 0.05, 0),
+            (false, None, full, 0.1, 2),
+            (true, Some(cond), None, 0.1, 0),
+        ] {
+            let fleet = Fleet::new(Model::Mares, 11, &paper, |_, cl| {
+                if !limited {
+                    cl.saturation = Saturation::None;
+                }
+                cl.anti_windup = windup.clone();
+                if let Some(kind) = ff {
+                    with_feedforward(cl, kind);
+                }
+                cl.sampling = Some(sampling(period, delay));
+            });
+            let what = format!("sampled {period} s, delay {delay}, {windup:?}, {ff:?}");
+            let want = fleet.lanes_equal_alone(&refs, 1e10, &what);
+            assert!(want.iter().all(|w| w[1] == 0), "{what}: a run diverged");
+            wants.push(want);
+        }
+        // Sampling, its delay and the anti-windup change the runs.
+        assert_ne!(wants[6], wants[0]);
+        assert_ne!(wants[7], wants[6]);
+        assert_ne!(wants[10], wants[6]);
         // The REMUS 100: its box limits, two inputs.
         let remus = remus_loop();
         for windup in [None, Some(4.0)] {
@@ -900,22 +1000,16 @@ mod tests {
     fn truth_loops_the_lanes_do_not_take_fly_alone_and_bad_ones_keep_their_error() {
         let refs = slope();
         let paper = paper_closed_loop(Saturation::None);
-        // A lag, a sampled controller, the model law, a second shape (no limits), and a bad
-        // trim, among loops of the first one's shape.
+        // A lag, the model law, a second shape (sampled, the lanes' own group), a third (no
+        // limits, alone), and a bad trim, among loops of the first one's shape.
         let fleet = Fleet::new(Model::Mares, 10, &paper, |i, cl| match i {
             1 => cl.lag = Some(vec![0.2; 3]),
-            3 => {
-                cl.sampling = Some(crate::sampled::Sampling {
-                    period: 0.1,
-                    delay: 0,
-                    measured: 5,
-                })
-            }
+            3 => cl.sampling = Some(sampling(0.1, 0)),
             4 => with_feedforward(cl, FeedforwardKind::Model { tau: 0.5 }),
             6 => cl.saturation = Saturation::None,
             _ => {}
         });
-        for i in [1, 3, 4] {
+        for i in [1, 4] {
             assert!(!TruthLanes::accepts(&fleet.loops[i]), "{i}");
         }
         let want = fleet.lanes_equal_alone(&refs, 1e10, "mixed");
