@@ -19,7 +19,7 @@ pub mod mares;
 pub mod metrics;
 pub mod montecarlo;
 pub mod random;
-pub mod real;
+mod real;
 pub mod reference;
 pub mod sampled;
 pub mod simulate;

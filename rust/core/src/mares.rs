@@ -104,10 +104,22 @@ pub fn paper_eigenvectors() -> Vec<crate::Complex> {
 /// The paper's 7-state tracking plant at nominal parameters: the diving model with
 /// `xi_theta' = r_theta - theta` and `xi_z' = r_z - z`. Returns column-major `(A, B, G, E)`.
 pub fn paper_plant() -> (Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>) {
-    let (n, np, m) = (7, N_STATES, N_INPUTS);
     let mut a5 = [0.0; N_STATES * N_STATES];
     let mut b5 = [0.0; N_STATES * N_INPUTS];
     diving_model(&nominal(), &mut a5, &mut b5);
+    tracking_plant(&a5, &b5, N_INPUTS)
+}
+
+/// The paper's tracking plant of any pitch-depth model: `(A, B)` of the states `u, w, q,
+/// theta, z` (column-major, `5 x 5` and `5 x m`) with the integrators `xi_theta' = r_theta -
+/// theta` and `xi_z' = r_z - z`. Returns column-major `(A, B, G, E)`, 7 states, tracking
+/// `theta` and `z`.
+pub(crate) fn tracking_plant(
+    a5: &[f64],
+    b5: &[f64],
+    m: usize,
+) -> (Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>) {
+    let (n, np) = (7, N_STATES);
     let mut a = vec![0.0; n * n];
     let mut b = vec![0.0; n * m];
     for j in 0..np {

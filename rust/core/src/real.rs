@@ -10,7 +10,7 @@ use std::f64::consts::FRAC_2_PI;
 use std::ops::{Add, Mul, Neg, Sub};
 
 /// A real number of a truth model: `f64`, or one `f64` per lane.
-pub trait Real:
+pub(crate) trait Real:
     Copy + Add<Output = Self> + Sub<Output = Self> + Mul<Output = Self> + Neg<Output = Self>
 {
     /// `|self|`.
@@ -36,11 +36,12 @@ impl Real for f64 {
 /// comes near.
 pub(crate) const REDUCED_UP_TO: f64 = 1e5;
 
-/// `(sin x, cos x)`: for `|x| <= 1e5` a branch-free reduction and series, within 2 ulps of
-/// the standard library's (the C library's, measured by the tests); the standard library's
-/// beyond, and for NaN and the infinities.
+/// `(sin x, cos x)`: for `|x| <= 1e5` a branch-free reduction and series, at most 2 ulps
+/// from the standard library's (the C library's; 2.0 is the worst the tests see, on 800,000
+/// points, and 240 million random points gave no worse); the standard library's beyond, and
+/// for NaN and the infinities.
 #[inline]
-pub fn sin_cos(x: f64) -> (f64, f64) {
+pub(crate) fn sin_cos(x: f64) -> (f64, f64) {
     if x.abs() <= REDUCED_UP_TO {
         reduced_sin_cos(x)
     } else {
@@ -60,7 +61,7 @@ const PIO2_3: f64 = f64::from_bits(0x3BA3_198A_2E03_7073);
 
 /// The branch-free part of [`sin_cos`], for `|x| <= 1e5`: `x = k pi / 2 + r` with
 /// `|r| <= pi / 4` (about), the Taylor series of `sin r` to `r^17` and of `cos r` to `r^16`
-/// (their remainders are below `1e-19` there), and the quadrant `k mod 4` as swaps and sign
+/// (their first terms left out are below `1e-19` and `2.1e-18` there, 0.02 ulp of `cos`), and the quadrant `k mod 4` as swaps and sign
 /// changes. Only additions, multiplications, bit masks and selects: the lanes' form
 /// vectorises it.
 #[inline(always)]

@@ -134,6 +134,24 @@ pub fn simulate_truth(
     Ok(job.run(TruthStepper::new(cl, truth, refs.h, opts.x0)))
 }
 
+/// `K` row by row (`m x n`, from `cl`'s column-major `K`).
+pub(crate) fn gain_rows(cl: &ClosedLoop) -> impl Iterator<Item = f64> + '_ {
+    let (n, m) = (cl.n, cl.m);
+    (0..m).flat_map(move |r| (0..n).map(move |j| cl.k[r + j * m]))
+}
+
+/// Each integrator row's `[A | B | G]` entries (rows `nb..n`, `n + m + p` each), row after
+/// row.
+pub(crate) fn integrator_rows(cl: &ClosedLoop, nb: usize) -> impl Iterator<Item = f64> + '_ {
+    let (n, m) = (cl.n, cl.m);
+    (nb..n).flat_map(move |i| {
+        let a = (0..n).map(move |j| cl.a[i + j * n]);
+        let b = (0..m).map(move |r| cl.b[i + r * n]);
+        let g = (0..cl.p).map(move |c| cl.g[i + c * n]);
+        a.chain(b).chain(g)
+    })
+}
+
 /// The integrated vector is `[truth state; integrators; lag states]`.
 pub(crate) struct TruthStepper<'a> {
     cl: &'a ClosedLoop,
@@ -206,17 +224,8 @@ impl<'a> TruthStepper<'a> {
                 .as_ref()
                 .map(|smp| SampledController::new(cl, smp, h, x0, truth.u_trim)),
             windup: cl.sampling.is_none().then(|| Windup::of(cl)).flatten(),
-            k_rows: (0..m)
-                .flat_map(|r| (0..n).map(move |j| cl.k[r + j * m]))
-                .collect(),
-            integrator_rows: (nb..n)
-                .flat_map(|i| {
-                    let a = (0..n).map(move |j| cl.a[i + j * n]);
-                    let b = (0..m).map(move |r| cl.b[i + r * n]);
-                    let g = (0..cl.p).map(move |c| cl.g[i + c * n]);
-                    a.chain(b).chain(g)
-                })
-                .collect(),
+            k_rows: gain_rows(cl).collect(),
+            integrator_rows: integrator_rows(cl, nb).collect(),
             fresh: false,
         };
         if cl.lag.is_some() {

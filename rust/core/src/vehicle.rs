@@ -617,14 +617,21 @@ pub(crate) struct Body<T = f64> {
 }
 
 impl<T: Real> Body<T> {
+    /// The current in body axes, `(u_c, w_c)`, at the pitch whose sine and cosine are `s`,
+    /// `c`.
+    #[inline(always)]
+    fn body_current(&self, s: T, c: T) -> (T, T) {
+        let [north, down] = self.current;
+        (north * c - down * s, north * s + down * c)
+    }
+
     /// `dx = f(x, u)` ([`Dynamics::deriv`]).
     #[inline(always)]
     pub(crate) fn deriv(&self, x: &[T], u: &[T], dx: &mut [T]) {
         let [surge, w, q, th] = [x[0], x[1], x[2], x[3]];
         // The module's sine and cosine, not the C library's: the same in lanes.
         let (s, c) = th.sin_cos();
-        let [north, down] = self.current;
-        let (u_c, w_c) = (north * c - down * s, north * s + down * c);
+        let (u_c, w_c) = self.body_current(s, c);
         let (u_r, w_r) = (surge - u_c, w - w_c);
         let hull = self.hull.force(u_r, w_r, q, s, c);
         let tau = match self.stern {
@@ -1010,8 +1017,7 @@ impl Vehicle {
     /// The current in body axes, `(u_c, w_c)`, at pitch `th`.
     fn body_current(&self, th: f64) -> (f64, f64) {
         let (s, c) = sin_cos(th);
-        let [north, down] = self.body.current;
-        (north * c - down * s, north * s + down * c)
+        self.body.body_current(s, c)
     }
 
     /// The linearisation about `trim`: `(A, B)` column-major, `5 x 5` and `5 x m`, in the

@@ -12,6 +12,8 @@
 //! without back-calculation and feedforward) does not collapse: its lanes take the
 //! four-stage step with the limits lane-wise (module `saturated`). A sampled loop collapses
 //! under its held command; its controller's samples are lane-wise too (module `sampled`).
+//! A loop on a nonlinear truth model takes the four-stage step of [`crate::truth`] in lanes,
+//! its plant's derivative too when every lane flies a vehicle ([`TruthLanes`]).
 //!
 //! **Bit-identity.** Each lane does the IEEE operations of the scalar [`Stepper`] in its
 //! order: `P z` in nalgebra's `gemv` order (column by column), the reference columns as its
@@ -31,6 +33,42 @@
 //!
 //! [`Stepper`]: crate::simulate
 //! [`Feedforward::add`]: crate::feedforward::Feedforward
+
+/// `fn $name(backend, args..) -> ret`: `$body(args..)` compiled for each instruction set,
+/// AVX-512F, AVX2 and the target's baseline, run on the one `backend` names when the CPU has
+/// it (else on the baseline). One body compiled three times: the same IEEE operations.
+macro_rules! on_backend {
+    ($(#[$doc:meta])* fn $name:ident[$($gen:tt)*]($($arg:ident: $ty:ty),*) -> $ret:ty = $body:ident) => {
+        $(#[$doc])*
+        fn $name<$($gen)*>(backend: Backend, $($arg: $ty),*) -> $ret {
+            fn baseline<$($gen)*>($($arg: $ty),*) -> $ret {
+                $body($($arg),*)
+            }
+            /// # Safety
+            /// The CPU must have AVX2.
+            #[cfg(target_arch = "x86_64")]
+            #[target_feature(enable = "avx2")]
+            unsafe fn avx2<$($gen)*>($($arg: $ty),*) -> $ret {
+                $body($($arg),*)
+            }
+            /// # Safety
+            /// The CPU must have AVX-512F.
+            #[cfg(target_arch = "x86_64")]
+            #[target_feature(enable = "avx512f")]
+            unsafe fn avx512<$($gen)*>($($arg: $ty),*) -> $ret {
+                $body($($arg),*)
+            }
+            match backend {
+                // SAFETY: `runs` checked that the CPU has the instructions.
+                #[cfg(target_arch = "x86_64")]
+                Backend::Avx512 if backend.runs() => unsafe { avx512($($arg),*) },
+                #[cfg(target_arch = "x86_64")]
+                Backend::Avx2 if backend.runs() => unsafe { avx2($($arg),*) },
+                _ => baseline($($arg),*),
+            }
+        }
+    };
+}
 
 mod metrics;
 mod sampled;
@@ -694,6 +732,20 @@ fn fly<S: Size>(size: S, g: &mut Group, flight: Flight) -> Ends {
     ends
 }
 
+/// The loops of `0..count` that fly together: the `accepted` ones like the first of them
+/// (`like(lead)` tells which are), in order.
+fn together<F: Fn(usize) -> bool>(
+    count: usize,
+    accepted: impl Fn(usize) -> bool,
+    like: impl FnOnce(usize) -> F,
+) -> Vec<usize> {
+    let Some(lead) = (0..count).find(|&i| accepted(i)) else {
+        return Vec::new();
+    };
+    let alike = like(lead);
+    (lead..count).filter(|&j| accepted(j) && alike(j)).collect()
+}
+
 /// Stop the `alive` lanes not `within` the limit after step `k` where the scalar run stops:
 /// each one's metrics are those of the samples so far. Whether any lane is still alive.
 #[inline(always)]
@@ -721,37 +773,9 @@ fn stop_diverged(
     alive.any()
 }
 
-/// `fly` compiled for one instruction set: the same body, so the same IEEE operations.
-macro_rules! fly_for {
-    ($(#[$attr:meta])* $name:ident $($unsafe:ident)?) => {
-        $(#[$attr])*
-        $($unsafe)? fn $name<S: Size>(size: S, g: &mut Group, flight: Flight) -> Ends {
-            fly(size, g, flight)
-        }
-    };
-}
-
-fly_for!(
-    /// [`fly`] compiled for the baseline.
-    fly_baseline
-);
-fly_for!(
-    /// [`fly`] compiled for AVX2.
-    ///
-    /// # Safety
-    /// The CPU must have AVX2.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    fly_avx2 unsafe
-);
-fly_for!(
-    /// [`fly`] compiled for AVX-512F.
-    ///
-    /// # Safety
-    /// The CPU must have AVX-512F.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx512f")]
-    fly_avx512 unsafe
+on_backend!(
+    /// [`fly`] on `backend`.
+    fn fly_on[S: Size](size: S, g: &mut Group, flight: Flight) -> Ends = fly
 );
 
 /// Reusable buffers of lane-batched runs.
@@ -817,18 +841,14 @@ impl Lanes {
                 }
             })
         }));
-        let lead = (0..loops.len()).find(|&i| results[i].is_ok() && Self::accepts(loops[i]));
-        let together: Vec<usize> = match lead {
-            Some(i) => {
-                let shape = Shape::of(loops[i]);
-                (i..loops.len())
-                    .filter(|&j| {
-                        results[j].is_ok() && Self::accepts(loops[j]) && shape.matches(loops[j])
-                    })
-                    .collect()
-            }
-            None => Vec::new(),
-        };
+        let together = together(
+            loops.len(),
+            |i| results[i].is_ok() && Self::accepts(loops[i]),
+            |lead| {
+                let shape = Shape::of(loops[lead]);
+                move |j| shape.matches(loops[j])
+            },
+        );
         for (i, (cl, acc)) in loops.iter().zip(metrics.iter_mut()).enumerate() {
             if results[i].is_ok() && !together.contains(&i) {
                 results[i] = simulate(cl, refs, opts, None, acc);
@@ -890,26 +910,14 @@ impl Lanes {
             lm: &mut self.metrics,
             accs: &mut accs,
         };
-        macro_rules! on_backend {
-            ($size:expr) => {
-                match backend {
-                    // SAFETY: `runs` checked that the CPU has the instructions.
-                    #[cfg(target_arch = "x86_64")]
-                    Backend::Avx512 if backend.runs() => unsafe { fly_avx512($size, g, flight) },
-                    #[cfg(target_arch = "x86_64")]
-                    Backend::Avx2 if backend.runs() => unsafe { fly_avx2($size, g, flight) },
-                    _ => fly_baseline($size, g, flight),
-                }
-            };
-        }
         // The sizes of the usual augmented loops get unrolled kernels (MARES: 7 states);
         // the results are the same either way.
         let ends = match g.shape.n {
-            5 => on_backend!(Fixed::<5>),
-            6 => on_backend!(Fixed::<6>),
-            7 => on_backend!(Fixed::<7>),
-            8 => on_backend!(Fixed::<8>),
-            n => on_backend!(Dynamic(n)),
+            5 => fly_on(backend, Fixed::<5>, g, flight),
+            6 => fly_on(backend, Fixed::<6>, g, flight),
+            7 => fly_on(backend, Fixed::<7>, g, flight),
+            8 => fly_on(backend, Fixed::<8>, g, flight),
+            n => fly_on(backend, Dynamic(n), g, flight),
         };
         for ((&i, acc), end) in members.iter().zip(accs).zip(ends) {
             metrics[i] = acc;

@@ -18,7 +18,7 @@
 use super::sampled::{SampleFeedforward, SampledLanes};
 use super::saturated::{back_calculate, Limits};
 use super::vector::{Mask, V};
-use super::{add_feedforward, stop_diverged, Backend, LaneMetrics, Shape, LANES};
+use super::{add_feedforward, stop_diverged, together, Backend, LaneMetrics, Shape, LANES};
 use crate::antiwindup::Windup;
 use crate::dynamics::Dynamics;
 use crate::error::CoreError;
@@ -26,7 +26,7 @@ use crate::feedforward::RampPart;
 use crate::metrics::MetricsAccumulator;
 use crate::reference::GridReference;
 use crate::simulate::{check_run, rk4_stages, ClosedLoop, RunOptions, RunSummary};
-use crate::truth::{simulate_truth, Truth};
+use crate::truth::{gain_rows, integrator_rows, simulate_truth, Truth};
 use crate::vehicle::Body;
 
 /// What every loop of a group shares: the controller's shape, the truth model's state
@@ -139,23 +139,11 @@ impl Group {
 
     /// Put `cl` on `truth` (of the group's shape, validated) in lane `l`.
     fn load(&mut self, l: usize, cl: &ClosedLoop, truth: &Truth) {
-        let (n, m, nb) = (cl.n, cl.m, truth.states.len());
         let put = |to: &mut [V], from: &mut dyn Iterator<Item = f64>| {
             to.iter_mut().zip(from).for_each(|(t, v)| t.0[l] = v);
         };
-        put(
-            &mut self.k,
-            &mut (0..m).flat_map(|r| (0..n).map(move |j| cl.k[r + j * m])),
-        );
-        put(
-            &mut self.rows,
-            &mut (nb..n).flat_map(|i| {
-                let a = (0..n).map(move |j| cl.a[i + j * n]);
-                let b = (0..m).map(move |r| cl.b[i + r * n]);
-                let g = (0..cl.p).map(move |c| cl.g[i + c * n]);
-                a.chain(b).chain(g)
-            }),
-        );
+        put(&mut self.k, &mut gain_rows(cl));
+        put(&mut self.rows, &mut integrator_rows(cl, truth.states.len()));
         put(&mut self.x_trim, &mut truth.x_trim.iter().copied());
         put(&mut self.u_trim, &mut truth.u_trim.iter().copied());
         if let Some(ff) = &cl.feedforward {
@@ -224,8 +212,9 @@ impl Group {
         self.xc[nb..].copy_from_slice(&self.stage[nt..]);
     }
 
-    /// The controller's state and its limited command at `stage`, with the feedforward's
-    /// reference `r` (at the stage) and rate `rate` (a continuous controller's).
+    /// The controller's state and its limited command at `stage` (a continuous
+    /// controller's), with `ff`: the reference the feedforward acts on at the stage and the
+    /// step's rate.
     #[inline(always)]
     fn command(&mut self, ff: Option<(&[f64], &[f64])>) {
         self.measure();
@@ -258,19 +247,23 @@ impl Group {
     fn deriv(&mut self, plants: &[&dyn Dynamics; LANES], r: &[f64]) {
         let nt = self.shape.nt;
         let (n, m) = (self.xc.len(), self.cmd.len());
-        if let Some(body) = &self.bodies {
-            body.deriv(&self.stage[..nt], &self.applied, &mut self.acc[..nt]);
-        }
-        for (l, plant) in plants.iter().enumerate().filter(|_| self.bodies.is_none()) {
-            for (x, s) in self.x_lane.iter_mut().zip(&self.stage[..nt]) {
-                *x = s.0[l];
-            }
-            for (u, a) in self.u_lane.iter_mut().zip(&self.applied) {
-                *u = a.0[l];
-            }
-            plant.deriv(&self.x_lane, &self.u_lane, &mut self.dx_lane);
-            for (a, &d) in self.acc[..nt].iter_mut().zip(&self.dx_lane) {
-                a.0[l] = d;
+        match &self.bodies {
+            Some(body) => body.deriv(&self.stage[..nt], &self.applied, &mut self.acc[..nt]),
+            // Padding lanes and lanes stopped at their divergence too (a model's `deriv` takes
+            // any values, `Dynamics`).
+            None => {
+                for (l, plant) in plants.iter().enumerate() {
+                    for (x, s) in self.x_lane.iter_mut().zip(&self.stage[..nt]) {
+                        *x = s.0[l];
+                    }
+                    for (u, a) in self.u_lane.iter_mut().zip(&self.applied) {
+                        *u = a.0[l];
+                    }
+                    plant.deriv(&self.x_lane, &self.u_lane, &mut self.dx_lane);
+                    for (a, &d) in self.acc[..nt].iter_mut().zip(&self.dx_lane) {
+                        a.0[l] = d;
+                    }
+                }
             }
         }
         let rates = &mut self.acc[nt..];
@@ -460,37 +453,9 @@ fn fly(g: &mut Group, flight: Flight) -> [RunSummary; LANES] {
     ends
 }
 
-/// `fly` compiled for one instruction set: the same body, so the same IEEE operations.
-macro_rules! fly_for {
-    ($(#[$attr:meta])* $name:ident $($unsafe:ident)?) => {
-        $(#[$attr])*
-        $($unsafe)? fn $name(g: &mut Group, flight: Flight) -> [RunSummary; LANES] {
-            fly(g, flight)
-        }
-    };
-}
-
-fly_for!(
-    /// [`fly`] compiled for the baseline.
-    fly_baseline
-);
-fly_for!(
-    /// [`fly`] compiled for AVX2.
-    ///
-    /// # Safety
-    /// The CPU must have AVX2.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    fly_avx2 unsafe
-);
-fly_for!(
-    /// [`fly`] compiled for AVX-512F.
-    ///
-    /// # Safety
-    /// The CPU must have AVX-512F.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx512f")]
-    fly_avx512 unsafe
+on_backend!(
+    /// [`fly`] on `backend`.
+    fn fly_on[](g: &mut Group, flight: Flight) -> [RunSummary; LANES] = fly
 );
 
 /// Reusable buffers of lane-batched truth runs.
@@ -557,16 +522,15 @@ impl TruthLanes {
                     })
                 }),
         );
-        let accepted = |i: usize| results[i].is_ok() && Self::accepts(loops[i].0);
-        let together: Vec<usize> = match (0..loops.len()).find(|&i| accepted(i)) {
-            Some(i) => {
-                let shape = TruthShape::of(loops[i].0, &loops[i].1);
-                (i..loops.len())
-                    .filter(|&j| accepted(j) && TruthShape::of(loops[j].0, &loops[j].1) == shape)
-                    .collect()
-            }
-            None => Vec::new(),
-        };
+        let shape = |i: usize| TruthShape::of(loops[i].0, &loops[i].1);
+        let together = together(
+            loops.len(),
+            |i| results[i].is_ok() && Self::accepts(loops[i].0),
+            |lead| {
+                let first = shape(lead);
+                move |j| shape(j) == first
+            },
+        );
         for (i, ((cl, truth), acc)) in loops.iter().zip(metrics.iter_mut()).enumerate() {
             if results[i].is_ok() && !together.contains(&i) {
                 results[i] = simulate_truth(cl, truth, refs, opts, None, acc);
@@ -630,14 +594,7 @@ impl TruthLanes {
             lm: &mut self.metrics,
             accs: &mut accs,
         };
-        let ends = match backend {
-            // SAFETY: `runs` checked that the CPU has the instructions.
-            #[cfg(target_arch = "x86_64")]
-            Backend::Avx512 if backend.runs() => unsafe { fly_avx512(g, flight) },
-            #[cfg(target_arch = "x86_64")]
-            Backend::Avx2 if backend.runs() => unsafe { fly_avx2(g, flight) },
-            _ => fly_baseline(g, flight),
-        };
+        let ends = fly_on(backend, g, flight);
         for ((&i, acc), end) in members.iter().zip(accs).zip(ends) {
             metrics[i] = acc;
             results[i] = Ok(end);
@@ -651,7 +608,7 @@ mod tests {
     use super::*;
     use crate::antiwindup::{AntiWindup, Law};
     use crate::feedforward::{Feedforward, FeedforwardKind};
-    use crate::mares::paper_closed_loop;
+    use crate::mares::{paper_closed_loop, tracking_plant};
     use crate::simulate::Saturation;
     use crate::vehicle::{Model, Trim, Vehicle};
     use crate::{Complex, Designer, Free, Method, Problem};
@@ -684,22 +641,7 @@ mod tests {
         let (v, trim) = vehicle(Model::Remus100, 0);
         let (a5, b5) = v.linearize(&trim);
         let (n, m) = (7, 2);
-        let mut a = vec![0.0; n * n];
-        let mut b = vec![0.0; n * m];
-        for j in 0..5 {
-            a[j * n..j * n + 5].copy_from_slice(&a5[j * 5..(j + 1) * 5]);
-        }
-        for j in 0..m {
-            b[j * n..j * n + 5].copy_from_slice(&b5[j * 5..(j + 1) * 5]);
-        }
-        a[5 + 3 * n] = -1.0;
-        a[6 + 4 * n] = -1.0;
-        let mut g = vec![0.0; n * 2];
-        g[5] = 1.0;
-        g[6 + n] = 1.0;
-        let mut e = vec![0.0; 2 * n];
-        e[3 * 2] = 1.0;
-        e[1 + 4 * 2] = 1.0;
+        let (a, b, g, e) = tracking_plant(&a5, &b5, m);
         let eigenvalues: Vec<Complex> = [-0.3, -0.4, -0.5, -0.6, -0.7, -0.8, -0.9]
             .map(|r| Complex::new(r, 0.0))
             .to_vec();
@@ -814,7 +756,8 @@ mod tests {
                 .collect()
         }
 
-        /// Each loop through the lanes on `backend`, as bits.
+        /// Each loop through the lanes on `backend`, as bits; checks that the last group
+        /// took the vehicles' lane-wise derivative if and only if none of its lanes is opaque.
         fn flown_on(&self, backend: Backend, refs: &GridReference, limit: f64) -> Vec<Vec<u64>> {
             let x0 = vec![0.0; self.loops[0].n];
             let opts = RunOptions {
@@ -824,7 +767,14 @@ mod tests {
             let mut accs = vec![MetricsAccumulator::default(); self.loops.len()];
             let mut results = Vec::new();
             let loops = self.truths();
-            TruthLanes::new().simulate_on(backend, &loops, refs, &opts, &mut accs, &mut results);
+            let mut lanes = TruthLanes::new();
+            lanes.simulate_on(backend, &loops, refs, &opts, &mut accs, &mut results);
+            let mut last = lanes.members.iter().map(|&i| &self.opaque[i]);
+            assert_eq!(
+                lanes.group.bodies.is_some(),
+                last.all(Option::is_none),
+                "the lane-wise derivative"
+            );
             results.iter().zip(&accs).map(|(r, a)| bits(r, a)).collect()
         }
 

@@ -484,7 +484,7 @@ const LINEAR_STATES: [usize; N_LINEAR_STATES] = [0, 1, 2, 3, 4];
 
 impl VehicleSampler<'_> {
     /// The sample's vehicle about the controller's operating point.
-    fn truth<'v>(&'v self, v: &'v Vehicle, own: &'v Trim) -> Truth<'v> {
+    fn truth_of<'v>(&'v self, v: &'v Vehicle, own: &'v Trim) -> Truth<'v> {
         let trim = self.family.operating_point.as_ref().unwrap_or(own);
         Truth {
             plant: v,
@@ -537,7 +537,7 @@ impl Sampler for VehicleSampler<'_> {
 
     fn truth(&self) -> Option<Truth<'_>> {
         let (v, trim) = self.flying().ok()?;
-        Some(self.truth(v, trim))
+        Some(self.truth_of(v, trim))
     }
 
     fn track(
@@ -548,11 +548,11 @@ impl Sampler for VehicleSampler<'_> {
         acc: &mut MetricsAccumulator,
     ) -> Result<RunSummary, CoreError> {
         let (v, trim) = self.flying()?;
-        simulate_truth(cl, &self.truth(v, trim), refs, opts, None, acc)
+        simulate_truth(cl, &self.truth_of(v, trim), refs, opts, None, acc)
     }
 
     fn follow(&mut self, cl: &ClosedLoop, spec: &Follow) -> Result<FollowMetrics, CoreError> {
         let (v, trim) = self.flying()?;
-        follow_truth(cl, &self.truth(v, trim), spec, None)
+        follow_truth(cl, &self.truth_of(v, trim), spec, None)
     }
 }

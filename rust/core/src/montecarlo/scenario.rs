@@ -214,7 +214,8 @@ impl Scenario for Tracking {
         })
     }
 
-    /// A lane kernel's worth: linear samples fly together ([`crate::lanes`]).
+    /// A lane kernel's worth: linear samples, and samples on a truth model, fly together
+    /// ([`crate::lanes`]).
     fn group(&self) -> usize {
         LANES
     }
