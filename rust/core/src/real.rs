@@ -61,9 +61,9 @@ const PIO2_3: f64 = f64::from_bits(0x3BA3_198A_2E03_7073);
 
 /// The branch-free part of [`sin_cos`], for `|x| <= 1e5`: `x = k pi / 2 + r` with
 /// `|r| <= pi / 4` (about), the Taylor series of `sin r` to `r^17` and of `cos r` to `r^16`
-/// (their first terms left out are below `1e-19` and `2.1e-18` there, 0.02 ulp of `cos`), and the quadrant `k mod 4` as swaps and sign
-/// changes. Only additions, multiplications, bit masks and selects: the lanes' form
-/// vectorises it.
+/// (their first terms left out are below `1e-19` and `2.1e-18` there, 0.02 ulp of `cos`),
+/// and the quadrant `k mod 4` as swaps and sign changes. Only additions, multiplications,
+/// bit masks and selects: the lanes' form vectorises it.
 #[inline(always)]
 pub(crate) fn reduced_sin_cos(x: f64) -> (f64, f64) {
     let t = x * FRAC_2_PI + ROUND;

@@ -41,7 +41,7 @@
 //!
 //! The derivative is one generic body ([`Real`]) for one vehicle and for a lane-batched run's
 //! vehicles, one per lane ([`crate::lanes`]); its sine and cosine of `theta` are therefore
-//! [`crate::real::sin_cos`], within two ulps of the C library's, not the library's own.
+//! the crate's own (module `real`), within two ulps of the C library's, not the library's.
 //!
 //! Each vehicle is a flat, named parameter vector (SI units, radians) so that a Monte Carlo
 //! sweep can perturb any coefficient by name or index: [`HULL_PARAMETERS`] followed by the

@@ -6,7 +6,10 @@
 //! trim, the commands `u_trim - K x_dev` (folded from `-0.0`, as the standard library's
 //! `Sum` of `f64`), the feedforward as `Feedforward::add`, the limits as
 //! [`Saturation::apply`], back-calculation as [`crate::antiwindup::Windup`] and the
-//! integrator rows of `[A | B | G]` from `0.0`. The plant's derivative is lane-wise when
+//! integrator rows of `[A | B | G]` from `0.0`. A sampled controller's command is its
+//! sample's, held over the period by the lanes' sampled controller (module `sampled`),
+//! its integrators frozen inside the steps and updated at the period's end, as
+//! `TruthStepper` holds and updates them. The plant's derivative is lane-wise when
 //! every lane flies a vehicle of one kind ([`Dynamics::vehicle`]: the same generic code as
 //! the scalar derivative, [`crate::real`]); any other truth model's is its own
 //! [`Dynamics::deriv`], called lane by lane on that lane's values, the very function the
@@ -700,6 +703,8 @@ mod tests {
         loops: Vec<ClosedLoop>,
         vehicles: Vec<(Vehicle, Trim)>,
         opaque: Vec<Option<Opaque>>,
+        /// The controller's initial state (deviations and integrators) of every run.
+        x0: Vec<f64>,
     }
 
     impl Fleet {
@@ -721,6 +726,7 @@ mod tests {
                 .collect();
             let opaque = (0..count).map(|_| None).collect();
             Fleet {
+                x0: vec![0.0; cl.n],
                 loops,
                 vehicles,
                 opaque,
@@ -759,9 +765,8 @@ mod tests {
         /// Each loop through the lanes on `backend`, as bits; checks that the last group
         /// took the vehicles' lane-wise derivative if and only if none of its lanes is opaque.
         fn flown_on(&self, backend: Backend, refs: &GridReference, limit: f64) -> Vec<Vec<u64>> {
-            let x0 = vec![0.0; self.loops[0].n];
             let opts = RunOptions {
-                x0: &x0,
+                x0: &self.x0,
                 divergence_limit: limit,
             };
             let mut accs = vec![MetricsAccumulator::default(); self.loops.len()];
@@ -780,9 +785,8 @@ mod tests {
 
         /// Each loop alone through `simulate_truth`, as bits.
         fn alone(&self, refs: &GridReference, limit: f64) -> Vec<Vec<u64>> {
-            let x0 = vec![0.0; self.loops[0].n];
             let opts = RunOptions {
-                x0: &x0,
+                x0: &self.x0,
                 divergence_limit: limit,
             };
             self.truths()
@@ -909,10 +913,28 @@ mod tests {
                 }
                 cl.sampling = Some(sampling(period, delay));
             });
+            assert!(fleet.loops.iter().all(TruthLanes::accepts));
             let what = format!("sampled {period} s, delay {delay}, {windup:?}, {ff:?}");
             let want = fleet.lanes_equal_alone(&refs, 1e10, &what);
             assert!(want.iter().all(|w| w[1] == 0), "{what}: a run diverged");
             wants.push(want);
+        }
+        // From a state off the trim (which fills the delay line), with integrators driven by
+        // the inputs too (so the trim input enters their update).
+        for (windup, delay) in [(None, 2), (Some(back_calculation(2.0)), 1)] {
+            let mut fleet = Fleet::new(Model::Mares, 8, &paper, |i, cl| {
+                for j in 0..cl.m {
+                    for row in 5..7 {
+                        cl.b[row + j * cl.n] = 1e-3 * (j + i + row) as f64;
+                    }
+                }
+                cl.anti_windup = windup.clone();
+                cl.sampling = Some(sampling(0.1, delay));
+            });
+            fleet.x0 = (0..7).map(|j| 0.01 * (j + 1) as f64).collect();
+            let what = format!("sampled from x0, delay {delay}, {windup:?}");
+            let want = fleet.lanes_equal_alone(&refs, 1e10, &what);
+            assert!(want.iter().all(|w| w[1] == 0), "{what}: a run diverged");
         }
         // Sampling, its delay and the anti-windup change the runs.
         assert_ne!(wants[6], wants[0]);
@@ -950,8 +972,9 @@ mod tests {
     fn truth_loops_the_lanes_do_not_take_fly_alone_and_bad_ones_keep_their_error() {
         let refs = slope();
         let paper = paper_closed_loop(Saturation::None);
-        // A lag, the model law, a second shape (sampled, the lanes' own group), a third (no
-        // limits, alone), and a bad trim, among loops of the first one's shape.
+        // A lag, the model law, two other shapes (sampled, and without limits: both fly
+        // alone, only the first accepted shape flies together), and a bad trim, among loops of
+        // the first one's shape.
         let fleet = Fleet::new(Model::Mares, 10, &paper, |i, cl| match i {
             1 => cl.lag = Some(vec![0.2; 3]),
             3 => cl.sampling = Some(sampling(0.1, 0)),
