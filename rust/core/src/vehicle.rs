@@ -629,7 +629,7 @@ impl<T: Real> Body<T> {
     #[inline(always)]
     pub(crate) fn deriv(&self, x: &[T], u: &[T], dx: &mut [T]) {
         let [surge, w, q, th] = [x[0], x[1], x[2], x[3]];
-        // The module's sine and cosine, not the C library's: the same in lanes.
+        // The crate's own sine and cosine (`real`), not the C library's: the same in lanes.
         let (s, c) = th.sin_cos();
         let (u_c, w_c) = self.body_current(s, c);
         let (u_r, w_r) = (surge - u_c, w - w_c);

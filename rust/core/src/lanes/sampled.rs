@@ -2,8 +2,9 @@
 //!
 //! Between samples a linear sampled loop's step is the collapsed one of the group (the open
 //! loop under the held command, [`crate::simulate`]), a truth loop's the four-stage step of
-//! its group (module `truth`), so only the sample instants are written here: the delay line of the measured plant states, the command `tau0 - K m_k` (summed as
-//! the standard library sums `f64`s, from `-0.0`) with the feedforward, the limits, the
+//! its group (module `truth`), so only the sample instants are written here: the delay line
+//! of the measured plant states, the command `tau0 - K m_k` (summed as the standard library
+//! sums `f64`s, from `-0.0`) with the feedforward, the limits, the
 //! anti-windup (conditioning's jump or back-calculation's rate, only where the limits
 //! changed a command, as [`Windup::add`](crate::antiwindup::Windup) skips a zero
 //! difference), and the forward-Euler update of the integrators, each in
