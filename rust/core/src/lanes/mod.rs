@@ -36,27 +36,35 @@
 
 /// `fn $name(backend, args..) -> ret`: `$body(args..)` compiled for each instruction set,
 /// AVX-512F, AVX2 and the target's baseline, run on the one `backend` names when the CPU has
-/// it (else on the baseline). One body compiled three times: the same IEEE operations.
+/// it (else on the baseline). One body compiled three times: the same IEEE operations. With
+/// `= $body(backend)`, the body is also given the backend it is compiled for, a constant in
+/// it (for [`by_parts!`]).
 macro_rules! on_backend {
     ($(#[$doc:meta])* fn $name:ident[$($gen:tt)*]($($arg:ident: $ty:ty),*) -> $ret:ty = $body:ident) => {
+        on_backend!(@ $(#[$doc])* fn $name[$($gen)*]($($arg: $ty),*) -> $ret = $body[]);
+    };
+    ($(#[$doc:meta])* fn $name:ident[$($gen:tt)*]($($arg:ident: $ty:ty),*) -> $ret:ty = $body:ident(backend)) => {
+        on_backend!(@ $(#[$doc])* fn $name[$($gen)*]($($arg: $ty),*) -> $ret = $body[backend]);
+    };
+    (@ $(#[$doc:meta])* fn $name:ident[$($gen:tt)*]($($arg:ident: $ty:ty),*) -> $ret:ty = $body:ident[$($b:ident)?]) => {
         $(#[$doc])*
         fn $name<$($gen)*>(backend: Backend, $($arg: $ty),*) -> $ret {
             fn baseline<$($gen)*>($($arg: $ty),*) -> $ret {
-                $body($($arg),*)
+                $body($(on_backend!(@$b Baseline),)? $($arg),*)
             }
             /// # Safety
             /// The CPU must have AVX2.
             #[cfg(target_arch = "x86_64")]
             #[target_feature(enable = "avx2")]
             unsafe fn avx2<$($gen)*>($($arg: $ty),*) -> $ret {
-                $body($($arg),*)
+                $body($(on_backend!(@$b Avx2),)? $($arg),*)
             }
             /// # Safety
             /// The CPU must have AVX-512F.
             #[cfg(target_arch = "x86_64")]
             #[target_feature(enable = "avx512f")]
             unsafe fn avx512<$($gen)*>($($arg: $ty),*) -> $ret {
-                $body($($arg),*)
+                $body($(on_backend!(@$b Avx512),)? $($arg),*)
             }
             match backend {
                 // SAFETY: `runs` checked that the CPU has the instructions.
@@ -68,6 +76,33 @@ macro_rules! on_backend {
             }
         }
     };
+    (@backend $which:ident) => {
+        Backend::$which
+    };
+}
+
+/// `$f(part, args..)` on every part of `backend.part()` lanes, in lane order ([`Part`]): for
+/// products whose running sums, one per state and lane, would not all fit in the backend's
+/// registers at once (AVX2 has 16, and 7 states of 8 lanes take 14 plus the operands), where
+/// those of one part do. Each lane does the same operations whatever the parts, so the
+/// backends stay bit-identical.
+macro_rules! by_parts {
+    ($backend:expr, $f:ident($($arg:expr),*)) => {
+        match $backend.part() {
+            8 => $f(Part::<0, 8>, $($arg),*),
+            4 => {
+                $f(Part::<0, 4>, $($arg),*);
+                $f(Part::<4, 4>, $($arg),*);
+            }
+            width => {
+                debug_assert_eq!(width, 2);
+                $f(Part::<0, 2>, $($arg),*);
+                $f(Part::<2, 2>, $($arg),*);
+                $f(Part::<4, 2>, $($arg),*);
+                $f(Part::<6, 2>, $($arg),*);
+            }
+        }
+    };
 }
 
 mod metrics;
@@ -75,8 +110,6 @@ mod sampled;
 mod saturated;
 mod truth;
 mod vector;
-
-use std::ops::Mul;
 
 use nalgebra::{DefaultAllocator, Dim};
 
@@ -94,8 +127,8 @@ use metrics::LaneMetrics;
 use sampled::{SampleFeedforward, SampledLanes};
 use saturated::{Kind, Saturated};
 pub use truth::TruthLanes;
-use vector::Mask;
 pub(crate) use vector::V;
+use vector::{Coefficient, Mask, Part};
 
 /// Loops flown together: one 512-bit vector, two AVX2 or four SSE2/NEON vectors per value.
 pub const LANES: usize = 8;
@@ -128,6 +161,21 @@ impl Backend {
     /// The widest backend this CPU runs.
     pub fn detected() -> Backend {
         *Backend::available().last().unwrap_or(&Backend::Baseline)
+    }
+
+    /// The lanes of a part ([`by_parts!`]): as many as the backend's vector registers hold
+    /// the running sums of, for up to 8 states, without spilling them (8, 4 or 2).
+    #[inline(always)]
+    const fn part(self) -> usize {
+        match self {
+            // 32 registers of 8 lanes.
+            Backend::Avx512 => 8,
+            // 16 registers of 4.
+            Backend::Avx2 => 4,
+            // NEON: 32 registers of 2; SSE2: 16 of 2.
+            Backend::Baseline if cfg!(target_arch = "aarch64") => 4,
+            Backend::Baseline => 2,
+        }
     }
 
     /// Every backend this CPU runs, the baseline first.
@@ -477,34 +525,47 @@ impl Size for Dynamic {
 }
 
 /// `out = M x` (`M` `n x n` column-major, `n` = `x.len()`) in nalgebra's `gemv` order:
-/// column by column, every entry's sum advancing together.
+/// column by column, every entry's sum advancing together; on the lanes of `part`.
 #[inline(always)]
-fn column_products(mm: &[V], x: &[V], out: &mut [V]) {
+fn column_products<const OFF: usize, const W: usize>(
+    part: Part<OFF, W>,
+    mm: &[V],
+    x: &[V],
+    out: &mut [V],
+) {
     let n = x.len();
     let mut columns = mm[..n * n].chunks_exact(n).zip(x.iter());
-    if let Some((col, &x0)) = columns.next() {
-        for (a, &mij) in out.iter_mut().zip(col) {
-            *a = mij * x0;
+    if let Some((col, x0)) = columns.next() {
+        let x0 = part.get(x0);
+        for (a, mij) in out.iter_mut().zip(col) {
+            let m = part.get(mij);
+            part.put(a, std::array::from_fn(|l| m[l] * x0[l]));
         }
     }
-    for (col, &xj) in columns {
-        for (a, &mij) in out.iter_mut().zip(col) {
-            *a = mij * xj + *a;
+    for (col, xj) in columns {
+        let xj = part.get(xj);
+        for (a, mij) in out.iter_mut().zip(col) {
+            let (m, s) = (part.get(mij), part.get(a));
+            part.put(a, std::array::from_fn(|l| m[l] * xj[l] + s[l]));
         }
     }
 }
 
 /// `out += sum_c coef_c M_c` (`M`'s columns of `out.len()`, column-major), as the scalar
-/// kernel's `add_cols`: one nalgebra `axpy` per column. A coefficient is a lane's own (`V`)
-/// or shared by every lane (`f64`).
+/// kernel's `add_cols`: one nalgebra `axpy` per column; on the lanes of `part`. A coefficient
+/// is a lane's own (`V`) or shared by every lane (`f64`).
 #[inline(always)]
-fn add_columns<T: Copy>(mm: &[V], coef: &[T], out: &mut [V])
-where
-    V: Mul<T, Output = V>,
-{
-    for (col, &c) in mm.chunks_exact(out.len()).zip(coef) {
-        for (a, &mij) in out.iter_mut().zip(col) {
-            *a = mij * c + *a;
+fn add_columns<const OFF: usize, const W: usize, T: Coefficient>(
+    part: Part<OFF, W>,
+    mm: &[V],
+    coef: &[T],
+    out: &mut [V],
+) {
+    for (col, c) in mm.chunks_exact(out.len()).zip(coef) {
+        let c = c.on(part);
+        for (a, mij) in out.iter_mut().zip(col) {
+            let (m, s) = (part.get(mij), part.get(a));
+            part.put(a, std::array::from_fn(|l| m[l] * c[l] + s[l]));
         }
     }
 }
@@ -547,9 +608,17 @@ struct StepFeedforward<'a> {
 /// `n + cols` dependent adds after another. Returns the lanes whose states all stay within
 /// `limit`.
 #[inline(always)]
-fn advance(pm: &[V], gm: &[V], coef: &[f64], z: &mut [V], zn: &mut [V], limit: f64) -> Mask {
-    column_products(pm, z, zn);
-    add_columns(gm, coef, zn);
+fn advance(
+    backend: Backend,
+    pm: &[V],
+    gm: &[V],
+    coef: &[f64],
+    z: &mut [V],
+    zn: &mut [V],
+    limit: f64,
+) -> Mask {
+    by_parts!(backend, column_products(pm, z, zn));
+    by_parts!(backend, add_columns(gm, coef, zn));
     let mut within = Mask::splat(true);
     for (zi, &a) in z.iter_mut().zip(zn.iter()) {
         *zi = a;
@@ -574,7 +643,7 @@ struct Flight<'a> {
 /// limit `limit`; each lane's metrics go to `accs[lane]` (started from `accs[0]`, which the
 /// run's check reset).
 #[inline(always)]
-fn fly<S: Size>(size: S, g: &mut Group, flight: Flight) -> Ends {
+fn fly<S: Size>(backend: Backend, size: S, g: &mut Group, flight: Flight) -> Ends {
     let Flight {
         refs,
         x0,
@@ -675,7 +744,17 @@ fn fly<S: Size>(size: S, g: &mut Group, flight: Flight) -> Ends {
                     None
                 };
                 let at = [r_k, mid, end];
-                sat.step(&g.k, &mut g.z[..n], zn, refs.h, at, limit, ff, &g.u)
+                sat.step(
+                    backend,
+                    &g.k,
+                    &mut g.z[..n],
+                    zn,
+                    refs.h,
+                    at,
+                    limit,
+                    ff,
+                    &g.u,
+                )
             }
             // Sampled: the open loop under the held command, `z' = P z + [G0 G1 G2 Gu]
             // [r0; rh; r1; u]`, then the controller's update of the integrators.
@@ -687,10 +766,13 @@ fn fly<S: Size>(size: S, g: &mut Group, flight: Flight) -> Ends {
                     (g.coef[c], g.coef[p + c], g.coef[2 * p + c]) = (r_k[c], mid[c], end[c]);
                 }
                 let z = &mut g.z[..n];
-                column_products(&g.pm, z, zn);
+                by_parts!(backend, column_products(&g.pm, z, zn));
                 let refs_cols = 3 * p * n;
-                add_columns(&g.g[..refs_cols], &g.coef[..3 * p], zn);
-                add_columns(&g.g[refs_cols..], &smp.applied, zn);
+                by_parts!(
+                    backend,
+                    add_columns(&g.g[..refs_cols], &g.coef[..3 * p], zn)
+                );
+                by_parts!(backend, add_columns(&g.g[refs_cols..], &smp.applied, zn));
                 z.copy_from_slice(zn);
                 let nb = smp.measured();
                 smp.tick(r_k, &mut z[nb..]);
@@ -718,7 +800,15 @@ fn fly<S: Size>(size: S, g: &mut Group, flight: Flight) -> Ends {
                         g.coef[4 * p + c] = v;
                     }
                 }
-                advance(&g.pm, &g.g, &g.coef[..cols], &mut g.z[..n], zn, limit)
+                advance(
+                    backend,
+                    &g.pm,
+                    &g.g,
+                    &g.coef[..cols],
+                    &mut g.z[..n],
+                    zn,
+                    limit,
+                )
             }
         };
         ramp.end_step(refs.h, &g.rate);
@@ -775,7 +865,7 @@ fn stop_diverged(
 
 on_backend!(
     /// [`fly`] on `backend`.
-    fn fly_on[S: Size](size: S, g: &mut Group, flight: Flight) -> Ends = fly
+    fn fly_on[S: Size](size: S, g: &mut Group, flight: Flight) -> Ends = fly(backend)
 );
 
 /// Reusable buffers of lane-batched runs.

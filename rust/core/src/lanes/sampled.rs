@@ -12,7 +12,7 @@
 //! each lane's own ([`SampledLanes::set_trim`]).
 
 use super::add_feedforward;
-use super::saturated::{Kind, Limits};
+use super::saturated::{back_calculate, Kind, Limits};
 use super::vector::{Mask, V};
 use crate::antiwindup::Windup;
 use crate::sampled::Sampling;
@@ -225,13 +225,7 @@ impl SampledLanes {
                 } else {
                     &mut self.rates[..]
                 };
-                for (r, col) in c.map.chunks_exact(ni).enumerate() {
-                    let d = self.applied[r] - self.cmd[r];
-                    let moved = d.ne(V::splat(0.0));
-                    for (o, &mi) in target.iter_mut().zip(col) {
-                        *o = V::select(moved, *o + mi * d, *o);
-                    }
-                }
+                back_calculate(&c.map, &self.cmd, &self.applied, target);
             }
             let period = self.sampling.period;
             for i in 0..ni {

@@ -11,8 +11,8 @@
 
 use nalgebra::{DefaultAllocator, Dim};
 
-use super::vector::{Mask, V};
-use super::{add_columns, add_feedforward, column_products, commands, StepFeedforward};
+use super::vector::{Mask, Part, V};
+use super::{add_columns, add_feedforward, column_products, commands, Backend, StepFeedforward};
 use crate::antiwindup::Windup;
 use crate::simulate::{rk4_stages, ClosedLoop, Kernel, KernelAlloc, Saturation};
 
@@ -151,7 +151,9 @@ pub(super) fn back_calculate(map: &[V], cmd: &[V], applied: &[V], rates: &mut [V
         let d = applied[r] - cmd[r];
         let moved = d.ne(V::splat(0.0));
         for (o, &mi) in rates.iter_mut().zip(col) {
-            *o = V::select(moved, *o + mi * d, *o);
+            // Adding `-0.0` leaves every rate as it is, `-0.0` included; a select between the
+            // sum and the rate itself would compile to a masked store.
+            *o = *o + V::select(moved, mi * d, V::splat(-0.0));
         }
     }
 }
@@ -293,6 +295,7 @@ impl Saturated {
     #[allow(clippy::too_many_arguments)]
     pub(super) fn step(
         &mut self,
+        backend: Backend,
         k: &[V],
         z: &mut [V],
         zn: &mut [V],
@@ -326,9 +329,9 @@ impl Saturated {
                     .apply(&self.cmd, &mut self.f, &mut self.applied, &mut self.flags);
             }
             let acc = &mut self.acc[..n];
-            column_products(&self.az, &self.stage[..n], acc);
-            add_columns(&self.bz, &self.applied, acc);
-            add_columns(&self.gz, rs, acc);
+            by_parts!(backend, column_products(&self.az, &self.stage[..n], acc));
+            by_parts!(backend, add_columns(&self.bz, &self.applied, acc));
+            by_parts!(backend, add_columns(&self.gz, rs, acc));
             if let Some(w) = &self.windup {
                 // A validated loop has integrators after its `measured` plant states.
                 back_calculate(&w.map, &self.cmd, &self.applied, &mut acc[w.measured..]);

@@ -11,6 +11,9 @@ use std::ops::{Add, Mul, Neg, Sub};
 use super::LANES;
 use crate::real::{reduced_sin_cos, Real, REDUCED_UP_TO};
 
+// `V::larger` works on pairs of lanes.
+const _: () = assert!(LANES % 2 == 0);
+
 /// A value per lane, aligned for 512-bit loads.
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[repr(C, align(64))]
@@ -86,6 +89,49 @@ impl Mask {
     }
 }
 
+/// Lanes `OFF..OFF + W` of a [`V`]: a product over a part of the lanes at a time keeps its
+/// running sums in registers where those of all lanes would spill ([`by_parts!`]).
+///
+/// [`by_parts!`]: super::by_parts
+#[derive(Clone, Copy)]
+pub(crate) struct Part<const OFF: usize, const W: usize>;
+
+impl<const OFF: usize, const W: usize> Part<OFF, W> {
+    /// The part's lanes of `v`, as a value (which LLVM keeps in one register).
+    #[inline(always)]
+    pub(crate) fn get(self, v: &V) -> [f64; W] {
+        std::array::from_fn(|l| v.0[OFF + l])
+    }
+
+    /// Set the part's lanes of `v` to `r`.
+    #[inline(always)]
+    pub(crate) fn put(self, v: &mut V, r: [f64; W]) {
+        for (l, x) in r.into_iter().enumerate() {
+            v.0[OFF + l] = x;
+        }
+    }
+}
+
+/// A coefficient of a product in lanes: a lane's own ([`V`]) or shared by every lane (`f64`).
+pub(crate) trait Coefficient: Copy {
+    /// Its value on the lanes of `part`.
+    fn on<const OFF: usize, const W: usize>(&self, part: Part<OFF, W>) -> [f64; W];
+}
+
+impl Coefficient for V {
+    #[inline(always)]
+    fn on<const OFF: usize, const W: usize>(&self, part: Part<OFF, W>) -> [f64; W] {
+        part.get(self)
+    }
+}
+
+impl Coefficient for f64 {
+    #[inline(always)]
+    fn on<const OFF: usize, const W: usize>(&self, _: Part<OFF, W>) -> [f64; W] {
+        [*self; W]
+    }
+}
+
 impl Default for V {
     fn default() -> V {
         V::splat(0.0)
@@ -111,8 +157,27 @@ impl V {
     /// `self` (so a NaN `b` keeps `self`).
     #[inline(always)]
     pub(crate) fn larger(self, b: V) -> V {
-        // A select of the two values, not a store under a condition: that one became a masked
-        // store (slow on AMD, and it defeats store-to-load forwarding into the next step).
+        // x86's `maxpd(b, self)` is exactly this, NaN and signed zeros included. The generic
+        // select below is the same value, but where the result goes back to where `self` was
+        // loaded from (every running maximum) LLVM turns it into a masked store, which is slow
+        // on AMD and stalls the next step's load of the value.
+        #[cfg(target_arch = "x86_64")]
+        {
+            use std::arch::x86_64::{_mm_loadu_pd, _mm_max_pd, _mm_storeu_pd};
+            let mut r = self;
+            for l in (0..LANES).step_by(2) {
+                // SAFETY: SSE2 is in x86-64's baseline, and `l + 1 < LANES`.
+                unsafe {
+                    let (pb, ps) = (b.0.as_ptr().add(l), self.0.as_ptr().add(l));
+                    _mm_storeu_pd(
+                        r.0.as_mut_ptr().add(l),
+                        _mm_max_pd(_mm_loadu_pd(pb), _mm_loadu_pd(ps)),
+                    );
+                }
+            }
+            r
+        }
+        #[cfg(not(target_arch = "x86_64"))]
         V(std::array::from_fn(|l| {
             if b.0[l] > self.0[l] {
                 b.0[l]
