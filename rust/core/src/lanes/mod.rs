@@ -26,10 +26,11 @@
 //! **Backends.** The kernel is one generic body over [`vector::V`], compiled three times:
 //! with AVX-512F, with AVX2, and for the target's baseline (SSE2 on x86-64, NEON on aarch64);
 //! the best the CPU has is chosen at run time ([`Backend::detected`]), so one portable build
-//! uses the wide units where they exist. `pulp` (which faer builds on) was the alternative;
-//! its vector types are as wide as the backend (4 doubles on AVX2, 8 on AVX-512), so the lane
-//! count or the code would follow the machine, where plain arrays keep one width and one code
-//! path, and need no dependency.
+//! uses the wide units where they exist. The state products run on parts of the lanes, as
+//! many as the backend's registers hold the running sums of (`by_parts!`). `pulp` (which
+//! faer builds on) was the alternative; its vector types are as wide as the backend (4
+//! doubles on AVX2, 8 on AVX-512), so the lane count or the code would follow the machine,
+//! where plain arrays keep one width and one code path, and need no dependency.
 //!
 //! [`Stepper`]: crate::simulate
 //! [`Feedforward::add`]: crate::feedforward::Feedforward
@@ -38,7 +39,7 @@
 /// AVX-512F, AVX2 and the target's baseline, run on the one `backend` names when the CPU has
 /// it (else on the baseline). One body compiled three times: the same IEEE operations. With
 /// `= $body(backend)`, the body is also given the backend it is compiled for, a constant in
-/// it (for [`by_parts!`]).
+/// it (for `by_parts!`).
 macro_rules! on_backend {
     ($(#[$doc:meta])* fn $name:ident[$($gen:tt)*]($($arg:ident: $ty:ty),*) -> $ret:ty = $body:ident) => {
         on_backend!(@ $(#[$doc])* fn $name[$($gen)*]($($arg: $ty),*) -> $ret = $body[]);
@@ -163,7 +164,7 @@ impl Backend {
         *Backend::available().last().unwrap_or(&Backend::Baseline)
     }
 
-    /// The lanes of a part ([`by_parts!`]): as many as the backend's vector registers hold
+    /// The lanes of a part (`by_parts!`): as many as the backend's vector registers hold
     /// the running sums of, for up to 8 states, without spilling them (8, 4 or 2).
     #[inline(always)]
     const fn part(self) -> usize {

@@ -90,9 +90,7 @@ impl Mask {
 }
 
 /// Lanes `OFF..OFF + W` of a [`V`]: a product over a part of the lanes at a time keeps its
-/// running sums in registers where those of all lanes would spill ([`by_parts!`]).
-///
-/// [`by_parts!`]: super::by_parts
+/// running sums in registers where those of all lanes would spill (`by_parts!`).
 #[derive(Clone, Copy)]
 pub(crate) struct Part<const OFF: usize, const W: usize>;
 
