@@ -209,6 +209,9 @@ pub struct GridReference {
     pub mid: Vec<f64>,
     /// Left limits at `t_{k+1}`, `k < n_steps`.
     pub end: Vec<f64>,
+    /// The references' rate over step `k`, `(end - start) / h` (they are linear inside a
+    /// step), `k = 0..=n_steps`: the last sample keeps the last step's (zero without steps).
+    pub rate: Vec<f64>,
     pub shapes: Vec<ReferenceShape>,
 }
 
@@ -223,6 +226,7 @@ impl GridReference {
             start: vec![0.0; (n_steps + 1) * p],
             mid: vec![0.0; n_steps * p],
             end: vec![0.0; n_steps * p],
+            rate: vec![0.0; (n_steps + 1) * p],
             shapes: Vec::with_capacity(p),
         };
         let mut any_moved = false;
@@ -247,7 +251,20 @@ impl GridReference {
             );
             g.shapes.push(shape);
         }
+        for (i, v) in g.rate[..n_steps * p].iter_mut().enumerate() {
+            *v = (g.end[i] - g.start[i]) / h;
+        }
+        if n_steps > 0 {
+            g.rate
+                .copy_within((n_steps - 1) * p..n_steps * p, n_steps * p);
+        }
         (g, any_moved)
+    }
+
+    /// The references' rate over step `k` ([`GridReference::rate`]).
+    #[inline]
+    pub fn rate_at(&self, k: usize) -> &[f64] {
+        &self.rate[k * self.p..(k + 1) * self.p]
     }
 }
 
@@ -439,12 +456,20 @@ mod tests {
             0.0,
         )
         .unwrap();
-        let (g, moved) = GridReference::sample(&[s], 0.5, 2);
+        let (g, moved) = GridReference::sample(std::slice::from_ref(&s), 0.5, 2);
         assert!(moved);
         let close = |a: &[f64], b: &[f64]| a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-15);
         assert!(close(&g.start, &[1.0, 3.3, 3.5]), "{:?}", g.start);
         assert!(close(&g.mid, &[1.05, 3.5]), "{:?}", g.mid);
         assert!(close(&g.end, &[1.3, 3.5]), "{:?}", g.end);
+        // The rate over each step, the last sample keeping the last step's.
+        assert!(close(&g.rate, &[0.6, 0.4, 0.4]), "{:?}", g.rate);
+        assert_eq!(
+            GridReference::sample(std::slice::from_ref(&s), 0.5, 0)
+                .0
+                .rate,
+            [0.0]
+        );
         let outside = Signal::new(vec![-0.3, 1.2], vec![0.0; 2], vec![1.0; 2], 0.0).unwrap();
         assert!(!GridReference::sample(&[outside], 0.5, 2).1);
     }

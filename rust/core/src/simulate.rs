@@ -1087,18 +1087,10 @@ impl GridRun<'_, '_> {
     pub(crate) fn run<S: Step>(mut self, mut s: S) -> RunSummary {
         let refs = self.refs;
         let (m, p) = (s.inputs(), s.references());
-        // The references are linear inside a step: its rate, once per step (the last sample
-        // keeps the last step's).
-        let mut rate = vec![0.0; p];
         for k in 0..=refs.n_steps {
             let r_k = &refs.start[k * p..(k + 1) * p];
-            if k < refs.n_steps {
-                let r_end = &refs.end[k * p..(k + 1) * p];
-                for ((v, a), b) in rate.iter_mut().zip(r_k).zip(r_end) {
-                    *v = (b - a) / refs.h;
-                }
-            }
-            s.observe(r_k, &rate);
+            let rate = refs.rate_at(k);
+            s.observe(r_k, rate);
             self.metrics
                 .push(k, s.outputs(), r_k, s.applied(), s.saturated());
             if let Some(rec) = self.rec.as_mut() {
@@ -1118,7 +1110,7 @@ impl GridRun<'_, '_> {
                     &refs.mid[k * p..(k + 1) * p],
                     &refs.end[k * p..(k + 1) * p],
                 ],
-                &rate,
+                rate,
                 self.limit,
             );
             if !ok {

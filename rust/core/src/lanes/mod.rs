@@ -283,10 +283,9 @@ struct Group {
     z_next: Vec<V>,
     u: Vec<V>,
     y: Vec<V>,
-    /// The coefficients of the reference columns in a step, the step's rate, the reference
-    /// the feedforward's `F0` acts on (all shared).
+    /// The coefficients of the reference columns in a step and the reference the
+    /// feedforward's `F0` acts on (both shared).
     coef: Vec<f64>,
-    rate: Vec<f64>,
     ff_ref: Vec<f64>,
 }
 
@@ -380,7 +379,6 @@ impl Group {
             v.resize(len, zero);
         }
         self.coef.resize(self.cols, 0.0);
-        self.rate.resize(p, 0.0);
         self.ff_ref.resize(p, 0.0);
         let measured = shape.windup;
         let four_stage = shape.saturation.filter(|_| shape.sampling.is_none());
@@ -674,17 +672,11 @@ fn fly<S: Size>(backend: Backend, size: S, g: &mut Group, flight: Flight) -> End
         smp.start(x0);
     }
     for k in 0..=steps {
-        let r_k = &refs.start[k * p..(k + 1) * p];
-        if k < steps {
-            let r_end = &refs.end[k * p..(k + 1) * p];
-            for ((v, a), b) in g.rate.iter_mut().zip(r_k).zip(r_end) {
-                *v = (b - a) / refs.h;
-            }
-        }
+        let (r_k, rate) = (&refs.start[k * p..(k + 1) * p], refs.rate_at(k));
         // Observe: `u = -K z (+ F0 r + F1 r')`, `y = E z`.
         if ff {
             ramp.begin(r_k);
-            g.ff_ref.copy_from_slice(ramp.at(r_k, 0.0, &g.rate));
+            g.ff_ref.copy_from_slice(ramp.at(r_k, 0.0, rate));
         }
         match g.sampled.as_mut() {
             // A sampled loop's command is its sample's, held over the period.
@@ -694,7 +686,7 @@ fn fly<S: Size>(backend: Backend, size: S, g: &mut Group, flight: Flight) -> End
                         f0: &g.f0,
                         f1: &g.f1,
                         r: &g.ff_ref,
-                        rate: &g.rate,
+                        rate,
                     });
                     smp.sample(&g.k, &g.z[..n], gains);
                 }
@@ -702,7 +694,7 @@ fn fly<S: Size>(backend: Backend, size: S, g: &mut Group, flight: Flight) -> End
             None => {
                 commands(&g.k, &g.z[..n], &mut g.u);
                 if ff {
-                    add_feedforward(&g.f0, &g.f1, &g.ff_ref, &g.rate, &mut g.u);
+                    add_feedforward(&g.f0, &g.f1, &g.ff_ref, rate, &mut g.u);
                 }
             }
         }
@@ -739,7 +731,7 @@ fn fly<S: Size>(backend: Backend, size: S, g: &mut Group, flight: Flight) -> End
                         f0: &g.f0,
                         f1: &g.f1,
                         ramp: &mut *ramp,
-                        rate: &g.rate,
+                        rate,
                     })
                 } else {
                     None
@@ -793,7 +785,7 @@ fn fly<S: Size>(backend: Backend, size: S, g: &mut Group, flight: Flight) -> End
                 for c in 0..p {
                     (g.coef[c], g.coef[p + c], g.coef[2 * p + c]) = (r_k[c], mid[c], end[c]);
                     if ff {
-                        g.coef[3 * p + c] = g.rate[c];
+                        g.coef[3 * p + c] = rate[c];
                     }
                 }
                 if ramp.is_ramp() {
@@ -812,7 +804,7 @@ fn fly<S: Size>(backend: Backend, size: S, g: &mut Group, flight: Flight) -> End
                 )
             }
         };
-        ramp.end_step(refs.h, &g.rate);
+        ramp.end_step(refs.h, rate);
         if !stop_diverged(k, within, &mut alive, &mut ends, lm, accs) {
             break;
         }

@@ -389,16 +389,9 @@ fn fly(g: &mut Group, flight: Flight) -> [RunSummary; LANES] {
         diverged: false,
     }; LANES];
     let mut alive = Mask::splat(true);
-    let mut rate = vec![0.0; p];
     g.start(x0);
     for k in 0..=steps {
-        let r_k = &refs.start[k * p..(k + 1) * p];
-        if k < steps {
-            let r_end = &refs.end[k * p..(k + 1) * p];
-            for ((v, a), b) in rate.iter_mut().zip(r_k).zip(r_end) {
-                *v = (b - a) / refs.h;
-            }
-        }
+        let (r_k, rate) = (&refs.start[k * p..(k + 1) * p], refs.rate_at(k));
         // Observe: the command at `z` (a sampled controller's at its sample, else held) and
         // `y = E x_dev`.
         g.stage.copy_from_slice(&g.z);
@@ -412,15 +405,15 @@ fn fly(g: &mut Group, flight: Flight) -> [RunSummary; LANES] {
                     let gains = ff.then(|| SampleFeedforward {
                         f0: &g.f0,
                         f1: &g.f1,
-                        r: ramp.at(r_k, 0.0, &rate),
-                        rate: &rate,
+                        r: ramp.at(r_k, 0.0, rate),
+                        rate,
                     });
                     smp.sample(&g.k, &g.xc, gains);
                     g.applied.copy_from_slice(&smp.applied);
                     g.flags.copy_from_slice(&smp.flags);
                 }
             }
-            None if ff => g.command(Some((ramp.at(r_k, 0.0, &rate), &rate))),
+            None if ff => g.command(Some((ramp.at(r_k, 0.0, rate), rate))),
             None => g.command(None),
         }
         for (i, y) in g.y.iter_mut().enumerate() {
@@ -440,8 +433,8 @@ fn fly(g: &mut Group, flight: Flight) -> [RunSummary; LANES] {
             &refs.mid[k * p..(k + 1) * p],
             &refs.end[k * p..(k + 1) * p],
         ];
-        g.step(plants, refs.h, at, &rate, ff.then_some(&mut *ramp));
-        ramp.end_step(refs.h, &rate);
+        g.step(plants, refs.h, at, rate, ff.then_some(&mut *ramp));
+        ramp.end_step(refs.h, rate);
         if let Some(smp) = g.sampled.as_mut() {
             smp.tick(r_k, &mut g.z[g.shape.nt..]);
         }
