@@ -134,6 +134,9 @@ use vector::{Coefficient, Mask, Part};
 /// Loops flown together: one 512-bit vector, two AVX2 or four SSE2/NEON vectors per value.
 pub const LANES: usize = 8;
 
+// `by_parts!`'s parts cover the lanes `0..8`.
+const _: () = assert!(LANES == 8);
+
 /// The instruction sets the kernel is compiled for.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Backend {

@@ -95,15 +95,19 @@ impl Mask {
 pub(crate) struct Part<const OFF: usize, const W: usize>;
 
 impl<const OFF: usize, const W: usize> Part<OFF, W> {
-    /// The part's lanes of `v`, as a value (which LLVM keeps in one register).
+    const IN_BOUNDS: () = assert!(OFF + W <= LANES && W > 0);
+
+    /// The part's lanes of `v`, as a value (one vector register on x86).
     #[inline(always)]
     pub(crate) fn get(self, v: &V) -> [f64; W] {
+        let () = Self::IN_BOUNDS;
         std::array::from_fn(|l| v.0[OFF + l])
     }
 
     /// Set the part's lanes of `v` to `r`.
     #[inline(always)]
     pub(crate) fn put(self, v: &mut V, r: [f64; W]) {
+        let () = Self::IN_BOUNDS;
         for (l, x) in r.into_iter().enumerate() {
             v.0[OFF + l] = x;
         }
@@ -159,12 +163,12 @@ impl V {
         // select below is the same value, but where the result goes back to where `self` was
         // loaded from (every running maximum) LLVM turns it into a masked store, which is slow
         // on AMD and stalls the next step's load of the value.
-        #[cfg(target_arch = "x86_64")]
+        #[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
         {
             use std::arch::x86_64::{_mm_loadu_pd, _mm_max_pd, _mm_storeu_pd};
             let mut r = self;
             for l in (0..LANES).step_by(2) {
-                // SAFETY: SSE2 is in x86-64's baseline, and `l + 1 < LANES`.
+                // SAFETY: the build has SSE2 (the `cfg`), and `l + 1 < LANES`.
                 unsafe {
                     let (pb, ps) = (b.0.as_ptr().add(l), self.0.as_ptr().add(l));
                     _mm_storeu_pd(
@@ -175,7 +179,7 @@ impl V {
             }
             r
         }
-        #[cfg(not(target_arch = "x86_64"))]
+        #[cfg(not(all(target_arch = "x86_64", target_feature = "sse2")))]
         V(std::array::from_fn(|l| {
             if b.0[l] > self.0[l] {
                 b.0[l]
