@@ -82,14 +82,14 @@ macro_rules! on_backend {
     };
 }
 
-/// `$f(part, args..)` on every part of `backend.part()` lanes, in lane order ([`Part`]): for
-/// products whose running sums, one per state and lane, would not all fit in the backend's
-/// registers at once (AVX2 has 16, and 7 states of 8 lanes take 14 plus the operands), where
-/// those of one part do. Each lane does the same operations whatever the parts, so the
-/// backends stay bit-identical.
+/// `$f(part, args..)` on every part of `width` lanes (8, 4 or 2), in lane order ([`Part`]):
+/// for products whose running sums, one per state and lane, would not all fit in the
+/// backend's registers at once (AVX2 has 16, and 7 states of 8 lanes take 14 plus the
+/// operands), where those of one part do ([`Size::part`]). Each lane does the same
+/// operations whatever the parts, so the backends stay bit-identical.
 macro_rules! by_parts {
-    ($backend:expr, $f:ident($($arg:expr),*)) => {
-        match $backend.part() {
+    ($width:expr, $f:ident($($arg:expr),*)) => {
+        match $width {
             8 => $f(Part::<0, 8>, $($arg),*),
             4 => {
                 $f(Part::<0, 4>, $($arg),*);
@@ -490,6 +490,11 @@ trait Size: Copy {
     fn get(self) -> usize;
 
     fn scratch(self) -> Self::Scratch;
+
+    /// The lanes of a part of the products on `backend` (`by_parts!`): the backend's
+    /// [`Backend::part`] when the sums can stay in registers, all lanes when they are in
+    /// memory anyway (the size is not fixed), where parts would only repeat the loops.
+    fn part(self, backend: Backend) -> usize;
 }
 
 #[derive(Clone, Copy)]
@@ -507,6 +512,11 @@ impl<const N: usize> Size for Fixed<N> {
     fn scratch(self) -> [V; N] {
         [V::splat(0.0); N]
     }
+
+    #[inline(always)]
+    fn part(self, backend: Backend) -> usize {
+        backend.part()
+    }
 }
 
 #[derive(Clone, Copy)]
@@ -523,6 +533,11 @@ impl Size for Dynamic {
     #[inline(always)]
     fn scratch(self) -> [V; 0] {
         []
+    }
+
+    #[inline(always)]
+    fn part(self, _: Backend) -> usize {
+        LANES
     }
 }
 
@@ -607,11 +622,11 @@ struct StepFeedforward<'a> {
 /// column-major, `n` = `z.len()`), each state's sum in the scalar kernel's order: column by
 /// column, as nalgebra's `gemv` and `axpy` go. The `n` sums advance together in `zn` (a
 /// scratch of `n`), so their dependent adds overlap, where a state at a time is one chain of
-/// `n + cols` dependent adds after another. Returns the lanes whose states all stay within
-/// `limit`.
+/// `n + cols` dependent adds after another; on parts of `width` lanes (`by_parts!`). Returns
+/// the lanes whose states all stay within `limit`.
 #[inline(always)]
 fn advance(
-    backend: Backend,
+    width: usize,
     pm: &[V],
     gm: &[V],
     coef: &[f64],
@@ -619,8 +634,8 @@ fn advance(
     zn: &mut [V],
     limit: f64,
 ) -> Mask {
-    by_parts!(backend, column_products(pm, z, zn));
-    by_parts!(backend, add_columns(gm, coef, zn));
+    by_parts!(width, column_products(pm, z, zn));
+    by_parts!(width, add_columns(gm, coef, zn));
     let mut within = Mask::splat(true);
     for (zi, &a) in z.iter_mut().zip(zn.iter()) {
         *zi = a;
@@ -655,6 +670,7 @@ fn fly<S: Size>(backend: Backend, size: S, g: &mut Group, flight: Flight) -> End
         accs,
     } = flight;
     let (n, p) = (size.get(), g.shape.p);
+    let width = size.part(backend);
     let ff = g.shape.feedforward.is_some();
     let cols = g.cols;
     let steps = refs.n_steps;
@@ -740,17 +756,7 @@ fn fly<S: Size>(backend: Backend, size: S, g: &mut Group, flight: Flight) -> End
                     None
                 };
                 let at = [r_k, mid, end];
-                sat.step(
-                    backend,
-                    &g.k,
-                    &mut g.z[..n],
-                    zn,
-                    refs.h,
-                    at,
-                    limit,
-                    ff,
-                    &g.u,
-                )
+                sat.step(width, &g.k, &mut g.z[..n], zn, refs.h, at, limit, ff, &g.u)
             }
             // Sampled: the open loop under the held command, `z' = P z + [G0 G1 G2 Gu]
             // [r0; rh; r1; u]`, then the controller's update of the integrators.
@@ -762,13 +768,10 @@ fn fly<S: Size>(backend: Backend, size: S, g: &mut Group, flight: Flight) -> End
                     (g.coef[c], g.coef[p + c], g.coef[2 * p + c]) = (r_k[c], mid[c], end[c]);
                 }
                 let z = &mut g.z[..n];
-                by_parts!(backend, column_products(&g.pm, z, zn));
+                by_parts!(width, column_products(&g.pm, z, zn));
                 let refs_cols = 3 * p * n;
-                by_parts!(
-                    backend,
-                    add_columns(&g.g[..refs_cols], &g.coef[..3 * p], zn)
-                );
-                by_parts!(backend, add_columns(&g.g[refs_cols..], &smp.applied, zn));
+                by_parts!(width, add_columns(&g.g[..refs_cols], &g.coef[..3 * p], zn));
+                by_parts!(width, add_columns(&g.g[refs_cols..], &smp.applied, zn));
                 z.copy_from_slice(zn);
                 let nb = smp.measured();
                 smp.tick(r_k, &mut z[nb..]);
@@ -797,7 +800,7 @@ fn fly<S: Size>(backend: Backend, size: S, g: &mut Group, flight: Flight) -> End
                     }
                 }
                 advance(
-                    backend,
+                    width,
                     &g.pm,
                     &g.g,
                     &g.coef[..cols],

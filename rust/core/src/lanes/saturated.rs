@@ -12,7 +12,7 @@
 use nalgebra::{DefaultAllocator, Dim};
 
 use super::vector::{Mask, Part, V};
-use super::{add_columns, add_feedforward, column_products, commands, Backend, StepFeedforward};
+use super::{add_columns, add_feedforward, column_products, commands, StepFeedforward};
 use crate::antiwindup::Windup;
 use crate::simulate::{rk4_stages, ClosedLoop, Kernel, KernelAlloc, Saturation};
 
@@ -295,7 +295,7 @@ impl Saturated {
     #[allow(clippy::too_many_arguments)]
     pub(super) fn step(
         &mut self,
-        backend: Backend,
+        width: usize,
         k: &[V],
         z: &mut [V],
         zn: &mut [V],
@@ -329,9 +329,9 @@ impl Saturated {
                     .apply(&self.cmd, &mut self.f, &mut self.applied, &mut self.flags);
             }
             let acc = &mut self.acc[..n];
-            by_parts!(backend, column_products(&self.az, &self.stage[..n], acc));
-            by_parts!(backend, add_columns(&self.bz, &self.applied, acc));
-            by_parts!(backend, add_columns(&self.gz, rs, acc));
+            by_parts!(width, column_products(&self.az, &self.stage[..n], acc));
+            by_parts!(width, add_columns(&self.bz, &self.applied, acc));
+            by_parts!(width, add_columns(&self.gz, rs, acc));
             if let Some(w) = &self.windup {
                 // A validated loop has integrators after its `measured` plant states.
                 back_calculate(&w.map, &self.cmd, &self.applied, &mut acc[w.measured..]);
