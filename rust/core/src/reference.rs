@@ -211,7 +211,8 @@ pub struct GridReference {
     pub end: Vec<f64>,
     /// The references' rate over step `k`, `(end - start) / h` (they are linear inside a
     /// step), `k = 0..=n_steps`: the last sample keeps the last step's (zero without steps).
-    pub rate: Vec<f64>,
+    /// Private: it is derived from the others, which only [`GridReference::sample`] fills.
+    rate: Vec<f64>,
     pub shapes: Vec<ReferenceShape>,
 }
 
@@ -470,6 +471,21 @@ mod tests {
                 .rate,
             [0.0]
         );
+        // Bit for bit the runners' former per-step `(end - start) / h`, kept at the end.
+        for n in [0, 1, 2, 7, 1000] {
+            let g = GridReference::sample(std::slice::from_ref(&s), 0.001, n).0;
+            let mut rate = 0.0;
+            for k in 0..=n {
+                if k < n {
+                    rate = (g.end[k] - g.start[k]) / g.h;
+                }
+                assert_eq!(
+                    g.rate_at(k)[0].to_bits(),
+                    rate.to_bits(),
+                    "{n} steps, k = {k}"
+                );
+            }
+        }
         let outside = Signal::new(vec![-0.3, 1.2], vec![0.0; 2], vec![1.0; 2], 0.0).unwrap();
         assert!(!GridReference::sample(&[outside], 0.5, 2).1);
     }

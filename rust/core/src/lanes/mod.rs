@@ -26,8 +26,9 @@
 //! **Backends.** The kernel is one generic body over [`vector::V`], compiled three times:
 //! with AVX-512F, with AVX2, and for the target's baseline (SSE2 on x86-64, NEON on aarch64);
 //! the best the CPU has is chosen at run time ([`Backend::detected`]), so one portable build
-//! uses the wide units where they exist. The state products run on parts of the lanes, as
-//! many as the backend's registers hold the running sums of (`by_parts!`). `pulp` (which
+//! uses the wide units where they exist. For the fixed sizes (5 to 8 states) the state
+//! products run on parts of the lanes, as many as the backend's registers hold the running
+//! sums of (`by_parts!`, `Size::part`); other sizes take all lanes at once. `pulp` (which
 //! faer builds on) was the alternative; its vector types are as wide as the backend (4
 //! doubles on AVX2, 8 on AVX-512), so the lane count or the code would follow the machine,
 //! where plain arrays keep one width and one code path, and need no dependency.
@@ -39,7 +40,7 @@
 /// AVX-512F, AVX2 and the target's baseline, run on the one `backend` names when the CPU has
 /// it (else on the baseline). One body compiled three times: the same IEEE operations. With
 /// `= $body(backend)`, the body is also given the backend it is compiled for, a constant in
-/// it (for `by_parts!`).
+/// it (for [`Size::part`]).
 macro_rules! on_backend {
     ($(#[$doc:meta])* fn $name:ident[$($gen:tt)*]($($arg:ident: $ty:ty),*) -> $ret:ty = $body:ident) => {
         on_backend!(@ $(#[$doc])* fn $name[$($gen)*]($($arg: $ty),*) -> $ret = $body[]);
@@ -492,8 +493,10 @@ trait Size: Copy {
     fn scratch(self) -> Self::Scratch;
 
     /// The lanes of a part of the products on `backend` (`by_parts!`): the backend's
-    /// [`Backend::part`] when the sums can stay in registers, all lanes when they are in
-    /// memory anyway (the size is not fixed), where parts would only repeat the loops.
+    /// [`Backend::part`] for a fixed size, whose sums LLVM can keep in registers (the
+    /// collapsed and sampled steps' scratch is a local array; the saturated stage's is the
+    /// group's, measured to gain too), all lanes for a dynamic one, whose sums are in memory
+    /// anyway and where parts would only repeat the loops.
     fn part(self, backend: Backend) -> usize;
 }
 
@@ -1162,14 +1165,55 @@ mod tests {
         }
         // Products `K z`, `E z` in every form nalgebra's dot takes: 2, 3 and 4 states, the
         // general one below 8 and with its eight accumulators from 8 on, fixed and dynamic.
+        // On every backend: the fixed sizes take parts of the lanes, the others all lanes.
         for n in [1, 2, 3, 4, 5, 8, 11, 17] {
             let loops: Vec<_> = (0..9).map(|i| chain_loop(n, i)).collect();
             let want = alone(&loops, &step(600), 1e10);
-            assert_eq!(
-                flown_on(Backend::detected(), &loops, &step(600), 1e10),
-                want,
-                "n = {n}"
-            );
+            for backend in Backend::available() {
+                assert_eq!(
+                    flown_on(backend, &loops, &step(600), 1e10),
+                    want,
+                    "n = {n}, {backend:?}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn a_reused_group_on_grids_of_a_few_steps_is_simulate() {
+        // The full law's `F1 r'` reads the rate at every sample; a longer ramp first leaves a
+        // nonzero last rate behind (a reused group once started a grid without steps from it).
+        let ramp = |n_steps| {
+            let pitch = Signal::new(vec![0.0, 50.0], vec![0.1, 3.0], vec![0.1, 3.0], 0.7);
+            let depth = Signal::new(vec![0.0, 30.0], vec![-0.2, 1.0], vec![-0.2, 1.0], -0.3);
+            GridReference::sample(&[pitch.unwrap(), depth.unwrap()], 0.01, n_steps).0
+        };
+        let loops: Vec<_> = (0..9)
+            .map(|i| mares_loop(i, Some(FeedforwardKind::Full)))
+            .collect();
+        let refs_of: Vec<&ClosedLoop> = loops.iter().collect();
+        let x0 = [0.01; 7];
+        let opts = RunOptions {
+            x0: &x0,
+            divergence_limit: 1e10,
+        };
+        for backend in Backend::available() {
+            let mut lanes = Lanes::new();
+            for refs in [ramp(300), ramp(0), ramp(1), ramp(2)] {
+                let mut accs = vec![MetricsAccumulator::default(); loops.len()];
+                let mut results = Vec::new();
+                lanes.simulate_on(backend, &refs_of, &refs, &opts, &mut accs, &mut results);
+                for (cl, (r, acc)) in loops.iter().zip(results.iter().zip(&accs)) {
+                    let mut alone = MetricsAccumulator::default();
+                    let want = simulate(cl, &refs, &opts, None, &mut alone);
+                    let steps = refs.n_steps;
+                    assert_eq!(
+                        bits(r, acc),
+                        bits(&want, &alone),
+                        "{backend:?}, {steps} steps"
+                    );
+                }
+            }
         }
     }
 

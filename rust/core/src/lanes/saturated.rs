@@ -290,7 +290,7 @@ impl Saturated {
     /// stage's command, in `zn` (a scratch of `n`); returns the lanes whose states all stay
     /// within `limit`. `observed` is the command at `z` and `refs[0]`, which [`Self::limit`]
     /// has just limited: the first stage's, to the bit, so that stage does not compute it
-    /// again.
+    /// again. The stage products run on parts of `width` lanes (`by_parts!`).
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
     pub(super) fn step(

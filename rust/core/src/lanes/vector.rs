@@ -97,7 +97,8 @@ pub(crate) struct Part<const OFF: usize, const W: usize>;
 impl<const OFF: usize, const W: usize> Part<OFF, W> {
     const IN_BOUNDS: () = assert!(OFF + W <= LANES && W > 0);
 
-    /// The part's lanes of `v`, as a value (one vector register on x86).
+    /// The part's lanes of `v`, as a value (one vector register for the backend's own part
+    /// width on x86).
     #[inline(always)]
     pub(crate) fn get(self, v: &V) -> [f64; W] {
         let () = Self::IN_BOUNDS;

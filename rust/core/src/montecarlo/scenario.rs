@@ -150,7 +150,8 @@ impl Tracking {
                 "dt must be positive and finite, got {dt}"
             )));
         }
-        let bytes = (n_steps as u128 + 1) * 3 * signals.len() as u128 * 8;
+        // `start`, `mid`, `end` and `rate` of `GridReference`.
+        let bytes = (n_steps as u128 + 1) * 4 * signals.len() as u128 * 8;
         if n_steps == 0 || bytes > MAX_GRID_BYTES {
             return Err(CoreError::sweep(format!(
                 "a scenario grid of {n_steps} steps is empty or too large (its references \
