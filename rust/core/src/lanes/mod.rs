@@ -495,7 +495,8 @@ trait Size: Copy {
     /// The lanes of a part of the products on `backend` (`by_parts!`): the backend's
     /// [`Backend::part`] for a fixed size, whose sums LLVM can keep in registers (the
     /// collapsed and sampled steps' scratch is a local array; the saturated stage's is the
-    /// group's, measured to gain too), all lanes for a dynamic one, whose sums are in memory
+    /// group's, and parts still save it 9.5 % of its instructions), all lanes for a dynamic
+    /// one, whose sums are in memory
     /// anyway and where parts would only repeat the loops.
     fn part(self, backend: Backend) -> usize;
 }
