@@ -15,9 +15,10 @@ use mares_ea_core::montecarlo::{
 use mares_ea_core::reference::{GridReference, Signal};
 use mares_ea_core::sampled::Sampling;
 use mares_ea_core::simulate::{simulate, ClosedLoop, RunOptions, Saturation};
+use mares_ea_core::spectrum::Eigensolver;
 use mares_ea_core::truth::{simulate_truth, Truth};
 use mares_ea_core::vehicle::{Model, Vehicle, HULL_PARAMETERS, N_LINEAR_STATES};
-use mares_ea_core::{mares, Complex, Designer, Free, Method, Problem};
+use mares_ea_core::{mares, Complex, Designer, ErrorKind, Free, Method, Problem};
 
 fn paper_problem<'a>(
     a: &'a [f64],
@@ -78,6 +79,33 @@ fn bench_design(c: &mut Criterion) {
         })
     });
     group.finish();
+}
+
+/// What each sweep sample pays for its spectral metrics: the eigenvalues of the paper's
+/// closed loop `A - B K` (7 x 7).
+fn bench_spectrum(c: &mut Criterion) {
+    let (a, b, _, _) = mares::paper_plant();
+    let (lams, desired) = paper_specification();
+    let problem = paper_problem(&a, &b, &lams, &desired, Method::Cls, Free::MinNorm);
+    let design = Designer::new().design(&problem).unwrap();
+    let (n, m) = (7, 3);
+    let mut closed = a.clone();
+    for j in 0..n {
+        for i in 0..n {
+            closed[i + j * n] -= (0..m)
+                .map(|r| b[i + r * n] * design.k[r + j * m])
+                .sum::<f64>();
+        }
+    }
+    let mut solver = Eigensolver::new(n);
+    let mut out = vec![Complex::default(); n];
+    c.bench_function("spectrum/mares_closed_loop_7", |bench| {
+        bench.iter(|| {
+            solver
+                .eigenvalues(black_box(&closed), &mut out, ErrorKind::Sweep)
+                .unwrap()
+        })
+    });
 }
 
 /// The paper's slope scenario (40 s): pitch step to 15 deg at 5 s, depth ramp 5..20 s.
@@ -469,6 +497,7 @@ fn bench_follow(c: &mut Criterion) {
 criterion_group!(
     benches,
     bench_design,
+    bench_spectrum,
     bench_simulate,
     bench_montecarlo,
     bench_follow,

@@ -1,14 +1,20 @@
 //! Eigenvalues of small dense real matrices, and the stability measures built on them.
 //!
-//! faer supplies the eigensolver: a Hessenberg reduction and multishift QR with deflation that
-//! is robust on the non-normal, defective-looking matrices closed loops produce (nalgebra's
-//! Schur iteration can fail to converge on such inputs). The workspace is reused, so repeated
-//! calls (one per Monte Carlo sample) do not allocate.
+//! The eigenvalues come from a Hessenberg reduction and the double-shift Francis QR iteration
+//! of LAPACK's `dlahqr` (its deflation test, exceptional shifts and `dlanv2` standardisation
+//! of 2 x 2 blocks), which is what LAPACK itself uses below order 75. At the sizes of closed
+//! loops (5 to 20 states) faer's blocked, SIMD-dispatched eigensolver spends much of its time
+//! on set-up: on the paper's 7 x 7 closed loop it takes about 64k instructions, this kernel
+//! about 34k (criterion `spectrum/mares_closed_loop_7`). faer solves the larger matrices, and
+//! any matrix on which the iteration fails to converge (faer's multishift QR with aggressive
+//! deflation is robust on the non-normal, defective-looking matrices closed loops produce).
+//! Workspaces are reused, so repeated calls (one per Monte Carlo sample) do not allocate.
 
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::evd::{self, ComputeEigenvectors};
 use faer::{Mat, Par};
 
+use crate::dense::norm;
 use crate::error::{CoreError, ErrorKind};
 
 /// A complex number as a `(re, im)` pair; the core does no complex arithmetic beyond this.
@@ -51,27 +57,23 @@ impl std::fmt::Display for Complex {
 /// Reusable eigenvalue solver for `n x n` real matrices.
 pub struct Eigensolver {
     n: usize,
-    mat: Mat<f64>,
-    re: faer::diag::Diag<f64>,
-    im: faer::diag::Diag<f64>,
-    buffer: MemBuffer,
+    /// The matrix, reduced in place to Hessenberg form and iterated on (column-major).
+    h: Vec<f64>,
+    /// faer's solver, built on first use: for `n >= FRANCIS_MAX` and where the iteration
+    /// fails.
+    faer: Option<FaerSolver>,
 }
+
+/// LAPACK's crossover (`dhseqr`'s `NMIN`): below it the double-shift iteration is the
+/// faster one; above it, blocked multishift QR.
+const FRANCIS_MAX: usize = 75;
 
 impl Eigensolver {
     pub fn new(n: usize) -> Self {
-        let scratch = evd::evd_scratch::<f64>(
-            n,
-            ComputeEigenvectors::No,
-            ComputeEigenvectors::No,
-            Par::Seq,
-            Default::default(),
-        );
         Self {
             n,
-            mat: Mat::zeros(n, n),
-            re: faer::diag::Diag::zeros(n),
-            im: faer::diag::Diag::zeros(n),
-            buffer: MemBuffer::new(scratch),
+            h: vec![0.0; n * n],
+            faer: (n >= FRANCIS_MAX).then(|| FaerSolver::new(n)),
         }
     }
 
@@ -79,7 +81,9 @@ impl Eigensolver {
         self.n
     }
 
-    /// Eigenvalues of the column-major `n x n` matrix `a`, written to `out` (length `n`).
+    /// Eigenvalues of the column-major `n x n` matrix `a`, written to `out` (length `n`) in
+    /// the order of the diagonal of a real Schur form; a complex pair is exactly conjugate,
+    /// positive imaginary part first.
     pub fn eigenvalues(
         &mut self,
         a: &[f64],
@@ -95,6 +99,53 @@ impl Eigensolver {
                 "the matrix passed to the eigensolver",
             ));
         }
+        if n < FRANCIS_MAX {
+            self.h.copy_from_slice(a);
+            hessenberg(&mut self.h, n);
+            if francis(&mut self.h, n, out)
+                && out.iter().all(|e| e.re.is_finite() && e.im.is_finite())
+            {
+                return Ok(());
+            }
+        }
+        self.faer
+            .get_or_insert_with(|| FaerSolver::new(n))
+            .eigenvalues(a, out, kind)
+    }
+}
+
+/// faer's eigenvalue solver with its workspace.
+struct FaerSolver {
+    mat: Mat<f64>,
+    re: faer::diag::Diag<f64>,
+    im: faer::diag::Diag<f64>,
+    buffer: MemBuffer,
+}
+
+impl FaerSolver {
+    fn new(n: usize) -> Self {
+        let scratch = evd::evd_scratch::<f64>(
+            n,
+            ComputeEigenvectors::No,
+            ComputeEigenvectors::No,
+            Par::Seq,
+            Default::default(),
+        );
+        Self {
+            mat: Mat::zeros(n, n),
+            re: faer::diag::Diag::zeros(n),
+            im: faer::diag::Diag::zeros(n),
+            buffer: MemBuffer::new(scratch),
+        }
+    }
+
+    fn eigenvalues(
+        &mut self,
+        a: &[f64],
+        out: &mut [Complex],
+        kind: ErrorKind,
+    ) -> Result<(), CoreError> {
+        let n = out.len();
         if n == 0 {
             return Ok(());
         }
@@ -118,6 +169,348 @@ impl Eigensolver {
             *slot = Complex::new(self.re[k], self.im[k]);
         }
         Ok(())
+    }
+}
+
+/// The Householder reflector `I - tau [1; v] [1; v]^T` that maps `[alpha; x]` to
+/// `[beta; 0]` (LAPACK's `dlarfg`): returns `(beta, tau)` and leaves `v` in `x`.
+fn reflector(alpha: f64, x: &mut [f64]) -> (f64, f64) {
+    let xnorm = norm(x);
+    if xnorm == 0.0 {
+        return (alpha, 0.0);
+    }
+    let beta = -norm(&[alpha, xnorm]).copysign(alpha);
+    let scale = 1.0 / (alpha - beta);
+    x.iter_mut().for_each(|v| *v *= scale);
+    (beta, (beta - alpha) / beta)
+}
+
+/// Reduce the column-major `n x n` matrix `h` to upper Hessenberg form by Householder
+/// similarity transformations (eigenvalues only: the reflectors are not kept).
+fn hessenberg(h: &mut [f64], n: usize) {
+    let mut v = [0.0; FRANCIS_MAX];
+    let mut w = [0.0; FRANCIS_MAX];
+    for k in 0..n.saturating_sub(2) {
+        // The reflector of rows k+1..n of column k.
+        let len = n - k - 1;
+        let col = &mut h[k * n + k + 1..(k + 1) * n];
+        v[1..len].copy_from_slice(&col[1..]);
+        let (beta, tau) = reflector(col[0], &mut v[1..len]);
+        if tau == 0.0 {
+            continue;
+        }
+        v[0] = 1.0;
+        col[0] = beta;
+        col[1..].iter_mut().for_each(|x| *x = 0.0);
+        let v = &v[..len];
+        // From the left, on columns k+1..n: H <- H - tau v (v^T H).
+        for j in k + 1..n {
+            let c = &mut h[j * n + k + 1..(j + 1) * n];
+            let s = tau * c.iter().zip(v).map(|(a, b)| a * b).sum::<f64>();
+            c.iter_mut().zip(v).for_each(|(a, b)| *a -= s * b);
+        }
+        // From the right, on all rows: H <- H - tau (H v) v^T.
+        let w = &mut w[..n];
+        w.iter_mut().for_each(|x| *x = 0.0);
+        for (j, &vj) in (k + 1..n).zip(v) {
+            let c = &h[j * n..(j + 1) * n];
+            w.iter_mut().zip(c).for_each(|(a, b)| *a += b * vj);
+        }
+        for (j, &vj) in (k + 1..n).zip(v) {
+            let c = &mut h[j * n..(j + 1) * n];
+            c.iter_mut()
+                .zip(w.iter())
+                .for_each(|(a, b)| *a -= tau * b * vj);
+        }
+    }
+}
+
+/// Eigenvalues of the upper Hessenberg `h` (column-major, overwritten) by the double-shift
+/// Francis iteration of LAPACK's `dlahqr` without the Schur vectors; false if a block fails to
+/// converge in `30 max(10, n)` iterations.
+fn francis(h: &mut [f64], n: usize, out: &mut [Complex]) -> bool {
+    if n == 0 {
+        return true;
+    }
+    const EXCEPTIONAL: usize = 10;
+    let at = |i: usize, j: usize| i + j * n;
+    let ulp = f64::EPSILON;
+    let small = f64::MIN_POSITIVE * (n as f64 / ulp);
+    let max_iterations = 30 * n.max(10);
+    let mut i = n - 1;
+    let mut since_deflation = 0usize;
+    loop {
+        // Find the active block l..=i, iterate until its bottom 1 x 1 or 2 x 2 splits off.
+        let mut l = 0;
+        let mut its = 0;
+        loop {
+            // The highest negligible subdiagonal entry at or above the last one found.
+            let mut k = i;
+            while k > l {
+                let sub = h[at(k, k - 1)].abs();
+                if sub <= small {
+                    break;
+                }
+                let mut tst = h[at(k - 1, k - 1)].abs() + h[at(k, k)].abs();
+                if tst == 0.0 {
+                    if k >= 2 {
+                        tst += h[at(k - 1, k - 2)].abs();
+                    }
+                    if k + 1 < n {
+                        tst += h[at(k + 1, k)].abs();
+                    }
+                }
+                // Ahues and Tisseur's test: negligible relative to the neighbouring entries.
+                if sub <= ulp * tst {
+                    let sup = h[at(k - 1, k)].abs();
+                    let (ab, ba) = (sub.max(sup), sub.min(sup));
+                    let diff = (h[at(k - 1, k - 1)] - h[at(k, k)]).abs();
+                    let hkk = h[at(k, k)].abs();
+                    let (aa, bb) = (hkk.max(diff), hkk.min(diff));
+                    let s = aa + ab;
+                    if ba * (ab / s) <= small.max(ulp * (bb * (aa / s))) {
+                        break;
+                    }
+                }
+                k -= 1;
+            }
+            l = k;
+            if l > 0 {
+                h[at(l, l - 1)] = 0.0;
+            }
+            if l + 1 >= i {
+                break;
+            }
+            if its == max_iterations {
+                return false;
+            }
+            its += 1;
+            since_deflation += 1;
+            francis_step(h, n, l, i, since_deflation, EXCEPTIONAL);
+        }
+        if l == i {
+            out[i] = Complex::new(h[at(i, i)], 0.0);
+        } else {
+            let (a, b) = (h[at(i - 1, i - 1)], h[at(i - 1, i)]);
+            let (c, d) = (h[at(i, i - 1)], h[at(i, i)]);
+            let (first, second) = standard_2x2(a, b, c, d);
+            out[i - 1] = first;
+            out[i] = second;
+        }
+        since_deflation = 0;
+        if l == 0 {
+            return true;
+        }
+        i = l - 1;
+    }
+}
+
+/// One double-shift QR sweep on the active block `l..=i` (at least 3 x 3) of `h`, with
+/// `dlahqr`'s shifts: the eigenvalues of the trailing 2 x 2 block, or every
+/// `exceptional`-th iteration since the last deflation, an ad hoc shift that breaks cycles.
+fn francis_step(h: &mut [f64], n: usize, l: usize, i: usize, iteration: usize, exceptional: usize) {
+    let at = |r: usize, c: usize| r + c * n;
+    let ulp = f64::EPSILON;
+    let (h11, h12, h21, h22) = if iteration % (2 * exceptional) == 0 {
+        let s = h[at(i, i - 1)].abs() + h[at(i - 1, i - 2)].abs();
+        let h11 = 0.75 * s + h[at(i, i)];
+        (h11, -0.4375 * s, s, h11)
+    } else if iteration % exceptional == 0 {
+        let s = h[at(l + 1, l)].abs() + h[at(l + 2, l + 1)].abs();
+        let h11 = 0.75 * s + h[at(l, l)];
+        (h11, -0.4375 * s, s, h11)
+    } else {
+        (
+            h[at(i - 1, i - 1)],
+            h[at(i - 1, i)],
+            h[at(i, i - 1)],
+            h[at(i, i)],
+        )
+    };
+    // The shifts (rt1r + i rt1i, rt2r + i rt2i); two equal reals where the block's
+    // eigenvalues are real (the one closer to h22).
+    let s = h11.abs() + h12.abs() + h21.abs() + h22.abs();
+    let (rt1r, rt1i, rt2r, rt2i) = if s == 0.0 {
+        (0.0, 0.0, 0.0, 0.0)
+    } else {
+        let (h11, h12, h21, h22) = (h11 / s, h12 / s, h21 / s, h22 / s);
+        let tr = (h11 + h22) / 2.0;
+        let det = (h11 - tr) * (h22 - tr) - h12 * h21;
+        let rtdisc = det.abs().sqrt();
+        if det >= 0.0 {
+            (tr * s, rtdisc * s, tr * s, -rtdisc * s)
+        } else {
+            let (a, b) = (tr + rtdisc, tr - rtdisc);
+            let r = if (a - h22).abs() <= (b - h22).abs() {
+                a
+            } else {
+                b
+            } * s;
+            (r, 0.0, r, 0.0)
+        }
+    };
+    // Start where two consecutive subdiagonal entries are small enough for the bulge to
+    // begin there.
+    let mut v = [0.0; 3];
+    let mut m = i - 2;
+    loop {
+        let h21s = h[at(m + 1, m)];
+        let s = (h[at(m, m)] - rt2r).abs() + rt2i.abs() + h21s.abs();
+        let h21s = h21s / s;
+        v[0] = h21s * h[at(m, m + 1)] + (h[at(m, m)] - rt1r) * ((h[at(m, m)] - rt2r) / s)
+            - rt1i * (rt2i / s);
+        v[1] = h21s * (h[at(m, m)] + h[at(m + 1, m + 1)] - rt1r - rt2r);
+        v[2] = h21s * h[at(m + 2, m + 1)];
+        let s = v[0].abs() + v[1].abs() + v[2].abs();
+        v.iter_mut().for_each(|x| *x /= s);
+        if m == l {
+            break;
+        }
+        let h00 = h[at(m, m - 1)].abs() * (v[1].abs() + v[2].abs());
+        let h01 = v[0].abs()
+            * (h[at(m - 1, m - 1)].abs() + h[at(m, m)].abs() + h[at(m + 1, m + 1)].abs());
+        if h00 <= ulp * h01 {
+            break;
+        }
+        m -= 1;
+    }
+    // Chase the bulge down the block.
+    for k in m..i {
+        let nr = 3.min(i - k + 1);
+        if k > m {
+            for (r, x) in v.iter_mut().enumerate().take(nr) {
+                *x = h[at(k + r, k - 1)];
+            }
+        }
+        let (beta, t1) = reflector(v[0], &mut v[1..nr]);
+        v[0] = beta;
+        if k > m {
+            h[at(k, k - 1)] = beta;
+            h[at(k + 1, k - 1)] = 0.0;
+            if k + 2 < i + 1 {
+                h[at(k + 2, k - 1)] = 0.0;
+            }
+        } else if m > l {
+            // Not -h[k, k-1]: that is wrong where v[1] and v[2] underflow (dlahqr's note).
+            h[at(k, k - 1)] *= 1.0 - t1;
+        }
+        // Apply the reflector to rows k..k+nr (columns k..=i) and to columns k..k+nr (rows
+        // l..=min(k+3, i)), as slices: a column's rows are contiguous, the columns are split
+        // apart.
+        let t = [t1, t1 * v[1], t1 * v[2]];
+        let u = [1.0, v[1], v[2]];
+        if nr == 3 {
+            for c in h[k * n..(i + 1) * n].chunks_exact_mut(n) {
+                let c: &mut [f64; 3] = (&mut c[k..k + 3]).try_into().expect("3 rows");
+                let sum = c[0] + u[1] * c[1] + u[2] * c[2];
+                c[0] -= sum * t[0];
+                c[1] -= sum * t[1];
+                c[2] -= sum * t[2];
+            }
+        } else {
+            for c in h[k * n..(i + 1) * n].chunks_exact_mut(n) {
+                let sum = c[k] + u[1] * c[k + 1];
+                c[k] -= sum * t[0];
+                c[k + 1] -= sum * t[1];
+            }
+        }
+        let last = (k + 3).min(i);
+        let (_, tail) = h.split_at_mut(k * n);
+        let (c0, tail) = tail.split_at_mut(n);
+        let (c1, tail) = tail.split_at_mut(n);
+        let rows = l..=last;
+        if nr == 3 {
+            let c2 = &mut tail[..n];
+            let (c0, c1, c2) = (&mut c0[rows.clone()], &mut c1[rows.clone()], &mut c2[rows]);
+            for ((x0, x1), x2) in c0.iter_mut().zip(c1.iter_mut()).zip(c2.iter_mut()) {
+                let sum = *x0 + u[1] * *x1 + u[2] * *x2;
+                *x0 -= sum * t[0];
+                *x1 -= sum * t[1];
+                *x2 -= sum * t[2];
+            }
+        } else {
+            let (c0, c1) = (&mut c0[rows.clone()], &mut c1[rows]);
+            for (x0, x1) in c0.iter_mut().zip(c1.iter_mut()) {
+                let sum = *x0 + u[1] * *x1;
+                *x0 -= sum * t[0];
+                *x1 -= sum * t[1];
+            }
+        }
+    }
+}
+
+/// The eigenvalues of `[[a, b], [c, d]]` from its standardised Schur form (LAPACK's
+/// `dlanv2`): a real pair, or a complex pair `(p + qi, p - qi)`, `q > 0`, computed without the
+/// cancellation of the characteristic polynomial's roots.
+fn standard_2x2(mut a: f64, mut b: f64, mut c: f64, mut d: f64) -> (Complex, Complex) {
+    const MULTPL: f64 = 4.0;
+    // Powers of two bracketing the range where the rotation's ratios are safe.
+    let (safmn2, safmx2) = (2f64.powi(-485), 2f64.powi(485));
+    let sign = |x: f64| 1f64.copysign(x);
+    // Already standard: upper triangular, or a complex pair with equal diagonal.
+    let standard = c == 0.0 || (b != 0.0 && a - d == 0.0 && sign(b) != sign(c));
+    if standard {
+    } else if b == 0.0 {
+        // Swap rows and columns.
+        std::mem::swap(&mut a, &mut d);
+        b = -c;
+        c = 0.0;
+    } else {
+        let mut temp = a - d;
+        let p = 0.5 * temp;
+        let bcmax = b.abs().max(c.abs());
+        let bcmis = b.abs().min(c.abs()) * sign(b) * sign(c);
+        let scale = p.abs().max(bcmax);
+        let z = (p / scale) * p + (bcmax / scale) * bcmis;
+        if z >= MULTPL * f64::EPSILON {
+            // Real eigenvalues.
+            let z = p + (scale.sqrt() * z.sqrt()).copysign(p);
+            a = d + z;
+            d -= (bcmax / z) * bcmis;
+            c = 0.0;
+        } else {
+            // Complex or (almost) equal real eigenvalues: make the diagonal equal.
+            let mut sigma = b + c;
+            for _ in 0..=20 {
+                let scale = temp.abs().max(sigma.abs());
+                if scale >= safmx2 {
+                    sigma *= safmn2;
+                    temp *= safmn2;
+                } else if scale <= safmn2 {
+                    sigma *= safmx2;
+                    temp *= safmx2;
+                } else {
+                    break;
+                }
+            }
+            let p = 0.5 * temp;
+            let tau = sigma.hypot(temp);
+            let cs = (0.5 * (1.0 + sigma.abs() / tau)).sqrt();
+            let sn = -(p / (tau * cs)) * sign(sigma);
+            let (aa, bb) = (a * cs + b * sn, -a * sn + b * cs);
+            let (cc, dd) = (c * cs + d * sn, -c * sn + d * cs);
+            b = bb * cs + dd * sn;
+            c = -aa * sn + cc * cs;
+            let mean = 0.5 * ((aa * cs + cc * sn) + (-bb * sn + dd * cs));
+            a = mean;
+            d = mean;
+            if c != 0.0 && b != 0.0 && sign(b) == sign(c) {
+                // Real after all.
+                let p = (b.abs().sqrt() * c.abs().sqrt()).copysign(c);
+                a = mean + p;
+                d = mean - p;
+                c = 0.0;
+            } else if c != 0.0 && b == 0.0 {
+                b = -c;
+                c = 0.0;
+            }
+        }
+    }
+    if c == 0.0 {
+        (Complex::new(a, 0.0), Complex::new(d, 0.0))
+    } else {
+        let q = b.abs().sqrt() * c.abs().sqrt();
+        (Complex::new(a, q), Complex::new(d, -q))
     }
 }
 
@@ -176,6 +569,223 @@ mod tests {
         assert!(out.iter().all(|e| (e.re + 1.0).abs() < 1e-12));
         assert!((min_damping(&out) - 1.0 / 5f64.sqrt()).abs() < 1e-12);
         assert!((spectral_abscissa(&out) + 1.0).abs() < 1e-12);
+    }
+
+    use rand_chacha::rand_core::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    fn uniform(rng: &mut ChaCha8Rng) -> f64 {
+        (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+    }
+
+    fn solve(a: &[f64], n: usize) -> Vec<Complex> {
+        let mut out = vec![Complex::default(); n];
+        Eigensolver::new(n)
+            .eigenvalues(a, &mut out, ErrorKind::Design)
+            .unwrap();
+        out
+    }
+
+    fn faer_solve(a: &[f64], n: usize) -> Vec<Complex> {
+        let mut out = vec![Complex::default(); n];
+        FaerSolver::new(n)
+            .eigenvalues(a, &mut out, ErrorKind::Design)
+            .unwrap();
+        out
+    }
+
+    /// The largest distance between the two spectra, paired by `match_to`.
+    fn spectra_distance(a: &[Complex], b: &[Complex]) -> f64 {
+        let mut paired = vec![Complex::default(); a.len()];
+        match_to(a, b, &mut paired);
+        a.iter()
+            .zip(&paired)
+            .map(|(x, y)| x.dist(*y))
+            .fold(0.0, f64::max)
+    }
+
+    fn frobenius(a: &[f64]) -> f64 {
+        a.iter().map(|v| v * v).sum::<f64>().sqrt()
+    }
+
+    /// Complex eigenvalues come as exact conjugates, positive imaginary part first.
+    fn assert_pairs(eigs: &[Complex]) {
+        let mut k = 0;
+        while k < eigs.len() {
+            if eigs[k].im != 0.0 {
+                assert!(eigs[k].im > 0.0, "{eigs:?}");
+                assert_eq!(eigs[k + 1], eigs[k].conj(), "{eigs:?}");
+                k += 2;
+            } else {
+                k += 1;
+            }
+        }
+    }
+
+    #[test]
+    fn francis_agrees_with_faer_on_random_matrices() {
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let mut worst = 0.0f64;
+        for trial in 0..600usize {
+            let n = 1 + trial % 12;
+            // Dense random, then closed-loop-like (a chain of integrators minus a random
+            // rank-2 feedback), then the dense ones rescaled far from 1.
+            let mut a: Vec<f64> = (0..n * n).map(|_| uniform(&mut rng)).collect();
+            if trial % 3 == 1 {
+                for j in 0..n {
+                    for i in 0..n {
+                        let chain = if i + 1 == j { 1.0 } else { 0.0 };
+                        let feedback =
+                            uniform(&mut rng) * if i >= n.saturating_sub(2) { 5.0 } else { 0.0 };
+                        a[i + j * n] = chain - feedback;
+                    }
+                }
+            }
+            if trial % 3 == 2 {
+                let scale = if trial % 2 == 0 { 1e-150 } else { 1e150 };
+                a.iter_mut().for_each(|v| *v *= scale);
+            }
+            let (ours, theirs) = (solve(&a, n), faer_solve(&a, n));
+            assert_pairs(&ours);
+            let norm = frobenius(&a);
+            let distance = spectra_distance(&ours, &theirs) / norm;
+            worst = worst.max(distance);
+            assert!(
+                distance <= 1e-9,
+                "trial {trial} (n = {n}): {distance:e}\n{ours:?}\n{theirs:?}"
+            );
+            // The trace is the sum of the eigenvalues.
+            let trace: f64 = (0..n).map(|i| a[i + i * n]).sum();
+            let sum: f64 = ours.iter().map(|e| e.re).sum();
+            assert!(
+                (trace - sum).abs() <= 1e-12 * n as f64 * norm,
+                "trial {trial}"
+            );
+        }
+        assert!(worst > 0.0, "the comparison compared nothing");
+    }
+
+    #[test]
+    fn triangular_and_diagonal_matrices_give_their_diagonal_exactly() {
+        let n = 5;
+        let mut a = vec![0.0; n * n];
+        for j in 0..n {
+            a[j + j * n] = -(j as f64) - 0.5;
+            for i in 0..j {
+                a[i + j * n] = (i + 2 * j) as f64;
+            }
+        }
+        let mut eigs: Vec<f64> = solve(&a, n).iter().map(|e| e.re).collect();
+        eigs.sort_by(|x, y| y.total_cmp(x));
+        assert_eq!(eigs, vec![-0.5, -1.5, -2.5, -3.5, -4.5]);
+        assert!(solve(&[0.0; 16], 4)
+            .iter()
+            .all(|e| *e == Complex::default()));
+        assert_eq!(solve(&[3.0], 1), vec![Complex::new(3.0, 0.0)]);
+        assert!(solve(&[], 0).is_empty());
+    }
+
+    #[test]
+    fn a_cyclic_shift_needs_and_gets_the_exceptional_shifts() {
+        // The standard shifts of a cyclic permutation are all zero and the iteration stalls
+        // without the exceptional ones; its eigenvalues are the n-th roots of unity.
+        for n in [3, 4, 5, 8] {
+            let mut a = vec![0.0; n * n];
+            for j in 0..n {
+                a[(j + 1) % n + j * n] = 1.0;
+            }
+            let mut h = a.clone();
+            hessenberg(&mut h, n);
+            let mut out = vec![Complex::default(); n];
+            assert!(francis(&mut h, n, &mut out), "n = {n}: no convergence");
+            assert_pairs(&out);
+            let roots: Vec<Complex> = (0..n)
+                .map(|k| {
+                    let t = 2.0 * std::f64::consts::PI * k as f64 / n as f64;
+                    Complex::new(t.cos(), t.sin())
+                })
+                .collect();
+            assert!(spectra_distance(&roots, &out) < 1e-13, "n = {n}: {out:?}");
+        }
+    }
+
+    #[test]
+    fn a_jordan_block_is_found_to_its_sensitivity() {
+        // A defective eigenvalue of multiplicity 4 perturbs by about eps^(1/4) = 1.2e-4.
+        let n = 4;
+        let mut a = vec![0.0; n * n];
+        for j in 0..n {
+            a[j + j * n] = -2.0;
+            if j > 0 {
+                a[(j - 1) + j * n] = 1.0;
+            }
+        }
+        for e in solve(&a, n) {
+            assert!(e.dist(Complex::new(-2.0, 0.0)) < 1e-3, "{e:?}");
+        }
+        // Similar to it by a dense orthogonal-ish change of basis: the same, to the same
+        // sensitivity.
+        let t: Vec<f64> = (0..n * n)
+            .map(|k| ((k * 7 % 11) as f64 - 5.0) / 3.0)
+            .collect();
+        let mut tt = vec![0.0; n * n];
+        for i in 0..n {
+            for j in 0..n {
+                tt[i + j * n] = (0..n).map(|l| t[i + l * n] * a[l + j * n]).sum();
+            }
+        }
+        let theirs = faer_solve(&tt, n);
+        let ours = solve(&tt, n);
+        assert_pairs(&ours);
+        let trace: f64 = (0..n).map(|i| tt[i + i * n]).sum();
+        let sum: f64 = ours.iter().map(|e| e.re).sum();
+        let sum_faer: f64 = theirs.iter().map(|e| e.re).sum();
+        assert!((sum - trace).abs() < 1e-12 * frobenius(&tt));
+        assert!((sum - sum_faer).abs() < 1e-12 * frobenius(&tt));
+    }
+
+    #[test]
+    fn two_by_two_blocks_are_standardised() {
+        // Real eigenvalues with b c > 0, a complex pair, a pair with a zero diagonal
+        // difference, a swap (b = 0), and an almost double real eigenvalue.
+        let cases = [
+            ([1.0, 2.0, 3.0, 4.0], (2.5 + 33f64.sqrt() / 2.0, 0.0)),
+            ([-1.0, -2.0, 2.0, -1.0], (-1.0, 2.0)),
+            ([0.5, -4.0, 1.0, 0.5], (0.5, 2.0)),
+            ([1.0, 3.0, 0.0, 2.0], (2.0, 0.0)),
+        ];
+        for (a, (re, im)) in cases {
+            let eigs = solve(&a, 2);
+            assert_pairs(&eigs);
+            let want = Complex::new(re, im);
+            assert!(
+                eigs.iter()
+                    .any(|e| e.dist(want) <= 1e-14 * want.abs().max(1.0)),
+                "{a:?}: {eigs:?}"
+            );
+        }
+        let (x, y) = standard_2x2(1.0, 1e-20, 1e-20, 1.0);
+        assert_eq!((x.im, y.im), (0.0, 0.0));
+        assert!((x.re - 1.0).abs() < 1e-15 && (y.re - 1.0).abs() < 1e-15);
+    }
+
+    #[test]
+    fn large_matrices_go_to_faer() {
+        let n = FRANCIS_MAX;
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let a: Vec<f64> = (0..n * n).map(|_| uniform(&mut rng)).collect();
+        let eigs = solve(&a, n);
+        assert_eq!(eigs, faer_solve(&a, n));
+        assert_pairs(&eigs);
+        let mut small = Eigensolver::new(n - 1);
+        assert!(small.faer.is_none());
+        let mut out = vec![Complex::default(); n - 1];
+        let b: Vec<f64> = a[..(n - 1) * (n - 1)].to_vec();
+        small.eigenvalues(&b, &mut out, ErrorKind::Design).unwrap();
+        assert!(
+            small.faer.is_none(),
+            "a small matrix converged without faer"
+        );
     }
 
     #[test]
