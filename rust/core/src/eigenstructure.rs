@@ -11,6 +11,9 @@
 //! All arithmetic is real: a complex eigenvalue `a + bi` is handled through the real form of
 //! its complex null-space problem, with coordinates ordered `[Re v, Re w, Im v, Im w]`.
 
+use std::borrow::Cow;
+use std::fmt::Write;
+
 use crate::dense::{dot, norm, Dense, JacobiSvd, LeastSquares, PivotedQr};
 use crate::error::{CoreError, ErrorKind};
 use crate::spectrum::{match_to, Complex, Eigensolver};
@@ -226,8 +229,11 @@ fn err(message: String) -> CoreError {
 struct Names<'a>(&'a [String]);
 
 impl Names<'_> {
-    fn get(&self, i: usize) -> String {
-        self.0.get(i).cloned().unwrap_or_else(|| format!("x{i}"))
+    fn get(&self, i: usize) -> Cow<'_, str> {
+        match self.0.get(i) {
+            Some(name) => Cow::Borrowed(name),
+            None => Cow::Owned(format!("x{i}")),
+        }
     }
 }
 
@@ -727,28 +733,27 @@ impl Designer {
         };
         let s = &mut self.qr.a;
         s.reset(rows, cols);
-        // S[i, j] for the real block Sr = [(a I - A) | B].
-        let sr = |i: usize, j: usize| -> f64 {
-            if j < n {
-                (if i == j { mu.re } else { 0.0 }) - p.a[i + j * n]
-            } else {
-                p.b[i + (j - n) * n]
+        // Column i of S^T is row i of S; the real block Sr = [(a I - A) | B] (`0.0 - A` keeps
+        // the signs of zeros of `a I - A`), and for complex `mu` the real form
+        // [[Sr, -Si], [Si, Sr]] with Si = [b I | 0].
+        let nm = n + m;
+        let row_of_sr = |col: &mut [f64], i: usize| {
+            for (j, x) in col[..n].iter_mut().enumerate() {
+                *x = 0.0 - p.a[i + j * n];
+            }
+            col[i] = mu.re - p.a[i + i * n];
+            for (r, x) in col[n..nm].iter_mut().enumerate() {
+                *x = p.b[i + r * n];
             }
         };
-        let nm = n + m;
         for i in 0..n {
-            for j in 0..nm {
-                let v = sr(i, j);
-                // S^T[j, i] = S[i, j]
-                s.set(j, i, v);
-                if complex {
-                    // Real form [[Sr, -Si], [Si, Sr]] with Si = [b I | 0].
-                    s.set(nm + j, n + i, v);
-                    if j < n && i == j {
-                        s.set(nm + j, i, -mu.im);
-                        s.set(j, n + i, mu.im);
-                    }
-                }
+            let col = s.col_mut(i);
+            row_of_sr(col, i);
+            if complex {
+                col[nm + i] = -mu.im;
+                let col = s.col_mut(n + i);
+                col[i] = mu.im;
+                row_of_sr(&mut col[nm..], i);
             }
         }
     }
@@ -1049,30 +1054,35 @@ impl Designer {
             if !tied || !all_specified || violation.abs() <= 1e-9 * scale.max(1.0) {
                 continue;
             }
-            let entries: Vec<String> = (0..n)
-                .filter(|&l| coef(l) != 0.0)
-                .map(|l| format!("{}={}", names.get(l), target(l).unwrap_or(0.0)))
-                .collect();
-            let relation: Vec<String> = (0..n)
-                .filter(|&l| p.a[i + l * n] != 0.0)
-                .map(|l| format!("{:+}*{}", p.a[i + l * n], names.get(l)))
-                .collect();
+            // One string, written in place: these messages are most of what formatting a
+            // design's warnings costs.
+            let mut message = format!("column {j} (eigenvalue {lam}): the specified entries ");
+            for (c, l) in (0..n).filter(|&l| coef(l) != 0.0).enumerate() {
+                let sep = if c == 0 { "" } else { ", " };
+                let _ = write!(
+                    message,
+                    "{sep}{}={}",
+                    names.get(l),
+                    target(l).unwrap_or(0.0)
+                );
+            }
+            let row = names.get(i);
+            let _ = write!(
+                message,
+                " are tied by the '{row}' row, which no input drives ({lam}*{row} = "
+            );
+            let mut any = false;
+            for l in (0..n).filter(|&l| p.a[i + l * n] != 0.0) {
+                let sep = if any { " " } else { "" };
+                let _ = write!(message, "{sep}{:+}*{}", p.a[i + l * n], names.get(l));
+                any = true;
+            }
+            message.push_str(if any { "" } else { "0" });
+            message.push_str(" for every achievable eigenvector), so they cannot all hold");
             warnings.push(DesignWarning {
                 kind: WarningKind::TiedByRow,
                 column: Some(j),
-                message: format!(
-                    "column {j} (eigenvalue {lam}): the specified entries {} are tied by the \
-                     '{}' row, which no input drives ({lam}*{} = {} for every achievable \
-                     eigenvector), so they cannot all hold",
-                    entries.join(", "),
-                    names.get(i),
-                    names.get(i),
-                    if relation.is_empty() {
-                        "0".to_string()
-                    } else {
-                        relation.join(" ")
-                    }
-                ),
+                message,
             });
         }
     }
