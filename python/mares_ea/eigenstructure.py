@@ -604,11 +604,11 @@ def assign_eigenstructure(
     messages = [msg for _, _, msg in raw["warnings"]]
     for msg in messages:
         _warnings.warn(msg, EigenstructureWarning, stacklevel=2)
-    if D is not None:
-        D.flags.writeable = False
-    if W is not None:
-        W.flags.writeable = False
-    lams.flags.writeable = False
+    # setflags, not flags.writeable = ...: a third of the time (each flags access builds an
+    # object), on a call that takes tens of microseconds.
+    for frozen in (D, W, lams):
+        if frozen is not None:
+            frozen.setflags(write=False)
     # The frozen dataclass's __init__ sets its 17 fields one object.__setattr__ at a time, a
     # large share of this call's overhead; filling the instance dict at once is the same
     # object (every field is given: tests/test_eigenstructure.py checks it).
