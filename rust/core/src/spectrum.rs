@@ -2,12 +2,13 @@
 //!
 //! The eigenvalues come from a Hessenberg reduction and the double-shift Francis QR iteration
 //! of LAPACK's `dlahqr` (its deflation test, exceptional shifts and `dlanv2` standardisation
-//! of 2 x 2 blocks), which is what LAPACK itself uses below order 75. At the sizes of closed
-//! loops (5 to 20 states) faer's blocked, SIMD-dispatched eigensolver spends much of its time
-//! on set-up: on the paper's 7 x 7 closed loop it takes about 64k instructions, this kernel
-//! about 34k (criterion `spectrum/mares_closed_loop_7`). faer solves the larger matrices, and
-//! any matrix on which the iteration fails to converge (faer's multishift QR with aggressive
-//! deflation is robust on the non-normal, defective-looking matrices closed loops produce).
+//! of 2 x 2 blocks), which is what LAPACK itself uses up to order 75; as LAPACK's `dgeev`
+//! does, a matrix whose largest entry is outside `[SMALL_NORM, 1 / SMALL_NORM]` is first
+//! scaled (here by a power of two, exactly). At the sizes of closed loops (5 to 20 states)
+//! faer's general solver costs about twice as much: on the paper's 7 x 7 closed loop about 64k
+//! instructions, this kernel about 34k (criterion `spectrum/mares_closed_loop_7`). faer solves
+//! the larger matrices (by multishift QR with aggressive early deflation), and, as a second,
+//! independent implementation, any matrix on which this iteration fails to converge.
 //! Workspaces are reused, so repeated calls (one per Monte Carlo sample) do not allocate.
 
 use faer::dyn_stack::{MemBuffer, MemStack};
@@ -57,23 +58,29 @@ impl std::fmt::Display for Complex {
 /// Reusable eigenvalue solver for `n x n` real matrices.
 pub struct Eigensolver {
     n: usize,
-    /// The matrix, reduced in place to Hessenberg form and iterated on (column-major).
+    /// The (scaled) matrix, reduced in place to Hessenberg form and iterated on, or handed to
+    /// faer (column-major).
     h: Vec<f64>,
-    /// faer's solver, built on first use: for `n >= FRANCIS_MAX` and where the iteration
+    /// faer's solver, built on first use: for `n > FRANCIS_UP_TO` and where the iteration
     /// fails.
     faer: Option<FaerSolver>,
 }
 
-/// LAPACK's crossover (`dhseqr`'s `NMIN`): below it the double-shift iteration is the
-/// faster one; above it, blocked multishift QR.
-const FRANCIS_MAX: usize = 75;
+/// LAPACK's crossover (`dhseqr`'s `NMIN`): up to this order the double-shift iteration is the
+/// faster one; above it, multishift QR.
+const FRANCIS_UP_TO: usize = 75;
+
+/// `dgeev`'s scaling thresholds: `sqrt(safmin) / eps` (2^-459, 6.7e-139) and its inverse. Within
+/// them neither the reduction nor the iteration can overflow, and the absolute part of the
+/// deflation test (`n safmin / eps`) stays negligible.
+const SMALL_NORM: f64 = 6.717_876_107_567_089e-139;
 
 impl Eigensolver {
     pub fn new(n: usize) -> Self {
         Self {
             n,
             h: vec![0.0; n * n],
-            faer: (n >= FRANCIS_MAX).then(|| FaerSolver::new(n)),
+            faer: (n > FRANCIS_UP_TO).then(|| FaerSolver::new(n)),
         }
     }
 
@@ -99,18 +106,40 @@ impl Eigensolver {
                 "the matrix passed to the eigensolver",
             ));
         }
-        if n < FRANCIS_MAX {
-            self.h.copy_from_slice(a);
-            hessenberg(&mut self.h, n);
-            if francis(&mut self.h, n, out)
+        // A power of two that brings the largest entry near 1 if it is outside dgeev's range:
+        // the scaled matrix is exact, and so is unscaling the eigenvalues (barring their own
+        // overflow or underflow).
+        let largest = a.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let exponent = if largest > 0.0 && !(SMALL_NORM..=1.0 / SMALL_NORM).contains(&largest) {
+            -(largest.log2().round() as i32)
+        } else {
+            0
+        };
+        let scaled = |x: f64, e: i32| x * 2f64.powi(e / 2) * 2f64.powi(e - e / 2);
+        let h = &mut self.h;
+        h.clear();
+        h.extend(a.iter().map(|&v| scaled(v, exponent)));
+        let solved = n <= FRANCIS_UP_TO && {
+            hessenberg(h, n);
+            // Finite input gives a finite reduction; the guard keeps a non-finite one from
+            // running the whole iteration count before the fallback.
+            h.iter().all(|v| v.is_finite())
+                && francis(h, n, out)
                 && out.iter().all(|e| e.re.is_finite() && e.im.is_finite())
-            {
-                return Ok(());
+        };
+        if !solved {
+            h.clear();
+            h.extend(a.iter().map(|&v| scaled(v, exponent)));
+            self.faer
+                .get_or_insert_with(|| FaerSolver::new(n))
+                .eigenvalues(h, out, kind)?;
+        }
+        if exponent != 0 {
+            for e in out.iter_mut() {
+                *e = Complex::new(scaled(e.re, -exponent), scaled(e.im, -exponent));
             }
         }
-        self.faer
-            .get_or_insert_with(|| FaerSolver::new(n))
-            .eigenvalues(a, out, kind)
+        Ok(())
     }
 }
 
@@ -188,8 +217,8 @@ fn reflector(alpha: f64, x: &mut [f64]) -> (f64, f64) {
 /// Reduce the column-major `n x n` matrix `h` to upper Hessenberg form by Householder
 /// similarity transformations (eigenvalues only: the reflectors are not kept).
 fn hessenberg(h: &mut [f64], n: usize) {
-    let mut v = [0.0; FRANCIS_MAX];
-    let mut w = [0.0; FRANCIS_MAX];
+    let mut v = [0.0; FRANCIS_UP_TO];
+    let mut w = [0.0; FRANCIS_UP_TO];
     for k in 0..n.saturating_sub(2) {
         // The reflector of rows k+1..n of column k.
         let len = n - k - 1;
@@ -578,11 +607,12 @@ mod tests {
         (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
     }
 
+    /// The eigenvalues, from the Francis iteration itself (not faer's fallback).
     fn solve(a: &[f64], n: usize) -> Vec<Complex> {
         let mut out = vec![Complex::default(); n];
-        Eigensolver::new(n)
-            .eigenvalues(a, &mut out, ErrorKind::Design)
-            .unwrap();
+        let mut solver = Eigensolver::new(n);
+        solver.eigenvalues(a, &mut out, ErrorKind::Design).unwrap();
+        assert!(solver.faer.is_none(), "fell back to faer");
         out
     }
 
@@ -711,56 +741,64 @@ mod tests {
 
     #[test]
     fn a_jordan_block_is_found_to_its_sensitivity() {
-        // A defective eigenvalue of multiplicity 4 perturbs by about eps^(1/4) = 1.2e-4.
+        // A defective eigenvalue of multiplicity 4 perturbs by about eps^(1/4) = 1.2e-4; it is
+        // hidden by a similarity with a (symmetric, orthogonal) Householder reflector T, so
+        // that the iteration has to find it.
         let n = 4;
-        let mut a = vec![0.0; n * n];
+        let mut jordan = vec![0.0; n * n];
         for j in 0..n {
-            a[j + j * n] = -2.0;
+            jordan[j + j * n] = -2.0;
             if j > 0 {
-                a[(j - 1) + j * n] = 1.0;
+                jordan[(j - 1) + j * n] = 1.0;
             }
         }
-        for e in solve(&a, n) {
+        let v = [1.0, -2.0, 0.5, 3.0];
+        let vv: f64 = v.iter().map(|x| x * x).sum();
+        let t: Vec<f64> = (0..n * n)
+            .map(|k| f64::from(u8::from(k % n == k / n)) - 2.0 * v[k % n] * v[k / n] / vv)
+            .collect();
+        let product = |x: &[f64], y: &[f64]| -> Vec<f64> {
+            (0..n * n)
+                .map(|k| (0..n).map(|l| x[k % n + l * n] * y[l + (k / n) * n]).sum())
+                .collect()
+        };
+        let hidden = product(&product(&t, &jordan), &t);
+        assert!(
+            hidden.iter().filter(|x| x.abs() > 1e-3).count() > 2 * n,
+            "not hidden"
+        );
+        for e in solve(&hidden, n) {
             assert!(e.dist(Complex::new(-2.0, 0.0)) < 1e-3, "{e:?}");
         }
-        // Similar to it by a dense orthogonal-ish change of basis: the same, to the same
-        // sensitivity.
-        let t: Vec<f64> = (0..n * n)
-            .map(|k| ((k * 7 % 11) as f64 - 5.0) / 3.0)
-            .collect();
-        let mut tt = vec![0.0; n * n];
-        for i in 0..n {
-            for j in 0..n {
-                tt[i + j * n] = (0..n).map(|l| t[i + l * n] * a[l + j * n]).sum();
-            }
+        for e in solve(&jordan, n) {
+            assert_eq!(e, Complex::new(-2.0, 0.0));
         }
-        let theirs = faer_solve(&tt, n);
-        let ours = solve(&tt, n);
-        assert_pairs(&ours);
-        let trace: f64 = (0..n).map(|i| tt[i + i * n]).sum();
-        let sum: f64 = ours.iter().map(|e| e.re).sum();
-        let sum_faer: f64 = theirs.iter().map(|e| e.re).sum();
-        assert!((sum - trace).abs() < 1e-12 * frobenius(&tt));
-        assert!((sum - sum_faer).abs() < 1e-12 * frobenius(&tt));
     }
 
     #[test]
     fn two_by_two_blocks_are_standardised() {
-        // Real eigenvalues with b c > 0, a complex pair, a pair with a zero diagonal
-        // difference, a swap (b = 0), and an almost double real eigenvalue.
+        // [a b; c d] column-major as [a, c, b, d], with both eigenvalues: real with b c > 0,
+        // complex pairs with equal and with different diagonals, real with b = 0 (the swap),
+        // and real with c = 0 (already triangular).
         let cases = [
-            ([1.0, 2.0, 3.0, 4.0], (2.5 + 33f64.sqrt() / 2.0, 0.0)),
-            ([-1.0, -2.0, 2.0, -1.0], (-1.0, 2.0)),
-            ([0.5, -4.0, 1.0, 0.5], (0.5, 2.0)),
-            ([1.0, 3.0, 0.0, 2.0], (2.0, 0.0)),
+            (
+                [1.0, 3.0, 2.0, 4.0],
+                [
+                    (2.5 + 33f64.sqrt() / 2.0, 0.0),
+                    (2.5 - 33f64.sqrt() / 2.0, 0.0),
+                ],
+            ),
+            ([-1.0, -2.0, 2.0, -1.0], [(-1.0, 2.0), (-1.0, -2.0)]),
+            ([1.0, 2.0, -5.0, 3.0], [(2.0, 3.0), (2.0, -3.0)]),
+            ([1.0, 3.0, 0.0, 2.0], [(1.0, 0.0), (2.0, 0.0)]),
+            ([1.0, 0.0, 3.0, 2.0], [(1.0, 0.0), (2.0, 0.0)]),
         ];
-        for (a, (re, im)) in cases {
+        for (a, want) in cases {
             let eigs = solve(&a, 2);
             assert_pairs(&eigs);
-            let want = Complex::new(re, im);
+            let want = want.map(|(re, im)| Complex::new(re, im));
             assert!(
-                eigs.iter()
-                    .any(|e| e.dist(want) <= 1e-14 * want.abs().max(1.0)),
+                spectra_distance(&want, &eigs) <= 1e-14 * 5.0,
                 "{a:?}: {eigs:?}"
             );
         }
@@ -770,22 +808,50 @@ mod tests {
     }
 
     #[test]
+    fn extreme_magnitudes_are_scaled_first() {
+        // [[-1, 2], [-2, -1]] has -1 +/- 2j: at 1e-300 the deflation test's absolute floor
+        // would split it, at 1e308 its sums overflow, and subnormal entries would overflow
+        // the reflectors, without the scaling.
+        for scale in [1e-300, 1e-310, 1e150, 1e308 / 4.0] {
+            let a = [-1.0, -2.0, 2.0, -1.0].map(|v| v * scale);
+            let eigs = solve(&a, 2);
+            let want = [
+                Complex::new(-scale, 2.0 * scale),
+                Complex::new(-scale, -2.0 * scale),
+            ];
+            assert!(
+                spectra_distance(&want, &eigs) <= 1e-12 * scale,
+                "{scale:e}: {eigs:?}"
+            );
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let n = 20;
+        let a: Vec<f64> = (0..n * n).map(|_| uniform(&mut rng)).collect();
+        let big: Vec<f64> = a.iter().map(|v| v * 1e307).collect();
+        let want: Vec<Complex> = solve(&a, n)
+            .iter()
+            .map(|e| Complex::new(e.re * 1e307, e.im * 1e307))
+            .collect();
+        assert!(spectra_distance(&want, &solve(&big, n)) <= 1e-12 * 1e307 * frobenius(&a));
+    }
+
+    #[test]
     fn large_matrices_go_to_faer() {
-        let n = FRANCIS_MAX;
+        let n = FRANCIS_UP_TO + 1;
         let mut rng = ChaCha8Rng::seed_from_u64(3);
         let a: Vec<f64> = (0..n * n).map(|_| uniform(&mut rng)).collect();
-        let eigs = solve(&a, n);
+        let mut solver = Eigensolver::new(n);
+        let mut eigs = vec![Complex::default(); n];
+        solver
+            .eigenvalues(&a, &mut eigs, ErrorKind::Design)
+            .unwrap();
+        assert!(solver.faer.is_some());
         assert_eq!(eigs, faer_solve(&a, n));
         assert_pairs(&eigs);
-        let mut small = Eigensolver::new(n - 1);
-        assert!(small.faer.is_none());
-        let mut out = vec![Complex::default(); n - 1];
+        // One order below, the iteration (`solve` checks that faer was not needed).
         let b: Vec<f64> = a[..(n - 1) * (n - 1)].to_vec();
-        small.eigenvalues(&b, &mut out, ErrorKind::Design).unwrap();
-        assert!(
-            small.faer.is_none(),
-            "a small matrix converged without faer"
-        );
+        let ours = solve(&b, n - 1);
+        assert!(spectra_distance(&ours, &faer_solve(&b, n - 1)) <= 1e-9 * frobenius(&b));
     }
 
     #[test]
