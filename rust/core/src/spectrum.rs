@@ -115,10 +115,19 @@ impl Eigensolver {
         } else {
             0
         };
-        let scaled = |x: f64, e: i32| x * 2f64.powi(e / 2) * 2f64.powi(e - e / 2);
+        // Two factors, so that each is finite for any exponent a finite matrix can need.
+        let factors = |e: i32| (2f64.powi(e / 2), 2f64.powi(e - e / 2));
+        let (f1, f2) = factors(exponent);
         let h = &mut self.h;
-        h.clear();
-        h.extend(a.iter().map(|&v| scaled(v, exponent)));
+        let fill = |h: &mut Vec<f64>| {
+            h.clear();
+            if exponent == 0 {
+                h.extend_from_slice(a);
+            } else {
+                h.extend(a.iter().map(|&v| v * f1 * f2));
+            }
+        };
+        fill(h);
         let solved = n <= FRANCIS_UP_TO && {
             hessenberg(h, n);
             // Finite input gives a finite reduction; the guard keeps a non-finite one from
@@ -128,15 +137,15 @@ impl Eigensolver {
                 && out.iter().all(|e| e.re.is_finite() && e.im.is_finite())
         };
         if !solved {
-            h.clear();
-            h.extend(a.iter().map(|&v| scaled(v, exponent)));
+            fill(h);
             self.faer
                 .get_or_insert_with(|| FaerSolver::new(n))
                 .eigenvalues(h, out, kind)?;
         }
         if exponent != 0 {
+            let (g1, g2) = factors(-exponent);
             for e in out.iter_mut() {
-                *e = Complex::new(scaled(e.re, -exponent), scaled(e.im, -exponent));
+                *e = Complex::new(e.re * g1 * g2, e.im * g1 * g2);
             }
         }
         Ok(())
