@@ -705,6 +705,43 @@ mod tests {
     }
 
     #[test]
+    fn the_same_matrix_permuted_or_rescaled_has_the_same_spectrum() {
+        // P A P^T (the states in another order) and c A, for c inside and far outside the
+        // range where no scaling happens: the same eigenvalues (times c) to rounding.
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        for trial in 0..200usize {
+            let n = 2 + trial % 9;
+            let a: Vec<f64> = (0..n * n).map(|_| uniform(&mut rng)).collect();
+            let perm: Vec<usize> = (0..n).map(|i| (i * 5 + trial) % n).collect();
+            let mut seen = vec![false; n];
+            if perm.iter().any(|&p| std::mem::replace(&mut seen[p], true)) {
+                continue; // not a permutation for this n
+            }
+            let permuted: Vec<f64> = (0..n * n)
+                .map(|k| a[perm[k % n] + perm[k / n] * n])
+                .collect();
+            let base = solve(&a, n);
+            let tol = 1e-10 * frobenius(&a);
+            assert!(
+                spectra_distance(&base, &solve(&permuted, n)) <= tol,
+                "trial {trial}"
+            );
+            for c in [3.7, 2f64.powi(-600), 1e200] {
+                let scaled: Vec<f64> = a.iter().map(|v| v * c).collect();
+                let want: Vec<Complex> = base
+                    .iter()
+                    .map(|e| Complex::new(e.re * c, e.im * c))
+                    .collect();
+                let got = solve(&scaled, n);
+                assert!(
+                    spectra_distance(&want, &got) <= tol * c,
+                    "trial {trial}, c = {c:e}"
+                );
+            }
+        }
+    }
+
+    #[test]
     fn triangular_and_diagonal_matrices_give_their_diagonal_exactly() {
         let n = 5;
         let mut a = vec![0.0; n * n];
