@@ -3,8 +3,10 @@
     python benches/compare.py [--quick] [--json PATH]
 
 Every comparison first checks that both sides compute the same thing (so a fast wrong answer
-cannot win), then reports the median time of repeated calls and the ratio. Machines are
-noisy: read the ratios, not the absolute times, and rerun before trusting a small difference.
+cannot win), then reports the median time of repeated calls and the ratio; the Monte Carlo
+rows, which take seconds a run, the best of a few whole runs (and the dgemm rate the best of as
+many). Machines are noisy: read the ratios, not the absolute times, and rerun before trusting a
+small difference.
 Last, the cost of the nonlinear truth model: one run and a sweep on the nonlinear MARES
 against the same on the linear plant.
 """
@@ -13,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import platform
 import subprocess
@@ -28,6 +31,11 @@ import scipy.signal
 
 import mares_ea as ea
 from mares_ea import mares, vehicles
+
+# Whole runs of the Monte Carlo rows (ours on each worker count, the numpy batch, the dgemm
+# rate), of which the best is reported.
+SWEEP_REPEATS = 3
+NUMPY_SWEEP_REPEATS = 2
 
 
 def median_time(fn: Callable[[], object], min_time: float = 0.3, max_reps: int = 100_000) -> float:
@@ -80,8 +88,8 @@ def numpy_rk4(M, G, r_start, r_mid, r_end, dt, n):
 
 def single_core_peak_gmacs() -> float:
     """Multiply-adds per second of a large single-threaded BLAS dgemm: the machine's practical
-    single-core peak for dense floating-point code (a fresh interpreter, so the thread limit
-    takes effect)."""
+    single-core peak for dense floating-point code, the best of ``SWEEP_REPEATS`` fresh
+    interpreters (so the thread limit takes effect), as the sweep's own rate is its best run."""
     code = (
         "import numpy as np, time\n"
         "a = np.random.rand(1500, 1500); a @ a\n"
@@ -94,10 +102,13 @@ def single_core_peak_gmacs() -> float:
         "OMP_NUM_THREADS": "1",
         "MKL_NUM_THREADS": "1",
     }
-    out = subprocess.run(
-        [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True
+    runs = (
+        subprocess.run(
+            [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True
+        )
+        for _ in range(SWEEP_REPEATS)
     )
-    return float(out.stdout.strip())
+    return max(float(out.stdout.strip()) for out in runs)
 
 
 def numpy_batch_sweep(params, K, r_start, r_mid, r_end, dt):
@@ -231,14 +242,19 @@ def main() -> None:
         "batch RK4 disagrees with the sweep"
     )
     cores = os.cpu_count() or 1
-    timings = {}
-    for w in sorted({1, cores}):
+    # A sweep takes seconds, so it is timed whole, the best of a few runs; the worker counts
+    # alternate, so that a burst of load on this shared machine cannot set one of them alone.
+    timings = {w: math.inf for w in sorted({1, cores})}
+    for _ in range(SWEEP_REPEATS):
+        for w in timings:
+            t0 = time.perf_counter()
+            ea.monte_carlo(ours, unc, scenario="slope", n_samples=n_mc, seed=0, workers=w)
+            timings[w] = min(timings[w], time.perf_counter() - t0)
+    t_numpy = math.inf
+    for _ in range(NUMPY_SWEEP_REPEATS):
         t0 = time.perf_counter()
-        ea.monte_carlo(ours, unc, scenario="slope", n_samples=n_mc, seed=0, workers=w)
-        timings[w] = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    numpy_batch_sweep(params, ours.K, r_start, r_mid, r_end, dt)
-    t_numpy = time.perf_counter() - t0
+        numpy_batch_sweep(params, ours.K, r_start, r_mid, r_end, dt)
+        t_numpy = min(t_numpy, time.perf_counter() - t0)
     rows.append(
         {
             "task": f"Monte Carlo slope, fixed gain ({n_mc} samples), samples/s",
@@ -276,7 +292,8 @@ def main() -> None:
     print(
         f"Monte Carlo: {n_mc / timings[1]:,.0f} samples/s on 1 thread, "
         f"{n_mc / timings[cores]:,.0f} on {cores}: speed-up {speedup:.2f}x, "
-        f"parallel efficiency {100 * speedup / cores:.0f} %  (n_steps = {n_steps})\n"
+        f"parallel efficiency {100 * speedup / cores:.0f} %  (n_steps = {n_steps}; the best of "
+        f"{SWEEP_REPEATS} runs each)\n"
     )
     parallel = {
         "threads": cores,
