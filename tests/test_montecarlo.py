@@ -92,6 +92,15 @@ def test_spectral_abscissa_matches_numpy_on_reported_plants(design):
     assert result.metrics["stable"].all()
 
 
+@pytest.mark.parametrize("index", [True, 1.5, "3", np.float64(2.0)])
+def test_a_sample_index_that_is_no_integer_is_refused(design, index):
+    # parameters[True] would be a boolean index, a row of one sample's worth of columns.
+    result = monte_carlo(design, mares.uncertainty(0.3), n_samples=5, seed=5)
+    with pytest.raises(SweepError, match="a sample index is an integer"):
+        result.plant(index)
+    assert np.array_equal(result.plant(np.int64(3)).A, result.plant(3).A)
+
+
 def test_redesign_mode_assigns_requested_eigenvalues(design):
     result = monte_carlo(design, mares.uncertainty(0.2), n_samples=50, seed=1, mode="redesign")
     assert (result.metrics["design_ok"] == 1).all()
@@ -238,6 +247,16 @@ def test_load_rejects_other_files(tmp_path):
         ({"saturation": "thrusters"}, "only matters with a scenario"),
         ({"workers": -2}, "workers must be positive"),
         ({"n_samples": 10**9}, "GiB of results"),
+        ({"n_samples": True}, "n_samples must be a positive integer"),
+        ({"workers": True}, "workers must be positive, an integer"),
+        ({"chunk_size": 1.5}, "chunk_size must be a positive integer"),
+        ({"chunk_size": True}, "chunk_size must be a positive integer"),
+        ({"chunk_size": "10"}, "chunk_size must be a positive integer"),
+        ({"chunk_size": 0}, "chunk_size must be a positive integer"),
+        ({"n_samples": 2_000_000, "chunk_size": 1}, "more than 1000000"),
+        ({"keep_trajectories": "12", "scenario": "slope"}, "keep_trajectories must be"),
+        ({"keep_trajectories": [1.5], "scenario": "slope"}, "keep_trajectories must be"),
+        ({"client": object()}, "backend='dask' only"),
     ],
 )
 def test_bad_sweep_arguments(design, kwargs, match_):
@@ -254,6 +273,7 @@ def test_bad_sweep_arguments(design, kwargs, match_):
         ({"m11": TruncatedNormal(33.0, 1.0, 34.0, 34.0)}, "low < high"),
         ({"mass": 0.2}, "unknown parameter"),
         ({"m11": Uniform(0.0, np.inf)}, "finite"),
+        ({"m11": Uniform(-1.7e308, 1.7e308)}, "overflows"),
     ],
 )
 def test_bad_distributions(spec, match_):

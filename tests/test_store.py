@@ -3,12 +3,25 @@
 from __future__ import annotations
 
 import json
+import math
+import pickle
+import shutil
 import sys
+import time
 
 import numpy as np
 import pytest
 
-from mares_ea import Normal, SweepError, SweepResult, Uncertainty, mares, monte_carlo
+import mares_ea as ea
+from mares_ea import (
+    Normal,
+    SweepError,
+    SweepResult,
+    TruncatedNormal,
+    Uncertainty,
+    mares,
+    monte_carlo,
+)
 from mares_ea import montecarlo as mc
 from mares_ea.cli import main
 from mares_ea.store import MANIFEST, STORE_VERSION, StoredSweep
@@ -102,6 +115,44 @@ def test_dask_workers_write_the_same_rows(tmp_path, design):
     assert stored.summary() == memory.summary()
 
 
+def test_a_failed_dask_sweep_raises_its_error_and_leaves_no_chunk_in_the_next(tmp_path, design):
+    pytest.importorskip("dask.distributed")
+    import pyarrow.dataset as ds
+    from dask.distributed import Client, LocalCluster
+
+    def without_pyarrow():
+        sys.modules["pyarrow"] = None
+        sys.modules["pyarrow.parquet"] = None
+
+    path = tmp_path / "s"
+    with (
+        LocalCluster(n_workers=2, threads_per_worker=1, dashboard_address=":0") as cluster,
+        Client(cluster) as client,
+    ):
+        client.run(without_pyarrow, workers=[next(iter(client.scheduler_info()["workers"]))])
+        # The worker's SweepError, unpickled on the client, is still a SweepError.
+        with pytest.raises(SweepError, match=r"mares-ea\[store\]"):
+            monte_carlo(
+                design,
+                wide(),
+                scenario="depth_step",
+                n_samples=2000,
+                seed=21,
+                backend="dask",
+                client=client,
+                chunk_size=100,
+                store=path,
+            )
+        replaced = monte_carlo(
+            design, wide(), n_samples=300, seed=4, chunk_size=150, store=path, overwrite=True
+        )
+        # Let the failed sweep's tasks still running end.
+        while any(client.processing().values()):
+            time.sleep(0.05)
+    assert ds.dataset(path).count_rows() == 300
+    assert _parts(path) == replaced.files
+
+
 def test_pandas_and_dask_read_the_dataset_directly(tmp_path, design):
     pd = pytest.importorskip("pandas")
     stored = monte_carlo(
@@ -190,6 +241,161 @@ def test_open_refuses_what_is_not_a_complete_dataset_of_this_version(tmp_path, d
         SweepResult.open(tmp_path)
 
 
+def _parts(path):
+    return sorted(p for p in path.iterdir() if p.name.startswith("part-"))
+
+
+def _rewrite(file, change, keep_run=True):
+    """Rewrite a chunk file with ``change(table)``, keeping its schema metadata (its run)
+    unless ``keep_run`` is false."""
+    import pyarrow.parquet as pq
+
+    table = pq.read_table(file)
+    metadata = table.schema.metadata if keep_run else {}
+    pq.write_table(change(table).replace_schema_metadata(metadata), file)
+
+
+@pytest.mark.parametrize(
+    ("damage", "message"),
+    [
+        (lambda f, other: shutil.copy(other, f), "does not hold the samples 100 to 199"),
+        (lambda f, other: f.write_bytes(b"not parquet"), "cannot be read as a chunk"),
+        (
+            lambda f, other: _rewrite(f, lambda t: t.drop_columns(["spectral_abscissa"])),
+            "cannot be read as a chunk",
+        ),
+        (
+            lambda f, other: _rewrite(
+                f,
+                lambda t: t.set_column(
+                    t.schema.get_field_index("stable"),
+                    "stable",
+                    t.column("stable").cast("string"),
+                ),
+            ),
+            "column stable is not float64",
+        ),
+        (
+            lambda f, other: _rewrite(f, lambda t: t, keep_run=False),
+            "written by another sweep",
+        ),
+    ],
+    ids=[
+        "another chunk's file",
+        "not parquet",
+        "a column missing",
+        "a column of strings",
+        "no run",
+    ],
+)
+def test_a_damaged_chunk_is_a_sweep_error_naming_its_file(tmp_path, design, damage, message):
+    path = tmp_path / "s"
+    monte_carlo(design, wide(), n_samples=300, seed=4, chunk_size=100, store=path)
+    first, second, _ = _parts(path)
+    damage(second, first)
+    with pytest.raises(SweepError, match=f"{second.name}.*{message}.*overwrite=True"):
+        SweepResult.open(path).summary()
+
+
+def test_a_damaged_side_file_is_a_sweep_error(tmp_path, design):
+    path = tmp_path / "s"
+    monte_carlo(design, wide(), n_samples=300, seed=4, chunk_size=100, store=path)
+    (path / MANIFEST).write_bytes(b"\xff\xfe\x00")
+    with pytest.raises(SweepError, match="not the side file"):
+        SweepResult.open(path)
+    (path / MANIFEST).unlink()
+    (path / MANIFEST).mkdir()
+    with pytest.raises(SweepError, match="not the side file"):
+        SweepResult.open(path)
+
+
+def test_a_chunk_of_a_replaced_sweep_is_discarded(tmp_path, design, monkeypatch):
+    # A Dask task of a failed sweep can finish after a new sweep replaced the store: its
+    # file must not land among the new sweep's. Here every chunk writes as such a task.
+    path = tmp_path / "s"
+    real = mc._store_chunk
+
+    def stale(spec, start, count, workers, store, plan=None):
+        return real(spec, start, count, workers, (store[0], "a replaced sweep"), plan)
+
+    monkeypatch.setattr(mc, "_store_chunk", stale)
+    with pytest.raises(SweepError, match="lacks 3 of its 3 chunk files"):
+        monte_carlo(design, wide(), n_samples=300, seed=4, chunk_size=100, store=path)
+    assert [p.name for p in path.iterdir()] == [MANIFEST]
+
+
+def test_finishing_removes_chunk_files_that_are_not_the_sweeps(tmp_path, design, monkeypatch):
+    # The file of a replaced sweep's task renamed in the instant before the side file changed.
+    path = tmp_path / "s"
+    stray = path / "part-0000000000000000000-0000000000000000150.parquet"
+    real = mc._store_chunk
+
+    def and_a_stray_file(spec, start, count, workers, store, plan=None):
+        stray.write_bytes(b"a chunk of another sweep's layout")
+        return real(spec, start, count, workers, store, plan)
+
+    monkeypatch.setattr(mc, "_store_chunk", and_a_stray_file)
+    sweep = monte_carlo(design, wide(), n_samples=300, seed=4, chunk_size=100, store=path)
+    assert not stray.exists()
+    assert _parts(path) == sweep.files
+
+
+def test_a_stored_sweep_rebuilds_each_samples_models(tmp_path, design):
+    from mares_ea import vehicles
+
+    kw = dict(n_samples=250, seed=1)
+    memory = monte_carlo(design, wide(), **kw)
+    stored = monte_carlo(design, wide(), chunk_size=100, store=tmp_path / "s", **kw)
+    for i in (0, 99, 100, 249, -1):
+        a, b = stored.plant(i), memory.plant(i)
+        assert np.array_equal(a.A, b.A) and np.array_equal(a.B, b.B)
+    with pytest.raises(IndexError):
+        stored.plant(250)
+    with pytest.raises(SweepError, match="integer"):
+        stored.plant(True)
+    truth = vehicles.mares()
+    kw = dict(n_samples=20, seed=2, truth=truth)
+    memory = monte_carlo(design, truth.uncertainty(0.2), **kw)
+    stored = monte_carlo(design, truth.uncertainty(0.2), chunk_size=8, store=tmp_path / "t", **kw)
+    for i in (0, 9, 19):
+        assert stored.vehicle(i).parameters == memory.vehicle(i).parameters
+        assert np.array_equal(stored.operating_point(i).state, memory.operating_point(i).state)
+
+
+def test_the_side_file_is_strict_json_and_reads_back_infinite_bounds(tmp_path, design):
+    unc = Uncertainty({"m33": TruncatedNormal(61.0, 5.0, -math.inf, 70.0)})
+    path = tmp_path / "s"
+    monte_carlo(design, unc, n_samples=50, seed=1, store=path)
+
+    def refuse(constant):
+        raise ValueError(constant)
+
+    json.loads((path / MANIFEST).read_text(), parse_constant=refuse)
+    memory = monte_carlo(design, unc, n_samples=50, seed=1)
+    assert SweepResult.open(path).info == memory.info
+
+
+def test_errors_pickle_as_their_own_class():
+    # Dask returns a worker's exception to the client as a pickle.
+    for cls in (ea.MaresEaError, ea.SweepError, ea.EigenstructureError, ea.SimulationError):
+        error = pickle.loads(pickle.dumps(cls("message")))
+        assert type(error) is cls and str(error) == "message"
+
+
+def test_a_misconfigured_backend_leaves_an_existing_store_alone(tmp_path, design):
+    path = tmp_path / "s"
+    monte_carlo(design, wide(), n_samples=300, seed=4, chunk_size=100, store=path)
+    before = {p.name: p.read_bytes() for p in path.iterdir()}
+    kw = dict(n_samples=300, seed=4, store=path, overwrite=True)
+    with pytest.raises(SweepError, match=r"dask\.distributed\.Client"):
+        monte_carlo(design, wide(), backend="dask", client="tcp://scheduler:8786", **kw)
+    with pytest.raises(SweepError, match="backend='dask' only"):
+        monte_carlo(design, wide(), client=object(), **kw)
+    with pytest.raises(SweepError, match="chunks"):
+        monte_carlo(design, wide(), **(kw | {"n_samples": 2**62}))
+    assert {p.name: p.read_bytes() for p in path.iterdir()} == before
+
+
 def test_without_pyarrow_the_error_names_the_extra(tmp_path, design, monkeypatch):
     monkeypatch.setitem(sys.modules, "pyarrow", None)
     monkeypatch.setitem(sys.modules, "pyarrow.parquet", None)
@@ -209,7 +415,8 @@ def test_cli_sweep_store(tmp_path, design, capsys):
     assert stored.summary() == memory.summary()
     assert str(memory.summary()) in capsys.readouterr().out
     assert main(args) == 1  # exists: needs --overwrite
-    assert "overwrite" in capsys.readouterr().err
+    # The option's name, not the API's overwrite=True.
+    assert "pass --overwrite to replace it" in capsys.readouterr().err
     assert main([*args, "--overwrite"]) == 0
     with pytest.raises(SystemExit):
         main([*args, "--out", str(tmp_path / "x.npz")])

@@ -18,7 +18,10 @@ def to_float(
     value: Any, name: str, error: type[ValueError] = ValueError, *, array: bool = False
 ) -> Any:
     """``float(value)`` (a float64 array with ``array``). An integer too large for a float
-    raises ``error`` rather than an OverflowError, like any other value out of range."""
+    raises ``error`` rather than an OverflowError, like any other value out of range, and so
+    does a complex array (numpy would drop its imaginary parts with a warning)."""
+    if array and np.iscomplexobj(value):
+        raise error(f"{name} must be real, got complex values")
     try:
         return np.asarray(value, dtype=np.float64) if array else float(value)
     except OverflowError:
@@ -64,7 +67,10 @@ def read_format(
     versions = version if isinstance(version, tuple) else (version,)
     try:
         data = json.loads(Path(path).read_text())
-    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
+    except UnicodeDecodeError:
+        # Its message would quote the bytes.
+        raise error(f"{path} is not a mares-ea {what} file (not UTF-8 text)") from None
+    except (json.JSONDecodeError, RecursionError) as exc:
         raise error(f"{path} is not a mares-ea {what} file: {exc!r}") from None
     if not isinstance(data, dict) or data.get("format") != name:
         raise error(f'{path} is not a mares-ea {what} file (no "format": "{name}")')

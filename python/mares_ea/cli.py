@@ -456,5 +456,25 @@ def main(argv: Sequence[str] | None = None) -> int:
         os.dup2(devnull, sys.stdout.fileno())
         return 141
     except (ValueError, OSError) as exc:
-        print(f"mares-ea {args.command}: error: {exc}", file=sys.stderr)
+        message = str(exc)
+        if args.command == "sweep":
+            message = _in_flags(message)
+        print(f"mares-ea {args.command}: error: {message}", file=sys.stderr)
         return 1
+
+
+# The monte_carlo arguments `mares-ea sweep` sets from its options, as its user knows them.
+_FLAGS_OF_ARGUMENTS = (
+    ("overwrite=True", "--overwrite"),
+    ("store='DIR'", "--store DIR"),
+    ("store=", "--store"),
+    ("backend='dask'", "--backend dask"),
+    ("n_samples", "--samples"),
+)
+
+
+def _in_flags(message: str) -> str:
+    """A sweep error's message with the API's argument names replaced by the options."""
+    for argument, flag in _FLAGS_OF_ARGUMENTS:
+        message = message.replace(argument, flag)
+    return message

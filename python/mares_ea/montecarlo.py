@@ -80,6 +80,8 @@ MAX_TABLE_BYTES = 8 * 2**30
 ``store``, the largest chunk."""
 STORE_CHUNK_SAMPLES = 32768
 """Fewest samples per chunk, and so per file, of a sweep streamed to a ``store`` by default."""
+MAX_CHUNKS = 1_000_000
+"""Most chunks a sweep is split into (with a ``store``, files)."""
 NO_OVERSHOOT_TOLERANCE = 0.1
 """Overshoot below this (% of the reference change) counts as none in summaries."""
 _FLAGS = frozenset({"stable", "valid", "design_ok", "diverged"})
@@ -204,6 +206,12 @@ def _validate(name: str, d: _Distribution) -> None:
         raise SweepError(f"{name}: distribution parameters must be finite, got {d}")
     if isinstance(d, Uniform) and d.low > d.high:
         raise SweepError(f"{name}: uniform bounds inverted (low {d.low} > high {d.high})")
+    if isinstance(d, Uniform) and not math.isfinite(d.high - d.low):
+        # A draw is low + (high - low) u: an infinite width would make every draw infinite.
+        raise SweepError(
+            f"{name}: the uniform's width high - low = {d.high} - {d.low} overflows a float; "
+            "give narrower bounds"
+        )
     if isinstance(d, (Normal, TruncatedNormal)) and d.sigma < 0:
         raise SweepError(f"{name}: sigma must be >= 0, got {d.sigma}")
     if isinstance(d, TruncatedNormal) and not d.low < d.high:
@@ -680,8 +688,10 @@ def monte_carlo(
         must be on a file system the workers share), instead of holding them in memory; the
         in-memory limit then bounds a chunk, not the sweep (layout:
         :mod:`mares_ea.store`). Needs pyarrow (``pip install 'mares-ea[store]'``). The rows
-        are bit-identical to the sweep's without a store. Default chunk: at least
-        :data:`~mares_ea.montecarlo.STORE_CHUNK_SAMPLES` samples.
+        are bit-identical to the sweep's without a store. The directory is created (with its
+        parents) if it does not exist. Default chunk: at least
+        :data:`~mares_ea.montecarlo.STORE_CHUNK_SAMPLES` samples, so a smaller sweep on the
+        Dask backend is one task unless ``chunk_size`` splits it.
     overwrite : bool, default False
         Replace the sweep dataset already in ``store``. A store that is a file, or a
         directory holding other files, is refused either way (nothing but a dataset of
@@ -695,7 +705,8 @@ def monte_carlo(
     Notes
     -----
     Ctrl-C stops the sweep at the end of the current chunk (about a second at the default
-    chunk size) and raises ``KeyboardInterrupt``; no worker threads are left running.
+    chunk size; with a ``store``, whose default chunk is larger, a few seconds) and raises
+    ``KeyboardInterrupt``; no worker threads are left running.
     Samples whose parameters are not physical (a mass, inertia or lever arm <= 0, possible
     with normal distributions, or a parameter that is not finite) are flagged
     ``valid = False`` and have NaN metrics; they are excluded from every probability of
@@ -727,21 +738,30 @@ def monte_carlo(
         )
     if n_samples is None or seed is None:
         raise SweepError("a sweep over an uncertainty needs n_samples and seed")
-    if not isinstance(n_samples, (int, np.integer)) or not 0 < n_samples < 2**63:
+    if not _is_int(n_samples) or not 0 < n_samples < 2**63:
         raise SweepError(f"n_samples must be a positive integer below 2**63, got {n_samples!r}")
-    if not isinstance(seed, (int, np.integer)) or not 0 <= seed < 2**64:
+    if not _is_int(seed) or not 0 <= seed < 2**64:
         raise SweepError(f"seed must be an integer in [0, 2**64), got {seed!r}")
     if mode not in ("fixed", "redesign"):
         raise SweepError(f"mode must be 'fixed' or 'redesign', got {mode!r}")
     if backend not in ("local", "dask"):
         raise SweepError(f"backend must be 'local' or 'dask', got {backend!r}")
+    _check_client(backend, client)
     if workers is None:
         workers = os.cpu_count() or 1
-    elif not isinstance(workers, (int, np.integer)) or not 0 < workers <= MAX_WORKERS:
+    elif not _is_int(workers) or not 0 < workers <= MAX_WORKERS:
         raise SweepError(
             f"workers must be positive, an integer of at most {MAX_WORKERS}, got {workers!r}"
         )
+    if chunk_size is not None and (not _is_int(chunk_size) or chunk_size <= 0):
+        raise SweepError(f"chunk_size must be a positive integer, got {chunk_size!r}")
     positive_finite(divergence_limit, "divergence_limit", SweepError)
+    if isinstance(keep_trajectories, (str, bytes)) or not all(
+        _is_int(i) for i in keep_trajectories
+    ):
+        raise SweepError(
+            f"keep_trajectories must be a sequence of sample indices, got {keep_trajectories!r}"
+        )
     keep = [int(i) for i in keep_trajectories]
     if keep and scenario is None:
         raise SweepError("keep_trajectories needs a scenario to simulate")
@@ -865,8 +885,6 @@ def monte_carlo(
         if store is not None:
             # One file per chunk: fewer, larger files read faster and still bound memory.
             chunk_size = max(chunk_size, STORE_CHUNK_SAMPLES)
-    if chunk_size <= 0:
-        raise SweepError(f"chunk_size must be positive, got {chunk_size}")
     # With a store a process holds one chunk at a time (each Dask worker its own).
     held = int(n_samples) if store is None else min(int(chunk_size), int(n_samples))
     table_bytes = held * width * 8
@@ -897,21 +915,29 @@ def monte_carlo(
             name: bool(np.ptp(np.append(sc.reference[name](grid), sc.reference[name](0.0, "left"))))
             for name in plant.output_names
         }
+    n_chunks = -(-int(n_samples) // int(chunk_size))
+    if n_chunks > MAX_CHUNKS:
+        raise SweepError(
+            f"{n_samples} samples in chunks of {chunk_size} are {n_chunks} chunks (with a store, "
+            f"files), more than {MAX_CHUNKS}; give a larger chunk_size or take fewer samples"
+        )
     chunks = [(s, min(chunk_size, n_samples - s)) for s in range(0, int(n_samples), chunk_size)]
     if not isinstance(overwrite, bool) or (overwrite and store is None):
         raise SweepError(f"overwrite must be True or False and needs a store, got {overwrite!r}")
     if store is not None:
-        if not isinstance(store, (str, os.PathLike)):
+        if not isinstance(store, (str, os.PathLike)) or not os.fspath(store):
             raise SweepError(f"store must be a directory path, got {store!r}")
         if keep:
             raise SweepError(
                 "keep_trajectories is not available with store=; fly a sample again with "
-                "simulate on SweepResult.open(store).to_result(...)"
+                "simulate on its model from the store: SweepResult.open(store).plant(i) (or "
+                ".vehicle(i) and .operating_point(i) on a truth model)"
             )
         from . import store as stored
 
         writer = stored.Writer(store, overwrite, plan, info, int(n_samples), int(chunk_size))
-        _run_chunks(spec, chunks, None, backend, client, workers, progress, writer.directory)
+        target = (writer.directory, writer.run)
+        _run_chunks(spec, chunks, None, backend, client, workers, progress, target)
         return writer.finish()
     table = np.empty((int(n_samples), width))
     _run_chunks(spec, chunks, table, backend, client, workers, progress, None)
@@ -994,9 +1020,34 @@ def _resimulate(
     )
 
 
-def _run_chunks(spec, chunks, table, backend, client, workers, progress, directory) -> None:
-    """Run ``chunks`` on ``backend``, each into its rows of ``table`` or, with a store
-    ``directory``, into its own file there (written where the chunk runs)."""
+def _is_int(value: Any) -> bool:
+    """Whether ``value`` is an integer, a Python or numpy one (not a bool)."""
+    return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
+
+
+def _check_client(backend: str, client: Any) -> None:
+    """A SweepError for a ``client`` the backend cannot use, or dask missing; before a store
+    is prepared, so that a misconfigured call leaves an existing dataset alone."""
+    if backend == "local":
+        if client is not None:
+            raise SweepError("client is used by backend='dask' only; pass backend='dask'")
+        return
+    try:
+        from dask.distributed import Client
+    except ImportError:
+        raise SweepError(
+            "backend='dask' needs dask.distributed: pip install 'mares-ea[dask]'"
+        ) from None
+    if client is not None and not isinstance(client, Client):
+        raise SweepError(
+            f"client must be a dask.distributed.Client (or None for a LocalCluster started "
+            f"for the call), got {type(client).__name__}"
+        )
+
+
+def _run_chunks(spec, chunks, table, backend, client, workers, progress, store) -> None:
+    """Run ``chunks`` on ``backend``, each into its rows of ``table`` or, with a ``store``
+    ``(directory, run)``, into its own file there (written where the chunk runs)."""
     from tqdm.auto import tqdm
 
     bar = tqdm(total=sum(c for _, c in chunks), disable=not progress, unit="sample", desc="sweep")
@@ -1004,34 +1055,31 @@ def _run_chunks(spec, chunks, table, backend, client, workers, progress, directo
         if backend == "local":
             plan = _plan(spec)
             for start, count in chunks:
-                if directory is None:
+                if store is None:
                     table[start : start + count] = plan.run(start, count, workers)
                 else:
-                    _store_chunk(spec, start, count, workers, directory, plan)
+                    _store_chunk(spec, start, count, workers, store, plan)
                 bar.update(count)
         else:
-            _run_dask(spec, chunks, table, client, workers, bar, directory)
+            _run_dask(spec, chunks, table, client, workers, bar, store)
     finally:
         bar.close()
 
 
-def _store_chunk(spec, start, count, workers, directory, plan=None) -> int:
-    """One index range written to its file in the store ``directory``; module-level so Dask
-    runs it on the worker, which then sends back only the count."""
+def _store_chunk(spec, start, count, workers, store, plan=None) -> int:
+    """One index range written to its file in the store ``(directory, run)``; module-level
+    so Dask runs it on the worker, which then sends back only the count."""
     from .store import write_chunk
 
     plan = _plan(spec) if plan is None else plan
-    write_chunk(directory, plan, start, plan.run(start, count, workers))
+    write_chunk(store[0], plan, start, plan.run(start, count, workers), store[1])
     return count
 
 
-def _run_dask(spec, chunks, table, client, workers, bar, directory) -> None:
-    try:
-        from dask.distributed import Client, LocalCluster, as_completed
-    except ImportError:
-        raise SweepError(
-            "backend='dask' needs dask.distributed: pip install 'mares-ea[dask]'"
-        ) from None
+def _run_dask(spec, chunks, table, client, workers, bar, store) -> None:
+    # Checked by _check_client.
+    from dask.distributed import Client, LocalCluster, as_completed
+
     own = client is None
     cluster = None
     if own:
@@ -1039,24 +1087,31 @@ def _run_dask(spec, chunks, table, client, workers, bar, directory) -> None:
             n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0"
         )
         client = Client(cluster)
+    futures: dict[Any, tuple[int, int]] = {}
     try:
-        if directory is None:
+        if store is None:
             futures = {
                 client.submit(_run_chunk, spec, s, c, 1, pure=False): (s, c) for s, c in chunks
             }
         else:
             futures = {
-                client.submit(_store_chunk, spec, s, c, 1, directory, pure=False): (s, c)
+                client.submit(_store_chunk, spec, s, c, 1, store, pure=False): (s, c)
                 for s, c in chunks
             }
         for fut in as_completed(futures):
             s, c = futures[fut]
-            if directory is None:
+            if store is None:
                 table[s : s + c] = fut.result()
             else:
                 fut.result()  # raises the worker's error, if any
             bar.update(c)
     finally:
+        # After an error or an interrupt, no queued chunk may start. A running one cannot
+        # be stopped: if a new sweep replaces the store before it ends, it discards its file
+        # (store.write_chunk).
+        pending = [f for f in futures if not f.done()]
+        if pending and not own:
+            client.cancel(pending, force=True)
         if own:
             client.close()
             assert cluster is not None
@@ -1459,11 +1514,22 @@ class SweepResult:
     def n_samples(self) -> int:
         return int(self.parameters.shape[0])
 
-    def plant(self, i: int) -> LinearPlant:
-        """The perturbed plant of sample ``i``, before integrator augmentation."""
+    def _parameters_of(self, i: int) -> NDArray[np.float64]:
+        """Sample ``i``'s parameters (``0 <= i < n_samples``; a stored sweep reads them from
+        the sample's chunk)."""
+        return self.parameters[i]
+
+    def _row(self, i: int) -> NDArray[np.float64]:
+        """Sample ``i``'s parameters, ``i`` an integer index (negative from the end)."""
+        if not _is_int(i):
+            raise SweepError(f"a sample index is an integer, got {i!r}")
         if not -self.n_samples <= i < self.n_samples:
             raise IndexError(f"sample {i} out of range for {self.n_samples} samples")
-        row = self.parameters[i]
+        return self._parameters_of(int(i) % self.n_samples)
+
+    def plant(self, i: int) -> LinearPlant:
+        """The perturbed plant of sample ``i``, before integrator augmentation."""
+        row = self._row(i)
         if self.info["model"] == "plants":
             raise SweepError(
                 "a sweep over given plants does not keep them: sample i is (A_batch[i], "
@@ -1486,10 +1552,8 @@ class SweepResult:
 
         if self.info["model"] != "vehicle":
             raise SweepError("only a sweep on a nonlinear vehicle (truth=...) has vehicles")
-        if not -self.n_samples <= i < self.n_samples:
-            raise IndexError(f"sample {i} out of range for {self.n_samples} samples")
         name = self.info["vehicle"]
-        values = dict(zip(self.parameter_names, self.parameters[i].tolist(), strict=True))
+        values = dict(zip(self.parameter_names, self._row(i).tolist(), strict=True))
         return Vehicle(name, VehicleParameters.nominal(name).replace(**values))
 
     def operating_point(self, i: int) -> Trim:
@@ -1520,8 +1584,9 @@ class SweepResult:
         ``df.attrs["worse"]`` maps each metric column to the direction that is worse
         (:data:`METRIC_WORSE`).
         """
-        import pandas as pd
+        from ._optional import pandas
 
+        pd = pandas("SweepResult.to_pandas")
         data = {n: self.parameters[:, k] for k, n in enumerate(self.parameter_names)}
         data.update(self.metrics)
         df = pd.DataFrame(data)
@@ -1565,6 +1630,8 @@ class SweepResult:
         """
         from .store import StoredSweep, _pyarrow
 
+        if not isinstance(path, (str, os.PathLike)):
+            raise SweepError(f"a store is a directory path, got {path!r}")
         _pyarrow()
         return StoredSweep(path)
 
@@ -1575,6 +1642,11 @@ class SweepResult:
         Raises ``SweepError`` for a file that is not a readable mares-ea sweep (damaged,
         another format, missing or mistyped arrays) and ``OSError`` when it cannot be opened.
         """
+        if isinstance(path, (str, os.PathLike)) and Path(path).is_dir():
+            raise SweepError(
+                f"{path} is a directory, not a sweep file; a sweep dataset (store=) opens "
+                "with SweepResult.open"
+            )
         try:
             with np.load(path, allow_pickle=False) as z:
                 if not hasattr(z, "files"):

@@ -10,14 +10,18 @@ Layout of the dataset (a directory):
     so that the names sort in sample order). Columns: ``sample`` (int64, the sample index),
     the parameter columns, the metric columns of :attr:`SweepResult.metrics
     <mares_ea.SweepResult.metrics>` and ``eigenvalue_re_<k>`` / ``eigenvalue_im_<k>``
-    (``k = 1..n``), all float64. A chunk's file is written by whoever computes the chunk (a
-    Dask worker, on the Dask backend: the directory must then be on a file system all
-    workers share), first under a hidden temporary name and then renamed, so a reader never
-    sees half a file.
+    (``k = 1..n``), all float64; the schema's metadata ``mares_ea_run`` names the run that
+    wrote it. A chunk's file is written by whoever computes the chunk (a Dask worker, on the
+    Dask backend: the directory must then be on a file system all workers share), first
+    under a hidden temporary name and then renamed, so a reader never sees half a file. A
+    chunk whose run is no longer the side file's (a task of a failed or interrupted Dask
+    sweep that finished after a new sweep replaced it) is discarded, not renamed.
 ``_mares_ea_sweep.json``
     ``format = "mares-ea-sweep-parquet"``, ``version``, ``complete`` (false while the sweep
-    runs, so an interrupted sweep is recognised), ``n_samples``, ``chunk_size``, the column
-    names and ``info`` (:attr:`SweepResult.info <mares_ea.SweepResult.info>`). Its leading
+    runs, so an interrupted sweep is recognised), ``run`` (a random name of the sweep that
+    wrote it), ``n_samples``, ``chunk_size``, the column names and ``info``
+    (:attr:`SweepResult.info <mares_ea.SweepResult.info>`; a non-finite number in it is
+    the string ``"inf"``, ``"-inf"`` or ``"nan"``, so that the file is strict JSON). Its leading
     underscore makes pyarrow, pandas, polars and Dask skip it when they read the directory.
 
 Memory: writing holds one chunk per worker; reading a column holds that column;
@@ -29,8 +33,10 @@ quantiles are sorted).
 from __future__ import annotations
 
 import json
+import math
 import os
 import re
+import uuid
 from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
@@ -41,6 +47,7 @@ from numpy.typing import NDArray
 from ._core import SweepError
 from .montecarlo import (
     _FLAGS,
+    MAX_CHUNKS,
     MAX_TABLE_BYTES,
     SweepResult,
     SweepSummary,
@@ -60,6 +67,8 @@ STORE_VERSION = 1
 MANIFEST = "_mares_ea_sweep.json"
 """The dataset's side file (format, version, completeness, the sweep's info)."""
 _PART = re.compile(r"part-(\d{19})-(\d{19})\.parquet")
+RUN_KEY = b"mares_ea_run"
+"""A chunk file's schema metadata key naming the run that wrote it."""
 _TEMPORARY = re.compile(r"\.part-\d{19}-\d{19}\.parquet\.\d+\.tmp")
 
 
@@ -82,9 +91,12 @@ def _eigenvalue_columns(n: int) -> list[str]:
     return [f"eigenvalue_{part}_{k}" for k in range(1, n + 1) for part in ("re", "im")]
 
 
-def write_chunk(directory: str | Path, plan: Any, start: int, table: NDArray[np.float64]) -> None:
-    """Write the core's rows ``table`` of samples ``start, start + 1, ...`` to their file in
-    ``directory`` (atomically: a temporary file renamed)."""
+def write_chunk(
+    directory: str | Path, plan: Any, start: int, table: NDArray[np.float64], run: str
+) -> bool:
+    """Write the core's rows ``table`` of samples ``start, start + 1, ...`` of sweep ``run``
+    to their file in ``directory`` (atomically: a temporary file renamed). False, and nothing
+    written, if the directory's side file is no longer ``run``'s."""
     pq = _pyarrow()
     import pyarrow as pa
 
@@ -99,8 +111,22 @@ def write_chunk(directory: str | Path, plan: Any, start: int, table: NDArray[np.
     name = _part_name(start, start + table.shape[0])
     final = Path(directory) / name
     temporary = final.with_name(f".{name}.{os.getpid()}.tmp")
-    pq.write_table(pa.table(columns), temporary, compression="zstd")
-    os.replace(temporary, final)
+    try:
+        schema_metadata = {RUN_KEY: run.encode()}
+        pq.write_table(pa.table(columns, metadata=schema_metadata), temporary, compression="zstd")
+        try:
+            current = _read_manifest(Path(directory))
+        except SweepError:
+            current = None
+        if current is None or current.get("run") != run:
+            temporary.unlink()
+            return False
+        os.replace(temporary, final)
+    except BaseException:
+        # An interrupt or a failed write leaves no temporary file behind.
+        temporary.unlink(missing_ok=True)
+        raise
+    return True
 
 
 def _read_manifest(path: Path) -> dict[str, Any] | None:
@@ -109,8 +135,11 @@ def _read_manifest(path: Path) -> dict[str, Any] | None:
         text = (path / MANIFEST).read_text()
     except FileNotFoundError:
         return None
+    except (OSError, ValueError):
+        # A directory in its place, or bytes that are not text.
+        text = ""
     try:
-        manifest = json.loads(text)
+        manifest = json.loads(text, object_hook=_finite_back)
     except ValueError:
         manifest = None
     if not isinstance(manifest, dict) or manifest.get("format") != STORE_FORMAT:
@@ -118,9 +147,37 @@ def _read_manifest(path: Path) -> dict[str, Any] | None:
     return manifest
 
 
+def _strict(value: Any) -> Any:
+    """``value`` with every non-finite float as the string ``"inf"``, ``"-inf"`` or ``"nan"``
+    (JSON has no such numbers; Python's ``Infinity`` is rejected by strict parsers)."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return str(value)
+    if isinstance(value, dict):
+        return {k: _strict(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_strict(v) for v in value]
+    return value
+
+
+def _finite_back(obj: dict[str, Any]) -> dict[str, Any]:
+    """The distributions of a side file's ``info`` with their non-finite bounds as floats
+    again (the inverse of :func:`_strict` where numbers are expected)."""
+    dists = obj.get("distributions")
+    if isinstance(dists, dict):
+        obj["distributions"] = {
+            name: [
+                float(v) if isinstance(v, str) and v in ("inf", "-inf", "nan") else v for v in spec
+            ]
+            if isinstance(spec, list)
+            else spec
+            for name, spec in dists.items()
+        }
+    return obj
+
+
 def _write_manifest(directory: Path, manifest: dict[str, Any]) -> None:
     temporary = directory / f".{MANIFEST}.tmp"
-    temporary.write_text(json.dumps(manifest))
+    temporary.write_text(json.dumps(_strict(manifest), allow_nan=False))
     os.replace(temporary, directory / MANIFEST)
 
 
@@ -182,10 +239,12 @@ class Writer:
         _pyarrow()
         self.directory = _prepare(path, bool(overwrite))
         metrics, _ = _table_columns(np.zeros((0, len(plan.columns))), plan)
+        self.run = uuid.uuid4().hex
         self.manifest = {
             "format": STORE_FORMAT,
             "version": STORE_VERSION,
             "complete": False,
+            "run": self.run,
             "n_samples": n_samples,
             "chunk_size": chunk_size,
             "parameter_names": list(plan.parameter_names),
@@ -196,6 +255,14 @@ class Writer:
         _write_manifest(self.directory, self.manifest)
 
     def finish(self) -> StoredSweep:
+        """Record the sweep as complete, after removing any chunk file that is not one of
+        its own (one a task of a replaced sweep renamed in the instant before the side file
+        changed; :func:`write_chunk`)."""
+        n, chunk = self.manifest["n_samples"], self.manifest["chunk_size"]
+        own = {_part_name(s, min(s + chunk, n)) for s in range(0, n, chunk)}
+        for entry in self.directory.iterdir():
+            if _PART.fullmatch(entry.name) and entry.name not in own:
+                entry.unlink()
         self.manifest["complete"] = True
         _write_manifest(self.directory, self.manifest)
         return StoredSweep(self.directory)
@@ -212,6 +279,10 @@ class _LazyColumns(Mapping[str, NDArray[np.float64]]):
             raise KeyError(name)
         return self._sweep.column(name)
 
+    def __contains__(self, name: object) -> bool:
+        # Mapping's default reads the column to find out.
+        return name in self._sweep.metric_names
+
     def __iter__(self) -> Iterator[str]:
         return iter(self._sweep.metric_names)
 
@@ -221,6 +292,11 @@ class _LazyColumns(Mapping[str, NDArray[np.float64]]):
 
 class StoredSweep:
     """A sweep in a Parquet dataset (see the module docs), read a column at a time.
+
+    It has :class:`~mares_ea.SweepResult`'s per-sample models, ``plant(i)``, ``vehicle(i)``
+    and ``operating_point(i)`` (as :meth:`SweepResult.plant <mares_ea.SweepResult.plant>`
+    and the others, read from the sample's chunk), its :meth:`summary` and :meth:`to_pandas`;
+    :meth:`to_result` gives the whole sweep in memory as a ``SweepResult`` when it fits.
 
     Parameters
     ----------
@@ -300,8 +376,11 @@ class StoredSweep:
         except (KeyError, TypeError, ValueError) as exc:
             raise SweepError(f"{self.path / MANIFEST} lacks or mistypes {exc}") from None
         missing = (_FLAGS | {"spectral_abscissa", "min_damping"}) - set(self.metric_names)
-        if missing or self.n_samples < 1 or chunk < 1:
+        if missing or self.n_samples < 1 or chunk < 1 or -(-self.n_samples // chunk) > MAX_CHUNKS:
             raise SweepError(f"{self.path / MANIFEST} does not describe a sweep's columns")
+        run = manifest.get("run")
+        # Stores written before runs were named have none to check.
+        self._run = None if run is None else str(run).encode()
         self._ranges = [
             (s, min(s + chunk, self.n_samples)) for s in range(0, self.n_samples, chunk)
         ]
@@ -313,6 +392,12 @@ class StoredSweep:
                 f"({absent[0]}, ...); run the sweep again with overwrite=True"
             )
         self.metrics: Mapping[str, NDArray[np.float64]] = _LazyColumns(self)
+
+    # The per-sample models are SweepResult's, over this sweep's rows (_parameters_of).
+    _row = SweepResult._row
+    plant = SweepResult.plant
+    vehicle = SweepResult.vehicle
+    operating_point = SweepResult.operating_point
 
     def __repr__(self) -> str:
         return f"StoredSweep({str(self.path)!r}, n_samples={self.n_samples})"
@@ -330,17 +415,52 @@ class StoredSweep:
             raise KeyError(
                 f"unknown column(s) {unknown}; the columns are {', '.join(self.columns)}"
             )
+        for k in range(len(self.files)):
+            yield self._ranges[k][0], self._chunk(k, columns)
+
+    def _chunk(self, k: int, columns: list[str]) -> Any:
+        """Chunk ``k``'s file with ``columns``, checked to be this sweep's."""
         pq = _pyarrow()
-        for (start, stop), file in zip(self._ranges, self.files, strict=True):
-            table = pq.read_table(file, columns=columns)
-            if table.num_rows != stop - start:
-                raise SweepError(f"{file} has {table.num_rows} rows, not {stop - start}")
-            yield start, table
+        import pyarrow as pa
+
+        wanted = list(dict.fromkeys(["sample", *columns]))
+        (start, stop), file = self._ranges[k], self.files[k]
+        again = "; run the sweep again with overwrite=True"
+        try:
+            table = pq.read_table(file, columns=wanted)
+        except (pa.ArrowException, OSError) as exc:
+            first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            raise SweepError(
+                f"{file} cannot be read as a chunk of this sweep ({first}){again}"
+            ) from None
+        sample = table.column("sample").to_numpy()
+        if table.num_rows != stop - start or not np.array_equal(sample, np.arange(start, stop)):
+            raise SweepError(f"{file} does not hold the samples {start} to {stop - 1}{again}")
+        if self._run is not None and (table.schema.metadata or {}).get(RUN_KEY) != self._run:
+            raise SweepError(f"{file} was written by another sweep than this one{again}")
+        mistyped = [
+            c for c in columns if c != "sample" and table.schema.field(c).type != pa.float64()
+        ]
+        if mistyped:
+            raise SweepError(f"{file}: column {mistyped[0]} is not float64{again}")
+        return table.select(columns)
+
+    def _parameters_of(self, i: int) -> NDArray[np.float64]:
+        """Sample ``i``'s parameters, read from its chunk."""
+        # Every chunk but the last has the first one's size.
+        chunk = self._ranges[0][1]
+        table = self._chunk(i // chunk, list(self.parameter_names))
+        return np.array([table.column(n)[i % chunk].as_py() for n in self.parameter_names])
 
     def column(self, name: str, where: NDArray[np.bool_] | None = None) -> NDArray[np.float64]:
         """Column ``name`` over all samples, or over those where the boolean mask ``where``
         (``n_samples`` long) is true; read chunk by chunk, so only the selected values are
         kept."""
+        if where is not None and np.shape(where) != (self.n_samples,):
+            raise SweepError(
+                f"where must be a boolean mask of n_samples = {self.n_samples} entries, got "
+                f"shape {np.shape(where)}"
+            )
         parts = []
         for start, table in self.chunks([name]):
             values = table.column(0).to_numpy()

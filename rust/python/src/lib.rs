@@ -22,33 +22,35 @@ mod montecarlo;
 mod simulate;
 mod vehicle;
 
+// The full module path, so that the classes pickle (Dask sends a worker's error back to the
+// client as a pickle) and `except SweepError` still catches it there.
 pyo3::create_exception!(
-    _core,
+    mares_ea._core,
     MaresEaError,
     pyo3::exceptions::PyValueError,
     "Base of every error mares-ea raises for a request it cannot carry out (a ValueError)."
 );
 pyo3::create_exception!(
-    _core,
+    mares_ea._core,
     EigenstructureError,
     MaresEaError,
     "Eigenstructure assignment could not produce a trustworthy gain."
 );
 pyo3::create_exception!(
-    _core,
+    mares_ea._core,
     SimulationError,
     MaresEaError,
     "A closed-loop simulation could not be run as asked."
 );
 pyo3::create_exception!(
-    _core,
+    mares_ea._core,
     SweepError,
     MaresEaError,
     "A Monte Carlo sweep was misconfigured."
 );
 
 pyo3::create_exception!(
-    _core,
+    mares_ea._core,
     BottomFollowingError,
     MaresEaError,
     "A bottom-following configuration (seabed, altimeter, estimator, guidance) is invalid."
