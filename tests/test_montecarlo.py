@@ -92,6 +92,18 @@ def test_spectral_abscissa_matches_numpy_on_reported_plants(design):
     assert result.metrics["stable"].all()
 
 
+def test_keep_trajectories_may_be_an_iterator(design):
+    result = monte_carlo(
+        design,
+        mares.uncertainty(0.2),
+        n_samples=5,
+        seed=5,
+        scenario="depth_step",
+        keep_trajectories=(i for i in (0, 3)),
+    )
+    assert sorted(result.trajectories) == [0, 3]
+
+
 @pytest.mark.parametrize("index", [True, 1.5, "3", np.float64(2.0)])
 def test_a_sample_index_that_is_no_integer_is_refused(design, index):
     # parameters[True] would be a boolean index, a row of one sample's worth of columns.

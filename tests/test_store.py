@@ -262,7 +262,7 @@ def _rewrite(file, change, keep_run=True):
         (lambda f, other: f.write_bytes(b"not parquet"), "cannot be read as a chunk"),
         (
             lambda f, other: _rewrite(f, lambda t: t.drop_columns(["spectral_abscissa"])),
-            "cannot be read as a chunk",
+            "lacks the column spectral_abscissa",
         ),
         (
             lambda f, other: _rewrite(
@@ -311,7 +311,8 @@ def test_a_damaged_side_file_is_a_sweep_error(tmp_path, design):
 
 def test_a_chunk_of_a_replaced_sweep_is_discarded(tmp_path, design, monkeypatch):
     # A Dask task of a failed sweep can finish after a new sweep replaced the store: its
-    # file must not land among the new sweep's. Here every chunk writes as such a task.
+    # file must not land among the new sweep's, and the old sweep must not go on as if it
+    # had written it. Here the first chunk writes as such a task.
     path = tmp_path / "s"
     real = mc._store_chunk
 
@@ -319,9 +320,67 @@ def test_a_chunk_of_a_replaced_sweep_is_discarded(tmp_path, design, monkeypatch)
         return real(spec, start, count, workers, (store[0], "a replaced sweep"), plan)
 
     monkeypatch.setattr(mc, "_store_chunk", stale)
-    with pytest.raises(SweepError, match="lacks 3 of its 3 chunk files"):
+    with pytest.raises(SweepError, match="replaced by another sweep while this one ran"):
         monte_carlo(design, wide(), n_samples=300, seed=4, chunk_size=100, store=path)
     assert [p.name for p in path.iterdir()] == [MANIFEST]
+    assert json.loads((path / MANIFEST).read_text())["complete"] is False
+
+
+def _before_finishing(monkeypatch, act):
+    """Run ``act(directory)`` after a store sweep's chunks are written, before it finishes."""
+    real = mc._run_chunks
+
+    def then_act(spec, chunks, table, backend, client, workers, progress, store):
+        real(spec, chunks, table, backend, client, workers, progress, store)
+        act(store[0])
+
+    monkeypatch.setattr(mc, "_run_chunks", then_act)
+
+
+def test_a_sweep_whose_store_was_replaced_does_not_finish(tmp_path, design, monkeypatch):
+    path = tmp_path / "s"
+
+    def replace(directory):
+        manifest = json.loads((directory / MANIFEST).read_text())
+        (directory / MANIFEST).write_text(json.dumps(manifest | {"run": "another sweep"}))
+
+    _before_finishing(monkeypatch, replace)
+    with pytest.raises(SweepError, match="replaced by another sweep"):
+        monte_carlo(design, wide(), n_samples=300, seed=4, chunk_size=100, store=path)
+    manifest = json.loads((path / MANIFEST).read_text())
+    assert manifest["run"] == "another sweep" and manifest["complete"] is False
+    assert len(_parts(path)) == 3  # left to the sweep that replaced it
+
+
+def test_a_chunk_of_another_run_under_the_sweeps_name_leaves_it_incomplete(
+    tmp_path, design, monkeypatch
+):
+    path = tmp_path / "s"
+    _before_finishing(monkeypatch, lambda d: _rewrite(_parts(d)[1], lambda t: t, keep_run=False))
+    with pytest.raises(SweepError, match="another sweep's; the store is left incomplete"):
+        monte_carlo(design, wide(), n_samples=300, seed=4, chunk_size=100, store=path)
+    assert json.loads((path / MANIFEST).read_text())["complete"] is False
+
+
+def test_an_io_error_on_the_side_file_is_not_taken_for_another_dataset(
+    tmp_path, design, monkeypatch
+):
+    import errno
+    from pathlib import Path
+
+    path = tmp_path / "s"
+    monte_carlo(design, wide(), n_samples=300, seed=4, chunk_size=100, store=path)
+    real = Path.read_text
+
+    def failing(self, *args, **kwargs):
+        if self.name == MANIFEST:
+            raise OSError(errno.EIO, "Input/output error", str(self))
+        return real(self, *args, **kwargs)
+
+    monkeypatch.setattr(Path, "read_text", failing)
+    with pytest.raises(OSError, match="Input/output error") as info:
+        SweepResult.open(path)
+    assert not isinstance(info.value, SweepError)
 
 
 def test_finishing_removes_chunk_files_that_are_not_the_sweeps(tmp_path, design, monkeypatch):
@@ -417,6 +476,11 @@ def test_cli_sweep_store(tmp_path, design, capsys):
     assert main(args) == 1  # exists: needs --overwrite
     # The option's name, not the API's overwrite=True.
     assert "pass --overwrite to replace it" in capsys.readouterr().err
+    # ... and a path that names an argument is left as it is.
+    odd = tmp_path / "n_samples_and_overwrite=True" / "s"
+    odd_args = ["sweep", "--samples", "40", "--quiet", "--store", str(odd)]
+    assert main(odd_args) == 0 and main(odd_args) == 1
+    assert f"store {odd} already holds" in capsys.readouterr().err
     assert main([*args, "--overwrite"]) == 0
     with pytest.raises(SystemExit):
         main([*args, "--out", str(tmp_path / "x.npz")])

@@ -463,13 +463,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 1
 
 
-# The monte_carlo arguments `mares-ea sweep` sets from its options, as its user knows them.
+# The monte_carlo arguments `mares-ea sweep` sets from its options, as its user knows them:
+# whole phrases of the messages, so that a path in the same message is left alone (unless
+# it holds one of the phrases itself).
 _FLAGS_OF_ARGUMENTS = (
-    ("overwrite=True", "--overwrite"),
-    ("store='DIR'", "--store DIR"),
-    ("store=", "--store"),
-    ("backend='dask'", "--backend dask"),
-    ("n_samples", "--samples"),
+    ("pass overwrite=True", "pass --overwrite"),
+    ("with store='DIR'", "with --store DIR"),
+    ("backend='dask' needs", "--backend dask needs"),
+    ("n_samples must be", "--samples must be"),
 )
 
 

@@ -22,6 +22,7 @@ bits).
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -705,7 +706,8 @@ def monte_carlo(
     Notes
     -----
     Ctrl-C stops the sweep at the end of the current chunk (about a second at the default
-    chunk size; with a ``store``, whose default chunk is larger, a few seconds) and raises
+    chunk size; with a ``store``, whose default chunk holds at least 32,768 samples, that
+    chunk's run: seconds for a linear sweep, 10 s or more for a slow one) and raises
     ``KeyboardInterrupt``; no worker threads are left running.
     Samples whose parameters are not physical (a mass, inertia or lever arm <= 0, possible
     with normal distributions, or a parameter that is not finite) are flagged
@@ -756,13 +758,16 @@ def monte_carlo(
     if chunk_size is not None and (not _is_int(chunk_size) or chunk_size <= 0):
         raise SweepError(f"chunk_size must be a positive integer, got {chunk_size!r}")
     positive_finite(divergence_limit, "divergence_limit", SweepError)
-    if isinstance(keep_trajectories, (str, bytes)) or not all(
-        _is_int(i) for i in keep_trajectories
-    ):
+    keep = None
+    if not isinstance(keep_trajectories, (str, bytes)):
+        # A list once: an iterator (a generator, say) can be read only once.
+        with contextlib.suppress(TypeError):
+            keep = list(keep_trajectories)
+    if keep is None or not all(_is_int(i) for i in keep):
         raise SweepError(
             f"keep_trajectories must be a sequence of sample indices, got {keep_trajectories!r}"
         )
-    keep = [int(i) for i in keep_trajectories]
+    keep = [int(i) for i in keep]
     if keep and scenario is None:
         raise SweepError("keep_trajectories needs a scenario to simulate")
     if any(not 0 <= i < n_samples for i in keep):
@@ -1072,7 +1077,11 @@ def _store_chunk(spec, start, count, workers, store, plan=None) -> int:
     from .store import write_chunk
 
     plan = _plan(spec) if plan is None else plan
-    write_chunk(store[0], plan, start, plan.run(start, count, workers), store[1])
+    if not write_chunk(store[0], plan, start, plan.run(start, count, workers), store[1]):
+        raise SweepError(
+            f"store {store[0]} was replaced by another sweep while this one ran; its results "
+            "are not in it"
+        )
     return count
 
 
@@ -1111,7 +1120,9 @@ def _run_dask(spec, chunks, table, client, workers, bar, store) -> None:
         # (store.write_chunk).
         pending = [f for f in futures if not f.done()]
         if pending and not own:
-            client.cancel(pending, force=True)
+            # A lost connection must not hide the error that ended the loop.
+            with contextlib.suppress(Exception):
+                client.cancel(pending, force=True)
         if own:
             client.close()
             assert cluster is not None

@@ -15,7 +15,11 @@ Layout of the dataset (a directory):
     Dask backend: the directory must then be on a file system all workers share), first
     under a hidden temporary name and then renamed, so a reader never sees half a file. A
     chunk whose run is no longer the side file's (a task of a failed or interrupted Dask
-    sweep that finished after a new sweep replaced it) is discarded, not renamed.
+    sweep that finished after a new sweep replaced it) is discarded: it reads the side file
+    just before its rename. One that lands all the same (in that instant, or where a network
+    file system shows a stale side file) is removed when the new sweep finishes if its name
+    is not the new sweep's; if it is, the new sweep finds another run's file and leaves the
+    store incomplete, and a reader refuses it.
 ``_mares_ea_sweep.json``
     ``format = "mares-ea-sweep-parquet"``, ``version``, ``complete`` (false while the sweep
     runs, so an interrupted sweep is recognised), ``run`` (a random name of the sweep that
@@ -69,7 +73,7 @@ MANIFEST = "_mares_ea_sweep.json"
 _PART = re.compile(r"part-(\d{19})-(\d{19})\.parquet")
 RUN_KEY = b"mares_ea_run"
 """A chunk file's schema metadata key naming the run that wrote it."""
-_TEMPORARY = re.compile(r"\.part-\d{19}-\d{19}\.parquet\.\d+\.tmp")
+_TEMPORARY = re.compile(r"\.part-\d{19}-\d{19}\.parquet\.[0-9a-f]+\.tmp")
 
 
 def _pyarrow() -> Any:
@@ -110,14 +114,13 @@ def write_chunk(
     columns.update({name: table[:, e0 + k] for k, name in enumerate(_eigenvalue_columns(n_eig))})
     name = _part_name(start, start + table.shape[0])
     final = Path(directory) / name
-    temporary = final.with_name(f".{name}.{os.getpid()}.tmp")
+    # A name of its own: a task of a replaced sweep may write the same chunk at the same time,
+    # from a thread of the same process or a process of the same number on another host.
+    temporary = final.with_name(f".{name}.{uuid.uuid4().hex}.tmp")
     try:
         schema_metadata = {RUN_KEY: run.encode()}
         pq.write_table(pa.table(columns, metadata=schema_metadata), temporary, compression="zstd")
-        try:
-            current = _read_manifest(Path(directory))
-        except SweepError:
-            current = None
+        current = _read_manifest(Path(directory))
         if current is None or current.get("run") != run:
             temporary.unlink()
             return False
@@ -129,14 +132,29 @@ def write_chunk(
     return True
 
 
+def _sample_range(pf: Any) -> tuple[int, int] | None:
+    """The smallest and largest ``sample`` of a chunk file, from its row groups' statistics
+    (from the column itself where a writer recorded none)."""
+    j = pf.schema_arrow.get_field_index("sample")
+    if j < 0:
+        return None
+    groups = [pf.metadata.row_group(g).column(j).statistics for g in range(pf.num_row_groups)]
+    if all(st is not None and st.has_min_max for st in groups):
+        lo, hi = (min(st.min for st in groups), max(st.max for st in groups)) if groups else (0, -1)
+    else:
+        sample = pf.read(columns=["sample"]).column(0).to_numpy()
+        lo, hi = (int(sample.min()), int(sample.max())) if len(sample) else (0, -1)
+    return int(lo), int(hi)
+
+
 def _read_manifest(path: Path) -> dict[str, Any] | None:
     """The side file's contents, or None if ``path`` has none."""
     try:
         text = (path / MANIFEST).read_text()
     except FileNotFoundError:
         return None
-    except (OSError, ValueError):
-        # A directory in its place, or bytes that are not text.
+    except (IsADirectoryError, UnicodeDecodeError):
+        # Not a file of ours; any other OSError (permissions, I/O) is the file system's.
         text = ""
     try:
         manifest = json.loads(text, object_hook=_finite_back)
@@ -216,9 +234,10 @@ def _prepare(path: str | Path, overwrite: bool) -> Path:
             "not overwriting: move them or give another directory"
         )
     # The side file last, so an interrupted overwrite still looks like one of ours.
+    # A task of a failed sweep may still rename its file away meanwhile (missing_ok).
     for e in entries:
         if e.name != MANIFEST:
-            e.unlink()
+            e.unlink(missing_ok=True)
     (directory / MANIFEST).unlink()
     return directory
 
@@ -255,14 +274,33 @@ class Writer:
         _write_manifest(self.directory, self.manifest)
 
     def finish(self) -> StoredSweep:
-        """Record the sweep as complete, after removing any chunk file that is not one of
-        its own (one a task of a replaced sweep renamed in the instant before the side file
-        changed; :func:`write_chunk`)."""
+        """Record the sweep as complete, once every chunk's file is there and this sweep's,
+        after removing any chunk file that is not one of its own (one a task of a replaced
+        sweep renamed in the instant before the side file changed; :func:`write_chunk`).
+        A SweepError, touching nothing, if another sweep replaced the store meanwhile."""
+        current = _read_manifest(self.directory)
+        if current is None or current.get("run") != self.run:
+            raise SweepError(
+                f"store {self.directory} was replaced by another sweep while this one ran; "
+                "its results are not in it"
+            )
+        pq = _pyarrow()
         n, chunk = self.manifest["n_samples"], self.manifest["chunk_size"]
-        own = {_part_name(s, min(s + chunk, n)) for s in range(0, n, chunk)}
+        own = [_part_name(s, min(s + chunk, n)) for s in range(0, n, chunk)]
+        wanted = set(own)
         for entry in self.directory.iterdir():
-            if _PART.fullmatch(entry.name) and entry.name not in own:
+            if _PART.fullmatch(entry.name) and entry.name not in wanted:
                 entry.unlink()
+        for name in own:
+            file = self.directory / name
+            if (
+                not file.is_file()
+                or pq.read_schema(file).metadata.get(RUN_KEY) != self.run.encode()
+            ):
+                raise SweepError(
+                    f"{file} is missing or another sweep's; the store is left incomplete: run "
+                    "the sweep again with overwrite=True"
+                )
         self.manifest["complete"] = True
         _write_manifest(self.directory, self.manifest)
         return StoredSweep(self.directory)
@@ -392,6 +430,7 @@ class StoredSweep:
                 f"({absent[0]}, ...); run the sweep again with overwrite=True"
             )
         self.metrics: Mapping[str, NDArray[np.float64]] = _LazyColumns(self)
+        self._last_parameters: tuple[int, NDArray[np.float64]] = (-1, np.empty((0, 0)))
 
     # The per-sample models are SweepResult's, over this sweep's rows (_parameters_of).
     _row = SweepResult._row
@@ -419,38 +458,46 @@ class StoredSweep:
             yield self._ranges[k][0], self._chunk(k, columns)
 
     def _chunk(self, k: int, columns: list[str]) -> Any:
-        """Chunk ``k``'s file with ``columns``, checked to be this sweep's."""
+        """Chunk ``k``'s file with ``columns``, checked to be this sweep's: its rows are the
+        chunk's samples (by the ``sample`` column's statistics, which every writer records,
+        so the column itself is not read), its run and its columns' types are this sweep's."""
         pq = _pyarrow()
         import pyarrow as pa
 
-        wanted = list(dict.fromkeys(["sample", *columns]))
         (start, stop), file = self._ranges[k], self.files[k]
         again = "; run the sweep again with overwrite=True"
         try:
-            table = pq.read_table(file, columns=wanted)
+            pf = pq.ParquetFile(file)
+            schema = pf.schema_arrow
+            absent = [c for c in columns if schema.get_field_index(c) < 0]
+            if absent:
+                raise SweepError(f"{file} lacks the column {absent[0]}{again}")
+            mistyped = [
+                c for c in columns if c != "sample" and schema.field(c).type != pa.float64()
+            ]
+            if mistyped:
+                raise SweepError(f"{file}: column {mistyped[0]} is not float64{again}")
+            if self._run is not None and (schema.metadata or {}).get(RUN_KEY) != self._run:
+                raise SweepError(f"{file} was written by another sweep than this one{again}")
+            if pf.metadata.num_rows != stop - start or _sample_range(pf) != (start, stop - 1):
+                raise SweepError(f"{file} does not hold the samples {start} to {stop - 1}{again}")
+            return pf.read(columns=columns)
         except (pa.ArrowException, OSError) as exc:
             first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
             raise SweepError(
                 f"{file} cannot be read as a chunk of this sweep ({first}){again}"
             ) from None
-        sample = table.column("sample").to_numpy()
-        if table.num_rows != stop - start or not np.array_equal(sample, np.arange(start, stop)):
-            raise SweepError(f"{file} does not hold the samples {start} to {stop - 1}{again}")
-        if self._run is not None and (table.schema.metadata or {}).get(RUN_KEY) != self._run:
-            raise SweepError(f"{file} was written by another sweep than this one{again}")
-        mistyped = [
-            c for c in columns if c != "sample" and table.schema.field(c).type != pa.float64()
-        ]
-        if mistyped:
-            raise SweepError(f"{file}: column {mistyped[0]} is not float64{again}")
-        return table.select(columns)
 
     def _parameters_of(self, i: int) -> NDArray[np.float64]:
-        """Sample ``i``'s parameters, read from its chunk."""
+        """Sample ``i``'s parameters, read from its chunk (the last chunk read is kept, so
+        that the samples of one chunk cost one read)."""
         # Every chunk but the last has the first one's size.
-        chunk = self._ranges[0][1]
-        table = self._chunk(i // chunk, list(self.parameter_names))
-        return np.array([table.column(n)[i % chunk].as_py() for n in self.parameter_names])
+        k, chunk = divmod(i, self._ranges[0][1])
+        if self._last_parameters[0] != k:
+            table = self._chunk(k, list(self.parameter_names))
+            rows = np.column_stack([table.column(n).to_numpy() for n in self.parameter_names])
+            self._last_parameters = (k, rows.reshape(table.num_rows, len(self.parameter_names)))
+        return self._last_parameters[1][chunk].copy()
 
     def column(self, name: str, where: NDArray[np.bool_] | None = None) -> NDArray[np.float64]:
         """Column ``name`` over all samples, or over those where the boolean mask ``where``
