@@ -362,6 +362,54 @@ def test_a_chunk_of_another_run_under_the_sweeps_name_leaves_it_incomplete(
     assert json.loads((path / MANIFEST).read_text())["complete"] is False
 
 
+@pytest.mark.parametrize(
+    "damage",
+    [
+        lambda f: _rewrite(f, lambda t: t, keep_run=False),
+        lambda f: f.write_bytes(b"not parquet"),
+        lambda f: f.write_bytes(b""),
+    ],
+    ids=["no metadata", "not parquet", "empty"],
+)
+def test_finishing_refuses_a_damaged_chunk_with_a_sweep_error(
+    tmp_path, design, monkeypatch, damage
+):
+    path = tmp_path / "s"
+    _before_finishing(monkeypatch, lambda d: damage(_parts(d)[1]))
+    with pytest.raises(SweepError, match="missing, damaged or another sweep's"):
+        monte_carlo(design, wide(), n_samples=300, seed=4, chunk_size=100, store=path)
+
+
+def test_chunks_are_read_whatever_their_row_groups_and_statistics(tmp_path, design):
+    import pyarrow.parquet as pq
+
+    path = tmp_path / "s"
+    sweep = monte_carlo(design, wide(), n_samples=300, seed=4, chunk_size=100, store=path)
+    expected = sweep.column("spectral_abscissa")
+    for options in ({"row_group_size": 30}, {"write_statistics": False}):
+        for file in _parts(path):
+            table = pq.read_table(file)
+            pq.write_table(table, file, **options)
+        column = SweepResult.open(path).column("spectral_abscissa")
+        assert np.array_equal(column, expected, equal_nan=True)
+    # Rows in another order: the statistics of several row groups (or the column) show it.
+    for options in ({"row_group_size": 30}, {"write_statistics": False}):
+        file = _parts(path)[1]
+        table = pq.read_table(file)
+        pq.write_table(table.take(np.arange(99, -1, -1)), file, **options)
+        with pytest.raises(SweepError, match="does not hold the samples 100 to 199"):
+            SweepResult.open(path).column("spectral_abscissa")
+        pq.write_table(table, file)
+
+
+def test_a_stored_sweep_over_given_plants_says_it_does_not_keep_them(tmp_path, design):
+    base = design.plant.base
+    plants = (np.repeat(base.A[None], 4, axis=0), np.repeat(base.B[None], 4, axis=0))
+    stored = monte_carlo(design, plants=plants, store=tmp_path / "s")
+    with pytest.raises(SweepError, match="does not keep them"):
+        stored.plant(1)
+
+
 def test_an_io_error_on_the_side_file_is_not_taken_for_another_dataset(
     tmp_path, design, monkeypatch
 ):

@@ -468,6 +468,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 # it holds one of the phrases itself).
 _FLAGS_OF_ARGUMENTS = (
     ("pass overwrite=True", "pass --overwrite"),
+    ("again with overwrite=True", "again with --overwrite"),
     ("with store='DIR'", "with --store DIR"),
     ("backend='dask' needs", "--backend dask needs"),
     ("n_samples must be", "--samples must be"),

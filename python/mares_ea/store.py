@@ -19,7 +19,10 @@ Layout of the dataset (a directory):
     just before its rename. One that lands all the same (in that instant, or where a network
     file system shows a stale side file) is removed when the new sweep finishes if its name
     is not the new sweep's; if it is, the new sweep finds another run's file and leaves the
-    store incomplete, and a reader refuses it.
+    store incomplete, and a reader refuses it. One that lands after the new sweep finished
+    (only through such a stale cache) stays: :class:`StoredSweep` reads only the sweep's own
+    files, but a reader of the whole directory (pandas, Dask) would see its rows; its
+    schema's ``mares_ea_run`` tells them apart.
 ``_mares_ea_sweep.json``
     ``format = "mares-ea-sweep-parquet"``, ``version``, ``complete`` (false while the sweep
     runs, so an interrupted sweep is recognised), ``run`` (a random name of the sweep that
@@ -73,7 +76,8 @@ MANIFEST = "_mares_ea_sweep.json"
 _PART = re.compile(r"part-(\d{19})-(\d{19})\.parquet")
 RUN_KEY = b"mares_ea_run"
 """A chunk file's schema metadata key naming the run that wrote it."""
-_TEMPORARY = re.compile(r"\.part-\d{19}-\d{19}\.parquet\.[0-9a-f]+\.tmp")
+# Temporary files: a chunk's (a uuid or, before, a process id) and the side file's.
+_TEMPORARY = re.compile(r"\.(part-\d{19}-\d{19}\.parquet|_mares_ea_sweep\.json)(\.[0-9a-f]+)?\.tmp")
 
 
 def _pyarrow() -> Any:
@@ -132,19 +136,28 @@ def write_chunk(
     return True
 
 
-def _sample_range(pf: Any) -> tuple[int, int] | None:
-    """The smallest and largest ``sample`` of a chunk file, from its row groups' statistics
-    (from the column itself where a writer recorded none)."""
-    j = pf.schema_arrow.get_field_index("sample")
-    if j < 0:
-        return None
-    groups = [pf.metadata.row_group(g).column(j).statistics for g in range(pf.num_row_groups)]
-    if all(st is not None and st.has_min_max for st in groups):
-        lo, hi = (min(st.min for st in groups), max(st.max for st in groups)) if groups else (0, -1)
-    else:
-        sample = pf.read(columns=["sample"]).column(0).to_numpy()
-        lo, hi = (int(sample.min()), int(sample.max())) if len(sample) else (0, -1)
-    return int(lo), int(hi)
+def _holds_samples(pf: Any, start: int, stop: int) -> bool:
+    """Whether a chunk file's ``sample`` column is ``start, ..., stop - 1``: an int64 column
+    without nulls whose row groups' statistics are consecutive ranges, in order (their
+    values are not read, so an order changed within a row group goes unseen), or, for a file
+    whose writer recorded no statistics, the column itself."""
+    import pyarrow as pa
+
+    schema = pf.schema_arrow
+    j = schema.get_field_index("sample")
+    if j < 0 or schema.field(j).type != pa.int64() or pf.metadata.num_rows != stop - start:
+        return False
+    at = start
+    for g in range(pf.num_row_groups):
+        group = pf.metadata.row_group(g)
+        st = group.column(j).statistics
+        if st is None or not st.has_min_max or not st.has_null_count:
+            sample = pf.read(columns=["sample"]).column(0)
+            return sample.null_count == 0 and np.array_equal(sample, np.arange(start, stop))
+        if st.null_count != 0 or (st.min, st.max) != (at, at + group.num_rows - 1):
+            return False
+        at += group.num_rows
+    return at == stop
 
 
 def _read_manifest(path: Path) -> dict[str, Any] | None:
@@ -194,7 +207,9 @@ def _finite_back(obj: dict[str, Any]) -> dict[str, Any]:
 
 
 def _write_manifest(directory: Path, manifest: dict[str, Any]) -> None:
-    temporary = directory / f".{MANIFEST}.tmp"
+    # A name of its own: two sweeps may write the side file at once (one finishing, one
+    # replacing it).
+    temporary = directory / f".{MANIFEST}.{uuid.uuid4().hex}.tmp"
     temporary.write_text(json.dumps(_strict(manifest), allow_nan=False))
     os.replace(temporary, directory / MANIFEST)
 
@@ -222,11 +237,10 @@ def _prepare(path: str | Path, overwrite: bool) -> Path:
             f"store {directory} already holds a sweep dataset; pass overwrite=True to replace "
             "it, or give another directory"
         )
-    ours = {MANIFEST, f".{MANIFEST}.tmp"}
     foreign = [
         e.name
         for e in entries
-        if e.name not in ours and not _PART.fullmatch(e.name) and not _TEMPORARY.fullmatch(e.name)
+        if e.name != MANIFEST and not any(p.fullmatch(e.name) for p in (_PART, _TEMPORARY))
     ]
     if foreign:
         raise SweepError(
@@ -291,15 +305,18 @@ class Writer:
         for entry in self.directory.iterdir():
             if _PART.fullmatch(entry.name) and entry.name not in wanted:
                 entry.unlink()
+        import pyarrow as pa
+
         for name in own:
             file = self.directory / name
-            if (
-                not file.is_file()
-                or pq.read_schema(file).metadata.get(RUN_KEY) != self.run.encode()
-            ):
+            try:
+                run = (pq.read_schema(file).metadata or {}).get(RUN_KEY)
+            except (pa.ArrowException, OSError):
+                run = None
+            if run != self.run.encode():
                 raise SweepError(
-                    f"{file} is missing or another sweep's; the store is left incomplete: run "
-                    "the sweep again with overwrite=True"
+                    f"{file} is missing, damaged or another sweep's; the store is left "
+                    "incomplete: run the sweep again with overwrite=True"
                 )
         self.manifest["complete"] = True
         _write_manifest(self.directory, self.manifest)
@@ -459,8 +476,8 @@ class StoredSweep:
 
     def _chunk(self, k: int, columns: list[str]) -> Any:
         """Chunk ``k``'s file with ``columns``, checked to be this sweep's: its rows are the
-        chunk's samples (by the ``sample`` column's statistics, which every writer records,
-        so the column itself is not read), its run and its columns' types are this sweep's."""
+        chunk's samples (:func:`_holds_samples`, by the ``sample`` column's statistics, so
+        the column itself is not read), its run and its columns' types are this sweep's."""
         pq = _pyarrow()
         import pyarrow as pa
 
@@ -479,7 +496,7 @@ class StoredSweep:
                 raise SweepError(f"{file}: column {mistyped[0]} is not float64{again}")
             if self._run is not None and (schema.metadata or {}).get(RUN_KEY) != self._run:
                 raise SweepError(f"{file} was written by another sweep than this one{again}")
-            if pf.metadata.num_rows != stop - start or _sample_range(pf) != (start, stop - 1):
+            if not _holds_samples(pf, start, stop):
                 raise SweepError(f"{file} does not hold the samples {start} to {stop - 1}{again}")
             return pf.read(columns=columns)
         except (pa.ArrowException, OSError) as exc:
@@ -495,8 +512,10 @@ class StoredSweep:
         k, chunk = divmod(i, self._ranges[0][1])
         if self._last_parameters[0] != k:
             table = self._chunk(k, list(self.parameter_names))
-            rows = np.column_stack([table.column(n).to_numpy() for n in self.parameter_names])
-            self._last_parameters = (k, rows.reshape(table.num_rows, len(self.parameter_names)))
+            rows = np.empty((table.num_rows, len(self.parameter_names)))
+            for c, n in enumerate(self.parameter_names):
+                rows[:, c] = table.column(n).to_numpy()
+            self._last_parameters = (k, rows)
         return self._last_parameters[1][chunk].copy()
 
     def column(self, name: str, where: NDArray[np.bool_] | None = None) -> NDArray[np.float64]:
