@@ -170,6 +170,25 @@ def test_pandas_and_dask_read_the_dataset_directly(tmp_path, design):
     )
 
 
+def test_a_local_store_computes_a_chunk_in_pieces(tmp_path, design, monkeypatch):
+    # So that Ctrl-C and the progress bar wait for a piece (about a second), not a file.
+    pieces = []
+    real = mc._store_chunk
+
+    def counted(spec, start, count, workers, store, plan=None, piece=None, done=None):
+        def record(n):
+            pieces.append(n)
+            done(n)
+
+        return real(spec, start, count, workers, store, plan, piece, record)
+
+    monkeypatch.setattr(mc, "_store_chunk", counted)
+    kw = dict(scenario="depth_step", n_samples=5000, seed=3, workers=1)
+    stored = monte_carlo(design, wide(), chunk_size=2500, store=tmp_path / "s", **kw)
+    assert pieces == [1024, 1024, 452] * 2
+    assert same(stored.to_result(), monte_carlo(design, wide(), **kw))
+
+
 def test_the_store_lifts_the_in_memory_limit_but_bounds_a_chunk(tmp_path, design, monkeypatch):
     # The spectrum-only MARES table has over 30 columns (11 parameters, 14 for the
     # eigenvalues, the metrics): this limit refuses 2000 or 1500 rows, not 100.
@@ -316,8 +335,8 @@ def test_a_chunk_of_a_replaced_sweep_is_discarded(tmp_path, design, monkeypatch)
     path = tmp_path / "s"
     real = mc._store_chunk
 
-    def stale(spec, start, count, workers, store, plan=None):
-        return real(spec, start, count, workers, (store[0], "a replaced sweep"), plan)
+    def stale(spec, start, count, workers, store, *rest):
+        return real(spec, start, count, workers, (store[0], "a replaced sweep"), *rest)
 
     monkeypatch.setattr(mc, "_store_chunk", stale)
     with pytest.raises(SweepError, match="replaced by another sweep while this one ran"):
@@ -330,8 +349,8 @@ def _before_finishing(monkeypatch, act):
     """Run ``act(directory)`` after a store sweep's chunks are written, before it finishes."""
     real = mc._run_chunks
 
-    def then_act(spec, chunks, table, backend, client, workers, progress, store):
-        real(spec, chunks, table, backend, client, workers, progress, store)
+    def then_act(spec, chunks, table, backend, client, workers, progress, store, *rest):
+        real(spec, chunks, table, backend, client, workers, progress, store, *rest)
         act(store[0])
 
     monkeypatch.setattr(mc, "_run_chunks", then_act)
@@ -437,9 +456,9 @@ def test_finishing_removes_chunk_files_that_are_not_the_sweeps(tmp_path, design,
     stray = path / "part-0000000000000000000-0000000000000000150.parquet"
     real = mc._store_chunk
 
-    def and_a_stray_file(spec, start, count, workers, store, plan=None):
+    def and_a_stray_file(spec, start, count, workers, store, *rest):
         stray.write_bytes(b"a chunk of another sweep's layout")
-        return real(spec, start, count, workers, store, plan)
+        return real(spec, start, count, workers, store, *rest)
 
     monkeypatch.setattr(mc, "_store_chunk", and_a_stray_file)
     sweep = monte_carlo(design, wide(), n_samples=300, seed=4, chunk_size=100, store=path)

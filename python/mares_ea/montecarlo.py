@@ -705,10 +705,9 @@ def monte_carlo(
 
     Notes
     -----
-    Ctrl-C stops the sweep at the end of the current chunk (about a second at the default
-    chunk size; with a ``store``, whose default chunk holds at least 32,768 samples, that
-    chunk's run: seconds for a linear sweep, 10 s or more for a slow one) and raises
-    ``KeyboardInterrupt``; no worker threads are left running.
+    Ctrl-C stops the sweep within about a second at the default chunk size (with a
+    ``store`` on the local backend too: a file's chunk is computed a second's worth at a
+    time) and raises ``KeyboardInterrupt``; no worker threads are left running.
     Samples whose parameters are not physical (a mass, inertia or lever arm <= 0, possible
     with normal distributions, or a parameter that is not finite) are flagged
     ``valid = False`` and have NaN metrics; they are excluded from every probability of
@@ -885,11 +884,12 @@ def monte_carlo(
     }
     plan = _plan(spec)  # validates before any work starts
     width = len(plan.columns)
+    # About a second's work: the in-memory chunk, and a store's piece (below).
+    piece = 1024 * workers if sc is not None else 16384 * workers
     if chunk_size is None:
-        chunk_size = 1024 * workers if sc is not None else 16384 * workers
-        if store is not None:
-            # One file per chunk: fewer, larger files read faster and still bound memory.
-            chunk_size = max(chunk_size, STORE_CHUNK_SAMPLES)
+        # With a store, one file per chunk: fewer, larger files read faster and still bound
+        # memory.
+        chunk_size = piece if store is None else max(piece, STORE_CHUNK_SAMPLES)
     # With a store a process holds one chunk at a time (each Dask worker its own).
     held = int(n_samples) if store is None else min(int(chunk_size), int(n_samples))
     table_bytes = held * width * 8
@@ -942,7 +942,7 @@ def monte_carlo(
 
         writer = stored.Writer(store, overwrite, plan, info, int(n_samples), int(chunk_size))
         target = (writer.directory, writer.run)
-        _run_chunks(spec, chunks, None, backend, client, workers, progress, target)
+        _run_chunks(spec, chunks, None, backend, client, workers, progress, target, piece)
         return writer.finish()
     table = np.empty((int(n_samples), width))
     _run_chunks(spec, chunks, table, backend, client, workers, progress, None)
@@ -1050,9 +1050,11 @@ def _check_client(backend: str, client: Any) -> None:
         )
 
 
-def _run_chunks(spec, chunks, table, backend, client, workers, progress, store) -> None:
+def _run_chunks(spec, chunks, table, backend, client, workers, progress, store, piece=None):
     """Run ``chunks`` on ``backend``, each into its rows of ``table`` or, with a ``store``
-    ``(directory, run)``, into its own file there (written where the chunk runs)."""
+    ``(directory, run)``, into its own file there (written where the chunk runs; on the
+    local backend computed ``piece`` samples at a time, so that Ctrl-C and the progress bar
+    need not wait for a whole file's chunk)."""
     from tqdm.auto import tqdm
 
     bar = tqdm(total=sum(c for _, c in chunks), disable=not progress, unit="sample", desc="sweep")
@@ -1062,22 +1064,30 @@ def _run_chunks(spec, chunks, table, backend, client, workers, progress, store) 
             for start, count in chunks:
                 if store is None:
                     table[start : start + count] = plan.run(start, count, workers)
+                    bar.update(count)
                 else:
-                    _store_chunk(spec, start, count, workers, store, plan)
-                bar.update(count)
+                    _store_chunk(spec, start, count, workers, store, plan, piece, bar.update)
         else:
             _run_dask(spec, chunks, table, client, workers, bar, store)
     finally:
         bar.close()
 
 
-def _store_chunk(spec, start, count, workers, store, plan=None) -> int:
-    """One index range written to its file in the store ``(directory, run)``; module-level
+def _store_chunk(spec, start, count, workers, store, plan=None, piece=None, done=None) -> int:
+    """One index range written to its file in the store ``(directory, run)``, computed
+    ``piece`` samples at a time (default: at once), each reported to ``done``; module-level
     so Dask runs it on the worker, which then sends back only the count."""
     from .store import write_chunk
 
     plan = _plan(spec) if plan is None else plan
-    if not write_chunk(store[0], plan, start, plan.run(start, count, workers), store[1]):
+    piece = count if piece is None else piece
+    rows = np.empty((count, len(plan.columns)))
+    for s in range(0, count, piece):
+        n = min(piece, count - s)
+        rows[s : s + n] = plan.run(start + s, n, workers)
+        if done is not None:
+            done(n)
+    if not write_chunk(store[0], plan, start, rows, store[1]):
         raise SweepError(
             f"store {store[0]} was replaced by another sweep while this one ran; its results "
             "are not in it"
