@@ -571,3 +571,11 @@ def test_a_sampled_controller_samples_the_references_of_its_instant(design, law)
     continuous = follow(design, Seabed.flat(), altimeter=quiet, **kw)
     assert np.max(abs(continuous.u[0])) > 1.0
     np.testing.assert_allclose(sampled.u[:10], np.tile(continuous.u[0], (10, 1)), atol=1e-9)
+
+
+def test_follow_needs_a_design_and_a_sweep_a_positive_count(tmp_path, capsys):
+    with pytest.raises(BottomFollowingError, match="design must be an EigenstructureDesign"):
+        follow(mares.paper_plant(), Seabed.flat(), altitude=2.0, duration=5.0)
+    args = ["follow", "--samples", "0", "--out", str(tmp_path / "f")]
+    assert main(args) == 1
+    assert "--samples must be a positive integer" in capsys.readouterr().err

@@ -92,6 +92,15 @@ def test_spectral_abscissa_matches_numpy_on_reported_plants(design):
     assert result.metrics["stable"].all()
 
 
+def test_a_scenario_of_outputs_the_design_does_not_track_is_refused():
+    # simulate refuses such references; the sweep used to fly them as zeros.
+    plant = ea.LinearPlant([[0.0, 1.0], [0.0, 0.0]], [[0.0], [1.0]])
+    design = ea.assign_eigenstructure(plant, eigenvalues=[-1.0, -2.0])
+    unc = ea.Uncertainty.for_plant(design.plant, {"A[0,1]": 0.2})
+    with pytest.raises(SweepError, match=r"references for \['theta', 'z'\].*tracked outputs"):
+        monte_carlo(design, unc, scenario="depth_step", n_samples=10, seed=0)
+
+
 def test_keep_trajectories_may_be_an_iterator(design):
     result = monte_carlo(
         design,

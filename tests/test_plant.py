@@ -81,3 +81,12 @@ def test_with_matrices_keeps_tracked_outputs():
     p = LinearPlant([[-1.0]], [[1.0]], ["x"], E=[[1.0]], G=[[1.0]])
     q = p.with_matrices([[-2.0]], [[1.0]])
     assert q.n_outputs == 1 and q.output_names == ("x",) and q.A[0, 0] == -2.0
+
+
+def test_a_complex_or_malformed_plant_is_the_packages_error():
+    from mares_ea import MaresEaError
+
+    with pytest.raises(MaresEaError, match="A must be real"):
+        LinearPlant(np.eye(2) + 1j, np.ones((2, 1)))
+    with pytest.raises(MaresEaError, match="A must be square"):
+        LinearPlant(np.ones((2, 3)), np.ones((2, 1)))

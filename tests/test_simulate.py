@@ -160,7 +160,8 @@ def test_references_by_name_and_trajectory_accessors():
         ({"t_final": 1e8, "dt": 1e-3}, "GiB"),
         ({"reference": [0.0]}, "1 reference"),
         ({"reference": {"depth": 1.0}}, "tracked outputs are"),
-        ({"saturation": Saturation.box([1, 1, 1], [2, 2, 2])}, "lower <= 0 <= upper"),
+        # The constructor bypasses box's check: simulate checks again.
+        ({"saturation": Saturation((1.0, 1.0, 1.0), (2.0, 2.0, 2.0))}, "lower <= 0 <= upper"),
         ({"lag": -1.0}, "positive finite time constants"),
     ],
 )
@@ -438,3 +439,23 @@ def test_the_run_end_is_the_last_grid_point():
     # t_final = 9.995 with dt = 0.01 runs to the grid point 10.0, where this step acts.
     assert run_warnings(Reference.step(10.0, 1.0), t_final=9.995) == []
     assert len(run_warnings(Reference.step(10.0, 1.0), t_final=9.98)) == 1
+
+
+def test_arguments_of_the_wrong_kind_are_simulation_errors():
+    design = mares.paper_design()
+    refs = mares.scenario("depth_step").reference
+    with pytest.raises(SimulationError, match="one per input"):
+        simulate(design, None, refs, 5, lag=[0.1, 0.2])
+    with pytest.raises(SimulationError, match="truth must be a Vehicle"):
+        simulate(design, None, refs, 5, truth=object())
+    with pytest.raises(SimulationError, match="lower <= 0 <= upper"):
+        Saturation.box([1, 1, 1], [2, 2, 2])
+    with pytest.raises(SimulationError, match="lower <= 0 <= upper"):
+        Saturation.symmetric([np.nan] * 3)
+    with pytest.raises(SimulationError, match="takes a larger Ts"):
+        simulate(design, None, refs, 5, Ts=0.1, delay=10**9)
+    # The references' own errors are the package's too.
+    with pytest.raises(ea.MaresEaError, match="finite"):
+        Reference.step(np.nan, 1)
+    with pytest.raises(ea.MaresEaError, match="after its start"):
+        Reference.ramp(2, 1, end=1)

@@ -1001,9 +1001,16 @@ def follow(
     >>> bool(abs(r.altitude - 2.0).max() < 1e-9), round(float(r.x[-1]), 6)
     (True, 10.0)
     """
+    from .plant import LinearPlant
     from .simulate import anti_windup_args, feedforward_args, sampling_args, saturation_args
     from .vehicle import TruthMapping
 
+    # What follow reads of a design: its plant and gain (a stand-in with both will do).
+    if not isinstance(getattr(design, "plant", None), LinearPlant) or not hasattr(design, "K"):
+        raise BottomFollowingError(
+            f"design must be an EigenstructureDesign (assign_eigenstructure's result), got "
+            f"{type(design).__name__}"
+        )
     seed = _seed(seed)
     plant = design.plant
     mapping = TruthMapping.of(plant, truth, trim, error=BottomFollowingError)

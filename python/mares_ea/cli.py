@@ -150,7 +150,7 @@ def _follow(args: argparse.Namespace) -> int:
     design = mares.surge_hold_design() if args.design == "surge-hold" else mares.paper_design()
     saturation = mares.thruster_saturation() if args.saturation else None
     out = Path(args.out)
-    if args.samples:
+    if args.samples is not None:
         from .montecarlo import monte_carlo
 
         sweep = monte_carlo(
@@ -368,7 +368,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--samples",
         type=int,
-        default=0,
+        default=None,
         metavar="N",
         help="instead of one run, a Monte Carlo sweep of N runs, each with its own model "
         "parameters (+/- --relative), sensor noise and, for random terrain, terrain; prints "
@@ -457,7 +457,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 141
     except (ValueError, OSError) as exc:
         message = str(exc)
-        if args.command == "sweep":
+        if args.command in ("sweep", "follow"):
             message = _in_flags(message)
         print(f"mares-ea {args.command}: error: {message}", file=sys.stderr)
         return 1

@@ -799,6 +799,14 @@ def monte_carlo(
         missing = set(plant.output_names) - set(sc.reference)
         if missing:
             raise SweepError(f"scenario {sc.name!r} has no reference for {sorted(missing)}")
+        # As simulate: a reference for an output the loop does not track would be ignored.
+        unknown = set(sc.reference) - set(plant.output_names)
+        if unknown:
+            raise SweepError(
+                f"scenario {sc.name!r} gives references for {sorted(unknown)}, but the "
+                f"design's tracked outputs are {list(plant.output_names)}; give a scenario "
+                "of the tracked outputs (Scenario)"
+            )
     if (Ts is not None or delay) and sc is None:
         raise SweepError("Ts and delay need a scenario to simulate")
     sampling = None if sc is None else sampling_args(Ts, delay, sc.dt, plant, SweepError)

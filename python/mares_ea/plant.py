@@ -8,18 +8,23 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ._core import MaresEaError
+
 __all__ = ["LinearPlant", "augment_integrators"]
 
 
 def _frozen(a: ArrayLike, name: str, ndim: int = 2) -> NDArray[np.float64]:
+    if np.iscomplexobj(a):
+        # numpy would drop the imaginary parts with only a warning.
+        raise MaresEaError(f"{name} must be real, got complex values")
     try:
         arr = np.array(a, dtype=np.float64)
     except (TypeError, ValueError, OverflowError) as exc:
-        raise ValueError(f"{name} must be a real numeric array: {exc}") from None
+        raise MaresEaError(f"{name} must be a real numeric array: {exc}") from None
     if arr.ndim != ndim:
-        raise ValueError(f"{name} must be {ndim}-D, got shape {arr.shape}")
+        raise MaresEaError(f"{name} must be {ndim}-D, got shape {arr.shape}")
     if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} contains NaN or Inf; pass finite values")
+        raise MaresEaError(f"{name} contains NaN or Inf; pass finite values")
     arr.flags.writeable = False
     return arr
 
@@ -29,9 +34,9 @@ def _names(names: Sequence[str] | None, count: int, prefix: str, what: str) -> t
         return tuple(f"{prefix}{i}" for i in range(count))
     out = tuple(str(s) for s in names)
     if len(out) != count:
-        raise ValueError(f"{what} has {len(out)} names for {count} entries")
+        raise MaresEaError(f"{what} has {len(out)} names for {count} entries")
     if len(set(out)) != len(out):
-        raise ValueError(f"{what} must be unique, got {out}")
+        raise MaresEaError(f"{what} must be unique, got {out}")
     return out
 
 
@@ -86,17 +91,17 @@ class LinearPlant:
         a = _frozen(A, "A")
         b = _frozen(B, "B")
         if a.shape[0] != a.shape[1]:
-            raise ValueError(f"A must be square, got shape {a.shape}")
+            raise MaresEaError(f"A must be square, got shape {a.shape}")
         if b.shape[0] != a.shape[0]:
-            raise ValueError(f"B must have one row per state ({a.shape[0]}), got shape {b.shape}")
+            raise MaresEaError(f"B must have one row per state ({a.shape[0]}), got shape {b.shape}")
         if a.shape[0] == 0 or b.shape[1] == 0:
-            raise ValueError("a plant needs at least one state and one input")
+            raise MaresEaError("a plant needs at least one state and one input")
         n, m = b.shape
         self._A, self._B = a, b
         self._state_names = _names(state_names, n, "x", "state_names")
         self._input_names = _names(input_names, m, "u", "input_names")
         if (E is None) != (G is None):
-            raise ValueError("E and G come together: give both (tracked outputs) or neither")
+            raise MaresEaError("E and G come together: give both (tracked outputs) or neither")
         if E is None:
             e = np.zeros((0, n))
             g = np.zeros((n, 0))
@@ -104,7 +109,9 @@ class LinearPlant:
             e = _frozen(E, "E")
             g = _frozen(G, "G")
             if e.shape[1] != n or g.shape != (n, e.shape[0]):
-                raise ValueError(f"E must be (p, {n}) and G ({n}, p); got E {e.shape}, G {g.shape}")
+                raise MaresEaError(
+                    f"E must be (p, {n}) and G ({n}, p); got E {e.shape}, G {g.shape}"
+                )
         e.flags.writeable = False
         g.flags.writeable = False
         self._E, self._G = e, g
@@ -189,7 +196,7 @@ class LinearPlant:
                 f"expected a python-control StateSpace (with .A and .B), got {type(sys).__name__}"
             ) from None
         if not getattr(sys, "isctime", lambda: True)():
-            raise ValueError("only continuous-time systems are supported (sys.dt must be 0)")
+            raise MaresEaError("only continuous-time systems are supported (sys.dt must be 0)")
         states = getattr(sys, "state_labels", None)
         inputs = getattr(sys, "input_labels", None)
         return cls(A, B, list(states) if states else None, list(inputs) if inputs else None)
@@ -209,12 +216,12 @@ class LinearPlant:
         """Index of a state given by name or index."""
         if isinstance(state, (int, np.integer)):
             if not 0 <= int(state) < self.n_states:
-                raise ValueError(f"state index {state} out of range 0..{self.n_states - 1}")
+                raise MaresEaError(f"state index {state} out of range 0..{self.n_states - 1}")
             return int(state)
         try:
             return self._state_names.index(state)
         except ValueError:
-            raise ValueError(
+            raise MaresEaError(
                 f"unknown state {state!r}; the states are {', '.join(self._state_names)}"
             ) from None
 
@@ -276,10 +283,10 @@ class LinearPlant:
             the base plant and integrators.
         """
         if not isinstance(data, Mapping):
-            raise ValueError(f"a plant must be a mapping, got {type(data).__name__}")
+            raise MaresEaError(f"a plant must be a mapping, got {type(data).__name__}")
         missing = {"A", "B", "E", "G", "state_names", "input_names", "output_names"} - set(data)
         if missing:
-            raise ValueError(f"the plant lacks {sorted(missing)}")
+            raise MaresEaError(f"the plant lacks {sorted(missing)}")
         tracked = bool(data["output_names"])
         plant = cls(
             data["A"],
@@ -300,10 +307,10 @@ class LinearPlant:
         if not orders or not all(
             isinstance(name, str) and type(order) is int for name, order in orders.items()
         ):
-            raise ValueError(f"integrators must be [output, order] pairs, got {integrators!r}")
+            raise MaresEaError(f"integrators must be [output, order] pairs, got {integrators!r}")
         augmented = augment_integrators(cls.from_dict(data["base"]), orders)
         if augmented != plant or augmented.output_names != plant.output_names:
-            raise ValueError(
+            raise MaresEaError(
                 "the stored matrices or names differ from the base plant augmented with "
                 f"integrators {orders}"
             )
@@ -371,19 +378,19 @@ def augment_integrators(
     """
     plant = LinearPlant.coerce(plant)
     if plant.base is not None:
-        raise ValueError("plant is already augmented; augment its .base instead")
+        raise MaresEaError("plant is already augmented; augment its .base instead")
     if isinstance(outputs, Mapping):
         spec = [(str(k), int(v)) for k, v in outputs.items()]
     else:
         spec = [(plant.state_names[plant.index(o)], int(order)) for o in outputs]
     if not spec:
-        raise ValueError("give at least one output to integrate")
+        raise MaresEaError("give at least one output to integrate")
     names = [s for s, _ in spec]
     if len(set(names)) != len(names):
-        raise ValueError(f"outputs must be distinct, got {names}")
+        raise MaresEaError(f"outputs must be distinct, got {names}")
     for name, o in spec:
         if o not in (1, 2):
-            raise ValueError(f"integrator order for {name!r} must be 1 or 2, got {o}")
+            raise MaresEaError(f"integrator order for {name!r} must be 1 or 2, got {o}")
     n, m, p = plant.n_states, plant.n_inputs, len(spec)
     extra = sum(o for _, o in spec)
     na = n + extra

@@ -20,6 +20,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _core
+from ._core import MaresEaError
 
 __all__ = ["Reference", "ReferenceWarning"]
 
@@ -30,9 +31,9 @@ def _finite(values: ArrayLike, name: str) -> NDArray[np.float64]:
     try:
         arr = np.asarray(values, dtype=np.float64).reshape(-1)
     except OverflowError:
-        raise ValueError(f"{name} must be finite (an integer too large for a float)") from None
+        raise MaresEaError(f"{name} must be finite (an integer too large for a float)") from None
     if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite (no NaN or Inf)")
+        raise MaresEaError(f"{name} must be finite (no NaN or Inf)")
     return arr
 
 
@@ -41,7 +42,7 @@ def _component(part: Component) -> Component:
     try:
         times, left, right, slope = part
     except (TypeError, ValueError):
-        raise ValueError(
+        raise MaresEaError(
             f"a reference component is (times, left, right, tail_slope), got {part!r}"
         ) from None
     (s,) = _finite([slope], "tail slope")
@@ -92,7 +93,7 @@ class Reference:
             return cls([([float(start_)], [0.0], [0.0], float(slope_))])
         (end_,) = _finite([end], "ramp end")
         if not end_ > start_:
-            raise ValueError(f"ramp end ({end_}) must be after its start ({start_})")
+            raise MaresEaError(f"ramp end ({end_}) must be after its start ({start_})")
         top = float(slope_ * (end_ - start_))
         return cls([([float(start_), float(end_)], [0.0, top], [0.0, top], 0.0)])
 
@@ -105,13 +106,13 @@ class Reference:
         t = _finite(times, "times")
         v = _finite(values, "values")
         if t.shape != v.shape or t.size == 0:
-            raise ValueError("times and values must be non-empty and of the same length")
+            raise MaresEaError("times and values must be non-empty and of the same length")
         if np.any(np.diff(t) < 0):
-            raise ValueError("times must be non-decreasing")
+            raise MaresEaError("times must be non-decreasing")
         uniq, first = np.unique(t, return_index=True)
         last = np.searchsorted(t, uniq, side="right") - 1
         if np.any(last - first > 1):
-            raise ValueError("a time may appear at most twice (once for each side of a jump)")
+            raise MaresEaError("a time may appear at most twice (once for each side of a jump)")
         return cls([(uniq.tolist(), v[first].tolist(), v[last].tolist(), 0.0)])
 
     @classmethod
@@ -121,7 +122,7 @@ class Reference:
         grid, the simulation follows it at RK4's stage times)."""
         t_ = _finite(t, "t")
         if np.any(np.diff(t_) <= 0):
-            raise ValueError("sample times must be strictly increasing")
+            raise MaresEaError("sample times must be strictly increasing")
         ref = cls.piecewise_linear(t_, values)
         ref._sample_end = float(t_[-1])
         return ref

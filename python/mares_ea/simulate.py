@@ -71,6 +71,13 @@ class Saturation:
             raise SimulationError(
                 f"lower and upper bounds differ in length ({lo.size} and {hi.size})"
             )
+        # Checked here, where the bounds are given, as simulate would check them (NaN fails).
+        bad = [j for j, (l, h) in enumerate(zip(lo, hi, strict=True)) if not l <= 0.0 <= h]
+        if bad:
+            j = bad[0]
+            raise SimulationError(
+                f"input {j}: bounds [{lo[j]}, {hi[j]}] must satisfy lower <= 0 <= upper (no NaN)"
+            )
         return cls(tuple(lo.tolist()), tuple(hi.tolist()))
 
     @classmethod
@@ -360,11 +367,14 @@ def saturation_args(
         if allocation is None and lo.size == 1:
             lo, hi = np.repeat(lo, m), np.repeat(hi, m)
         bounds = (lo.tolist(), hi.tolist())
-    lag_v = (
-        None
-        if lag is None
-        else np.broadcast_to(to_float(lag, "lag", SimulationError, array=True), (m,)).tolist()
-    )
+    lag_v = None
+    if lag is not None:
+        lags = to_float(lag, "lag", SimulationError, array=True)
+        if lags.size not in (1, m) or lags.ndim > 1:
+            raise SimulationError(
+                f"lag must be one time constant or one per input ({m}), got shape {lags.shape}"
+            )
+        lag_v = np.broadcast_to(lags, (m,)).tolist()
     return bounds, allocation, lag_v
 
 
@@ -379,7 +389,7 @@ def check_delay(delay: Any, error: type[ValueError]) -> None:
     if delay > MAX_DELAY:
         raise error(
             f"a measurement delay of {delay} periods is beyond the {MAX_DELAY} a sampled "
-            "controller holds; lower Ts instead"
+            "controller holds; a longer delay in time takes a larger Ts"
         )
 
 

@@ -464,6 +464,11 @@ class TruthMapping:
                     "or pass truth)"
                 )
             return None
+        if not isinstance(vehicle, Vehicle):
+            raise error(
+                f"truth must be a Vehicle (mares_ea.vehicles.mares(), say), got "
+                f"{type(vehicle).__name__}"
+            )
         base = plant.base if plant.base is not None else plant
         names = vehicle.state_names
         missing = [s for s in base.state_names if s not in names]

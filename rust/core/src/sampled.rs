@@ -51,7 +51,8 @@ impl Sampling {
     pub fn validate(&self, n: usize) -> Result<(), CoreError> {
         if self.delay > MAX_DELAY {
             return Err(CoreError::simulation(format!(
-                "a measurement delay of {} periods is beyond the {MAX_DELAY} this controller                  model holds; a delay that long is a different loop (lower Ts instead)",
+                "a measurement delay of {} periods is beyond the {MAX_DELAY} this controller \
+                 model holds; a longer delay in time takes a larger Ts",
                 self.delay
             )));
         }
