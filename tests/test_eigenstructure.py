@@ -789,3 +789,9 @@ def test_a_placement_that_fails_numerically_warns():
 def test_the_paper_design_is_placed():
     d = mares.paper_design()
     assert not any(kind == "not_placed" for kind, _ in d.warning_kinds)
+
+
+def test_a_redesign_on_a_plant_of_other_states_says_so():
+    design = mares.paper_design()
+    with pytest.raises(EigenstructureError, match="the plant has 4 states and the design 7"):
+        design.redesign(LinearPlant(np.eye(4), np.ones((4, 1))))

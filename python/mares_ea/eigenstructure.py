@@ -109,9 +109,17 @@ class EigenstructureDesign:
 
     def redesign(self, plant: LinearPlant | Any) -> EigenstructureDesign:
         """The same specification (eigenvalues, eigenvectors, weights, method, free) on
-        ``plant``."""
+        ``plant``, which must have the design plant's states (its number: the specification
+        is per state)."""
+        other = _as_plant(plant, None)
+        if other.n_states != self.plant.n_states:
+            raise EigenstructureError(
+                f"the plant has {other.n_states} states and the design {self.plant.n_states}; "
+                "a redesign takes a plant of the same states (augment it with the design's "
+                "integrators, say)"
+            )
         return assign_eigenstructure(
-            plant,
+            other,
             eigenvalues=self.requested_eigenvalues,
             desired=self.desired,
             method=self.method,  # type: ignore[arg-type]

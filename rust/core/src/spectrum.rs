@@ -45,12 +45,28 @@ impl Complex {
 
 impl std::fmt::Display for Complex {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let (re, im) = (Short(self.re), Short(self.im));
         if self.im == 0.0 {
-            write!(f, "{}", self.re)
+            write!(f, "{re}")
         } else if self.im > 0.0 {
-            write!(f, "{}+{}j", self.re, self.im)
+            write!(f, "{re}+{im}j")
         } else {
-            write!(f, "{}{}j", self.re, self.im)
+            write!(f, "{re}{im}j")
+        }
+    }
+}
+
+/// A number for a message: as `{}` writes it in the usual range, in exponent form outside it
+/// (where `{}` writes every digit of `1e300`).
+struct Short(f64);
+
+impl std::fmt::Display for Short {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let a = self.0.abs();
+        if a == 0.0 || !a.is_finite() || (1e-5..1e16).contains(&a) {
+            write!(f, "{}", self.0)
+        } else {
+            write!(f, "{:e}", self.0)
         }
     }
 }
@@ -592,6 +608,17 @@ pub fn match_to(requested: &[Complex], achieved: &[Complex], out: &mut [Complex]
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_complex_number_in_a_message_is_short_at_any_magnitude() {
+        let show = |re, im| Complex::new(re, im).to_string();
+        assert_eq!(show(-2.0, 0.0), "-2");
+        assert_eq!(show(-1.5, 0.25), "-1.5+0.25j");
+        assert_eq!(show(0.5, -3.0), "0.5-3j");
+        assert_eq!(show(-1e300, 0.0), "-1e300");
+        assert_eq!(show(-3e-200, 2e250), "-3e-200+2e250j");
+        assert_eq!(show(f64::NAN, 0.0), "NaN");
+    }
 
     #[test]
     fn eigenvalues_of_rotation_block() {
