@@ -28,6 +28,11 @@ def to_float(
         raise error(f"{name} has an integer too large for a float") from None
 
 
+def is_int(value: Any) -> bool:
+    """Whether ``value`` is an integer, a Python or numpy one, and not a bool."""
+    return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
+
+
 def positive_finite(value: Any, name: str, error: type[ValueError] = ValueError) -> float:
     """``value`` as a float if it is a real number, positive and finite, else ``error``."""
     if not (

@@ -47,7 +47,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _core
-from ._checks import to_float
+from ._checks import is_int, to_float
 from ._core import BottomFollowingError
 
 if TYPE_CHECKING:
@@ -76,7 +76,7 @@ _real = functools.partial(to_float, error=BottomFollowingError)
 
 def _seed(seed: Any) -> int:
     """``seed`` as a Python int, checked to be an integer in ``[0, 2**64)``."""
-    if not (isinstance(seed, (int, np.integer)) and 0 <= seed < 2**64):
+    if not (is_int(seed) and 0 <= seed < 2**64):
         raise BottomFollowingError(f"seed must be an integer in [0, 2**64), got {seed!r}")
     return int(seed)
 

@@ -37,7 +37,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _core
-from ._checks import positive_finite, to_float
+from ._checks import is_int, positive_finite, to_float
 from ._core import SweepError
 from .bottom import FollowScenario
 from .eigenstructure import EigenstructureDesign
@@ -395,7 +395,7 @@ class Uncertainty:
                     f"{', '.join(names)}"
                 )
             return names.index(position)
-        if not isinstance(position, (int, np.integer)) or isinstance(position, bool):
+        if not is_int(position):
             raise SweepError(f"entry {key!r}: row and column must be names or integers")
         if not 0 <= position < len(names):
             raise SweepError(f"entry {key!r} is outside {mat} ({shape[0]} x {shape[1]})")
@@ -739,9 +739,9 @@ def monte_carlo(
         )
     if n_samples is None or seed is None:
         raise SweepError("a sweep over an uncertainty needs n_samples and seed")
-    if not _is_int(n_samples) or not 0 < n_samples < 2**63:
+    if not is_int(n_samples) or not 0 < n_samples < 2**63:
         raise SweepError(f"n_samples must be a positive integer below 2**63, got {n_samples!r}")
-    if not _is_int(seed) or not 0 <= seed < 2**64:
+    if not is_int(seed) or not 0 <= seed < 2**64:
         raise SweepError(f"seed must be an integer in [0, 2**64), got {seed!r}")
     if mode not in ("fixed", "redesign"):
         raise SweepError(f"mode must be 'fixed' or 'redesign', got {mode!r}")
@@ -750,11 +750,11 @@ def monte_carlo(
     _check_client(backend, client)
     if workers is None:
         workers = os.cpu_count() or 1
-    elif not _is_int(workers) or not 0 < workers <= MAX_WORKERS:
+    elif not is_int(workers) or not 0 < workers <= MAX_WORKERS:
         raise SweepError(
             f"workers must be positive, an integer of at most {MAX_WORKERS}, got {workers!r}"
         )
-    if chunk_size is not None and (not _is_int(chunk_size) or chunk_size <= 0):
+    if chunk_size is not None and (not is_int(chunk_size) or chunk_size <= 0):
         raise SweepError(f"chunk_size must be a positive integer, got {chunk_size!r}")
     positive_finite(divergence_limit, "divergence_limit", SweepError)
     keep = None
@@ -762,7 +762,7 @@ def monte_carlo(
         # A list once: an iterator (a generator, say) can be read only once.
         with contextlib.suppress(TypeError):
             keep = list(keep_trajectories)
-    if keep is None or not all(_is_int(i) for i in keep):
+    if keep is None or not all(is_int(i) for i in keep):
         raise SweepError(
             f"keep_trajectories must be a sequence of sample indices, got {keep_trajectories!r}"
         )
@@ -1031,11 +1031,6 @@ def _resimulate(
         if mode == "fixed"
         else feedforward_of(plant, K, kind=ff.kind, tau=ff.tau, error=SweepError),
     )
-
-
-def _is_int(value: Any) -> bool:
-    """Whether ``value`` is an integer, a Python or numpy one (not a bool)."""
-    return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
 
 
 def _check_client(backend: str, client: Any) -> None:
@@ -1550,7 +1545,7 @@ class SweepResult:
 
     def _row(self, i: int) -> NDArray[np.float64]:
         """Sample ``i``'s parameters, ``i`` an integer index (negative from the end)."""
-        if not _is_int(i):
+        if not is_int(i):
             raise SweepError(f"a sample index is an integer, got {i!r}")
         if not -self.n_samples <= i < self.n_samples:
             raise IndexError(f"sample {i} out of range for {self.n_samples} samples")

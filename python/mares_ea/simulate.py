@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _core, _optional
-from ._checks import positive_finite, time_grid, to_float
+from ._checks import is_int, positive_finite, time_grid, to_float
 from ._core import SimulationError
 from .plant import LinearPlant
 from .reference import Reference, ReferenceWarning
@@ -384,7 +384,7 @@ MAX_DELAY = _core.MAX_DELAY
 
 def check_delay(delay: Any, error: type[ValueError]) -> None:
     """``delay`` must be a whole number of control periods in ``[0, MAX_DELAY]``."""
-    if isinstance(delay, bool) or not isinstance(delay, (int, np.integer)) or delay < 0:
+    if not is_int(delay) or delay < 0:
         raise error(f"delay must be a whole number of control periods >= 0, got {delay!r}")
     if delay > MAX_DELAY:
         raise error(
