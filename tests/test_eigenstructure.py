@@ -384,8 +384,21 @@ def test_singular_eigenvector_matrix():
     plant = mares.paper_plant()
     lams = np.array([-2, -2, -3, -2.5, -3.5, -1.5, -1.7], dtype=complex)
     spec = {0: {"u": 1.0, "w": 0.0, "q": 0.0}, 1: {"u": 1.0, "w": 0.0, "q": 0.0}}
-    with pytest.raises(EigenstructureError, match="singular"):
+    with pytest.raises(EigenstructureError, match="singular.*specify different entries"):
         assign_eigenstructure(plant, eigenvalues=lams, desired=spec)
+
+
+def test_singular_eigenvector_matrix_with_nothing_specified_does_not_ask_for_entries():
+    """One input, two eigenvalues 1e-12 apart: their eigenvectors coincide to rounding, and
+    there is no specification to change."""
+    A = np.array([[0.0, 1, 0], [0, 0, 1], [1, -2, 3]])
+    B = np.array([[1.0], [0], [1]])
+    with pytest.raises(
+        EigenstructureError,
+        match=r"columns 0 \(-1\), 1 \(-1.000000000001\) are linearly dependent; none of them is "
+        r"specified, so either the eigenvalues are too close",
+    ):
+        assign_eigenstructure(A, B, eigenvalues=[-1, -1 - 1e-12, -2])
 
 
 def test_bad_conjugate_partner_column():
@@ -533,6 +546,26 @@ def test_same_pairs_in_any_order_give_the_same_design():
             )
             assert sorted(two.warning_kinds, key=str) == sorted(kinds, key=str)
     assert compared > 80
+
+
+@pytest.mark.parametrize("free", ["min_norm", "robust"])
+@pytest.mark.parametrize("method", ["cls", "projection"])
+@pytest.mark.parametrize("scale", [1e-160, 1e-8, 0.25, 1e8, 1e160])
+def test_a_desired_column_s_scale_changes_only_its_eigenvector(scale, method, free):
+    """An eigenvector's scale is arbitrary: scaling a desired column scales its achieved
+    eigenvector and residual and leaves K and the warnings as they were (before the targets
+    were normalised, 1e8 changed K by 0.64 and 1e160 raised a false "zero vector" error)."""
+    plant = mares.paper_plant()
+    lams, D = mares.PAPER_EIGENVALUES, np.array(mares.PAPER_EIGENVECTORS, dtype=complex)
+    D2 = D.copy()
+    D2[:, 0] *= scale
+    one = assign_quiet(plant, eigenvalues=lams, desired=D, method=method, free=free)
+    two = assign_quiet(plant, eigenvalues=lams, desired=D2, method=method, free=free)
+    np.testing.assert_allclose(two.K, one.K, rtol=0, atol=1e-12 * np.abs(one.K).max())
+    np.testing.assert_allclose(two.eigenvectors[:, 0], one.eigenvectors[:, 0] * scale, rtol=1e-12)
+    np.testing.assert_allclose(two.residuals[0], one.residuals[0] * scale, rtol=1e-12)
+    np.testing.assert_array_equal(two.residuals[1:], one.residuals[1:])
+    assert two.warning_kinds == one.warning_kinds
 
 
 def test_paper_design_gain_is_unchanged():

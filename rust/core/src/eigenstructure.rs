@@ -176,6 +176,9 @@ pub struct Designer {
     svd: JacobiSvd,
     basis: Vec<Dense>,
     specs: Vec<Vec<Spec>>,
+    /// Per governing column, the power of two its specified targets were divided by (see
+    /// [`Designer::collect_specs`]); its vector and residual are multiplied back on output.
+    spec_scale: Vec<f64>,
     roles: Vec<Role>,
     x: Vec<Vec<f64>>,
     coef: Vec<f64>,
@@ -296,6 +299,8 @@ impl Designer {
         out.residuals.resize(n, 0.0);
         self.basis.resize_with(n, Dense::default);
         self.specs.resize_with(n, Vec::new);
+        self.spec_scale.clear();
+        self.spec_scale.resize(n, 1.0);
         self.x.resize_with(n, Vec::new);
 
         // Subspaces and specifications of the governing columns.
@@ -361,6 +366,10 @@ impl Designer {
                 let j = self.order[t];
                 out.residuals[j] = spec_residual(&self.specs[j], &self.x[j]);
             }
+        }
+        for t in 0..n_specified {
+            let j = self.order[t];
+            out.residuals[j] *= self.spec_scale[j];
         }
         for (j, &role) in self.roles.iter().enumerate() {
             if let Role::Lower { partner } = role {
@@ -586,6 +595,32 @@ impl Designer {
                     })
             };
             let requested = p.eigenvalues.iter().filter(|l| matches(l)).count();
+            // A defective mode's computed values spread by about eps^(1/k); farther apart they
+            // are distinct modes within the cluster tolerance, and the messages name each.
+            let spread = members
+                .iter()
+                .flat_map(|a| members.iter().map(move |b| a.dist(*b)))
+                .fold(0.0f64, f64::max);
+            let distinct = multiplicity > 1
+                && spread > 100.0 * f64::EPSILON.powf(1.0 / multiplicity as f64) * self.a_scale;
+            let a_scale = self.a_scale;
+            let values = || {
+                let mut shown: Vec<Complex> =
+                    members.iter().copied().filter(|e| e.im >= 0.0).collect();
+                shown.sort_by(|x, y| x.re.total_cmp(&y.re).then(x.im.total_cmp(&y.im)));
+                let shown: Vec<String> = shown.iter().map(|e| fmt_mode(*e, a_scale)).collect();
+                shown.join(", ")
+            };
+            if requested < multiplicity && distinct {
+                let states = self.dominant_states(p, mu, names);
+                return Err(err(format!(
+                    "the modes at {} ({states}) cannot be moved by any input: they are \
+                     uncontrollable, so they stay eigenvalues of A - B K for every K; request each \
+                     of them ({requested} of {multiplicity} found among the eigenvalues) or \
+                     remove the states",
+                    values()
+                )));
+            }
             if requested < multiplicity {
                 let states = self.dominant_states(p, mu, names);
                 let shown = fmt_mode(mu, self.a_scale);
@@ -607,6 +642,16 @@ impl Designer {
             let mut deficiency = 0;
             for t in start..self.uncontrollable.len() {
                 deficiency += self.pbh_deficiency(p, self.uncontrollable[t]);
+            }
+            if deficiency < multiplicity && distinct {
+                let states = self.dominant_states(p, mu, names);
+                return Err(err(format!(
+                    "the modes at {} ({states}) are uncontrollable, and the requested value(s) \
+                     stand for only {deficiency} of them ([lambda*I - A | B] loses rank \
+                     {deficiency} there): request each mode at its value, remove the states or let \
+                     an input drive them",
+                    values()
+                )));
             }
             if deficiency < multiplicity {
                 let states = self.dominant_states(p, mu, names);
@@ -904,6 +949,17 @@ impl Designer {
                  at least one nonzero entry (e.g. a 1 to fix the scale) or leave the column free"
             )));
         }
+        // An eigenvector's scale is arbitrary and `K` does not depend on it, so the fit runs on
+        // targets of largest magnitude in [1, 2): the sums of squares of a column given at
+        // 1e-160 or 1e160 would under- or overflow, and the residual tests are relative. A
+        // power of two divides exactly, so a column already in that range is fitted to the bit
+        // as before, and any other one as if it were.
+        let largest = specs.iter().fold(0.0f64, |m, s| m.max(s.target.abs()));
+        if largest > 0.0 {
+            let scale = pow2_floor(largest);
+            specs.iter_mut().for_each(|s| s.target /= scale);
+            self.spec_scale[j] = scale;
+        }
         Ok(())
     }
 
@@ -984,7 +1040,8 @@ impl Designer {
             rows.dedup();
             let entries = rows.len();
             let met = format!(
-                "the achieved eigenvector is the least-squares closest, residual {residual:.4e}"
+                "the achieved eigenvector is the least-squares closest, residual {:.4e}",
+                residual * self.spec_scale[j]
             );
             let (kind, message) = if k <= v_dim {
                 (
@@ -1034,6 +1091,7 @@ impl Designer {
         let lam = p.eigenvalues[j].re;
         let specs = &self.specs[j];
         let target = |l: usize| specs.iter().find(|s| s.coord == l).map(|s| s.target);
+        let given = |l: usize| target(l).map_or(0.0, |t| t * self.spec_scale[j]);
         for i in 0..n {
             if (0..m).any(|c| p.b[i + c * n] != 0.0) {
                 continue;
@@ -1059,12 +1117,7 @@ impl Designer {
             let mut message = format!("column {j} (eigenvalue {lam}): the specified entries ");
             for (c, l) in (0..n).filter(|&l| coef(l) != 0.0).enumerate() {
                 let sep = if c == 0 { "" } else { ", " };
-                let _ = write!(
-                    message,
-                    "{sep}{}={}",
-                    names.get(l),
-                    target(l).unwrap_or(0.0)
-                );
+                let _ = write!(message, "{sep}{}={}", names.get(l), given(l));
             }
             let row = names.get(i);
             let _ = write!(
@@ -1096,7 +1149,9 @@ impl Designer {
     fn fit_free(&mut self, p: &Problem, j: usize, chosen: &[usize]) {
         let (n, m) = (p.n, p.m);
         let complex = p.eigenvalues[j].im != 0.0;
-        // Orthonormal basis of the chosen vectors' real span (Re and Im parts of pairs).
+        // Orthonormal basis of the chosen vectors' real span (Re and Im parts of pairs). The
+        // vectors enter with unit norm: the QR pivots on column norms, and a specified
+        // column's scale (the user's choice) must not decide the rounding of this one.
         let n_chosen: usize = chosen
             .iter()
             .map(|&c| if self.roles[c] == Role::Real { 1 } else { 2 })
@@ -1105,10 +1160,13 @@ impl Designer {
         let mut col = 0;
         for &c in chosen {
             let x = &self.x[c];
-            self.qr.a.col_mut(col).copy_from_slice(&x[..n]);
-            col += 1;
-            if self.roles[c] != Role::Real {
-                self.qr.a.col_mut(col).copy_from_slice(&x[n + m..2 * n + m]);
+            let complex_c = self.roles[c] != Role::Real;
+            let unit = 1.0 / v_norm(p, complex_c, x);
+            let parts: &[usize] = if complex_c { &[0, n + m] } else { &[0] };
+            for &off in parts {
+                for (q, v) in self.qr.a.col_mut(col).iter_mut().zip(&x[off..off + n]) {
+                    *q = v * unit;
+                }
                 col += 1;
             }
         }
@@ -1589,14 +1647,44 @@ impl Designer {
                     );
             let coefs: Vec<f64> = (0..n).map(|j| self.svd.v.get(j, imin).abs()).collect();
             let big = coefs.iter().fold(0.0f64, |s, &v| s.max(v));
-            let involved: Vec<String> = (0..n)
-                .filter(|&j| coefs[j] > 0.1 * big)
-                .map(|j| format!("{j} ({})", p.eigenvalues[j]))
+            // A pair's real and imaginary parts are two columns of the real form: name both.
+            let mut columns: Vec<usize> = (0..n).filter(|&j| coefs[j] > 0.1 * big).collect();
+            for t in 0..columns.len() {
+                if let Role::Upper { partner } | Role::Lower { partner } = self.roles[columns[t]] {
+                    columns.push(partner);
+                }
+            }
+            columns.sort_unstable();
+            columns.dedup();
+            let involved: Vec<String> = columns
+                .iter()
+                .map(|&j| format!("{j} ({})", p.eigenvalues[j]))
                 .collect();
+            let governing = |j: usize| match self.roles[j] {
+                Role::Lower { partner } => partner,
+                _ => j,
+            };
+            let specified = columns
+                .iter()
+                .any(|&j| !self.specs[governing(j)].is_empty());
+            let advice = if specified {
+                "specify different entries for them (repeated eigenvalues need different \
+                 specifications) or leave one free"
+                    .to_string()
+            } else {
+                let other = match p.method {
+                    Method::Cls => ", or try method='projection'",
+                    Method::Projection => "",
+                };
+                format!(
+                    "none of them is specified, so either the eigenvalues are too close \
+                     together for independent eigenvectors (move them apart) or A and B are too \
+                     differently scaled (rescale the states or inputs{other})"
+                )
+            };
             return Err(err(format!(
                 "the achieved eigenvector matrix is singular (condition number {cond:.3e}): \
-                 columns {} are linearly dependent; specify different entries for them (repeated \
-                 eigenvalues need different specifications) or leave one free",
+                 columns {} are linearly dependent; {advice}",
                 involved.join(", ")
             )));
         }
@@ -1800,14 +1888,14 @@ impl Designer {
                 Role::Upper { .. } => (j, 1.0),
                 Role::Lower { partner } => (partner, -1.0),
             };
-            let x = &self.x[src];
+            let (x, scale) = (&self.x[src], self.spec_scale[src]);
             for i in 0..n {
                 let im = if sign == 0.0 {
                     0.0
                 } else {
                     sign * x[n + m + i]
                 };
-                out.eigenvectors[i + j * n] = Complex::new(x[i], im);
+                out.eigenvectors[i + j * n] = Complex::new(x[i] * scale, im * scale);
             }
         }
     }
@@ -2016,6 +2104,17 @@ fn canonical_cmp(p: &Problem, a: usize, b: usize) -> std::cmp::Ordering {
 
 /// An uncontrollable mode for a message: rounded to 9 significant digits, parts below the
 /// accuracy of the computed modes shown as 0.
+/// The largest power of two not above `x` (finite, positive; subnormals included).
+fn pow2_floor(x: f64) -> f64 {
+    let exponent = (x.to_bits() >> 52) & 0x7ff;
+    if exponent == 0 {
+        // Subnormal: the leading bit of the significand is the power.
+        f64::from_bits(1u64 << (63 - x.to_bits().leading_zeros()))
+    } else {
+        f64::from_bits(exponent << 52)
+    }
+}
+
 fn fmt_mode(mu: Complex, scale: f64) -> String {
     let clean = |x: f64| {
         if x.abs() <= 1e-9 * scale {
@@ -2370,6 +2469,26 @@ mod tests {
     }
 
     #[test]
+    fn distinct_uncontrollable_modes_closer_than_the_cluster_tolerance_are_named() {
+        // -1 and -1.00005 are two simple modes, not a defective one at their mean.
+        let a = [-1.0, 0.0, 0.0, 0.0, -1.00005, 0.0, 0.0, 0.0, 2.0];
+        let b = [0.0, 0.0, 1.0];
+        let design = |values: &[f64]| {
+            let lams = real(values);
+            Designer::new().design(&placement(3, 1, &a, &b, &lams))
+        };
+        assert!(design(&[-1.0, -1.00005, -3.0]).is_ok());
+        for values in [[-1.0, -2.0, -3.0], [-1.0, -1.0, -3.0]] {
+            let e = design(&values).unwrap_err();
+            assert!(e.message.starts_with("the modes at -1.00005, -1 ("), "{e}");
+            assert!(
+                !e.message.contains("Jordan") && !e.message.contains("1.000025"),
+                "{e}"
+            );
+        }
+    }
+
+    #[test]
     fn met_column_with_more_entries_than_inputs_does_not_warn() {
         // x2' = x1, so x1 = 0 forces x2 = 0: three entries, two inputs, all met.
         let a = [-1.0, 0.0, 0.0, 0.0, -2.0, 1.0, 0.0, 0.0, 0.0];
@@ -2528,6 +2647,111 @@ mod tests {
             assert_eq!(kinds(&one, &|j| j), kinds(&two, &|jp| perm[jp]));
         }
         assert!(compared > 150, "{compared}");
+    }
+
+    #[test]
+    fn a_desired_column_s_scale_changes_only_its_eigenvector_and_residual() {
+        // K does not depend on an eigenvector's scale. By a power of two the design is the
+        // same to the bit; by 1e-160 or 1e160 (sums of squares under- or overflow) to rounding.
+        let mut rng = Rng(0x2545_f491_4f6c_dd1d);
+        let mut designer = Designer::new();
+        let nan = Complex::new(f64::NAN, 0.0);
+        for _ in 0..100 {
+            let n = 3 + rng.below(5);
+            let m = 1 + rng.below(3.min(n - 1));
+            let (a, b, lams) = random_system(&mut rng, n, m);
+            let mut desired = vec![nan; n * n];
+            let specified: Vec<usize> = (0..n).filter(|&j| lams[j].im >= 0.0).collect();
+            for &j in &specified {
+                for _ in 0..1 + rng.below(m + 1) {
+                    let value = Complex::new(
+                        rng.normal(),
+                        if lams[j].im > 0.0 { rng.normal() } else { 0.0 },
+                    );
+                    desired[rng.below(n) + j * n] = value;
+                }
+            }
+            let column = specified[rng.below(specified.len())];
+            let free = if rng.next() < 0.5 {
+                Free::MinNorm
+            } else {
+                Free::Robust
+            };
+            let base = Problem {
+                free,
+                ..placement(n, m, &a, &b, &lams)
+            };
+            let Ok(one) = designer.design(&Problem {
+                desired: Some(&desired),
+                ..base
+            }) else {
+                continue;
+            };
+            if one.condition_number > 1e6 {
+                continue;
+            }
+            for (s, bitwise) in [
+                (0.125, true),
+                (1024.0, true),
+                (1e-160, false),
+                (1e160, false),
+            ] {
+                let mut scaled = desired.clone();
+                for d in &mut scaled[column * n..(column + 1) * n] {
+                    *d = Complex::new(d.re * s, d.im * s);
+                }
+                let two = designer
+                    .design(&Problem {
+                        desired: Some(&scaled),
+                        ..base
+                    })
+                    .unwrap();
+                let kinds = |d: &Design| {
+                    d.warnings
+                        .iter()
+                        .map(|w| (w.column, w.kind as u8))
+                        .collect::<Vec<_>>()
+                };
+                assert_eq!(kinds(&one), kinds(&two), "scale {s}");
+                let close = |x: f64, y: f64, scale: f64| {
+                    if bitwise {
+                        x.to_bits() == y.to_bits()
+                    } else {
+                        // The scaled targets are rounded: K moves by about eps * cond(V).
+                        (x - y).abs() <= 1e-14 * one.condition_number * scale
+                    }
+                };
+                let k_scale = one.k.iter().fold(0.0f64, |t, v| t.max(v.abs()));
+                for (x, y) in one.k.iter().zip(&two.k) {
+                    assert!(
+                        close(*x, *y, k_scale),
+                        "scale {s}: {:?} vs {:?}",
+                        one.k,
+                        two.k
+                    );
+                }
+                // A met column's residual is rounding noise: compare it on the targets' scale.
+                let r = desired[column * n..(column + 1) * n]
+                    .iter()
+                    .filter(|d| !d.re.is_nan())
+                    .fold(one.residuals[column], |t, d| t.max(d.abs()));
+                assert!(
+                    close(one.residuals[column] * s, two.residuals[column], r * s),
+                    "scale {s}"
+                );
+                for i in 0..n {
+                    let (x, y) = (
+                        one.eigenvectors[i + column * n],
+                        two.eigenvectors[i + column * n],
+                    );
+                    let v = x.abs() * s;
+                    assert!(
+                        close(x.re * s, y.re, v) && close(x.im * s, y.im, v),
+                        "scale {s}: {x} vs {y}"
+                    );
+                }
+            }
+        }
     }
 
     #[test]
