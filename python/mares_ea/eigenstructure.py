@@ -535,7 +535,10 @@ def assign_eigenstructure(
         Use of the freedom the fit leaves (a free column keeps its whole achievable subspace;
         a column specifying fewer entries than it has dimensions, the set of least-squares
         optimal vectors). ``'min_norm'``: the minimum-norm fit, and for free columns the unit
-        vector farthest from the columns already chosen (the paper's method). ``'robust'``:
+        vector farthest from the columns already chosen (the paper's method); a specified
+        column at a requested uncontrollable mode whose fit leaves out the mode's own
+        direction (outside the controllable subspace, without which the eigenvector matrix is
+        singular) gets it added along the directions that keep its fit. ``'robust'``:
         start there, then sweep the columns in the manner of Kautsky, Nichols & Van Dooren's
         method 0, turning each inside its allowed set towards the normal of the others, to
         make the eigenvector matrix well conditioned; the residuals stay the least-squares

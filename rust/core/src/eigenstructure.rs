@@ -349,6 +349,9 @@ impl Designer {
         for t in 0..n_specified {
             let j = self.order[t];
             out.residuals[j] = self.fit_specified(p, j, &names, &mut out.warnings)?;
+            if self.uncontrollable.contains(&p.eigenvalues[j]) {
+                self.keep_uncontrollable_direction(p, j);
+            }
         }
         for t in n_specified..self.order.len() {
             let j = self.order[t];
@@ -1082,6 +1085,86 @@ impl Designer {
             self.tied_rows(p, j, names, warnings);
         }
         Ok(residual)
+    }
+
+    /// A column at a requested uncontrollable mode must reach out of the controllable
+    /// subspace (which holds every other column's vector) or `V` is singular; the
+    /// minimum-norm fit leaves that part out when the specified entries do not need it. Then
+    /// add, among the directions that leave the fitted entries unchanged, the one reaching
+    /// farthest out, as long as the fit's `v` (any length would do: a free choice, like a free
+    /// column's). A fit that already reaches out is kept as it is.
+    fn keep_uncontrollable_direction(&mut self, p: &Problem, j: usize) {
+        let (n, m) = (p.n, p.m);
+        let complex = p.eigenvalues[j].im != 0.0;
+        let halves: &[usize] = if complex { &[0, n + m] } else { &[0] };
+        let nu = self.t_unc.cols();
+        let outside = |t_unc: &Dense, x: &[f64]| {
+            halves
+                .iter()
+                .flat_map(|&off| (0..nu).map(move |c| dot(t_unc.col(c), &x[off..off + n])))
+                .map(|v| v * v)
+                .sum::<f64>()
+                .sqrt()
+        };
+        let fit_norm = v_norm(p, complex, &self.x[j]);
+        if outside(&self.t_unc, &self.x[j]) > 1e-8 * fit_norm {
+            return;
+        }
+        // The fit-preserving directions: the null space of the weighted fit matrix.
+        let (basis, specs) = (&self.basis[j], &self.specs[j]);
+        let d = basis.cols();
+        self.proj.a.reset(d, specs.len());
+        for (r, s) in specs.iter().enumerate() {
+            for c in 0..d {
+                self.proj.a.set(c, r, s.weight * basis.get(s.coord, c));
+            }
+        }
+        self.proj.factor(1e-12);
+        self.proj.null_complement(&mut self.normal);
+        let z = self.normal.cols();
+        if z == 0 {
+            return;
+        }
+        // Their parts outside the controllable subspace; the top right singular vector.
+        self.svd.a.reset(nu * halves.len(), z);
+        self.trial.clear();
+        self.trial.resize(basis.rows(), 0.0);
+        for c in 0..z {
+            self.trial.iter_mut().for_each(|v| *v = 0.0);
+            for k in 0..d {
+                let f = self.normal.get(k, c);
+                for (x, b) in self.trial.iter_mut().zip(basis.col(k)) {
+                    *x += f * b;
+                }
+            }
+            for (h, &off) in halves.iter().enumerate() {
+                for r in 0..nu {
+                    let v = dot(self.t_unc.col(r), &self.trial[off..off + n]);
+                    self.svd.a.set(h * nu + r, c, v);
+                }
+            }
+        }
+        let sigma = self.svd.compute(true);
+        let best = (0..z)
+            .max_by(|&a, &b| sigma[a].total_cmp(&sigma[b]))
+            .unwrap_or(0);
+        if sigma.get(best).is_none_or(|&s| s <= 1e-8) {
+            return;
+        }
+        self.trial.iter_mut().for_each(|v| *v = 0.0);
+        for c in 0..z {
+            let y = self.svd.v.get(c, best);
+            for k in 0..d {
+                let f = self.normal.get(k, c) * y;
+                for (x, b) in self.trial.iter_mut().zip(basis.col(k)) {
+                    *x += f * b;
+                }
+            }
+        }
+        let t = fit_norm / v_norm(p, complex, &self.trial);
+        for (x, dir) in self.x[j].iter_mut().zip(&self.trial) {
+            *x += t * dir;
+        }
     }
 
     /// Warn when the specified entries of real column `j` violate a row no input drives:
@@ -2466,6 +2549,35 @@ mod tests {
             .design(&placement(2, 1, &chain, &[0.0, 0.0], &lams))
             .unwrap_err();
         assert!(e.message.contains("Jordan block"), "{e}");
+    }
+
+    #[test]
+    fn a_column_at_an_uncontrollable_mode_keeps_the_mode_s_direction() {
+        // x0 (mode -1) is undriven. Asking x1 = 1 of its column is achievable ([1, 1, -3]);
+        // the minimum-norm fit alone gave [0, 1, -3], in the controllable span of the others.
+        let a = [-1.0, 0.0, 0.0, 0.0, 2.0, 0.0, 0.0, 1.0, 3.0];
+        let b = [0.0, 0.0, 1.0];
+        let lams = real(&[-1.0, -2.0, -3.0]);
+        let nan = Complex::new(f64::NAN, 0.0);
+        let mut desired = vec![nan; 9];
+        desired[1] = Complex::new(1.0, 0.0);
+        for free in [Free::MinNorm, Free::Robust] {
+            let d = Designer::new()
+                .design(&Problem {
+                    desired: Some(&desired),
+                    free,
+                    ..placement(3, 1, &a, &b, &lams)
+                })
+                .unwrap();
+            assert!(d.residuals[0] < 1e-14, "{free:?}: {:?}", d.residuals);
+            assert!(
+                d.eigenvectors[0].re.abs() > 0.1,
+                "{free:?}: {:?}",
+                d.eigenvectors
+            );
+            assert!(closed_loop_residual(&a, &b, 3, 1, &d) < 1e-12);
+            assert!(d.condition_number < 1e3, "{free:?}: {}", d.condition_number);
+        }
     }
 
     #[test]
