@@ -384,7 +384,7 @@ def test_singular_eigenvector_matrix():
     plant = mares.paper_plant()
     lams = np.array([-2, -2, -3, -2.5, -3.5, -1.5, -1.7], dtype=complex)
     spec = {0: {"u": 1.0, "w": 0.0, "q": 0.0}, 1: {"u": 1.0, "w": 0.0, "q": 0.0}}
-    with pytest.raises(EigenstructureError, match="singular.*specify different entries"):
+    with pytest.raises(EigenstructureError, match=r"singular.*specify different entries"):
         assign_eigenstructure(plant, eigenvalues=lams, desired=spec)
 
 
@@ -565,6 +565,21 @@ def test_a_desired_column_s_scale_changes_only_its_eigenvector(scale, method, fr
     np.testing.assert_allclose(two.eigenvectors[:, 0], one.eigenvectors[:, 0] * scale, rtol=1e-12)
     np.testing.assert_allclose(two.residuals[0], one.residuals[0] * scale, rtol=1e-12)
     np.testing.assert_array_equal(two.residuals[1:], one.residuals[1:])
+    assert two.warning_kinds == one.warning_kinds
+
+
+@pytest.mark.parametrize("free", ["min_norm", "robust"])
+@pytest.mark.parametrize("scale", [1e-10, 1e-3, 1e3, 1e10])
+def test_a_time_scale_leaves_the_design_as_it_was(scale, free):
+    """s A, s B and s times the eigenvalues: the same K and the same warnings (the tests on
+    tied rows and residuals were absolute below 1 and dropped warnings at s = 1e-10)."""
+    plant = mares.paper_plant()
+    lams, D = mares.PAPER_EIGENVALUES, mares.PAPER_EIGENVECTORS
+    one = assign_quiet(plant, eigenvalues=lams, desired=D, free=free)
+    two = assign_quiet(
+        scale * plant.A, scale * plant.B, eigenvalues=scale * lams, desired=D, free=free
+    )
+    np.testing.assert_allclose(two.K, one.K, rtol=0, atol=1e-11 * np.abs(one.K).max())
     assert two.warning_kinds == one.warning_kinds
 
 

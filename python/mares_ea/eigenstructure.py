@@ -576,6 +576,22 @@ def assign_eigenstructure(
         the extra ones) does not warn.
         The same texts are in ``design.warnings``.
 
+    Notes
+    -----
+    What does not change the design: the order of the (eigenvalue, column) pairs, the order
+    of the states (with ``desired`` permuted alike, ``K`` permutes), the order of the inputs,
+    the scale of a desired column (its eigenvector and residual scale with it), and a time
+    scale (``s A``, ``s B`` and ``s`` times the eigenvalues give the same ``K``), each to
+    rounding. What does: the units of the inputs, wherever a column leaves freedom after its
+    fit (a free column, or one specifying fewer entries than it has dimensions). The
+    minimum-norm fit minimises the norm of ``[v; w]``, eigenvector and input direction
+    together, so scaling ``B`` by 3 moves the paper's ``method='cls'`` gain by 0.6 %
+    (``free='min_norm'``) or 0.3 % (``free='robust'``, which starts from it) beyond
+    ``K / 3``; ``method='projection'`` with ``free='min_norm'`` is unchanged by a common
+    scale of ``B`` but not by a per-input one. Give ``B`` in the units whose balance the
+    design should reflect. Placement accuracy falls when ``B`` is some 1e10 times larger
+    than ``A`` (a ``not_placed`` warning says so).
+
     Examples
     --------
     >>> import numpy as np

@@ -1025,7 +1025,7 @@ impl Designer {
         }
 
         // Structural diagnostics, only for the warnings (the rank of the `v` rows says which).
-        if residual > RESIDUAL_RTOL * target_norm.max(1.0) && !self.gain_only {
+        if residual > RESIDUAL_RTOL * target_norm && !self.gain_only {
             let v_dim = {
                 self.proj.a.reset(Self::v_rows(p, complex).count(), d);
                 for (r, i) in Self::v_rows(p, complex).enumerate() {
@@ -1192,7 +1192,7 @@ impl Designer {
                     None => all_specified = false,
                 }
             }
-            if !tied || !all_specified || violation.abs() <= 1e-9 * scale.max(1.0) {
+            if !tied || !all_specified || violation.abs() <= 1e-9 * scale {
                 continue;
             }
             // One string, written in place: these messages are most of what formatting a
