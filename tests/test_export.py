@@ -470,7 +470,7 @@ def test_the_command_line_exports_a_saved_design(design, tmp_path, capsys):
     # The model law without its time constant: an error message, exit status 1.
     flags = ["--feedforward", "model"]
     assert cli.main([*common, "--format", "json", "--out", str(model), *flags]) == 1
-    assert "needs feedforward_tau" in capsys.readouterr().err
+    assert "--feedforward model needs --feedforward-tau" in capsys.readouterr().err
     assert (
         cli.main(
             [
@@ -487,7 +487,16 @@ def test_the_command_line_exports_a_saved_design(design, tmp_path, capsys):
         )
         == 1
     )
-    assert "Ts must be a positive" in capsys.readouterr().err
+    assert "error: --Ts, the control period, must be a positive" in capsys.readouterr().err
     gain_alone = [*common, "--format", "c", "--out", str(tmp_path / "y"), "--anti-windup-gain", "1"]
     assert cli.main(gain_alone) == 1
-    assert "anti_windup_gain needs an anti-windup law" in capsys.readouterr().err
+    assert (
+        "error: --anti-windup-gain needs an anti-windup law: pass --anti-windup back_calculation"
+        in capsys.readouterr().err
+    )
+    # A path that cannot be written: said as a Unix tool says it, exit status 1.
+    missing = tmp_path / "no" / "such" / "dir" / "ctl.json"
+    assert cli.main([*common, "--format", "json", "--out", str(missing)]) == 1
+    assert capsys.readouterr().err == (
+        f"mares-ea export: error: {missing}: No such file or directory\n"
+    )

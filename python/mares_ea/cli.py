@@ -456,27 +456,71 @@ def main(argv: Sequence[str] | None = None) -> int:
         os.dup2(devnull, sys.stdout.fileno())
         return 141
     except (ValueError, OSError) as exc:
-        message = str(exc)
-        if args.command in ("sweep", "follow"):
-            message = _in_flags(message)
+        if isinstance(exc, OSError) and exc.strerror:
+            # As Unix tools write it ("PATH: No such file or directory"), not Python's repr.
+            message = f"{exc.filename}: {exc.strerror}" if exc.filename else exc.strerror
+        else:
+            message = _in_flags(str(exc), _FLAGS_OF_ARGUMENTS.get(args.command, ()))
         print(f"mares-ea {args.command}: error: {message}", file=sys.stderr)
         return 1
 
 
-# The monte_carlo arguments `mares-ea sweep` sets from its options, as its user knows them:
-# whole phrases of the messages, so that a path in the same message is left alone (unless
-# it holds one of the phrases itself).
-_FLAGS_OF_ARGUMENTS = (
+# The API arguments a command sets from its options, as its user knows them: whole phrases
+# of the messages, so that a path in the same message is left alone (unless it holds one of
+# the phrases itself).
+_SWEEP_FLAGS = (
     ("pass overwrite=True", "pass --overwrite"),
     ("again with overwrite=True", "again with --overwrite"),
     ("with store='DIR'", "with --store DIR"),
     ("backend='dask' needs", "--backend dask needs"),
     ("n_samples must be", "--samples must be"),
 )
+_FLAGS_OF_ARGUMENTS: dict[str, tuple[tuple[str, str], ...]] = {
+    "sweep": _SWEEP_FLAGS,
+    "follow": _SWEEP_FLAGS,
+    "export": (
+        (
+            "feedforward='model' needs feedforward_tau",
+            "--feedforward model needs --feedforward-tau",
+        ),
+        (
+            "feedforward_tau is the model law's time constant (feedforward='model'), not of "
+            "feedforward=False",
+            "--feedforward-tau is the model law's time constant: pass --feedforward model",
+        ),
+        (
+            "feedforward_tau is the model law's time constant (feedforward='model'), not of "
+            "feedforward=True",
+            "--feedforward-tau is the model law's time constant: pass --feedforward model, "
+            "not a bare --feedforward",
+        ),
+        (
+            "feedforward_tau is the model law's time constant (feedforward='model'), not of "
+            "feedforward='ramp'",
+            "--feedforward-tau is the model law's time constant: pass --feedforward model, "
+            "not ramp",
+        ),
+        (
+            "anti_windup_gain needs an anti-windup law: pass anti_windup='back_calculation'",
+            "--anti-windup-gain needs an anti-windup law: pass --anti-windup back_calculation",
+        ),
+        (
+            "anti_windup='conditioning' has no gain",
+            "--anti-windup conditioning has no gain",
+        ),
+        (
+            "drop anti_windup_gain or use anti_windup='back_calculation'",
+            "drop --anti-windup-gain or use --anti-windup back_calculation",
+        ),
+        ("anti_windup_gain must be", "--anti-windup-gain must be"),
+        ("delay must be", "--delay must be"),
+        ("the control period Ts must be", "--Ts, the control period, must be"),
+    ),
+}
 
 
-def _in_flags(message: str) -> str:
-    """A sweep error's message with the API's argument names replaced by the options."""
-    for argument, flag in _FLAGS_OF_ARGUMENTS:
+def _in_flags(message: str, phrases: Sequence[tuple[str, str]]) -> str:
+    """An error's message with the API's argument names replaced by the command's options."""
+    for argument, flag in phrases:
         message = message.replace(argument, flag)
     return message
