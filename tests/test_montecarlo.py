@@ -382,6 +382,32 @@ def test_ctrl_c_stops_a_long_sweep_promptly():
     assert time.monotonic() - sent < 10.0
 
 
+def test_ctrl_c_at_a_terminal_stops_a_dask_sweep_without_worker_tracebacks():
+    """A terminal's Ctrl-C reaches the whole process group, the sweep's own Dask workers too:
+    they used to print a traceback each; now the sweep alone answers, as a local one does."""
+    pytest.importorskip("dask.distributed")
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    args = ["sweep", "--samples", "2000000", "--scenario", "slope", "--quiet"]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "mares_ea", *args, "--backend", "dask", "--workers", "2"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    time.sleep(8.0)  # the cluster up and chunks running
+    assert proc.poll() is None, proc.communicate()
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and err.endswith("interrupted\n"), err
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
+
+
 def test_scalar_box_saturation_applies_to_every_input(design):
     sat = ea.Saturation.symmetric(100.0)
     r = monte_carlo(

@@ -26,6 +26,7 @@ import contextlib
 import json
 import math
 import os
+import signal
 import zipfile
 import zlib
 from collections.abc import Mapping, Sequence
@@ -1098,6 +1099,22 @@ def _store_chunk(spec, start, count, workers, store, plan=None, piece=None, done
     return count
 
 
+def _ignoring_interrupts() -> Any:
+    """A Dask worker plugin that makes its worker ignore SIGINT (made on first use: dask is
+    optional)."""
+    from distributed.diagnostics.plugin import WorkerPlugin
+
+    class IgnoreInterrupts(WorkerPlugin):
+        idempotent = True
+
+        def setup(self, worker: Any) -> None:
+            # Only a process's main thread may set it; elsewhere the worker keeps Ctrl-C.
+            with contextlib.suppress(ValueError):
+                signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+    return IgnoreInterrupts()
+
+
 def _run_dask(spec, chunks, table, client, workers, bar, store) -> None:
     # Checked by _check_client.
     from dask.distributed import Client, LocalCluster, as_completed
@@ -1109,6 +1126,10 @@ def _run_dask(spec, chunks, table, client, workers, bar, store) -> None:
             n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0"
         )
         client = Client(cluster)
+        # Ctrl-C at a terminal reaches the whole process group: the workers of our own cluster
+        # would each print a traceback of their interrupted event loop. They ignore it, and
+        # this process, which gets it too, closes them.
+        client.register_plugin(_ignoring_interrupts())
     futures: dict[Any, tuple[int, int]] = {}
     try:
         if store is None:
