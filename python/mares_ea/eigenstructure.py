@@ -535,15 +535,17 @@ def assign_eigenstructure(
         Use of the freedom the fit leaves (a free column keeps its whole achievable subspace;
         a column specifying fewer entries than it has dimensions, the set of least-squares
         optimal vectors). ``'min_norm'``: the minimum-norm fit, and for free columns the unit
-        vector farthest from the columns already chosen (the paper's method); a specified
-        column at a requested uncontrollable mode whose fit leaves out the mode's own
-        direction (outside the controllable subspace, without which the eigenvector matrix is
-        singular) gets it added along the directions that keep its fit. ``'robust'``:
+        vector farthest from the columns already chosen (the paper's method). One exception:
+        a specified column at a requested uncontrollable mode needs a part outside the
+        controllable subspace (beyond what earlier columns at the same value have there), or
+        the eigenvector matrix is singular; where its fit's part is below a tenth of its
+        norm, the fit moves along the directions that keep its fitted entries until it is a
+        tenth. ``'robust'``:
         start there, then sweep the columns in the manner of Kautsky, Nichols & Van Dooren's
         method 0, turning each inside its allowed set towards the normal of the others, to
         make the eigenvector matrix well conditioned; the residuals stay the least-squares
         optimum, a specified column's eigenvector grows at most 10 times over its
-        minimum-norm fit, and ``condition_number`` is never above the minimum-norm one
+        ``'min_norm'`` fit, and ``condition_number`` is never above the ``'min_norm'`` one
         (``initial_condition_number``).
 
     Returns
@@ -578,19 +580,24 @@ def assign_eigenstructure(
 
     Notes
     -----
-    What does not change the design: the order of the (eigenvalue, column) pairs, the order
-    of the states (with ``desired`` permuted alike, ``K`` permutes), the order of the inputs,
-    the scale of a desired column (its eigenvector and residual scale with it), and a time
-    scale (``s A``, ``s B`` and ``s`` times the eigenvalues give the same ``K``), each to
-    rounding. What does: the units of the inputs, wherever a column leaves freedom after its
-    fit (a free column, or one specifying fewer entries than it has dimensions). The
-    minimum-norm fit minimises the norm of ``[v; w]``, eigenvector and input direction
-    together, so scaling ``B`` by 3 moves the paper's ``method='cls'`` gain by 0.6 %
-    (``free='min_norm'``) or 0.3 % (``free='robust'``, which starts from it) beyond
-    ``K / 3``; ``method='projection'`` with ``free='min_norm'`` is unchanged by a common
-    scale of ``B`` but not by a per-input one. Give ``B`` in the units whose balance the
-    design should reflect. Placement accuracy falls when ``B`` is some 1e10 times larger
-    than ``A`` (a ``not_placed`` warning says so).
+    What does not change the design, in exact arithmetic: the order of the (eigenvalue,
+    column) pairs, the order of the states (with ``desired`` permuted alike, ``K``
+    permutes), the order of the inputs, the scale of a desired column (its eigenvector and
+    residual scale with it; by a power of two the design is the same to the bit), and a time
+    scale (``s A``, ``s B`` and ``s`` times the eigenvalues give the same ``K``). In floating
+    point each holds to rounding, except where the choice for a free column is not unique:
+    with ``free='min_norm'`` and two or more inputs, the direction farthest from the columns
+    already chosen is often a tie that rounding decides, and any of these changes can move
+    ``K`` far (``'robust'`` narrows this, but its sweeps can end at another local optimum of
+    about the same condition number). What changes the design: the units of the inputs,
+    wherever a column leaves freedom after its fit (a free column, or one specifying fewer
+    entries than it has dimensions). The minimum-norm fit minimises the norm of ``[v; w]``,
+    eigenvector and input direction together, so scaling ``B`` by 3 moves the paper's
+    ``method='cls'`` gain by 0.6 % (``free='min_norm'``) or 0.3 % (``free='robust'``, which
+    starts from it) beyond ``K / 3``; ``method='projection'`` with ``free='min_norm'`` is
+    unchanged by a common scale of ``B`` but not by a per-input one. Give ``B`` in the units
+    whose balance the design should reflect. Placement accuracy falls when ``B`` is some
+    1e10 times larger than ``A`` (a ``not_placed`` warning says so).
 
     Examples
     --------

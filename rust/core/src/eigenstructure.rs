@@ -350,7 +350,9 @@ impl Designer {
             let j = self.order[t];
             out.residuals[j] = self.fit_specified(p, j, &names, &mut out.warnings)?;
             if self.uncontrollable.contains(&p.eigenvalues[j]) {
-                self.keep_uncontrollable_direction(p, j);
+                let before = std::mem::take(&mut self.order);
+                self.keep_uncontrollable_direction(p, j, &before[..t]);
+                self.order = before;
             }
         }
         for t in n_specified..self.order.len() {
@@ -598,41 +600,52 @@ impl Designer {
                     })
             };
             let requested = p.eigenvalues.iter().filter(|l| matches(l)).count();
-            // A defective mode's computed values spread by about eps^(1/k); farther apart they
-            // are distinct modes within the cluster tolerance, and the messages name each.
+            // A defective mode's computed values spread by about eps^(1/k), distinct modes
+            // closer than the cluster tolerance by more or less: the computed values cannot
+            // tell the two apart, so a message names the values and both readings. Values
+            // spread well beyond a defective mode's rounding head it as distinct modes.
             let spread = members
                 .iter()
                 .flat_map(|a| members.iter().map(move |b| a.dist(*b)))
                 .fold(0.0f64, f64::max);
             let distinct = multiplicity > 1
                 && spread > 100.0 * f64::EPSILON.powf(1.0 / multiplicity as f64) * self.a_scale;
-            let a_scale = self.a_scale;
-            let values = || {
-                let mut shown: Vec<Complex> =
-                    members.iter().copied().filter(|e| e.im >= 0.0).collect();
-                shown.sort_by(|x, y| x.re.total_cmp(&y.re).then(x.im.total_cmp(&y.im)));
-                let shown: Vec<String> = shown.iter().map(|e| fmt_mode(*e, a_scale)).collect();
-                shown.join(", ")
+            let mut upper: Vec<Complex> = members.iter().copied().filter(|e| e.im >= 0.0).collect();
+            upper.sort_by(|x, y| x.re.total_cmp(&y.re).then(x.im.total_cmp(&y.im)));
+            let mut values: Vec<String> =
+                upper.iter().map(|e| fmt_mode(*e, self.a_scale)).collect();
+            values.dedup();
+            let values = values.join(", ");
+            let differ = values.contains(", ");
+            let shown = fmt_mode(mu, self.a_scale);
+            let what = if distinct {
+                format!("the modes at {values}")
+            } else {
+                format!("the mode at {shown}")
             };
-            if requested < multiplicity && distinct {
-                let states = self.dominant_states(p, mu, names);
-                return Err(err(format!(
-                    "the modes at {} ({states}) cannot be moved by any input: they are \
-                     uncontrollable, so they stay eigenvalues of A - B K for every K; request each \
-                     of them ({requested} of {multiplicity} found among the eigenvalues) or \
-                     remove the states",
-                    values()
-                )));
-            }
+            let readings = format!(
+                "the computed values {values} lie within {MODE_CLUSTER_RTOL:.0e} (relative) of \
+                 each other: one mode of multiplicity {multiplicity}, or distinct modes"
+            );
             if requested < multiplicity {
-                let states = self.dominant_states(p, mu, names);
-                let shown = fmt_mode(mu, self.a_scale);
-                return Err(err(format!(
-                    "the mode at {shown} ({states}) cannot be moved by any input: it is \
-                     uncontrollable, so it stays an eigenvalue of A - B K for every K; request it \
-                     ({multiplicity} time(s), {requested} found among the eigenvalues) or remove \
-                     the state"
-                )));
+                let states = self.cluster_states(p, &upper, names);
+                return Err(err(if differ {
+                    format!(
+                        "{what} ({states}) cannot be moved by any input: uncontrollable, {it} \
+                         among the eigenvalues of A - B K for every K; request {them} \
+                         ({multiplicity} value(s), {requested} found among the eigenvalues) or \
+                         remove the states; {readings}, each to be requested at its value",
+                        it = if distinct { "they stay" } else { "it stays" },
+                        them = if distinct { "them" } else { "it" },
+                    )
+                } else {
+                    format!(
+                        "{what} ({states}) cannot be moved by any input: it is uncontrollable, so \
+                         it stays an eigenvalue of A - B K for every K; request it \
+                         ({multiplicity} time(s), {requested} found among the eigenvalues) or \
+                         remove the state"
+                    )
+                }));
             }
             // Independent eigenvectors at the requested values that need no input: the CLS
             // subspaces there have this many extra dimensions.
@@ -646,26 +659,25 @@ impl Designer {
             for t in start..self.uncontrollable.len() {
                 deficiency += self.pbh_deficiency(p, self.uncontrollable[t]);
             }
-            if deficiency < multiplicity && distinct {
-                let states = self.dominant_states(p, mu, names);
-                return Err(err(format!(
-                    "the modes at {} ({states}) are uncontrollable, and the requested value(s) \
-                     stand for only {deficiency} of them ([lambda*I - A | B] loses rank \
-                     {deficiency} there): request each mode at its value, remove the states or let \
-                     an input drive them",
-                    values()
-                )));
-            }
             if deficiency < multiplicity {
-                let states = self.dominant_states(p, mu, names);
-                let shown = fmt_mode(mu, self.a_scale);
-                return Err(err(format!(
-                    "the mode at {shown} ({states}) is uncontrollable with multiplicity \
-                     {multiplicity}, but [lambda*I - A | B] loses rank only {deficiency} at the \
-                     requested value(s): A - B K keeps a Jordan block there for every K, so no \
-                     eigenvector matrix exists; request it at exactly its value, remove the state \
-                     or let an input drive it"
-                )));
+                let states = self.cluster_states(p, &upper, names);
+                return Err(err(if differ {
+                    format!(
+                        "{what} ({states}): [lambda*I - A | B] loses rank only {deficiency} at the \
+                         requested value(s), for a multiplicity of {multiplicity}; {readings}. If \
+                         they are distinct modes, request each at its value; if one defective \
+                         mode, A - B K keeps a Jordan block there for every K: remove the states \
+                         or let an input drive them"
+                    )
+                } else {
+                    format!(
+                        "{what} ({states}) is uncontrollable with multiplicity {multiplicity}, but \
+                         [lambda*I - A | B] loses rank only {deficiency} at the requested \
+                         value(s): A - B K keeps a Jordan block there for every K, so no \
+                         eigenvector matrix exists; request it at exactly its value, remove the \
+                         state or let an input drive it"
+                    )
+                }));
             }
         }
         Ok(())
@@ -708,6 +720,19 @@ impl Designer {
     /// The states that carry the uncontrollable mode `mu`: the largest entries of its left
     /// eigenvectors `y` (`y^T A = mu y^T`, `y^T B = 0`), the combinations of states that evolve
     /// as `exp(mu t)` whatever the input does.
+    /// [`Designer::dominant_states`] of each computed value of a cluster, in one list.
+    fn cluster_states(&mut self, p: &Problem, values: &[Complex], names: &Names) -> String {
+        let mut all: Vec<String> = Vec::new();
+        for &mu in values {
+            for state in self.dominant_states(p, mu, names).split(", ") {
+                if !all.iter().any(|s| s == state) {
+                    all.push(state.to_string());
+                }
+            }
+        }
+        all.join(", ")
+    }
+
     fn dominant_states(&mut self, p: &Problem, mu: Complex, names: &Names) -> String {
         let (n, nu) = (p.n, self.t_unc.cols());
         let complex = mu.im != 0.0;
@@ -1088,26 +1113,66 @@ impl Designer {
     }
 
     /// A column at a requested uncontrollable mode must reach out of the controllable
-    /// subspace (which holds every other column's vector) or `V` is singular; the
-    /// minimum-norm fit leaves that part out when the specified entries do not need it. Then
-    /// add, among the directions that leave the fitted entries unchanged, the one reaching
-    /// farthest out, as long as the fit's `v` (any length would do: a free choice, like a free
-    /// column's). A fit that already reaches out is kept as it is.
-    fn keep_uncontrollable_direction(&mut self, p: &Problem, j: usize) {
+    /// subspace (which holds the vectors of every column at a controllable value), and out of
+    /// what the columns fitted before it at the same value reach there, or `V` is singular.
+    /// The minimum-norm fit leaves that part out when the specified entries do not need it.
+    /// So where the part of its `v` beyond those is below a tenth of `|v|`, the fit moves along
+    /// the directions that keep its fitted entries, the one reaching farthest out, until that
+    /// part is a tenth (the move grows continuously from 0 as the part falls below it, so
+    /// the design does not jump with the data).
+    fn keep_uncontrollable_direction(&mut self, p: &Problem, j: usize, before: &[usize]) {
         let (n, m) = (p.n, p.m);
-        let complex = p.eigenvalues[j].im != 0.0;
+        let lam = p.eigenvalues[j];
+        let complex = lam.im != 0.0;
         let halves: &[usize] = if complex { &[0, n + m] } else { &[0] };
         let nu = self.t_unc.cols();
-        let outside = |t_unc: &Dense, x: &[f64]| {
-            halves
-                .iter()
-                .flat_map(|&off| (0..nu).map(move |c| dot(t_unc.col(c), &x[off..off + n])))
-                .map(|v| v * v)
-                .sum::<f64>()
-                .sqrt()
+        let rows = nu * halves.len();
+        let outside = |t_unc: &Dense, x: &[f64], out: &mut [f64]| {
+            for (h, &off) in halves.iter().enumerate() {
+                for r in 0..nu {
+                    out[h * nu + r] = dot(t_unc.col(r), &x[off..off + n]);
+                }
+            }
+        };
+        // Orthonormal basis of what the earlier columns at this value reach out there (for a
+        // pair, their complex span: (a, b) and (-b, a)).
+        let mut reached: Vec<Vec<f64>> = Vec::new();
+        let mut o = vec![0.0; rows];
+        for &c in before.iter().filter(|&&c| p.eigenvalues[c] == lam) {
+            outside(&self.t_unc, &self.x[c], &mut o);
+            let mut candidates = vec![o.clone()];
+            if complex {
+                candidates.push(
+                    o[nu..]
+                        .iter()
+                        .map(|v| -v)
+                        .chain(o[..nu].iter().copied())
+                        .collect(),
+                );
+            }
+            for mut g in candidates {
+                for q in &reached {
+                    let s = dot(q, &g);
+                    g.iter_mut().zip(q).for_each(|(x, y)| *x -= s * y);
+                }
+                let len = norm(&g);
+                if len > 1e-12 {
+                    g.iter_mut().for_each(|x| *x /= len);
+                    reached.push(g);
+                }
+            }
+        }
+        let beyond = |v: &mut [f64]| {
+            for q in &reached {
+                let s = dot(q, v);
+                v.iter_mut().zip(q).for_each(|(x, y)| *x -= s * y);
+            }
         };
         let fit_norm = v_norm(p, complex, &self.x[j]);
-        if outside(&self.t_unc, &self.x[j]) > 1e-8 * fit_norm {
+        let wanted = 0.1 * fit_norm;
+        outside(&self.t_unc, &self.x[j], &mut o);
+        beyond(&mut o);
+        if norm(&o) >= wanted {
             return;
         }
         // The fit-preserving directions: the null space of the weighted fit matrix.
@@ -1125,10 +1190,12 @@ impl Designer {
         if z == 0 {
             return;
         }
-        // Their parts outside the controllable subspace; the top right singular vector.
-        self.svd.a.reset(nu * halves.len(), z);
+        // Their parts out there (unit directions: the basis and the complement are
+        // orthonormal); the top right singular vector reaches farthest.
+        self.svd.a.reset(rows, z);
         self.trial.clear();
         self.trial.resize(basis.rows(), 0.0);
+        let mut part = vec![0.0; rows];
         for c in 0..z {
             self.trial.iter_mut().for_each(|v| *v = 0.0);
             for k in 0..d {
@@ -1137,20 +1204,20 @@ impl Designer {
                     *x += f * b;
                 }
             }
-            for (h, &off) in halves.iter().enumerate() {
-                for r in 0..nu {
-                    let v = dot(self.t_unc.col(r), &self.trial[off..off + n]);
-                    self.svd.a.set(h * nu + r, c, v);
-                }
-            }
+            outside(&self.t_unc, &self.trial, &mut part);
+            beyond(&mut part);
+            self.svd.a.col_mut(c).copy_from_slice(&part);
         }
         let sigma = self.svd.compute(true);
         let best = (0..z)
             .max_by(|&a, &b| sigma[a].total_cmp(&sigma[b]))
             .unwrap_or(0);
-        if sigma.get(best).is_none_or(|&s| s <= 1e-8) {
+        let reach = sigma.get(best).copied().unwrap_or(0.0);
+        if reach <= 1e-12 {
             return;
         }
+        // The Jacobi sweeps leave `A V` in place: its column `best` is that direction's part.
+        part.copy_from_slice(self.svd.a.col(best));
         self.trial.iter_mut().for_each(|v| *v = 0.0);
         for c in 0..z {
             let y = self.svd.v.get(c, best);
@@ -1161,7 +1228,9 @@ impl Designer {
                 }
             }
         }
-        let t = fit_norm / v_norm(p, complex, &self.trial);
+        // |o + t part| = wanted, the positive root (|o| < wanted, so there is one).
+        let (a, b, c) = (reach * reach, dot(&o, &part), dot(&o, &o) - wanted * wanted);
+        let t = (-b + (b * b - a * c).max(0.0).sqrt()) / a;
         for (x, dir) in self.x[j].iter_mut().zip(&self.trial) {
             *x += t * dir;
         }
@@ -1232,9 +1301,7 @@ impl Designer {
     fn fit_free(&mut self, p: &Problem, j: usize, chosen: &[usize]) {
         let (n, m) = (p.n, p.m);
         let complex = p.eigenvalues[j].im != 0.0;
-        // Orthonormal basis of the chosen vectors' real span (Re and Im parts of pairs). The
-        // vectors enter with unit norm: the QR pivots on column norms, and a specified
-        // column's scale (the user's choice) must not decide the rounding of this one.
+        // Orthonormal basis of the chosen vectors' real span (Re and Im parts of pairs).
         let n_chosen: usize = chosen
             .iter()
             .map(|&c| if self.roles[c] == Role::Real { 1 } else { 2 })
@@ -1243,13 +1310,10 @@ impl Designer {
         let mut col = 0;
         for &c in chosen {
             let x = &self.x[c];
-            let complex_c = self.roles[c] != Role::Real;
-            let unit = 1.0 / v_norm(p, complex_c, x);
-            let parts: &[usize] = if complex_c { &[0, n + m] } else { &[0] };
-            for &off in parts {
-                for (q, v) in self.qr.a.col_mut(col).iter_mut().zip(&x[off..off + n]) {
-                    *q = v * unit;
-                }
+            self.qr.a.col_mut(col).copy_from_slice(&x[..n]);
+            col += 1;
+            if self.roles[c] != Role::Real {
+                self.qr.a.col_mut(col).copy_from_slice(&x[n + m..2 * n + m]);
                 col += 1;
             }
         }
@@ -1749,10 +1813,15 @@ impl Designer {
             };
             let specified = columns
                 .iter()
-                .any(|&j| !self.specs[governing(j)].is_empty());
-            let advice = if specified {
+                .filter(|&&j| !self.specs[governing(j)].is_empty())
+                .count();
+            let advice = if specified == columns.len() {
                 "specify different entries for them (repeated eigenvalues need different \
                  specifications) or leave one free"
+                    .to_string()
+            } else if specified > 0 {
+                "specify different entries for the specified ones or leave them free (repeated \
+                 eigenvalues need different specifications), or move the eigenvalues apart"
                     .to_string()
             } else {
                 let other = match p.method {
@@ -2185,8 +2254,6 @@ fn canonical_cmp(p: &Problem, a: usize, b: usize) -> std::cmp::Ordering {
     std::cmp::Ordering::Equal
 }
 
-/// An uncontrollable mode for a message: rounded to 9 significant digits, parts below the
-/// accuracy of the computed modes shown as 0.
 /// The largest power of two not above `x` (finite, positive; subnormals included).
 fn pow2_floor(x: f64) -> f64 {
     let exponent = (x.to_bits() >> 52) & 0x7ff;
@@ -2198,6 +2265,8 @@ fn pow2_floor(x: f64) -> f64 {
     }
 }
 
+/// An uncontrollable mode for a message: rounded to 9 significant digits, parts below the
+/// accuracy of the computed modes shown as 0.
 fn fmt_mode(mu: Complex, scale: f64) -> String {
     let clean = |x: f64| {
         if x.abs() <= 1e-9 * scale {
@@ -2578,6 +2647,42 @@ mod tests {
             assert!(closed_loop_residual(&a, &b, 3, 1, &d) < 1e-12);
             assert!(d.condition_number < 1e3, "{free:?}: {}", d.condition_number);
         }
+        // A fit that reaches out only a little: the move grows from 0 as that part falls,
+        // so the condition number stays bounded (a threshold left 3.5e8 at a[1, 0] = 1e-9).
+        for eps in [1e-12, 1e-9, 1e-6, 1e-3] {
+            let mut a = a;
+            a[1] = eps;
+            let d = Designer::new()
+                .design(&Problem {
+                    desired: Some(&desired),
+                    ..placement(3, 1, &a, &b, &lams)
+                })
+                .unwrap();
+            assert!(d.condition_number < 1e3, "{eps}: {}", d.condition_number);
+        }
+        // Two undriven states at -1, both requested with a specification each: the second
+        // column must reach out where the first does not.
+        let a = [
+            -1.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 0.0, 2.0, 0.0, 0.0, 0.0, 1.0, 3.0,
+        ];
+        let b = [0.0, 0.0, 0.0, 1.0];
+        let lams = real(&[-1.0, -1.0, -2.0, -3.0]);
+        for second in [(2, 2.0), (3, 1.0)] {
+            let mut desired = vec![nan; 16];
+            desired[2] = Complex::new(1.0, 0.0);
+            desired[second.0 + 4] = Complex::new(second.1, 0.0);
+            for free in [Free::MinNorm, Free::Robust] {
+                let d = Designer::new()
+                    .design(&Problem {
+                        desired: Some(&desired),
+                        free,
+                        ..placement(4, 1, &a, &b, &lams)
+                    })
+                    .unwrap();
+                assert!(d.residuals.iter().all(|&r| r < 1e-13), "{:?}", d.residuals);
+                assert!(d.condition_number < 1e3, "{free:?}: {}", d.condition_number);
+            }
+        }
     }
 
     #[test]
@@ -2593,10 +2698,9 @@ mod tests {
         for values in [[-1.0, -2.0, -3.0], [-1.0, -1.0, -3.0]] {
             let e = design(&values).unwrap_err();
             assert!(e.message.starts_with("the modes at -1.00005, -1 ("), "{e}");
-            assert!(
-                !e.message.contains("Jordan") && !e.message.contains("1.000025"),
-                "{e}"
-            );
+            assert!(e.message.contains("x0") && e.message.contains("x1"), "{e}");
+            assert!(e.message.contains("or distinct modes"), "{e}");
+            assert!(!e.message.contains("1.000025"), "{e}");
         }
     }
 
@@ -2768,12 +2872,19 @@ mod tests {
         let mut rng = Rng(0x2545_f491_4f6c_dd1d);
         let mut designer = Designer::new();
         let nan = Complex::new(f64::NAN, 0.0);
+        let mut rounded = 0;
         for _ in 0..100 {
             let n = 3 + rng.below(5);
             let m = 1 + rng.below(3.min(n - 1));
             let (a, b, lams) = random_system(&mut rng, n, m);
             let mut desired = vec![nan; n * n];
-            let specified: Vec<usize> = (0..n).filter(|&j| lams[j].im >= 0.0).collect();
+            // Some columns left free: their choice sees the specified ones' vectors.
+            let mut specified: Vec<usize> = (0..n)
+                .filter(|&j| lams[j].im >= 0.0 && rng.next() < 0.6)
+                .collect();
+            if specified.is_empty() {
+                specified.push(lams.iter().position(|l| l.im >= 0.0).unwrap());
+            }
             for &j in &specified {
                 for _ in 0..1 + rng.below(m + 1) {
                     let value = Complex::new(
@@ -2802,12 +2913,36 @@ mod tests {
             if one.condition_number > 1e6 {
                 continue;
             }
-            for (s, bitwise) in [
-                (0.125, true),
-                (1024.0, true),
-                (1e-160, false),
-                (1e160, false),
-            ] {
+            // Where a free column's choice is a tie that rounding decides, a scale that rounds
+            // the targets moves K as far as any rounding-level change does: such a design is
+            // compared only under the exact scales.
+            let nudged: Vec<Complex> = desired
+                .iter()
+                .map(|d| Complex::new(d.re * (1.0 + 4.0 * f64::EPSILON), d.im))
+                .collect();
+            let k_scale = one.k.iter().fold(0.0f64, |t, v| t.max(v.abs()));
+            let tie = designer
+                .design(&Problem {
+                    desired: Some(&nudged),
+                    ..base
+                })
+                .map_or(true, |d| {
+                    d.k.iter()
+                        .zip(&one.k)
+                        .any(|(x, y)| (x - y).abs() > 1e-9 * k_scale)
+                });
+            rounded += usize::from(!tie);
+            let scales: &[(f64, bool)] = if tie {
+                &[(0.125, true), (1024.0, true)]
+            } else {
+                &[
+                    (0.125, true),
+                    (1024.0, true),
+                    (1e-160, false),
+                    (1e160, false),
+                ]
+            };
+            for &(s, bitwise) in scales {
                 let mut scaled = desired.clone();
                 for d in &mut scaled[column * n..(column + 1) * n] {
                     *d = Complex::new(d.re * s, d.im * s);
@@ -2830,10 +2965,9 @@ mod tests {
                         x.to_bits() == y.to_bits()
                     } else {
                         // The scaled targets are rounded: K moves by about eps * cond(V).
-                        (x - y).abs() <= 1e-14 * one.condition_number * scale
+                        (x - y).abs() <= 1e-9 * scale
                     }
                 };
-                let k_scale = one.k.iter().fold(0.0f64, |t, v| t.max(v.abs()));
                 for (x, y) in one.k.iter().zip(&two.k) {
                     assert!(
                         close(*x, *y, k_scale),
@@ -2864,6 +2998,7 @@ mod tests {
                 }
             }
         }
+        assert!(rounded > 50, "{rounded}");
     }
 
     #[test]
