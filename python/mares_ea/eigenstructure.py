@@ -596,8 +596,10 @@ def assign_eigenstructure(
     ``method='cls'`` gain by 0.6 % (``free='min_norm'``) or 0.3 % (``free='robust'``, which
     starts from it) beyond ``K / 3``; ``method='projection'`` with ``free='min_norm'`` is
     unchanged by a common scale of ``B`` but not by a per-input one. Give ``B`` in the units
-    whose balance the design should reflect. Placement accuracy falls when ``B`` is some
-    1e10 times larger than ``A`` (a ``not_placed`` warning says so).
+    whose balance the design should reflect. Placement accuracy falls in proportion to how
+    much larger ``B`` is than ``A``: on random systems the eigenvalue error divided by its
+    condition number was about 1e-15 at a ratio of 1, 5e-13 at 1e4, 4e-11 at 1e6 and 5e-9
+    at 1e8, where ``not_placed`` warnings begin; a much smaller ``B`` costs nothing.
 
     Examples
     --------
