@@ -1175,35 +1175,20 @@ impl Designer {
         if norm(&o) >= wanted {
             return;
         }
-        // The fit-preserving directions: the null space of the weighted fit matrix.
-        let (basis, specs) = (&self.basis[j], &self.specs[j]);
-        let d = basis.cols();
-        self.proj.a.reset(d, specs.len());
-        for (r, s) in specs.iter().enumerate() {
-            for c in 0..d {
-                self.proj.a.set(c, r, s.weight * basis.get(s.coord, c));
-            }
-        }
-        self.proj.factor(1e-12);
-        self.proj.null_complement(&mut self.normal);
-        let z = self.normal.cols();
+        let z = self.fit_preserving(j);
         if z == 0 {
             return;
         }
         // Their parts out there (unit directions: the basis and the complement are
         // orthonormal); the top right singular vector reaches farthest.
+        let basis = &self.basis[j];
         self.svd.a.reset(rows, z);
         self.trial.clear();
         self.trial.resize(basis.rows(), 0.0);
         let mut part = vec![0.0; rows];
         for c in 0..z {
             self.trial.iter_mut().for_each(|v| *v = 0.0);
-            for k in 0..d {
-                let f = self.normal.get(k, c);
-                for (x, b) in self.trial.iter_mut().zip(basis.col(k)) {
-                    *x += f * b;
-                }
-            }
+            add_combination(basis, |k| self.normal.get(k, c), &mut self.trial);
             outside(&self.t_unc, &self.trial, &mut part);
             beyond(&mut part);
             self.svd.a.col_mut(c).copy_from_slice(&part);
@@ -1219,15 +1204,12 @@ impl Designer {
         // The Jacobi sweeps leave `A V` in place: its column `best` is that direction's part.
         part.copy_from_slice(self.svd.a.col(best));
         self.trial.iter_mut().for_each(|v| *v = 0.0);
-        for c in 0..z {
-            let y = self.svd.v.get(c, best);
-            for k in 0..d {
-                let f = self.normal.get(k, c) * y;
-                for (x, b) in self.trial.iter_mut().zip(basis.col(k)) {
-                    *x += f * b;
-                }
-            }
-        }
+        let (normal, v) = (&self.normal, &self.svd.v);
+        add_combination(
+            basis,
+            |k| (0..z).map(|c| normal.get(k, c) * v.get(c, best)).sum(),
+            &mut self.trial,
+        );
         // |o + t part| = wanted, the positive root (|o| < wanted, so there is one).
         let (a, b, c) = (reach * reach, dot(&o, &part), dot(&o, &o) - wanted * wanted);
         let t = (-b + (b * b - a * c).max(0.0).sqrt()) / a;
@@ -1451,15 +1433,26 @@ impl Designer {
     /// column its least-squares fit followed by the directions that leave the fitted entries
     /// unchanged (the null space of the weighted fit matrix); for a free one its subspace.
     fn allowed_set(&mut self, j: usize) {
-        let basis = &self.basis[j];
-        let (rows, d) = (basis.rows(), basis.cols());
-        let specs = &self.specs[j];
-        let par = &mut self.params[j];
-        if specs.is_empty() {
-            par.clone_from(basis);
+        if self.specs[j].is_empty() {
+            self.params[j].clone_from(&self.basis[j]);
             return;
         }
-        // The same fit matrix and rank tolerance as `fit_specified`.
+        let z = self.fit_preserving(j);
+        let (basis, par) = (&self.basis[j], &mut self.params[j]);
+        par.reset(basis.rows(), 1 + z);
+        par.col_mut(0).copy_from_slice(&self.x[j]);
+        for c in 0..z {
+            add_combination(basis, |k| self.normal.get(k, c), par.col_mut(1 + c));
+        }
+    }
+
+    /// The coefficient directions of specified column `j` that leave its fitted entries
+    /// unchanged, as the orthonormal columns of `self.normal`: the null space of the
+    /// weighted fit matrix (the same matrix and rank tolerance as `fit_specified`). Returns
+    /// their number.
+    fn fit_preserving(&mut self, j: usize) -> usize {
+        let (basis, specs) = (&self.basis[j], &self.specs[j]);
+        let d = basis.cols();
         self.proj.a.reset(d, specs.len());
         for (r, s) in specs.iter().enumerate() {
             for c in 0..d {
@@ -1468,17 +1461,7 @@ impl Designer {
         }
         self.proj.factor(1e-12);
         self.proj.null_complement(&mut self.normal);
-        let z = self.normal.cols();
-        par.reset(rows, 1 + z);
-        par.col_mut(0).copy_from_slice(&self.x[j]);
-        for c in 0..z {
-            for k in 0..d {
-                let f = self.normal.get(k, c);
-                for (x, b) in par.col_mut(1 + c).iter_mut().zip(basis.col(k)) {
-                    *x += f * b;
-                }
-            }
-        }
+        self.normal.cols()
     }
 
     /// The unit-column real-form eigenvector matrix (as for `condition_number`) of the
@@ -2049,6 +2032,16 @@ impl Designer {
                 };
                 out.eigenvectors[i + j * n] = Complex::new(x[i] * scale, im * scale);
             }
+        }
+    }
+}
+
+/// `out += basis * coef`, the coefficients given by column index.
+fn add_combination(basis: &Dense, coef: impl Fn(usize) -> f64, out: &mut [f64]) {
+    for k in 0..basis.cols() {
+        let f = coef(k);
+        for (x, b) in out.iter_mut().zip(basis.col(k)) {
+            *x += f * b;
         }
     }
 }
