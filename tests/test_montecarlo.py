@@ -60,6 +60,9 @@ def test_dask_backend_is_identical(design):
         (mares.uncertainty(0.2), {}),
         # A truth sweep ships the vehicle's family to the workers: the same engine there.
         (vehicle.uncertainty(0.2), {"truth": vehicle, "n_samples": 40, "chunk_size": 15}),
+        # A feedforward ships a tuple of arrays, which must arrive aligned too.
+        (mares.uncertainty(0.2), {"feedforward": True}),
+        (mares.uncertainty(0.2), {"feedforward": "ramp", "n_samples": 30}),
     ]
     with (
         LocalCluster(n_workers=2, threads_per_worker=1, dashboard_address=":0") as cluster,

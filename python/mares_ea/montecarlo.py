@@ -450,6 +450,8 @@ def _aligned(value: Any) -> Any:
         return np.require(value, requirements="A")
     if isinstance(value, dict):
         return {k: _aligned(v) for k, v in value.items()}
+    if isinstance(value, (tuple, list)):
+        return type(value)(_aligned(v) for v in value)
     return value
 
 
