@@ -281,11 +281,13 @@ def test_load_rejects_other_files(tmp_path):
         ({"keep_trajectories": "12", "scenario": "slope"}, "keep_trajectories must be"),
         ({"keep_trajectories": [1.5], "scenario": "slope"}, "keep_trajectories must be"),
         ({"client": object()}, "backend='dask' only"),
+        ({"operating_point": "nominal"}, "operating_point is for a sweep on a nonlinear"),
+        ({"operating_point": "trim"}, "operating_point must be 'nominal' or 'sample', got"),
     ],
 )
 def test_bad_sweep_arguments(design, kwargs, match_):
     args = {"n_samples": 10, "seed": 0, **kwargs}
-    with pytest.raises((SweepError, ValueError), match=match_):
+    with pytest.raises(ea.MaresEaError, match=match_):
         monte_carlo(design, mares.uncertainty(0.2), **args)
 
 

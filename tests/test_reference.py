@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+import mares_ea
 from mares_ea import Reference
 
 
@@ -23,6 +24,17 @@ def test_sum_scale_and_slope_scenario():
     r = 2 * Reference.step(1.0, 1.0) - Reference.ramp(0.0, 1.0, end=1.0) + 0.5
     assert r(0.5) == pytest.approx(0.0)
     assert r(1.0) == pytest.approx(1.5)
+
+
+def test_a_number_minus_a_reference_and_a_reference_over_a_number():
+    r = Reference.step(1.0, 2.0) + Reference.ramp(0.0, 0.5, end=4.0)
+    t = np.linspace(0.0, 6.0, 61)
+    np.testing.assert_allclose((1 - r)(t), 1 - r(t), rtol=1e-15, atol=1e-15)
+    np.testing.assert_allclose((r / 4)(t), r(t) / 4, rtol=1e-15, atol=1e-15)
+    with pytest.raises(mares_ea.MaresEaError, match="divide a reference by 0"):
+        r / 0
+    with pytest.raises(TypeError):
+        r - "1"
 
 
 def test_piecewise_linear_with_jump():

@@ -779,9 +779,12 @@ def monte_carlo(
     trim = _truth_trim(truth, uncertainty, base)
     if operating_point is None:
         operating_point = "nominal" if mode == "fixed" else "sample"
-    elif operating_point not in ("nominal", "sample") or trim is None:
+    elif operating_point not in ("nominal", "sample"):
+        raise SweepError(f"operating_point must be 'nominal' or 'sample', got {operating_point!r}")
+    elif trim is None:
         raise SweepError(
-            f"operating_point must be 'nominal' or 'sample', with truth=, got {operating_point!r}"
+            "operating_point is for a sweep on a nonlinear vehicle: pass truth= (a linear "
+            "plant has no operating point to choose)"
         )
     follows = isinstance(scenario, FollowScenario)
     if follows and keep:

@@ -61,7 +61,7 @@ class ReferenceWarning(UserWarning):
 class Reference:
     """A scalar reference signal ``r(t)``, the sum of its components.
 
-    Build with the class methods and combine with ``+``, ``-`` and scalar ``*``. Call it to
+    Build with the class methods and combine with ``+``, ``-``, scalar ``*`` and ``/``. Call it to
     evaluate: ``ref(t)`` (right limits at jumps) or ``ref(t, side="left")``.
     """
 
@@ -157,7 +157,19 @@ class Reference:
         return self * -1.0
 
     def __sub__(self, other: Reference | float) -> Reference:
+        if not isinstance(other, (Reference, int, float, np.floating, np.integer)):
+            return NotImplemented
         return self + (-other)
+
+    def __rsub__(self, other: float) -> Reference:
+        return -self + other
+
+    def __truediv__(self, divisor: float) -> Reference:
+        if not isinstance(divisor, (int, float, np.floating, np.integer)):
+            return NotImplemented
+        if divisor == 0:
+            raise MaresEaError("cannot divide a reference by 0")
+        return self * (1.0 / float(divisor))
 
     # -- evaluation ------------------------------------------------------------------------
     def __call__(

@@ -94,7 +94,7 @@ def paper_scenario(name: str, u0: float = 1.0) -> Scenario:
             "15-degree constant-slope bottom: pitch step to 15 deg at 5 s, depth ramp "
             f"{rate:.4f} m/s from 5 s to 20 s (paper Figs. 4-5)",
         )
-    raise ValueError(f"unknown scenario {name!r}: use 'depth_step' or 'slope'")
+    raise SimulationError(f"unknown scenario {name!r}: use 'depth_step' or 'slope'")
 
 
 SCENARIOS = ("depth_step", "slope")

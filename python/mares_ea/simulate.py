@@ -880,10 +880,10 @@ def simulate(
         feedthrough (Hanus' form): the integrators integrate the realisable reference
         ``r + pinv(F0) (u_sat - u_cmd)``, a rate correction ``G_i pinv(F0) (u_sat - u_cmd)``
         with no gain. With the paper design it is weaker than back-calculation: the 10 N
-        depth step overshoots 8.7 % (ramp law; 58.6 % without anti-windup, 0.10 % with
-        back-calculation) and settles in 8.0 s. A continuous controller without a
-        feedforward has no realisable reference (its limit is back-calculation with
-        infinite gain): that raises.
+        depth step overshoots 8.7 % (ramp law; 0.10 % with back-calculation; without
+        anti-windup 58.6 %, and it does not settle) and settles in 8.0 s. A continuous
+        controller without a feedforward has no realisable reference (its limit is
+        back-calculation with infinite gain): that raises.
     anti_windup_gain : float, optional
         ``Kb`` (1/s, >= 0; default :data:`ANTI_WINDUP_GAIN` = 2: a 0.5 s tracking time
         constant, of the order of the paper design's slowest eigenvalue, -1.5 1/s; the
@@ -947,16 +947,19 @@ def simulate(
     >>> bool(np.all(periods == periods[:, :1])), bool(np.ptp(periods) > 0)
     (True, True)
 
-    The 1 m depth step with MARES's 10 N thrusters: the integrators wind up without
-    anti-windup (depth overshoot %), not with it.
+    The 1 m depth step with MARES's 10 N thrusters: without anti-windup the integrators wind
+    up, the depth overshoots 58.6 % and has not settled at the scenario's 20 s (it is 1.26 m
+    off, and a longer run drifts away: no overshoot figure describes it); with
+    back-calculation it overshoots 0.1 % and settles in 5.6 s.
 
     >>> sat, sc = mares.thruster_saturation(), mares.scenario("depth_step")
     >>> runs = [
     ...     simulate(mares.paper_design(), None, sc.reference, sc.t_final, saturation=sat, **kw)
     ...     for kw in ({}, {"anti_windup": "back_calculation"})
     ... ]
-    >>> [round(tr.metrics().outputs["z"]["overshoot"], 1) for tr in runs]
-    [58.6, 0.1]
+    >>> z = [tr.metrics().outputs["z"] for tr in runs]
+    >>> [(round(m["overshoot"], 1), round(m["settling_time"], 1)) for m in z]
+    [(58.6, inf), (0.1, 5.6)]
 
     The slope scenario's depth ramp: the paper design lags it, with either feedforward law
     the depth error at the ramp's end is gone; the ramp law leaves the pitch step to the
