@@ -104,6 +104,21 @@ def test_a_scenario_of_outputs_the_design_does_not_track_is_refused():
         monte_carlo(design, unc, scenario="depth_step", n_samples=10, seed=0)
 
 
+def test_a_kept_diverged_sample_has_the_sweep_s_nan_metrics(design):
+    """A diverged run has no transient to measure: its kept trajectory (and simulate) report
+    NaN metrics as the sweep's row does, not those of the run cut short (overshoot 0 and an
+    undershoot of 1.9e10 % before)."""
+    A, B = design.plant.base.A[None], -design.plant.base.B[None]  # actuators reversed
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        r = monte_carlo(design, plants=(A, B), scenario="depth_step", keep_trajectories=[0])
+    tr = r.trajectories[0]
+    assert r.metrics["diverged"][0] == 1 and tr.diverged
+    flat = tr.metrics().flat()
+    assert flat and all(np.isnan(v) for v in flat.values())
+    assert all(np.isnan(r.metrics[k][0]) for k in flat)
+
+
 def test_keep_trajectories_may_be_an_iterator(design):
     result = monte_carlo(
         design,

@@ -125,7 +125,8 @@ class TrajectoryMetrics:
     (max ``|r - y|``) and ``ramp_end_error`` (``r - y`` at the first grid point at or after
     the end of the last ramp; NaN without a ramp). Quantities relative to ``delta`` are NaN
     when the reference does not change. ``inputs[name]`` has ``peak`` (max ``|u|`` applied)
-    and ``saturated_fraction``.
+    and ``saturated_fraction``. A diverged run's metrics are all NaN, as in a sweep: a run
+    cut short has no overshoot or peak to report (its time series are still there).
     """
 
     outputs: dict[str, dict[str, float]]
@@ -142,7 +143,7 @@ class TrajectoryMetrics:
 def _metrics(
     raw: Mapping[str, Any], outputs: Sequence[str], inputs: Sequence[str], diverged: bool
 ) -> TrajectoryMetrics:
-    values = list(raw["values"])
+    values = [float("nan")] * len(raw["values"]) if diverged else list(raw["values"])
     on, inn = list(raw["output_names"]), list(raw["input_names"])
     out: dict[str, dict[str, float]] = {}
     k = 0
