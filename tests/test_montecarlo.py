@@ -119,6 +119,27 @@ def test_a_kept_diverged_sample_has_the_sweep_s_nan_metrics(design):
     assert all(np.isnan(r.metrics[k][0]) for k in flat)
 
 
+def test_stable_samples_that_rk4_cannot_follow_are_named_as_the_integrator_s():
+    """At +/-100 % some samples' loops are stable with an eigenvalue near -7000: RK4 at
+    dt = 0.01 s diverges on them. The sweep counts them as diverged and says why; simulate
+    of such a sample says so too, and with a small enough dt it settles."""
+    design = mares.paper_design()
+    with pytest.warns(RuntimeWarning, match=r"integrator's, not the controller's") as caught:
+        unc = mares.uncertainty(1.0)
+        r = monte_carlo(design, unc, n_samples=300, seed=0, scenario="depth_step")
+    assert len(caught) == 1
+    m = r.metrics
+    i = int(np.flatnonzero((m["stable"] == 1) & (m["diverged"] == 1))[0])
+    plant = design.plant.with_matrices(r.plant(i).A, r.plant(i).B)
+    sc = mares.scenario("depth_step")
+    with pytest.warns(RuntimeWarning, match=r"the integrator diverged, not the loop"):
+        ea.simulate(plant, design.K, sc.reference, sc.t_final)
+    fast = np.abs(r.eigenvalues[i]).max()
+    dt = 1.0 / 2.0 ** np.ceil(np.log2(fast))  # below 1 / |lambda|, and the step at 1 s on the grid
+    fine = ea.simulate(plant, design.K, sc.reference, 2.0, dt=dt)
+    assert not fine.diverged
+
+
 def test_keep_trajectories_may_be_an_iterator(design):
     result = monte_carlo(
         design,

@@ -459,3 +459,17 @@ def test_arguments_of_the_wrong_kind_are_simulation_errors():
         Reference.step(np.nan, 1)
     with pytest.raises(ea.MaresEaError, match="after its start"):
         Reference.ramp(2, 1, end=1)
+
+
+def test_rk4_grows_outside_its_stability_region_only():
+    """RK4's region reaches about -2.785 on the real axis and 2.828 on the imaginary one."""
+    from mares_ea.simulate import rk4_grows
+
+    assert rk4_grows([-2.78, -2.79, 2.82j, 2.84j, -1 + 1j, 0.01], 1.0).tolist() == [
+        False,
+        True,
+        False,
+        True,
+        False,
+        True,
+    ]

@@ -44,6 +44,11 @@ def same(a: SweepResult, b: SweepResult) -> bool:
     )
 
 
+# wide() gives some samples modes too fast for RK4 at dt = 0.01 s, and the in-memory sweep
+# says so; these tests compare rows, not warnings.
+pytestmark = pytest.mark.filterwarnings("ignore:.*the integrator's, not the controller's")
+
+
 def wide() -> Uncertainty:
     """Wide enough that some samples are non-physical and some unstable, so the summary's
     classes all have members."""

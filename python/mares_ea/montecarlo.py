@@ -27,6 +27,7 @@ import json
 import math
 import os
 import signal
+import warnings
 import zipfile
 import zlib
 from collections.abc import Mapping, Sequence
@@ -48,6 +49,7 @@ from .simulate import (
     Saturation,
     anti_windup_args,
     feedforward_args,
+    rk4_grows,
     sampling_args,
     saturation_args,
     simulate,
@@ -630,7 +632,11 @@ def monte_carlo(
     saturation : 'thrusters' or Saturation, optional
         ``'thrusters'``: the MARES 10 N thruster limits with each sample's lever arm.
     divergence_limit : float
-        A simulation whose ``max |x|`` exceeds this is stopped and flagged ``diverged``.
+        A simulation whose ``max |x|`` exceeds this is stopped and flagged ``diverged``. A
+        sample whose linear loop is stable can diverge too, when its fastest modes are too
+        fast for RK4 at the scenario's ``dt`` (``|lambda dt|`` beyond about 2.8): the sweep
+        then warns (``RuntimeWarning``) with the fastest such sample and the ``dt`` that
+        would follow it (not for a store, whose rows are not held).
     keep_trajectories : sequence of int
         Sample indices whose full time series to keep (in ``result.trajectories``); they are
         re-simulated after the sweep through the same engine, so they match the sweep's
@@ -961,6 +967,8 @@ def monte_carlo(
     table = np.empty((int(n_samples), width))
     _run_chunks(spec, chunks, table, backend, client, workers, progress, None)
     result = SweepResult._from_table(table, plan, info)
+    if run is not None and run["kind"] == "tracking" and sampling is None:
+        _warn_if_the_integrator_diverged(result, run["dt"])
     for i in keep:
         sample = (
             result.plant(i)
@@ -1118,6 +1126,31 @@ def _ignoring_interrupts() -> Any:
                 signal.signal(signal.SIGINT, signal.SIG_IGN)
 
     return IgnoreInterrupts()
+
+
+def _warn_if_the_integrator_diverged(result: SweepResult, dt: float) -> None:
+    """Say so when samples whose linear loop is stable diverged because RK4 at ``dt`` grows
+    their fastest modes: their 'diverged' is the time step's, not the controller's."""
+    m = result.metrics
+    suspects = np.flatnonzero((m["stable"] == 1) & (m["diverged"] == 1))
+    if suspects.size == 0:
+        return
+    grows = rk4_grows(result.eigenvalues[suspects], dt).any(axis=1)
+    if grows.any():
+        fast = suspects[grows]
+        speed = np.abs(result.eigenvalues[fast]).max(axis=1)
+        i = int(fast[np.argmax(speed)])
+        lam = result.eigenvalues[i][np.argmax(np.abs(result.eigenvalues[i]))]
+        warnings.warn(
+            f"{fast.size} of the {suspects.size} samples counted as diverged have a stable "
+            f"linear closed loop whose fastest modes RK4 at dt = {dt:g} s cannot follow (the "
+            f"fastest, sample {i}: eigenvalue {lam:.4g}, |lambda dt| = {abs(lam) * dt:.3g}; "
+            "RK4 holds a real mode only to about 2.8): their divergence is the integrator's, "
+            f"not the controller's; rerun with a Scenario of dt below about "
+            f"{2.5 / abs(lam):.3g} s",
+            RuntimeWarning,
+            stacklevel=3,
+        )
 
 
 def _run_dask(spec, chunks, table, client, workers, bar, store) -> None:

@@ -140,6 +140,27 @@ class TrajectoryMetrics:
         return out
 
 
+def rk4_grows(eigenvalues: ArrayLike, dt: float) -> NDArray[np.bool_]:
+    """Which modes RK4 at step ``dt`` amplifies: ``|R(lambda dt)| > 1`` with ``R(z) = 1 + z +
+    z^2/2 + z^3/6 + z^4/24``, the method's growth factor per step (on the real axis it holds
+    down to ``lambda dt`` of about -2.785). A mode that decays, ``Re lambda < 0``, but grows
+    here, makes the simulation diverge where the loop does not."""
+    z = np.asarray(eigenvalues, dtype=np.complex128) * dt
+    return np.abs(1 + z * (1 + z * (1 / 2 + z * (1 / 6 + z / 24)))) > 1
+
+
+def rk4_hint(eigenvalues: ArrayLike, dt: float) -> str:
+    """The message for a stable loop whose fastest modes RK4 at ``dt`` cannot follow."""
+    lams = np.asarray(eigenvalues, dtype=np.complex128)
+    fastest = lams[np.argmax(np.abs(lams))]
+    return (
+        f"the linear closed loop is stable, but its eigenvalue {fastest:.4g} is too fast for "
+        f"RK4 at dt = {dt:g} s (|lambda dt| = {abs(fastest) * dt:.3g}; the method grows a mode "
+        "beyond about 2.8 on the real axis): the integrator diverged, not the loop; take a "
+        f"smaller dt (below about {2.5 / abs(fastest):.3g} s)"
+    )
+
+
 def _metrics(
     raw: Mapping[str, Any], outputs: Sequence[str], inputs: Sequence[str], diverged: bool
 ) -> TrajectoryMetrics:
@@ -1023,9 +1044,14 @@ def simulate(
             stacklevel=2,
         )
     if raw["diverged"]:
+        why = ""
+        if sampling is None and on_truth is None:
+            lams = np.linalg.eigvals(plant.A - plant.B @ Kmat)
+            if np.all(lams.real < 0) and rk4_grows(lams, float(dt)).any():
+                why = "; " + rk4_hint(lams, float(dt))
         warnings.warn(
             f"the trajectory diverged (max |x| > {divergence_limit:g}) at t = "
-            f"{raw['t'][-1] + dt:.4g} s; arrays end at the last finite sample",
+            f"{raw['t'][-1] + dt:.4g} s; arrays end at the last finite sample{why}",
             RuntimeWarning,
             stacklevel=2,
         )
