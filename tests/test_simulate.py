@@ -473,3 +473,23 @@ def test_rk4_grows_outside_its_stability_region_only():
         False,
         True,
     ]
+
+
+def test_rounding_noise_in_a_sampled_hold_is_no_movement():
+    """A ramp from 0 to 1 then held, the hold carrying 1e-12 of noise: the same final
+    transition and metrics as without it (the noise read as a last change gave an overshoot
+    of 1540 % and no settling)."""
+    t = np.arange(0.0, 20.0001, 0.01)
+    clean = np.clip((t - 1) / 4, 0, 1)
+    noisy = clean.copy()
+    noisy[-300:] += 1e-12 * np.sin(np.arange(300))
+    design = mares.paper_design()
+    got = [
+        simulate(design, None, {"theta": 0.0, "z": Reference.sampled(t, v)}, 20.0)
+        .metrics()
+        .outputs["z"]
+        for v in (clean, noisy)
+    ]
+    for name, value in got[0].items():
+        assert got[1][name] == pytest.approx(value, rel=1e-9, abs=1e-9), name
+    assert got[0]["overshoot"] < 1e-9 and np.isfinite(got[0]["settling_time"])

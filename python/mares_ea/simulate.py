@@ -115,7 +115,9 @@ class TrajectoryMetrics:
     The transient metrics are those of the reference's *final transition*: its last
     uninterrupted movement toward the final value ``r_final``, which starts at ``t_0`` after
     the last pause (a whole grid step at a constant value) or reversal of the reference, or at
-    0 (a step: the step; a ramp then a hold: the ramp from its start). With ``r_0`` the value
+    0 (a step: the step; a ramp then a hold: the ramp from its start); values within 1e-9 of
+    the reference's largest magnitude count as equal, so rounding noise in a sampled
+    reference's hold is no movement. With ``r_0`` the value
     just before ``t_0`` (before ``t = 0``: the left limit at 0) and the change
     ``delta = r_final - r_0``, ``outputs[name]`` has, over ``t >= t_0``, ``overshoot`` (beyond
     ``r_final``) and ``undershoot`` (the wrong way from ``r_0``), both % of ``|delta|``, and

@@ -124,6 +124,10 @@ pub enum Side {
 
 /// Per tracked output, what the metrics need to know about its reference in advance.
 ///
+/// Relative size (of the reference's largest value) below which two of its values count as
+/// equal when [`ReferenceShape`] looks for its changes.
+pub const SHAPE_RTOL: f64 = 1e-9;
+
 /// The **final transition** is the last uninterrupted movement of the reference toward its
 /// final value: going back from where the reference settles, the jumps and ramps that move it
 /// one way, up to a pause (a whole grid step at a constant value), a reversal or `t = 0`.
@@ -155,11 +159,19 @@ impl ReferenceShape {
         end: impl Fn(usize) -> f64,
     ) -> Self {
         let last = start(n_steps);
-        let moves = |k: usize| start(k) != mid(k) || mid(k) != end(k);
+        // Differences within SHAPE_RTOL of the reference's size are rounding, not movement:
+        // a held value that carries 1e-12 of arithmetic noise is held.
+        let size = (0..n_steps)
+            .flat_map(|k| [start(k), mid(k), end(k)])
+            .fold(initial.abs().max(last.abs()), |m, v| m.max(v.abs()));
+        let tol = SHAPE_RTOL * size;
+        let differ = |a: f64, b: f64| (a - b).abs() > tol;
+        let sign = |d: f64| if d.abs() > tol { d.signum() } else { 0.0 };
+        let moves = |k: usize| differ(start(k), mid(k)) || differ(mid(k), end(k));
         let ramp_end = (0..n_steps).rev().find(|&k| moves(k)).map(|k| k + 1);
         let settled_from = (0..n_steps)
             .rev()
-            .find(|&k| start(k) != last || mid(k) != last || end(k) != last)
+            .find(|&k| differ(start(k), last) || differ(mid(k), last) || differ(end(k), last))
             .map_or(0, |k| k + 1);
         // Back from the last change over the jumps (at t_k) and steps (t_{k-1}..t_k) that move
         // the reference in the direction `dir` of the last change.
@@ -167,23 +179,26 @@ impl ReferenceShape {
         let mut dir = 0.0;
         let before = loop {
             let left = if k == 0 { initial } else { end(k - 1) };
-            let jump = start(k) - left;
+            let jump = sign(start(k) - left);
             if jump * dir < 0.0 {
                 break start(k);
             }
             if jump != 0.0 {
-                dir = jump.signum();
+                dir = jump;
             }
             if k == 0 {
                 break left;
             }
-            let (d1, d2) = (mid(k - 1) - start(k - 1), end(k - 1) - mid(k - 1));
+            let (d1, d2) = (
+                sign(mid(k - 1) - start(k - 1)),
+                sign(end(k - 1) - mid(k - 1)),
+            );
             let pause = d1 == 0.0 && d2 == 0.0;
             if pause || d1 * d2 < 0.0 || d1 * dir < 0.0 || d2 * dir < 0.0 {
                 break left;
             }
             if dir == 0.0 {
-                dir = (d1 + d2).signum();
+                dir = if d1 != 0.0 { d1 } else { d2 };
             }
             k -= 1;
         };
@@ -426,6 +441,30 @@ mod tests {
         // No change at all.
         let s = shape(&[-1.0, 1.0], &[3.0, 3.0], &[3.0, 3.0], 0.5, 4);
         assert_eq!((s.before, s.last), (3.0, 3.0));
+        // A ramp, then a hold that carries 1e-12 of arithmetic noise: held, as without it.
+        let times = [0.0, 1.0, 2.0, 2.5, 3.0, 3.5, 4.0];
+        let clean = [0.0, 0.0, 1.0, 1.0, 1.0, 1.0, 1.0];
+        let noisy = [0.0, 0.0, 1.0, 1.0 + 1e-12, 1.0 - 1e-12, 1.0 + 2e-12, 1.0];
+        let want = shape(&times, &clean, &clean, 0.5, 8);
+        assert_eq!(
+            (want.before, want.transition_from, want.settled_from),
+            (0.0, 2, 4)
+        );
+        let got = shape(&times, &noisy, &noisy, 0.5, 8);
+        assert_eq!(
+            (
+                got.before,
+                got.transition_from,
+                got.settled_from,
+                got.ramp_end
+            ),
+            (
+                want.before,
+                want.transition_from,
+                want.settled_from,
+                want.ramp_end
+            )
+        );
     }
 
     #[test]
