@@ -140,6 +140,29 @@ def test_stable_samples_that_rk4_cannot_follow_are_named_as_the_integrator_s():
     assert not fine.diverged
 
 
+def test_a_sweep_warns_about_its_references_as_simulate_does(design):
+    """An off-grid jump (snapped to the grid) and a sampled reference that ends before the
+    run: the same warnings from a sweep as from simulate of the same scenario."""
+    t = np.arange(0.0, 10.0, 0.05)
+    sc = ea.Scenario(
+        "odd",
+        {"theta": ea.Reference.sampled(t, 0.01 * np.sin(t)), "z": ea.Reference.step(1.004, 1.0)},
+        t_final=12.0,
+        dt=0.01,
+    )
+
+    def messages(run):
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            run()
+        return sorted(str(w.message) for w in caught)
+
+    unc = mares.uncertainty(0.1)
+    swept = messages(lambda: monte_carlo(design, unc, n_samples=4, seed=0, scenario=sc))
+    alone = messages(lambda: ea.simulate(design, None, sc.reference, sc.t_final, dt=sc.dt))
+    assert len(swept) == 2 and swept == alone, swept
+
+
 def test_keep_trajectories_may_be_an_iterator(design):
     result = monte_carlo(
         design,

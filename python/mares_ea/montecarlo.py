@@ -53,6 +53,8 @@ from .simulate import (
     sampling_args,
     saturation_args,
     simulate,
+    warn_outside_run,
+    warn_snapped,
 )
 from .simulate import feedforward as feedforward_of
 from .vehicle import LINEAR_STATE_NAMES, TruthMapping
@@ -903,6 +905,12 @@ def monte_carlo(
         ),
     }
     plan = _plan(spec)  # validates before any work starts
+    if run is not None and run["kind"] == "tracking":
+        # The warnings simulate gives for the same references on the same grid.
+        refs = [sc.reference[name] for name in plant.output_names]
+        warn_outside_run(refs, plant.output_names, sc.n_steps * sc.dt, sc.dt)
+        if plan.snapped:
+            warn_snapped(sc.dt)
     width = len(plan.columns)
     # About a second's work: the in-memory chunk, and a store's piece (below).
     piece = 1024 * workers if sc is not None else 16384 * workers

@@ -344,7 +344,17 @@ def _references(reference: Any, plant: LinearPlant) -> list[Reference]:
     return out
 
 
-def _warn_outside_run(
+def warn_snapped(dt: float) -> None:
+    """Warn (to the caller's caller) that a reference jump between grid points was snapped."""
+    warnings.warn(
+        f"a reference jump is not on the time grid (dt = {dt}); it acts from the nearest "
+        "grid point",
+        RuntimeWarning,
+        stacklevel=3,
+    )
+
+
+def warn_outside_run(
     refs: Sequence[Reference], names: Sequence[str], t_end: float, dt: float
 ) -> None:
     """Warn about references a run of ``[0, t_end]`` does not cover as probably meant."""
@@ -1011,7 +1021,7 @@ def simulate(
     if x0v.shape != (n,) or not np.all(np.isfinite(x0v)):
         raise SimulationError(f"x0 must be {n} finite values")
     refs = _references(reference, plant)
-    _warn_outside_run(refs, plant.output_names, n_steps * dt, dt)
+    warn_outside_run(refs, plant.output_names, n_steps * dt, dt)
     bounds, allocation, lag_v = saturation_args(saturation, lag, m)
     sampling = sampling_args(Ts, delay, float(dt), plant)
     ff = feedforward_args(feedforward, plant, Kmat, tau=feedforward_tau, dt=float(dt))
@@ -1039,12 +1049,7 @@ def simulate(
         ff,
     )
     if raw["snapped"]:
-        warnings.warn(
-            f"a reference jump is not on the time grid (dt = {dt}); it acts from the nearest "
-            "grid point",
-            RuntimeWarning,
-            stacklevel=2,
-        )
+        warn_snapped(dt)
     if raw["diverged"]:
         why = ""
         if sampling is None and on_truth is None:

@@ -353,6 +353,12 @@ impl SweepPlan {
         self.plan.n_eigenvalues()
     }
 
+    /// Whether the scenario's grid moved a reference jump between grid points onto one.
+    #[getter]
+    fn snapped(&self) -> bool {
+        self.plan.scenario.snapped()
+    }
+
     /// The actuator limits sample `index` runs with: `{"lower", "upper", "allocation"}`
     /// (allocation None for per-input bounds), or None without saturation.
     fn sample_saturation<'py>(

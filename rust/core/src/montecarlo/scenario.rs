@@ -35,6 +35,11 @@ pub trait Scenario: Send + Sync + fmt::Debug {
     fn group(&self) -> usize {
         1
     }
+    /// Whether sampling the references on the grid moved a jump between grid points onto
+    /// one (`simulate` reports the same, and the bindings warn of it).
+    fn snapped(&self) -> bool {
+        false
+    }
 }
 
 /// One sample, built and designed, ready to run.
@@ -133,6 +138,7 @@ pub struct Tracking {
     refs: GridReference,
     outputs: Vec<String>,
     divergence_limit: f64,
+    snapped: bool,
 }
 
 impl Tracking {
@@ -169,15 +175,21 @@ impl Tracking {
         if divergence_limit.is_nan() || divergence_limit <= 0.0 {
             return Err(CoreError::sweep("divergence_limit must be positive"));
         }
+        let (refs, snapped) = GridReference::sample(signals, dt, n_steps);
         Ok(Tracking {
-            refs: GridReference::sample(signals, dt, n_steps).0,
+            refs,
             outputs,
             divergence_limit,
+            snapped,
         })
     }
 }
 
 impl Scenario for Tracking {
+    fn snapped(&self) -> bool {
+        self.snapped
+    }
+
     fn metric_names(&self, inputs: &[String]) -> Vec<String> {
         let per = |names: &[String], metrics: &[&str]| -> Vec<String> {
             names
