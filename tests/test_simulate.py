@@ -493,3 +493,12 @@ def test_rounding_noise_in_a_sampled_hold_is_no_movement():
     for name, value in got[0].items():
         assert got[1][name] == pytest.approx(value, rel=1e-9, abs=1e-9), name
     assert got[0]["overshoot"] < 1e-9 and np.isfinite(got[0]["settling_time"])
+
+
+def test_a_run_shorter_than_a_step_takes_one_step():
+    """The grid covers [0, t_final] with ceil(t_final / dt) steps, at least one: a t_final
+    below 1e-9 dt used to give none."""
+    design = mares.paper_design()
+    for t_final in (1e-12, 0.004, 0.01):
+        tr = simulate(design, None, {"theta": 0.0, "z": 1.0}, t_final, dt=0.01)
+        assert tr.t.tolist() == [0.0, 0.01], t_final

@@ -55,8 +55,9 @@ def time_grid(t_final: Any, dt: Any, error: type[ValueError] = ValueError) -> in
             f"t_final / dt = {steps:.3g} steps is too many (at most {MAX_STEPS:.3g}); "
             "increase dt or shorten t_final"
         )
-    # A t_final that is a whole number of steps up to rounding needs no extra step.
-    return math.ceil(steps - 1e-9)
+    # A t_final that is a whole number of steps up to rounding needs no extra step; any
+    # positive t_final needs one.
+    return max(1, math.ceil(steps - 1e-9))
 
 
 def read_format(
