@@ -159,6 +159,11 @@ def test_a_sweep_warns_about_its_references_as_simulate_does(design):
 
     unc = mares.uncertainty(0.1)
     swept = messages(lambda: monte_carlo(design, unc, n_samples=4, seed=0, scenario=sc))
+    # Kept trajectories are flown again without repeating them.
+    kept = messages(
+        lambda: monte_carlo(design, unc, n_samples=4, seed=0, scenario=sc, keep_trajectories=[1])
+    )
+    assert kept == swept
     alone = messages(lambda: ea.simulate(design, None, sc.reference, sc.t_final, dt=sc.dt))
     assert len(swept) == 2 and swept == alone, swept
 
@@ -325,7 +330,7 @@ def test_load_rejects_other_files(tmp_path):
         ({"n_samples": 0}, "n_samples must be a positive"),
         ({"seed": -1}, "seed must be"),
         ({"mode": "both"}, "mode must be"),
-        ({"scenario": "cliff"}, "unknown scenario"),
+        ({"scenario": "cliff"}, "unknown scenario 'cliff'.*or pass a Scenario"),
         ({"backend": "mpi"}, "backend must be"),
         ({"saturation": "thrusters"}, "only matters with a scenario"),
         ({"workers": -2}, "workers must be positive"),
@@ -346,7 +351,7 @@ def test_load_rejects_other_files(tmp_path):
 )
 def test_bad_sweep_arguments(design, kwargs, match_):
     args = {"n_samples": 10, "seed": 0, **kwargs}
-    with pytest.raises(ea.MaresEaError, match=match_):
+    with pytest.raises(SweepError, match=match_):
         monte_carlo(design, mares.uncertainty(0.2), **args)
 
 

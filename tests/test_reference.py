@@ -31,10 +31,13 @@ def test_a_number_minus_a_reference_and_a_reference_over_a_number():
     t = np.linspace(0.0, 6.0, 61)
     np.testing.assert_allclose((1 - r)(t), 1 - r(t), rtol=1e-15, atol=1e-15)
     np.testing.assert_allclose((r / 4)(t), r(t) / 4, rtol=1e-15, atol=1e-15)
-    with pytest.raises(mares_ea.MaresEaError, match="divide a reference by 0"):
-        r / 0
-    with pytest.raises(TypeError):
-        r - "1"
+    for divisor in (0, 1e-320):
+        with pytest.raises(mares_ea.MaresEaError, match="cannot divide a reference by"):
+            r / divisor
+    with pytest.raises(mares_ea.MaresEaError, match="divisor must be finite"):
+        r / 2**1100
+    with pytest.raises(TypeError, match=r"unsupported operand type.*-"):
+        "1" - r
 
 
 def test_piecewise_linear_with_jump():

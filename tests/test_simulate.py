@@ -476,13 +476,13 @@ def test_rk4_grows_outside_its_stability_region_only():
 
 
 def test_rounding_noise_in_a_sampled_hold_is_no_movement():
-    """A ramp from 0 to 1 then held, the hold carrying 1e-12 of noise: the same final
-    transition and metrics as without it (the noise read as a last change gave an overshoot
-    of 1540 % and no settling)."""
+    """A ramp from 0 to 1 then held, the hold carrying a few ulp of arithmetic noise: the
+    same final transition and metrics as without it (noise read as a last change gave an
+    overshoot of 1540 % and no settling)."""
     t = np.arange(0.0, 20.0001, 0.01)
     clean = np.clip((t - 1) / 4, 0, 1)
     noisy = clean.copy()
-    noisy[-300:] += 1e-12 * np.sin(np.arange(300))
+    noisy[-300:] += 2e-15 * np.sin(np.arange(300))
     design = mares.paper_design()
     got = [
         simulate(design, None, {"theta": 0.0, "z": Reference.sampled(t, v)}, 20.0)
@@ -502,3 +502,37 @@ def test_a_run_shorter_than_a_step_takes_one_step():
     for t_final in (1e-12, 0.004, 0.01):
         tr = simulate(design, None, {"theta": 0.0, "z": 1.0}, t_final, dt=0.01)
         assert tr.t.tolist() == [0.0, 0.01], t_final
+
+
+def test_a_small_change_on_a_large_offset_is_a_change():
+    """A ramp of 1e-4/s on an offset of 1000: the same metrics as without the offset
+    (a tolerance of 1e-9 of the reference's size swallowed it)."""
+    design = mares.paper_design()
+    ramp = Reference.ramp(1.0, 1e-4, end=15.0)
+    got = []
+    plant = design.plant
+    for offset in (0.0, 1000.0):
+        # Start in the closed loop's equilibrium for the offset, so the runs differ by it.
+        r0 = np.array([0.0 if name != "z" else offset for name in plant.output_names])
+        x0 = -np.linalg.solve(plant.A - plant.B @ design.K, plant.G @ r0)
+        tr = simulate(design, None, {"theta": 0.0, "z": ramp + offset}, 20.0, x0=x0)
+        got.append(tr.metrics().outputs["z"])
+    for name in ("rise_time", "ramp_end_error", "undershoot"):
+        assert got[1][name] == pytest.approx(got[0][name], rel=1e-3, abs=1e-6), name
+
+
+def test_a_lagged_or_saturated_divergence_is_not_blamed_on_the_time_step():
+    """The eigenvalues of A - B K tell a linear loop's divergence apart from RK4's only
+    without limits or lags: with them the loop can diverge at any dt."""
+    double = LinearPlant([[0.0, 1.0], [0.0, 0.0]], [[0.0], [1.0]])
+    unstable = LinearPlant([[1.0]], [[1.0]])
+    runs = [
+        lambda: simulate(double, [[1e4, 600.0]], None, 10.0, dt=0.01, lag=0.1, x0=[1.0, 0.0]),
+        lambda: simulate(
+            unstable, [[500.0]], None, 30.0, saturation=Saturation.symmetric(1.0), x0=[2.0]
+        ),
+    ]
+    for run in runs:
+        with pytest.warns(RuntimeWarning, match="diverged") as caught:
+            run()
+        assert not any("integrator diverged" in str(w.message) for w in caught)

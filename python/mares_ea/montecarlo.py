@@ -40,10 +40,11 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import _core
 from ._checks import is_int, positive_finite, to_float
-from ._core import SweepError
+from ._core import SimulationError, SweepError
 from .bottom import FollowScenario
 from .eigenstructure import EigenstructureDesign
 from .plant import LinearPlant
+from .reference import ReferenceWarning
 from .scenario import Scenario, paper_scenario
 from .simulate import (
     Saturation,
@@ -454,8 +455,6 @@ def _aligned(value: Any) -> Any:
         return np.require(value, requirements="A")
     if isinstance(value, dict):
         return {k: _aligned(v) for k, v in value.items()}
-    if isinstance(value, (tuple, list)):
-        return type(value)(_aligned(v) for v in value)
     return value
 
 
@@ -470,7 +469,9 @@ def _plan(spec: dict[str, Any]) -> _core.SweepPlan:
         divergence_limit=s["divergence_limit"],
         sampling=s["sampling"],
         anti_windup=s["anti_windup"],
-        feedforward=None if s["feedforward"] is None else _core.Feedforward(*s["feedforward"]),
+        feedforward=None
+        if s["feedforward"] is None
+        else _core.Feedforward(*(_aligned(part) for part in s["feedforward"])),
     )
 
 
@@ -636,9 +637,10 @@ def monte_carlo(
     divergence_limit : float
         A simulation whose ``max |x|`` exceeds this is stopped and flagged ``diverged``. A
         sample whose linear loop is stable can diverge too, when its fastest modes are too
-        fast for RK4 at the scenario's ``dt`` (``|lambda dt|`` beyond about 2.8): the sweep
-        then warns (``RuntimeWarning``) with the fastest such sample and the ``dt`` that
-        would follow it (not for a store, whose rows are not held).
+        fast for RK4 at the scenario's ``dt`` (``|lambda dt|`` beyond 2.6 to 2.8, by the
+        eigenvalue's direction): a sweep of a linear, unsaturated, continuous loop then warns
+        (``RuntimeWarning``) with the fastest such sample and a ``dt`` that would follow it
+        (not for a store, whose rows are not held).
     keep_trajectories : sequence of int
         Sample indices whose full time series to keep (in ``result.trajectories``); they are
         re-simulated after the sweep through the same engine, so they match the sweep's
@@ -804,7 +806,10 @@ def monte_carlo(
     if follows:
         sc = scenario
     elif scenario is not None:
-        sc = paper_scenario(scenario) if isinstance(scenario, str) else scenario
+        try:
+            sc = paper_scenario(scenario) if isinstance(scenario, str) else scenario
+        except SimulationError as exc:
+            raise SweepError(f"{exc}, or pass a Scenario or a FollowScenario") from None
         if not isinstance(sc, Scenario):
             raise SweepError(
                 f"scenario must be 'depth_step', 'slope', a Scenario or a FollowScenario, got "
@@ -976,7 +981,10 @@ def monte_carlo(
     _run_chunks(spec, chunks, table, backend, client, workers, progress, None)
     result = SweepResult._from_table(table, plan, info)
     if run is not None and run["kind"] == "tracking" and sampling is None:
-        _warn_if_the_integrator_diverged(result, run["dt"])
+        # Only a linear loop's divergence is told by its eigenvalues (limits can make one
+        # diverge at any dt; a vehicle's are those of its linearisation).
+        if spec["saturation"] is None and truth is None:
+            _warn_if_the_integrator_diverged(result, run["dt"])
     for i in keep:
         sample = (
             result.plant(i)
@@ -1033,26 +1041,30 @@ def _resimulate(
         if limits is None
         else Saturation(tuple(limits["lower"]), tuple(limits["upper"]), limits["allocation"])
     )
-    return simulate(
-        plant,
-        K,
-        sc.reference,
-        sc.t_final,
-        dt=sc.dt,
-        saturation=sat,
-        divergence_limit=divergence_limit,
-        truth=None if truth is None else truth[0],
-        trim=None if truth is None else truth[1],
-        Ts=None if sampling is None else sampling[0],
-        delay=0 if sampling is None else sampling[1],
-        anti_windup=None if aw is None else aw[0],
-        anti_windup_gain=aw[1] if aw is not None and aw[0] == "back_calculation" else None,
-        feedforward=False
-        if ff is None
-        else ff
-        if mode == "fixed"
-        else feedforward_of(plant, K, kind=ff.kind, tau=ff.tau, error=SweepError),
-    )
+    # The sweep has already given this scenario's warnings, and its divergence is in the row.
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        warnings.simplefilter("ignore", ReferenceWarning)
+        return simulate(
+            plant,
+            K,
+            sc.reference,
+            sc.t_final,
+            dt=sc.dt,
+            saturation=sat,
+            divergence_limit=divergence_limit,
+            truth=None if truth is None else truth[0],
+            trim=None if truth is None else truth[1],
+            Ts=None if sampling is None else sampling[0],
+            delay=0 if sampling is None else sampling[1],
+            anti_windup=None if aw is None else aw[0],
+            anti_windup_gain=aw[1] if aw is not None and aw[0] == "back_calculation" else None,
+            feedforward=False
+            if ff is None
+            else ff
+            if mode == "fixed"
+            else feedforward_of(plant, K, kind=ff.kind, tau=ff.tau, error=SweepError),
+        )
 
 
 def _check_client(backend: str, client: Any) -> None:
@@ -1153,7 +1165,8 @@ def _warn_if_the_integrator_diverged(result: SweepResult, dt: float) -> None:
             f"{fast.size} of the {suspects.size} samples counted as diverged have a stable "
             f"linear closed loop whose fastest modes RK4 at dt = {dt:g} s cannot follow (the "
             f"fastest, sample {i}: eigenvalue {lam:.4g}, |lambda dt| = {abs(lam) * dt:.3g}; "
-            "RK4 holds a real mode only to about 2.8): their divergence is the integrator's, "
+            "RK4 holds a mode only to 2.6-2.8, by its direction): their divergence is the "
+            "integrator's, "
             f"not the controller's; rerun with a Scenario of dt below about "
             f"{2.5 / abs(lam):.3g} s",
             RuntimeWarning,

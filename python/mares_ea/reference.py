@@ -13,6 +13,7 @@ when a reference still changes after the run ends, or a sampled one ends before 
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import Literal
 
@@ -162,14 +163,17 @@ class Reference:
         return self + (-other)
 
     def __rsub__(self, other: float) -> Reference:
+        if not isinstance(other, (int, float, np.floating, np.integer)):
+            return NotImplemented
         return -self + other
 
     def __truediv__(self, divisor: float) -> Reference:
         if not isinstance(divisor, (int, float, np.floating, np.integer)):
             return NotImplemented
-        if divisor == 0:
-            raise MaresEaError("cannot divide a reference by 0")
-        return self * (1.0 / float(divisor))
+        d = float(_finite([divisor], "divisor")[0])
+        if d == 0 or not math.isfinite(1.0 / d):
+            raise MaresEaError(f"cannot divide a reference by {d!r}: its reciprocal is not finite")
+        return self * (1.0 / d)
 
     # -- evaluation ------------------------------------------------------------------------
     def __call__(

@@ -115,9 +115,9 @@ class TrajectoryMetrics:
     The transient metrics are those of the reference's *final transition*: its last
     uninterrupted movement toward the final value ``r_final``, which starts at ``t_0`` after
     the last pause (a whole grid step at a constant value) or reversal of the reference, or at
-    0 (a step: the step; a ramp then a hold: the ramp from its start); values within 1e-9 of
-    the reference's largest magnitude count as equal, so rounding noise in a sampled
-    reference's hold is no movement. With ``r_0`` the value
+    0 (a step: the step; a ramp then a hold: the ramp from its start); values within 256
+    units in the last place (5.7e-14) of the reference's largest magnitude count as equal,
+    so rounding noise in a computed reference's hold is no movement. With ``r_0`` the value
     just before ``t_0`` (before ``t = 0``: the left limit at 0) and the change
     ``delta = r_final - r_0``, ``outputs[name]`` has, over ``t >= t_0``, ``overshoot`` (beyond
     ``r_final``) and ``undershoot`` (the wrong way from ``r_0``), both % of ``|delta|``, and
@@ -146,20 +146,27 @@ def rk4_grows(eigenvalues: ArrayLike, dt: float) -> NDArray[np.bool_]:
     """Which modes RK4 at step ``dt`` amplifies: ``|R(lambda dt)| > 1`` with ``R(z) = 1 + z +
     z^2/2 + z^3/6 + z^4/24``, the method's growth factor per step (on the real axis it holds
     down to ``lambda dt`` of about -2.785). A mode that decays, ``Re lambda < 0``, but grows
-    here, makes the simulation diverge where the loop does not."""
+    here, makes the simulation diverge where the loop does not (the region's radius is 2.6 to
+    2.8 by direction in the left half-plane)."""
+    return rk4_growth(eigenvalues, dt) > 1
+
+
+def rk4_growth(eigenvalues: ArrayLike, dt: float) -> NDArray[np.float64]:
+    """``|R(lambda dt)|``, RK4's growth factor per step of each mode (see :func:`rk4_grows`)."""
     z = np.asarray(eigenvalues, dtype=np.complex128) * dt
-    return np.abs(1 + z * (1 + z * (1 / 2 + z * (1 / 6 + z / 24)))) > 1
+    return np.abs(1 + z * (1 + z * (1 / 2 + z * (1 / 6 + z / 24))))
 
 
 def rk4_hint(eigenvalues: ArrayLike, dt: float) -> str:
     """The message for a stable loop whose fastest modes RK4 at ``dt`` cannot follow."""
     lams = np.asarray(eigenvalues, dtype=np.complex128)
-    fastest = lams[np.argmax(np.abs(lams))]
+    worst = lams[np.argmax(rk4_growth(lams, dt))]
+    fastest = np.abs(lams).max()
     return (
-        f"the linear closed loop is stable, but its eigenvalue {fastest:.4g} is too fast for "
-        f"RK4 at dt = {dt:g} s (|lambda dt| = {abs(fastest) * dt:.3g}; the method grows a mode "
-        "beyond about 2.8 on the real axis): the integrator diverged, not the loop; take a "
-        f"smaller dt (below about {2.5 / abs(fastest):.3g} s)"
+        f"the linear closed loop is stable, but its eigenvalue {worst:.4g} is too fast for "
+        f"RK4 at dt = {dt:g} s (|lambda dt| = {abs(worst) * dt:.3g}; the method holds a mode "
+        "only to 2.6-2.8, by its direction): the integrator diverged, not the loop; take a "
+        f"smaller dt (below {2.5 / fastest:.3g} s holds every mode)"
     )
 
 
@@ -1052,7 +1059,9 @@ def simulate(
         warn_snapped(dt)
     if raw["diverged"]:
         why = ""
-        if sampling is None and on_truth is None:
+        # Only a linear loop's divergence is told by its eigenvalues: limits and lags
+        # can make one diverge at any dt.
+        if sampling is None and on_truth is None and bounds is None and lag_v is None:
             lams = np.linalg.eigvals(plant.A - plant.B @ Kmat)
             if np.all(lams.real < 0) and rk4_grows(lams, float(dt)).any():
                 why = "; " + rk4_hint(lams, float(dt))

@@ -122,12 +122,12 @@ pub enum Side {
     Right,
 }
 
+/// Relative size (of the reference's largest magnitude: 256 units in the last place) below
+/// which two of its values count as equal when [`ReferenceShape`] looks for its changes.
+pub const SHAPE_RTOL: f64 = 256.0 * f64::EPSILON;
+
 /// Per tracked output, what the metrics need to know about its reference in advance.
 ///
-/// Relative size (of the reference's largest value) below which two of its values count as
-/// equal when [`ReferenceShape`] looks for its changes.
-pub const SHAPE_RTOL: f64 = 1e-9;
-
 /// The **final transition** is the last uninterrupted movement of the reference toward its
 /// final value: going back from where the reference settles, the jumps and ramps that move it
 /// one way, up to a pause (a whole grid step at a constant value), a reversal or `t = 0`.
@@ -160,7 +160,8 @@ impl ReferenceShape {
     ) -> Self {
         let last = start(n_steps);
         // Differences within SHAPE_RTOL of the reference's size are rounding, not movement:
-        // a held value that carries 1e-12 of arithmetic noise is held.
+        // a held value computed with a few ulp of noise is held, while a step of 1e-6 on an
+        // offset of 1000, or a ramp of 1e-4/s there on a fine grid, still moves.
         let size = (0..n_steps)
             .flat_map(|k| [start(k), mid(k), end(k)])
             .fold(initial.abs().max(last.abs()), |m, v| m.max(v.abs()));
@@ -203,7 +204,8 @@ impl ReferenceShape {
             k -= 1;
         };
         ReferenceShape {
-            before,
+            // No change beyond rounding: none at all (the metrics relative to it are NaN).
+            before: if differ(before, last) { before } else { last },
             last,
             transition_from: k,
             settled_from,
@@ -441,10 +443,10 @@ mod tests {
         // No change at all.
         let s = shape(&[-1.0, 1.0], &[3.0, 3.0], &[3.0, 3.0], 0.5, 4);
         assert_eq!((s.before, s.last), (3.0, 3.0));
-        // A ramp, then a hold that carries 1e-12 of arithmetic noise: held, as without it.
+        // A ramp, then a hold that carries a few ulp of arithmetic noise: held, as without it.
         let times = [0.0, 1.0, 2.0, 2.5, 3.0, 3.5, 4.0];
         let clean = [0.0, 0.0, 1.0, 1.0, 1.0, 1.0, 1.0];
-        let noisy = [0.0, 0.0, 1.0, 1.0 + 1e-12, 1.0 - 1e-12, 1.0 + 2e-12, 1.0];
+        let noisy = [0.0, 0.0, 1.0, 1.0 + 4e-16, 1.0 - 9e-16, 1.0 + 2e-15, 1.0];
         let want = shape(&times, &clean, &clean, 0.5, 8);
         assert_eq!(
             (want.before, want.transition_from, want.settled_from),
@@ -464,6 +466,17 @@ mod tests {
                 want.settled_from,
                 want.ramp_end
             )
+        );
+        // A constant that carries the noise: no change (before = last, so delta = 0).
+        let flat = [1.0, 1.0, 1.0 + 4e-16, 1.0 - 9e-16, 1.0, 1.0 + 2e-15, 1.0];
+        let got = shape(&times, &flat, &flat, 0.5, 8);
+        assert_eq!(got.before, got.last);
+        // A ramp of 1e-6 on an offset of 1000 moves (a tolerance of 1e-9 of the size hid it).
+        let big = [1000.0, 1000.0 + 1e-6];
+        let got = shape(&[1.0, 2.0], &big, &big, 0.5, 8);
+        assert_eq!(
+            (got.before, got.transition_from, got.settled_from),
+            (1000.0, 2, 4)
         );
     }
 
