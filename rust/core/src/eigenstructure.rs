@@ -717,9 +717,6 @@ impl Designer {
         r
     }
 
-    /// The states that carry the uncontrollable mode `mu`: the largest entries of its left
-    /// eigenvectors `y` (`y^T A = mu y^T`, `y^T B = 0`), the combinations of states that evolve
-    /// as `exp(mu t)` whatever the input does.
     /// [`Designer::dominant_states`] of each computed value of a cluster, in one list.
     fn cluster_states(&mut self, p: &Problem, values: &[Complex], names: &Names) -> String {
         let mut all: Vec<String> = Vec::new();
@@ -733,6 +730,9 @@ impl Designer {
         all.join(", ")
     }
 
+    /// The states that carry the uncontrollable mode `mu`: the largest entries of its left
+    /// eigenvectors `y` (`y^T A = mu y^T`, `y^T B = 0`), the combinations of states that evolve
+    /// as `exp(mu t)` whatever the input does.
     fn dominant_states(&mut self, p: &Problem, mu: Complex, names: &Names) -> String {
         let (n, nu) = (p.n, self.t_unc.cols());
         let complex = mu.im != 0.0;
@@ -2957,7 +2957,7 @@ mod tests {
                     if bitwise {
                         x.to_bits() == y.to_bits()
                     } else {
-                        // The scaled targets are rounded: K moves by about eps * cond(V).
+                        // The scaled targets are rounded, and K moves with them.
                         (x - y).abs() <= 1e-9 * scale
                     }
                 };
