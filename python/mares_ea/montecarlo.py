@@ -51,6 +51,7 @@ from .simulate import (
     anti_windup_args,
     feedforward_args,
     rk4_grows,
+    rk4_hint,
     sampling_args,
     saturation_args,
     simulate,
@@ -1158,17 +1159,13 @@ def _warn_if_the_integrator_diverged(result: SweepResult, dt: float) -> None:
     grows = rk4_grows(result.eigenvalues[suspects], dt).any(axis=1)
     if grows.any():
         fast = suspects[grows]
-        speed = np.abs(result.eigenvalues[fast]).max(axis=1)
-        i = int(fast[np.argmax(speed)])
-        lam = result.eigenvalues[i][np.argmax(np.abs(result.eigenvalues[i]))]
+        # The fastest sample: a dt that follows its modes follows the others' too.
+        i = int(fast[np.argmax(np.abs(result.eigenvalues[fast]).max(axis=1))])
         warnings.warn(
             f"{fast.size} of the {suspects.size} samples counted as diverged have a stable "
-            f"linear closed loop whose fastest modes RK4 at dt = {dt:g} s cannot follow (the "
-            f"fastest, sample {i}: eigenvalue {lam:.4g}, |lambda dt| = {abs(lam) * dt:.3g}; "
-            "RK4 holds a mode only to 2.6-2.8, by its direction): their divergence is the "
-            "integrator's, "
-            f"not the controller's; rerun with a Scenario of dt below about "
-            f"{2.5 / abs(lam):.3g} s",
+            "linear closed loop whose fastest modes RK4 cannot follow: their divergence is the "
+            f"integrator's, not the controller's (the fastest, sample {i}: "
+            f"{rk4_hint(result.eigenvalues[i], dt)}); rerun with a Scenario of smaller dt",
             RuntimeWarning,
             stacklevel=3,
         )

@@ -158,15 +158,14 @@ def rk4_growth(eigenvalues: ArrayLike, dt: float) -> NDArray[np.float64]:
 
 
 def rk4_hint(eigenvalues: ArrayLike, dt: float) -> str:
-    """The message for a stable loop whose fastest modes RK4 at ``dt`` cannot follow."""
+    """Which of a stable loop's modes RK4 at ``dt`` cannot follow, and a ``dt`` that follows
+    them all, for the messages of a divergence that is the integrator's."""
     lams = np.asarray(eigenvalues, dtype=np.complex128)
     worst = lams[np.argmax(rk4_growth(lams, dt))]
-    fastest = np.abs(lams).max()
     return (
-        f"the linear closed loop is stable, but its eigenvalue {worst:.4g} is too fast for "
-        f"RK4 at dt = {dt:g} s (|lambda dt| = {abs(worst) * dt:.3g}; the method holds a mode "
-        "only to 2.6-2.8, by its direction): the integrator diverged, not the loop; take a "
-        f"smaller dt (below {2.5 / fastest:.3g} s holds every mode)"
+        f"its eigenvalue {worst:.4g} is too fast for RK4 at dt = {dt:g} s (|lambda dt| = "
+        f"{abs(worst) * dt:.3g}; the method holds a mode only to 2.6-2.8, by its direction); "
+        f"below {2.5 / np.abs(lams).max():.3g} s it holds every mode"
     )
 
 
@@ -1064,7 +1063,10 @@ def simulate(
         if sampling is None and on_truth is None and bounds is None and lag_v is None:
             lams = np.linalg.eigvals(plant.A - plant.B @ Kmat)
             if np.all(lams.real < 0) and rk4_grows(lams, float(dt)).any():
-                why = "; " + rk4_hint(lams, float(dt))
+                why = (
+                    "; the integrator diverged, not the loop: the linear closed loop is "
+                    f"stable, but {rk4_hint(lams, float(dt))}"
+                )
         warnings.warn(
             f"the trajectory diverged (max |x| > {divergence_limit:g}) at t = "
             f"{raw['t'][-1] + dt:.4g} s; arrays end at the last finite sample{why}",
