@@ -89,6 +89,22 @@ macro_rules! on_backend {
 /// operands), where those of one part do ([`Size::part`]). Each lane does the same
 /// operations whatever the parts, so the backends stay bit-identical.
 macro_rules! by_parts {
+    ($width:expr, $size:ident.$f:ident($($arg:expr),*)) => {
+        match $width {
+            8 => $size.$f(Part::<0, 8>, $($arg),*),
+            4 => {
+                $size.$f(Part::<0, 4>, $($arg),*);
+                $size.$f(Part::<4, 4>, $($arg),*);
+            }
+            width => {
+                debug_assert_eq!(width, 2);
+                $size.$f(Part::<0, 2>, $($arg),*);
+                $size.$f(Part::<2, 2>, $($arg),*);
+                $size.$f(Part::<4, 2>, $($arg),*);
+                $size.$f(Part::<6, 2>, $($arg),*);
+            }
+        }
+    };
     ($width:expr, $f:ident($($arg:expr),*)) => {
         match $width {
             8 => $f(Part::<0, 8>, $($arg),*),
@@ -493,12 +509,50 @@ trait Size: Copy {
     fn scratch(self) -> Self::Scratch;
 
     /// The lanes of a part of the products on `backend` (`by_parts!`): the backend's
-    /// [`Backend::part`] for a fixed size, whose sums LLVM can keep in registers (the
-    /// collapsed and sampled steps' scratch is a local array; the saturated stage's is the
-    /// group's, and parts still save it 9.5 % of its instructions), all lanes for a dynamic
-    /// one, whose sums are in memory
-    /// anyway and where parts would only repeat the loops.
+    /// [`Backend::part`] for a fixed size, whose sums LLVM can keep in registers, all lanes
+    /// for a dynamic one, whose sums are in memory anyway and where parts would only repeat
+    /// the loops.
     fn part(self, backend: Backend) -> usize;
+
+    /// `out = p` ([`Product`]) on the lanes of `part`.
+    fn product<const OFF: usize, const W: usize, C: Coefficient, D: Coefficient>(
+        self,
+        part: Part<OFF, W>,
+        p: Product<C, D>,
+        out: &mut [V],
+    );
+}
+
+/// `M x + G c + H d` (`M` `n x n`, `G` and `H` of `n` rows, column-major; `n` =
+/// `x.len()`; a coefficient of `c` or `d` per column), each entry summed in the scalar
+/// kernel's order: `M x` as nalgebra's `gemv` goes, column by column, then one `axpy` per
+/// column of `G`, then of `H`. A coefficient is a lane's own (`V`) or shared by every lane
+/// (`f64`).
+#[derive(Clone, Copy)]
+struct Product<'a, C, D> {
+    m: &'a [V],
+    x: &'a [V],
+    g: &'a [V],
+    c: &'a [C],
+    h: &'a [V],
+    d: &'a [D],
+}
+
+/// `s += sum_c coef_c G_c` (`G`'s columns of `N`, column-major) on the lanes of `part`.
+#[inline(always)]
+fn add_to_sums<const OFF: usize, const W: usize, const N: usize, T: Coefficient>(
+    part: Part<OFF, W>,
+    s: &mut [[f64; W]; N],
+    gm: &[V],
+    coef: &[T],
+) {
+    for (col, c) in gm.chunks_exact(N).zip(coef) {
+        let c = c.on(part);
+        for (si, gi) in s.iter_mut().zip(col) {
+            let (g, a) = (part.get(gi), *si);
+            *si = std::array::from_fn(|l| g[l] * c[l] + a[l]);
+        }
+    }
 }
 
 #[derive(Clone, Copy)]
@@ -521,6 +575,35 @@ impl<const N: usize> Size for Fixed<N> {
     fn part(self, backend: Backend) -> usize {
         backend.part()
     }
+
+    /// The `N` sums in a local array, which LLVM keeps in registers. Summed in `out`, they
+    /// were stored back after every column: LLVM cannot tell `out` from the operands.
+    #[inline(always)]
+    fn product<const OFF: usize, const W: usize, C: Coefficient, D: Coefficient>(
+        self,
+        part: Part<OFF, W>,
+        p: Product<C, D>,
+        out: &mut [V],
+    ) {
+        let (m, x, out) = (&p.m[..N * N], &p.x[..N], &mut out[..N]);
+        let x0 = part.get(&x[0]);
+        let mut s: [[f64; W]; N] = std::array::from_fn(|i| {
+            let mi = part.get(&m[i]);
+            std::array::from_fn(|l| mi[l] * x0[l])
+        });
+        for (col, xj) in m.chunks_exact(N).zip(x).skip(1) {
+            let xj = part.get(xj);
+            for (si, mij) in s.iter_mut().zip(col) {
+                let (mij, a) = (part.get(mij), *si);
+                *si = std::array::from_fn(|l| mij[l] * xj[l] + a[l]);
+            }
+        }
+        add_to_sums(part, &mut s, p.g, p.c);
+        add_to_sums(part, &mut s, p.h, p.d);
+        for (o, si) in out.iter_mut().zip(s) {
+            part.put(o, si);
+        }
+    }
 }
 
 #[derive(Clone, Copy)]
@@ -542,6 +625,18 @@ impl Size for Dynamic {
     #[inline(always)]
     fn part(self, _: Backend) -> usize {
         LANES
+    }
+
+    #[inline(always)]
+    fn product<const OFF: usize, const W: usize, C: Coefficient, D: Coefficient>(
+        self,
+        part: Part<OFF, W>,
+        p: Product<C, D>,
+        out: &mut [V],
+    ) {
+        column_products(part, p.m, p.x, out);
+        add_columns(part, p.g, p.c, out);
+        add_columns(part, p.h, p.d, out);
     }
 }
 
@@ -623,13 +718,15 @@ struct StepFeedforward<'a> {
 }
 
 /// One step of the states, `z <- P z + G coef` (`P` `n x n` and `G` `n x cols`
-/// column-major, `n` = `z.len()`), each state's sum in the scalar kernel's order: column by
-/// column, as nalgebra's `gemv` and `axpy` go. The `n` sums advance together in `zn` (a
-/// scratch of `n`), so their dependent adds overlap, where a state at a time is one chain of
-/// `n + cols` dependent adds after another; on parts of `width` lanes (`by_parts!`). Returns
-/// the lanes whose states all stay within `limit`.
+/// column-major, `n` = `z.len()` of `size`), each state's sum in the scalar kernel's order
+/// ([`Product`]). The `n` sums advance together, so their dependent adds overlap, where a
+/// state at a time is one chain of `n + cols` dependent adds after another; on parts of
+/// `width` lanes (`by_parts!`), into `zn` (a scratch of `n`). Returns the lanes whose states
+/// all stay within `limit`.
 #[inline(always)]
-fn advance(
+#[allow(clippy::too_many_arguments)]
+fn advance<S: Size>(
+    size: S,
     width: usize,
     pm: &[V],
     gm: &[V],
@@ -638,8 +735,15 @@ fn advance(
     zn: &mut [V],
     limit: f64,
 ) -> Mask {
-    by_parts!(width, column_products(pm, z, zn));
-    by_parts!(width, add_columns(gm, coef, zn));
+    let p = Product {
+        m: pm,
+        x: z,
+        g: gm,
+        c: coef,
+        h: &[],
+        d: &[] as &[f64],
+    };
+    by_parts!(width, size.product(p, zn));
     let mut within = Mask::splat(true);
     for (zi, &a) in z.iter_mut().zip(zn.iter()) {
         *zi = a;
@@ -760,7 +864,18 @@ fn fly<S: Size>(backend: Backend, size: S, g: &mut Group, flight: Flight) -> End
                     None
                 };
                 let at = [r_k, mid, end];
-                sat.step(width, &g.k, &mut g.z[..n], zn, refs.h, at, limit, ff, &g.u)
+                sat.step(
+                    size,
+                    width,
+                    &g.k,
+                    &mut g.z[..n],
+                    zn,
+                    refs.h,
+                    at,
+                    limit,
+                    ff,
+                    &g.u,
+                )
             }
             // Sampled: the open loop under the held command, `z' = P z + [G0 G1 G2 Gu]
             // [r0; rh; r1; u]`, then the controller's update of the integrators.
@@ -772,10 +887,16 @@ fn fly<S: Size>(backend: Backend, size: S, g: &mut Group, flight: Flight) -> End
                     (g.coef[c], g.coef[p + c], g.coef[2 * p + c]) = (r_k[c], mid[c], end[c]);
                 }
                 let z = &mut g.z[..n];
-                by_parts!(width, column_products(&g.pm, z, zn));
                 let refs_cols = 3 * p * n;
-                by_parts!(width, add_columns(&g.g[..refs_cols], &g.coef[..3 * p], zn));
-                by_parts!(width, add_columns(&g.g[refs_cols..], &smp.applied, zn));
+                let prod = Product {
+                    m: &g.pm,
+                    x: z,
+                    g: &g.g[..refs_cols],
+                    c: &g.coef[..3 * p],
+                    h: &g.g[refs_cols..],
+                    d: &smp.applied,
+                };
+                by_parts!(width, size.product(prod, zn));
                 z.copy_from_slice(zn);
                 let nb = smp.measured();
                 smp.tick(r_k, &mut z[nb..]);
@@ -804,6 +925,7 @@ fn fly<S: Size>(backend: Backend, size: S, g: &mut Group, flight: Flight) -> End
                     }
                 }
                 advance(
+                    size,
                     width,
                     &g.pm,
                     &g.g,

@@ -12,7 +12,7 @@
 use nalgebra::{DefaultAllocator, Dim};
 
 use super::vector::{Mask, Part, V};
-use super::{add_columns, add_feedforward, column_products, commands, StepFeedforward};
+use super::{add_feedforward, commands, Product, Size, StepFeedforward};
 use crate::antiwindup::Windup;
 use crate::simulate::{rk4_stages, ClosedLoop, Kernel, KernelAlloc, Saturation};
 
@@ -290,11 +290,13 @@ impl Saturated {
     /// stage's command, in `zn` (a scratch of `n`); returns the lanes whose states all stay
     /// within `limit`. `observed` is the command at `z` and `refs[0]`, which [`Self::limit`]
     /// has just limited: the first stage's, to the bit, so that stage does not compute it
-    /// again. The stage products run on parts of `width` lanes (`by_parts!`).
+    /// again. The stage products (of `size` states) run on parts of `width` lanes
+    /// (`by_parts!`).
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
-    pub(super) fn step(
+    pub(super) fn step<S: Size>(
         &mut self,
+        size: S,
         width: usize,
         k: &[V],
         z: &mut [V],
@@ -329,9 +331,15 @@ impl Saturated {
                     .apply(&self.cmd, &mut self.f, &mut self.applied, &mut self.flags);
             }
             let acc = &mut self.acc[..n];
-            by_parts!(width, column_products(&self.az, &self.stage[..n], acc));
-            by_parts!(width, add_columns(&self.bz, &self.applied, acc));
-            by_parts!(width, add_columns(&self.gz, rs, acc));
+            let prod = Product {
+                m: &self.az,
+                x: &self.stage[..n],
+                g: &self.bz,
+                c: &self.applied,
+                h: &self.gz,
+                d: rs,
+            };
+            by_parts!(width, size.product(prod, acc));
             if let Some(w) = &self.windup {
                 // A validated loop has integrators after its `measured` plant states.
                 back_calculate(&w.map, &self.cmd, &self.applied, &mut acc[w.measured..]);
