@@ -30,6 +30,75 @@ struct Output {
     fp: V,
 }
 
+// The lane by lane work of the rare events, out of line: inlined, LLVM computes every
+// lane's flags for it ahead of the test that skips it, in general-purpose registers, at
+// every step. The masks are computed again inside, not passed: a mask built to be passed
+// became a masked store, which stalls the next load of it on AMD.
+impl Output {
+    /// The lanes still searching (no 90 % time yet) that crossed 10 % and 90 % between the
+    /// previous sample (progress `self.fp`) and this one (`frac`).
+    #[inline(always)]
+    fn crossed(&self, frac: &V) -> (Mask, Mask) {
+        let searching = self.has_t90.not();
+        let c10 = searching
+            .and_not(self.has_t10)
+            .and(self.fp.lt(V::splat(0.1)))
+            .and(frac.ge(V::splat(0.1)));
+        let c90 = searching
+            .and(self.fp.lt(V::splat(0.9)))
+            .and(frac.ge(V::splat(0.9)));
+        (c10, c90)
+    }
+
+    /// The first sample: the lanes still searching at or beyond 10 % and 90 % already.
+    #[cold]
+    #[inline(never)]
+    fn first_crossings(&mut self, t: f64, frac: &V) {
+        let searching = self.has_t90.not();
+        let (at10, at90) = (frac.ge(V::splat(0.1)), frac.ge(V::splat(0.9)));
+        for l in 0..LANES {
+            if searching.get(l) && at10.get(l) {
+                self.t10.0[l] = t;
+                self.has_t10.set(l, true);
+            }
+            if searching.get(l) && at90.get(l) {
+                self.t90.0[l] = t;
+                self.has_t90.set(l, true);
+            }
+        }
+    }
+
+    /// The times of the crossings ([`Self::crossed`]) between the previous sample (`tp`) and
+    /// this one (`t`, progress `frac`).
+    #[cold]
+    #[inline(never)]
+    fn crossings(&mut self, tp: f64, t: f64, frac: &V) {
+        let (c10, c90) = self.crossed(frac);
+        for l in 0..LANES {
+            let (fp, f) = (self.fp.0[l], frac.0[l]);
+            if c10.get(l) {
+                self.t10.0[l] = OutputState::crossing(tp, fp, t, f, 0.1);
+                self.has_t10.set(l, true);
+            }
+            if c90.get(l) {
+                self.t90.0[l] = OutputState::crossing(tp, fp, t, f, 0.9);
+                self.has_t90.set(l, true);
+            }
+        }
+    }
+
+    /// The times at which the lanes `was_outside` the settling band and now inside entered
+    /// it, between the previous sample (`tp`) and this one (`t`, `dev` from the final value).
+    #[cold]
+    #[inline(never)]
+    fn band_entries(&mut self, was_outside: &Mask, tp: f64, t: f64, dev: &V) {
+        let entered = was_outside.and_not(self.outside);
+        for l in (0..LANES).filter(|&l| entered.get(l)) {
+            self.settle_at.0[l] = self.init.band_entry(tp, self.fp.0[l], t, dev.0[l]);
+        }
+    }
+}
+
 /// The metrics of a group's lanes over one run.
 #[derive(Clone, Debug, Default)]
 pub(crate) struct LaneMetrics {
@@ -103,39 +172,11 @@ impl LaneMetrics {
             let searching = o.has_t90.not();
             if searching.any() {
                 match o.tp {
-                    None => {
-                        let (at10, at90) = (frac.ge(V::splat(0.1)), frac.ge(V::splat(0.9)));
-                        for l in 0..LANES {
-                            if searching.get(l) && at10.get(l) {
-                                o.t10.0[l] = t;
-                                o.has_t10.set(l, true);
-                            }
-                            if searching.get(l) && at90.get(l) {
-                                o.t90.0[l] = t;
-                                o.has_t90.set(l, true);
-                            }
-                        }
-                    }
+                    None => o.first_crossings(t, &frac),
                     Some(tp) => {
-                        let c10 = searching
-                            .and_not(o.has_t10)
-                            .and(o.fp.lt(V::splat(0.1)))
-                            .and(frac.ge(V::splat(0.1)));
-                        let c90 = searching
-                            .and(o.fp.lt(V::splat(0.9)))
-                            .and(frac.ge(V::splat(0.9)));
-                        if c10.any() || c90.any() {
-                            for l in 0..LANES {
-                                let (fp, f) = (o.fp.0[l], frac.0[l]);
-                                if c10.get(l) {
-                                    o.t10.0[l] = OutputState::crossing(tp, fp, t, f, 0.1);
-                                    o.has_t10.set(l, true);
-                                }
-                                if c90.get(l) {
-                                    o.t90.0[l] = OutputState::crossing(tp, fp, t, f, 0.9);
-                                    o.has_t90.set(l, true);
-                                }
-                            }
+                        let (c10, c90) = o.crossed(&frac);
+                        if c10.or(c90).any() {
+                            o.crossings(tp, t, &frac);
                         }
                     }
                 }
@@ -143,13 +184,11 @@ impl LaneMetrics {
             if k >= shape.settled_from {
                 let dev = (yo - V::splat(shape.last)).abs();
                 let was_outside = o.outside;
-                o.outside = dev.gt(V::splat(st.band));
+                o.outside = dev.gt(V::splat(o.init.band));
                 let entered = was_outside.and_not(o.outside);
                 // A lane can only have been outside after a previous sample.
                 if let (true, Some(tp)) = (entered.any(), o.tp) {
-                    for l in (0..LANES).filter(|&l| entered.get(l)) {
-                        o.settle_at.0[l] = st.band_entry(tp, o.fp.0[l], t, dev.0[l]);
-                    }
+                    o.band_entries(&was_outside, tp, t, &dev);
                 }
             }
             o.tp = Some(t);
