@@ -591,13 +591,7 @@ impl<const N: usize> Size for Fixed<N> {
             let mi = part.get(&m[i]);
             std::array::from_fn(|l| mi[l] * x0[l])
         });
-        for (col, xj) in m.chunks_exact(N).zip(x).skip(1) {
-            let xj = part.get(xj);
-            for (si, mij) in s.iter_mut().zip(col) {
-                let (mij, a) = (part.get(mij), *si);
-                *si = std::array::from_fn(|l| mij[l] * xj[l] + a[l]);
-            }
-        }
+        add_to_sums(part, &mut s, &m[N..], &x[1..]);
         add_to_sums(part, &mut s, p.g, p.c);
         add_to_sums(part, &mut s, p.h, p.d);
         for (o, si) in out.iter_mut().zip(s) {
