@@ -644,21 +644,15 @@ fn column_products<const OFF: usize, const W: usize>(
     out: &mut [V],
 ) {
     let n = x.len();
-    let mut columns = mm[..n * n].chunks_exact(n).zip(x.iter());
-    if let Some((col, x0)) = columns.next() {
-        let x0 = part.get(x0);
-        for (a, mij) in out.iter_mut().zip(col) {
-            let m = part.get(mij);
-            part.put(a, std::array::from_fn(|l| m[l] * x0[l]));
-        }
+    let Some(x0) = x.first() else {
+        return;
+    };
+    let x0 = part.get(x0);
+    for (a, mij) in out.iter_mut().zip(&mm[..n]) {
+        let m = part.get(mij);
+        part.put(a, std::array::from_fn(|l| m[l] * x0[l]));
     }
-    for (col, xj) in columns {
-        let xj = part.get(xj);
-        for (a, mij) in out.iter_mut().zip(col) {
-            let (m, s) = (part.get(mij), part.get(a));
-            part.put(a, std::array::from_fn(|l| m[l] * xj[l] + s[l]));
-        }
-    }
+    add_columns(part, &mm[n..n * n], &x[1..], &mut out[..n]);
 }
 
 /// `out += sum_c coef_c M_c` (`M`'s columns of `out.len()`, column-major), as the scalar
