@@ -32,8 +32,9 @@ struct Output {
 
 // The lane by lane work of the rare events, out of line: inlined, LLVM computes every
 // lane's flags for it ahead of the test that skips it, in general-purpose registers, at
-// every step. The masks are computed again inside, not passed: a mask built to be passed
-// became a masked store, which stalls the next load of it on AMD.
+// every step. The masks are computed again inside from the output's flags, not built for
+// the call: a mask built to be passed became a masked store, which stalls the next load of it
+// on AMD.
 impl Output {
     /// The lanes still searching (no 90 % time yet) that crossed 10 % and 90 % between the
     /// previous sample (progress `self.fp`) and this one (`frac`).

@@ -83,7 +83,7 @@ macro_rules! on_backend {
     };
 }
 
-/// `$f(part, args..)` on every part of `width` lanes (8, 4 or 2), in lane order ([`Part`]):
+/// `size.f(part, args..)` on every part of `width` lanes (8, 4 or 2), in lane order ([`Part`]):
 /// for products whose running sums, one per state and lane, would not all fit in the
 /// backend's registers at once (AVX2 has 16, and 7 states of 8 lanes take 14 plus the
 /// operands), where those of one part do ([`Size::part`]). Each lane does the same
@@ -102,22 +102,6 @@ macro_rules! by_parts {
                 $size.$f(Part::<2, 2>, $($arg),*);
                 $size.$f(Part::<4, 2>, $($arg),*);
                 $size.$f(Part::<6, 2>, $($arg),*);
-            }
-        }
-    };
-    ($width:expr, $f:ident($($arg:expr),*)) => {
-        match $width {
-            8 => $f(Part::<0, 8>, $($arg),*),
-            4 => {
-                $f(Part::<0, 4>, $($arg),*);
-                $f(Part::<4, 4>, $($arg),*);
-            }
-            width => {
-                debug_assert_eq!(width, 2);
-                $f(Part::<0, 2>, $($arg),*);
-                $f(Part::<2, 2>, $($arg),*);
-                $f(Part::<4, 2>, $($arg),*);
-                $f(Part::<6, 2>, $($arg),*);
             }
         }
     };
@@ -500,8 +484,8 @@ type Ends = [RunSummary; LANES];
 /// A state dimension: known at compile time, so that the products over the states unroll,
 /// or not.
 trait Size: Copy {
-    /// The next states' scratch when the size is fixed: a local array, which LLVM can keep
-    /// in registers (empty when the size is not fixed; [`Group::z_next`] serves then).
+    /// The next states' scratch when the size is fixed: a local array (empty when the size
+    /// is not fixed; [`Group::z_next`] serves then).
     type Scratch: AsMut<[V]>;
 
     fn get(self) -> usize;
@@ -576,8 +560,8 @@ impl<const N: usize> Size for Fixed<N> {
         backend.part()
     }
 
-    /// The `N` sums in a local array, which LLVM keeps in registers. Summed in `out`, they
-    /// were stored back after every column: LLVM cannot tell `out` from the operands.
+    /// The `N` sums in a local array, which LLVM keeps in registers. Summed in `out`, the
+    /// wheel's build (fat LTO) stored them back after every column.
     #[inline(always)]
     fn product<const OFF: usize, const W: usize, C: Coefficient, D: Coefficient>(
         self,
