@@ -24,6 +24,14 @@ impl Dense {
         self.data.resize(rows * cols, 0.0);
     }
 
+    /// Become a copy of `other`, reusing the existing capacity.
+    pub fn reset_from(&mut self, other: &Dense) {
+        self.rows = other.rows;
+        self.cols = other.cols;
+        self.data.clear();
+        self.data.extend_from_slice(&other.data);
+    }
+
     pub fn rows(&self) -> usize {
         self.rows
     }
@@ -53,10 +61,11 @@ impl Dense {
     }
 
     fn swap_cols(&mut self, a: usize, b: usize) {
+        let (a, b) = (a.min(b), a.max(b));
         if a != b {
-            for i in 0..self.rows {
-                self.data.swap(i + a * self.rows, i + b * self.rows);
-            }
+            let rows = self.rows;
+            let (head, tail) = self.data.split_at_mut(b * rows);
+            head[a * rows..(a + 1) * rows].swap_with_slice(&mut tail[..rows]);
         }
     }
 }
@@ -78,6 +87,26 @@ pub fn norm(a: &[f64]) -> f64 {
         return scale;
     }
     scale * a.iter().map(|v| (v / scale).powi(2)).sum::<f64>().sqrt()
+}
+
+/// `x -= tau (u^T x) u` for the Householder vector `u = [1; v]` (`x` one longer than `v`).
+///
+/// One function for the factorisation and for applying `Q`: the sums run in one order, so
+/// both give the same bits. Its slice arguments tell LLVM that `v` and `x` do not overlap,
+/// which it cannot see in the caller's split buffer.
+#[inline]
+fn householder(v: &[f64], tau: f64, x: &mut [f64]) {
+    let (top, below) = x.split_first_mut().expect("x is one longer than v");
+    let below = &mut below[..v.len()];
+    let mut s = *top;
+    for (vi, xi) in v.iter().zip(below.iter()) {
+        s += vi * xi;
+    }
+    s *= tau;
+    *top -= s;
+    for (vi, xi) in v.iter().zip(below.iter_mut()) {
+        *xi -= s * vi;
+    }
 }
 
 /// Householder QR with column pivoting, `A P = Q R`, computed in place.
@@ -116,25 +145,33 @@ impl PivotedQr {
             // each reflection and recomputed when the downdate has lost accuracy (the test of
             // LAPACK's xLAQP2, against the norm at its last exact computation).
             if step > 0 {
-                for j in step..n {
-                    let nj = self.col_norms[j];
-                    if nj == 0.0 {
+                let rows = &self.a.data;
+                let norms = self.col_norms[step..n]
+                    .iter_mut()
+                    .zip(&mut self.exact_norms[step..n]);
+                for (j, (nj, exact)) in (step..n).zip(norms) {
+                    if *nj == 0.0 {
                         continue;
                     }
-                    let ratio = self.a.get(step - 1, j).abs() / nj;
+                    let col = &rows[j * m..(j + 1) * m];
+                    let ratio = col[step - 1].abs() / *nj;
                     let rest = (1.0 - ratio * ratio).max(0.0);
-                    let drift = rest * (nj / self.exact_norms[j]).powi(2);
+                    let drift = rest * (*nj / *exact).powi(2);
                     if drift <= f64::EPSILON.sqrt() {
-                        self.col_norms[j] = norm(&self.a.col(j)[step..]);
-                        self.exact_norms[j] = self.col_norms[j];
+                        *nj = norm(&col[step..]);
+                        *exact = *nj;
                     } else {
-                        self.col_norms[j] = nj * rest.sqrt();
+                        *nj *= rest.sqrt();
                     }
                 }
             }
-            let p = (step..n)
-                .max_by(|&x, &y| self.col_norms[x].total_cmp(&self.col_norms[y]))
-                .unwrap_or(step);
+            // The last of equal norms, as `Iterator::max_by` picks.
+            let mut p = step;
+            for j in step + 1..n {
+                if self.col_norms[j].total_cmp(&self.col_norms[p]).is_ge() {
+                    p = j;
+                }
+            }
             self.a.swap_cols(step, p);
             self.perm.swap(step, p);
             self.col_norms.swap(step, p);
@@ -168,24 +205,27 @@ impl PivotedQr {
                 col[step] = beta;
             }
             self.tau[step] = tau;
-            // Slices rather than indexed access (no bounds checks in the inner loops); the
-            // sums run in the same order, so the factors are the same to the bit.
             let (head, tail) = self.a.data.split_at_mut((step + 1) * m);
             let v = &head[step * m + step + 1..];
             for col in tail.chunks_exact_mut(m) {
-                let (top, below) = col[step..].split_first_mut().expect("step < rows");
-                let mut s = *top;
-                for (vi, ci) in v.iter().zip(below.iter()) {
-                    s += vi * ci;
-                }
-                s *= tau;
-                *top -= s;
-                for (vi, ci) in v.iter().zip(below.iter_mut()) {
-                    *ci -= s * vi;
-                }
+                householder(v, tau, &mut col[step..]);
             }
         }
         self.rank
+    }
+
+    /// The rank [`PivotedQr::factor`] would have returned with the tolerance `rtol`, for any
+    /// `rtol` at least the one this factorisation used: the steps before the first diagonal
+    /// entry at most `rtol * |R[0, 0]|` are the same computation.
+    pub fn rank_at(&self, rtol: f64) -> usize {
+        let r00 = if self.rank > 0 {
+            self.a.get(0, 0).abs()
+        } else {
+            0.0
+        };
+        (0..self.rank)
+            .find(|&k| self.a.get(k, k).abs() <= rtol * r00)
+            .unwrap_or(self.rank)
     }
 
     /// Apply `Q^T` to a vector of length `rows` in place.
@@ -205,17 +245,11 @@ impl PivotedQr {
     /// Apply the Householder reflector of `step` to `x` (of length `rows`).
     #[inline]
     fn reflect(&self, step: usize, x: &mut [f64]) {
-        let v = &self.a.col(step)[step + 1..];
-        let (top, below) = x[step..self.a.rows].split_first_mut().expect("step < rows");
-        let mut s = *top;
-        for (vi, xi) in v.iter().zip(below.iter()) {
-            s += vi * xi;
-        }
-        s *= self.tau[step];
-        *top -= s;
-        for (vi, xi) in v.iter().zip(below.iter_mut()) {
-            *xi -= s * vi;
-        }
+        householder(
+            &self.a.col(step)[step + 1..],
+            self.tau[step],
+            &mut x[step..self.a.rows],
+        );
     }
 
     /// The orthonormal complement of the column space: columns `rank..rows` of `Q`.
@@ -223,9 +257,14 @@ impl PivotedQr {
         let m = self.a.rows;
         out.reset(m, m - self.rank);
         for (c, j) in (self.rank..m).enumerate() {
-            let col = out.col_mut(c);
-            col[j] = 1.0;
-            self.apply_q(col);
+            out.set(j, c, 1.0);
+        }
+        // Reflector by reflector over all columns: each column sees the operations of
+        // `apply_q`, in its order.
+        for step in (0..self.rank).rev() {
+            for col in out.data.chunks_exact_mut(m) {
+                self.reflect(step, col);
+            }
         }
     }
 

@@ -181,6 +181,9 @@ pub struct Designer {
     spec_scale: Vec<f64>,
     roles: Vec<Role>,
     x: Vec<Vec<f64>>,
+    /// `[-A^T; B^T]` (`-A` as `0.0 - A`, which keeps the signs of its zeros): the transposed
+    /// pencil `[mu I - A | B]^T` but for its diagonal, filled once per design.
+    pencil: Dense,
     coef: Vec<f64>,
     rhs: Vec<f64>,
     work: Vec<f64>,
@@ -289,6 +292,7 @@ impl Designer {
         validate(p)?;
         let n = p.n;
         let names = Names(p.state_names);
+        self.fill_pencil_template(p);
         self.pair_eigenvalues(p)?;
         self.check_controllability(p, &names)?;
         let rank_b = self.rank_of_b(p);
@@ -795,39 +799,47 @@ impl Designer {
         self.qr.factor(RANK_RTOL)
     }
 
-    /// Place `S^T` in `self.qr.a`, where `S = [(mu I - A) | B]` (real form for complex `mu`).
-    fn fill_pencil_transpose(&mut self, p: &Problem, mu: Complex) {
+    /// Fill [`Designer::pencil`] for `p`.
+    fn fill_pencil_template(&mut self, p: &Problem) {
         let (n, m) = (p.n, p.m);
-        let complex = mu.im != 0.0;
-        let (rows, cols) = if complex {
-            (2 * (n + m), 2 * n)
-        } else {
-            (n + m, n)
-        };
-        let s = &mut self.qr.a;
-        s.reset(rows, cols);
-        // Column i of S^T is row i of S; the real block Sr = [(a I - A) | B] (`0.0 - A` keeps
-        // the signs of zeros of `a I - A`), and for complex `mu` the real form
-        // [[Sr, -Si], [Si, Sr]] with Si = [b I | 0].
-        let nm = n + m;
-        let row_of_sr = |col: &mut [f64], i: usize| {
+        self.pencil.reset(n + m, n);
+        for i in 0..n {
+            let col = self.pencil.col_mut(i);
             for (j, x) in col[..n].iter_mut().enumerate() {
                 *x = 0.0 - p.a[i + j * n];
             }
-            col[i] = mu.re - p.a[i + i * n];
-            for (r, x) in col[n..nm].iter_mut().enumerate() {
+            for (r, x) in col[n..].iter_mut().enumerate() {
                 *x = p.b[i + r * n];
             }
-        };
-        for i in 0..n {
-            let col = s.col_mut(i);
-            row_of_sr(col, i);
-            if complex {
-                col[nm + i] = -mu.im;
-                let col = s.col_mut(n + i);
-                col[i] = mu.im;
-                row_of_sr(&mut col[nm..], i);
+        }
+    }
+
+    /// Place `S^T` in `self.qr.a`, where `S = [(mu I - A) | B]` (real form for complex `mu`),
+    /// from [`Designer::pencil`].
+    fn fill_pencil_transpose(&mut self, p: &Problem, mu: Complex) {
+        let n = p.n;
+        let nm = self.pencil.rows();
+        let s = &mut self.qr.a;
+        if mu.im == 0.0 {
+            s.reset_from(&self.pencil);
+            for i in 0..n {
+                s.set(i, i, mu.re - p.a[i + i * n]);
             }
+            return;
+        }
+        // The real form [[Sr, -Si], [Si, Sr]] with Sr = [(a I - A) | B], Si = [b I | 0].
+        s.reset(2 * nm, 2 * n);
+        for i in 0..n {
+            let diagonal = mu.re - p.a[i + i * n];
+            let row = self.pencil.col(i);
+            let col = s.col_mut(i);
+            col[..nm].copy_from_slice(row);
+            col[i] = diagonal;
+            col[nm + i] = -mu.im;
+            let col = s.col_mut(n + i);
+            col[i] = mu.im;
+            col[nm..].copy_from_slice(row);
+            col[nm + i] = diagonal;
         }
     }
 
@@ -1305,17 +1317,21 @@ impl Designer {
             0
         };
 
-        // Orthonormal basis of the achievable v's.
+        // One factorisation of the achievable v's serves twice: its leading `rv` reflectors
+        // (the rank at RANK_RTOL) give their orthonormal basis, and as a whole it gives the
+        // coefficients that reproduce v. The reflectors beyond `rv` act on rows where the
+        // vectors below are zero, so they change nothing, to the bit.
         let basis = &self.basis[j];
         let d = basis.cols();
         let v_len = if complex { 2 * n } else { n };
-        self.proj.a.reset(v_len, d);
+        self.ls.qr.a.reset(v_len, d);
         for (r, i) in Self::v_rows(p, complex).enumerate() {
             for c in 0..d {
-                self.proj.a.set(r, c, basis.get(i, c));
+                self.ls.qr.a.set(r, c, basis.get(i, c));
             }
         }
-        let rv = self.proj.factor(RANK_RTOL);
+        self.ls.factor(1e-12);
+        let rv = self.ls.qr.rank_at(RANK_RTOL);
         // M = (I - P_chosen) Q_v, projecting the real and imaginary halves separately.
         self.svd.a.reset(v_len, rv);
         self.work.clear();
@@ -1323,7 +1339,7 @@ impl Designer {
         for c in 0..rv {
             self.work.iter_mut().for_each(|v| *v = 0.0);
             self.work[c] = 1.0;
-            self.proj.apply_q(&mut self.work);
+            self.ls.qr.apply_q(&mut self.work);
             for half in 0..(v_len / n.max(1)) {
                 let seg = &mut self.work[half * n..(half + 1) * n];
                 if rc > 0 {
@@ -1343,17 +1359,10 @@ impl Designer {
         for c in 0..rv {
             self.work[c] = self.svd.v.get(c, best);
         }
-        self.proj.apply_q(&mut self.work);
+        self.ls.qr.apply_q(&mut self.work);
         normalise_phase(&mut self.work, n, complex);
 
         // Coefficients reproducing v exactly, then the full [v; w].
-        self.ls.qr.a.reset(v_len, d);
-        for (r, i) in Self::v_rows(p, complex).enumerate() {
-            for c in 0..d {
-                self.ls.qr.a.set(r, c, basis.get(i, c));
-            }
-        }
-        self.ls.factor(1e-12);
         self.coef.clear();
         self.coef.resize(d, 0.0);
         self.ls.solve(&self.work, &mut self.coef);
