@@ -145,15 +145,14 @@ impl PivotedQr {
             // each reflection and recomputed when the downdate has lost accuracy (the test of
             // LAPACK's xLAQP2, against the norm at its last exact computation).
             if step > 0 {
-                let rows = &self.a.data;
+                let trailing = self.a.data[step * m..n * m].chunks_exact(m);
                 let norms = self.col_norms[step..n]
                     .iter_mut()
                     .zip(&mut self.exact_norms[step..n]);
-                for (j, (nj, exact)) in (step..n).zip(norms) {
+                for (col, (nj, exact)) in trailing.zip(norms) {
                     if *nj == 0.0 {
                         continue;
                     }
-                    let col = &rows[j * m..(j + 1) * m];
                     let ratio = col[step - 1].abs() / *nj;
                     let rest = (1.0 - ratio * ratio).max(0.0);
                     let drift = rest * (*nj / *exact).powi(2);
@@ -167,15 +166,18 @@ impl PivotedQr {
             }
             // The last of equal norms, as `Iterator::max_by` picks.
             let mut p = step;
-            for j in step + 1..n {
-                if self.col_norms[j].total_cmp(&self.col_norms[p]).is_ge() {
-                    p = j;
+            let mut largest = self.col_norms[step];
+            for (j, &nj) in self.col_norms.iter().enumerate().skip(step + 1) {
+                if nj.total_cmp(&largest).is_ge() {
+                    (p, largest) = (j, nj);
                 }
             }
-            self.a.swap_cols(step, p);
-            self.perm.swap(step, p);
-            self.col_norms.swap(step, p);
-            self.exact_norms.swap(step, p);
+            if p != step {
+                self.a.swap_cols(step, p);
+                self.perm.swap(step, p);
+                self.col_norms.swap(step, p);
+                self.exact_norms.swap(step, p);
+            }
 
             // The reflector needs the exact norm of the pivot column: the downdated one is
             // only good enough to choose the pivot (it can be off by ~sqrt(eps)).
@@ -372,7 +374,9 @@ impl JacobiSvd {
                 self.v.set(j, j, 1.0);
             }
         }
-        for _sweep in 0..60 {
+        // `chunks_exact_mut` takes no chunk size 0, and a matrix without rows needs no sweep.
+        let sweeps = if m == 0 { 0 } else { 60 };
+        for _sweep in 0..sweeps {
             // Squared column norms, exact at the start of a sweep and updated through each
             // rotation (as LAPACK's xGESVJ does): one dot product per pair instead of three.
             // An update that cancels most of a norm is recomputed.
@@ -381,9 +385,12 @@ impl JacobiSvd {
                 .extend((0..n).map(|j| dot(self.a.col(j), self.a.col(j))));
             let mut rotated = false;
             for p in 0..n {
-                for q in p + 1..n {
+                // Column p and the columns after it, borrowed once per p.
+                let (head, tail) = self.a.data.split_at_mut((p + 1) * m);
+                let cp = &mut head[p * m..];
+                for (q, cq) in (p + 1..n).zip(tail.chunks_exact_mut(m)) {
                     let (alpha, beta) = (self.norm2[p], self.norm2[q]);
-                    let gamma = dot(self.a.col(p), self.a.col(q));
+                    let gamma = dot(cp, cq);
                     if gamma == 0.0 || gamma.abs() <= 1e-15 * (alpha * beta).sqrt() {
                         continue;
                     }
@@ -392,20 +399,21 @@ impl JacobiSvd {
                     let t = zeta.signum() / (zeta.abs() + (1.0 + zeta * zeta).sqrt());
                     let c = 1.0 / (1.0 + t * t).sqrt();
                     let s = c * t;
-                    rotate(&mut self.a, m, p, q, c, s);
+                    rotate(cp, cq, c, s);
                     let (new_p, new_q) = (alpha - t * gamma, beta + t * gamma);
                     self.norm2[p] = if new_p > 0.1 * alpha {
                         new_p
                     } else {
-                        dot(self.a.col(p), self.a.col(p))
+                        dot(cp, cp)
                     };
                     self.norm2[q] = if new_q > 0.1 * beta {
                         new_q
                     } else {
-                        dot(self.a.col(q), self.a.col(q))
+                        dot(cq, cq)
                     };
                     if want_v {
-                        rotate(&mut self.v, n, p, q, c, s);
+                        let (head, tail) = self.v.data.split_at_mut(q * n);
+                        rotate(&mut head[p * n..(p + 1) * n], &mut tail[..n], c, s);
                     }
                 }
             }
@@ -433,10 +441,8 @@ impl JacobiSvd {
     }
 }
 
-fn rotate(a: &mut Dense, m: usize, p: usize, q: usize, c: f64, s: f64) {
-    // p < q: split between the columns so both are borrowed as slices.
-    let (head, tail) = a.data.split_at_mut(q * m);
-    let (cp, cq) = (&mut head[p * m..(p + 1) * m], &mut tail[..m]);
+/// The plane rotation `[cp, cq] <- [c cp - s cq, s cp + c cq]` of two columns.
+fn rotate(cp: &mut [f64], cq: &mut [f64], c: f64, s: f64) {
     for (xp, xq) in cp.iter_mut().zip(cq.iter_mut()) {
         let (ap, aq) = (*xp, *xq);
         *xp = c * ap - s * aq;
