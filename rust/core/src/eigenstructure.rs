@@ -709,10 +709,10 @@ impl Designer {
         while next < r && r < n {
             self.work.clear();
             self.work.resize(n, 0.0);
-            let q = self.ctrb.col(next);
-            for (l, &ql) in q.iter().enumerate() {
-                for i in 0..n {
-                    self.work[i] += p.a[i + l * n] * ql;
+            // A q, column by column of A (slices: no bounds checks in the loop).
+            for (a_l, &ql) in p.a.chunks_exact(n).zip(self.ctrb.col(next)) {
+                for (w, &a) in self.work.iter_mut().zip(a_l) {
+                    *w += a * ql;
                 }
             }
             next += 1;
