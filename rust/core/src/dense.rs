@@ -505,6 +505,60 @@ mod tests {
     }
 
     #[test]
+    fn a_looser_rank_of_a_factorisation_gives_the_looser_factorisation_s_basis() {
+        // Rank 2 plus a third direction of relative size `delta`: above both tolerances, between
+        // them and below both. `rank_at(1e-10)` of the 1e-12 factorisation must be the rank of
+        // a 1e-10 factorisation, and its leading columns of Q (what a free column uses) the
+        // same to the bit.
+        let mut state = 7u64;
+        let mut rand = || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            2.0 * ((state >> 11) as f64 / (1u64 << 53) as f64) - 1.0
+        };
+        let (m, n) = (6, 4);
+        for (delta, ranks) in [(1e-7, (3, 3)), (3e-11, (3, 2)), (1e-14, (2, 2))] {
+            for _ in 0..20 {
+                // Orthonormal u, v, w (Gram-Schmidt), mixed by random coefficients.
+                let mut basis: Vec<Vec<f64>> = Vec::new();
+                for _ in 0..3 {
+                    let mut x: Vec<f64> = (0..m).map(|_| rand()).collect();
+                    for q in &basis {
+                        let c = dot(q, &x);
+                        x.iter_mut().zip(q).for_each(|(xi, qi)| *xi -= c * qi);
+                    }
+                    let s = norm(&x);
+                    basis.push(x.iter().map(|xi| xi / s).collect());
+                }
+                let mut tight = PivotedQr::default();
+                tight.a.reset(m, n);
+                for j in 0..n {
+                    let c = [rand(), rand(), delta * rand()];
+                    for i in 0..m {
+                        let x = (0..3).map(|k| c[k] * basis[k][i]).sum();
+                        tight.a.set(i, j, x);
+                    }
+                }
+                let mut loose = tight.clone();
+                tight.factor(1e-12);
+                let rank = loose.factor(1e-10);
+                assert_eq!((tight.rank, rank), ranks, "delta = {delta}");
+                assert_eq!(tight.rank_at(1e-10), rank, "delta = {delta}");
+                let bits = |x: &[f64]| x.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+                for c in 0..rank {
+                    let (mut a, mut b) = (vec![0.0; m], vec![0.0; m]);
+                    a[c] = 1.0;
+                    b[c] = 1.0;
+                    tight.apply_q(&mut a);
+                    loose.apply_q(&mut b);
+                    assert_eq!(bits(&a), bits(&b), "delta = {delta}, column {c}");
+                }
+            }
+        }
+    }
+
+    #[test]
     fn null_complement_is_orthonormal_and_annihilated() {
         // Null space of S = [1 1 0; 0 1 1] via QR of S^T.
         let mut qr = PivotedQr::default();
