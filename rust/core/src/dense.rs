@@ -60,13 +60,12 @@ impl Dense {
         &mut self.data[j * self.rows..(j + 1) * self.rows]
     }
 
+    /// Swap columns `a < b`.
     fn swap_cols(&mut self, a: usize, b: usize) {
-        let (a, b) = (a.min(b), a.max(b));
-        if a != b {
-            let rows = self.rows;
-            let (head, tail) = self.data.split_at_mut(b * rows);
-            head[a * rows..(a + 1) * rows].swap_with_slice(&mut tail[..rows]);
-        }
+        debug_assert!(a < b);
+        let rows = self.rows;
+        let (head, tail) = self.data.split_at_mut(b * rows);
+        head[a * rows..(a + 1) * rows].swap_with_slice(&mut tail[..rows]);
     }
 }
 
@@ -92,8 +91,8 @@ pub fn norm(a: &[f64]) -> f64 {
 /// `x -= tau (u^T x) u` for the Householder vector `u = [1; v]` (`x` one longer than `v`).
 ///
 /// One function for the factorisation and for applying `Q`: the sums run in one order, so
-/// both give the same bits. Its slice arguments tell LLVM that `v` and `x` do not overlap,
-/// which it cannot see in the caller's split buffer.
+/// both give the same bits. As arguments, `v` and `x` are known not to overlap; indexed in
+/// the caller's buffer, they were not (its loops carried a run-time overlap test).
 #[inline]
 fn householder(v: &[f64], tau: f64, x: &mut [f64]) {
     let (top, below) = x.split_first_mut().expect("x is one longer than v");
@@ -385,7 +384,8 @@ impl JacobiSvd {
                 .extend((0..n).map(|j| dot(self.a.col(j), self.a.col(j))));
             let mut rotated = false;
             for p in 0..n {
-                // Column p and the columns after it, borrowed once per p.
+                // Column p and the columns after it, split off once per p: slicing both columns
+                // out of the buffer for every pair cost about a sixth of the sweep.
                 let (head, tail) = self.a.data.split_at_mut((p + 1) * m);
                 let cp = &mut head[p * m..];
                 for (q, cq) in (p + 1..n).zip(tail.chunks_exact_mut(m)) {
@@ -506,10 +506,11 @@ mod tests {
 
     #[test]
     fn a_looser_rank_of_a_factorisation_gives_the_looser_factorisation_s_basis() {
-        // Rank 2 plus a third direction of relative size `delta`: above both tolerances, between
-        // them and below both. `rank_at(1e-10)` of the 1e-12 factorisation must be the rank of
-        // a 1e-10 factorisation, and its leading columns of Q (what a free column uses) the
-        // same to the bit.
+        // Rank 2 plus a third direction of relative size `delta` between the tolerances, where
+        // the two factorisations differ (and, as controls, above and below both).
+        // `rank_at(1e-10)` of the 1e-12 factorisation must be the rank of a 1e-10
+        // factorisation, and Q applied to vectors in its leading columns' span (what a free
+        // column uses) the same to the bit.
         let mut state = 7u64;
         let mut rand = || {
             state = state
@@ -554,6 +555,14 @@ mod tests {
                     loose.apply_q(&mut b);
                     assert_eq!(bits(&a), bits(&b), "delta = {delta}, column {c}");
                 }
+                // And a combination of them (the free column's chosen vector).
+                let mut a: Vec<f64> = (0..m)
+                    .map(|i| if i < rank { rand() } else { 0.0 })
+                    .collect();
+                let mut b = a.clone();
+                tight.apply_q(&mut a);
+                loose.apply_q(&mut b);
+                assert_eq!(bits(&a), bits(&b), "delta = {delta}, a combination");
             }
         }
     }

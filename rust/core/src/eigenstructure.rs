@@ -181,8 +181,9 @@ pub struct Designer {
     spec_scale: Vec<f64>,
     roles: Vec<Role>,
     x: Vec<Vec<f64>>,
-    /// `[-A^T; B^T]` (`-A` as `0.0 - A`, which keeps the signs of its zeros): the transposed
-    /// pencil `[mu I - A | B]^T` but for its diagonal, filled once per design.
+    /// `[-A^T; B^T]`, with `0.0 - A` rather than `-A` (zeros `+0.0`, as off the diagonal of
+    /// `mu I - A`): the transposed pencil `[mu I - A | B]^T` but for its diagonal, filled once
+    /// per design.
     pencil: Dense,
     coef: Vec<f64>,
     rhs: Vec<f64>,
@@ -819,6 +820,11 @@ impl Designer {
     fn fill_pencil_transpose(&mut self, p: &Problem, mu: Complex) {
         let n = p.n;
         let nm = self.pencil.rows();
+        debug_assert_eq!(
+            (nm, self.pencil.cols()),
+            (n + p.m, n),
+            "template of another problem"
+        );
         let s = &mut self.qr.a;
         if mu.im == 0.0 {
             s.reset_from(&self.pencil);
@@ -1319,8 +1325,9 @@ impl Designer {
 
         // One factorisation of the achievable v's serves twice: its leading `rv` reflectors
         // (the rank at RANK_RTOL) give their orthonormal basis, and as a whole it gives the
-        // coefficients that reproduce v. The reflectors beyond `rv` act on rows where the
-        // vectors below are zero, so they change nothing, to the bit.
+        // coefficients that reproduce v. `apply_q` applies the (finite) reflectors beyond `rv`
+        // first, to vectors that are +0.0 in all their rows, so they change nothing, to the
+        // bit.
         let basis = &self.basis[j];
         let d = basis.cols();
         let v_len = if complex { 2 * n } else { n };
