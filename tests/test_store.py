@@ -354,8 +354,8 @@ def _before_finishing(monkeypatch, act):
     """Run ``act(directory)`` after a store sweep's chunks are written, before it finishes."""
     real = mc._run_chunks
 
-    def then_act(spec, chunks, table, backend, client, workers, progress, store, *rest):
-        real(spec, chunks, table, backend, client, workers, progress, store, *rest)
+    def then_act(spec, plan, chunks, table, backend, client, workers, progress, store, *rest):
+        real(spec, plan, chunks, table, backend, client, workers, progress, store, *rest)
         act(store[0])
 
     monkeypatch.setattr(mc, "_run_chunks", then_act)

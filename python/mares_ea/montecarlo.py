@@ -976,10 +976,10 @@ def monte_carlo(
 
         writer = stored.Writer(store, overwrite, plan, info, int(n_samples), int(chunk_size))
         target = (writer.directory, writer.run)
-        _run_chunks(spec, chunks, None, backend, client, workers, progress, target, piece)
+        _run_chunks(spec, plan, chunks, None, backend, client, workers, progress, target, piece)
         return writer.finish()
     table = np.empty((int(n_samples), width))
-    _run_chunks(spec, chunks, table, backend, client, workers, progress, None)
+    _run_chunks(spec, plan, chunks, table, backend, client, workers, progress, None)
     result = SweepResult._from_table(table, plan, info)
     if run is not None and run["kind"] == "tracking" and sampling is None:
         # Only a linear loop's divergence is told by its eigenvalues (limits can make one
@@ -1088,17 +1088,17 @@ def _check_client(backend: str, client: Any) -> None:
         )
 
 
-def _run_chunks(spec, chunks, table, backend, client, workers, progress, store, piece=None):
+def _run_chunks(spec, plan, chunks, table, backend, client, workers, progress, store, piece=None):
     """Run ``chunks`` on ``backend``, each into its rows of ``table`` or, with a ``store``
     ``(directory, run)``, into its own file there (written where the chunk runs; on the
     local backend computed ``piece`` samples at a time, so that Ctrl-C and the progress bar
-    need not wait for a whole file's chunk)."""
+    need not wait for a whole file's chunk). The local backend runs ``plan``, the sweep's
+    own, already built from ``spec``; Dask workers build theirs from ``spec``."""
     from tqdm.auto import tqdm
 
     bar = tqdm(total=sum(c for _, c in chunks), disable=not progress, unit="sample", desc="sweep")
     try:
         if backend == "local":
-            plan = _plan(spec)
             for start, count in chunks:
                 if store is None:
                     table[start : start + count] = plan.run(start, count, workers)
