@@ -453,7 +453,8 @@ def test_ctrl_c_stops_a_long_sweep_promptly():
 
 def test_ctrl_c_at_a_terminal_stops_a_dask_sweep_without_worker_tracebacks():
     """A terminal's Ctrl-C reaches the whole process group, the sweep's own Dask workers too:
-    they used to print a traceback each; now the sweep alone answers, as a local one does."""
+    they used to print a traceback each, then their logs of being closed under a running chunk;
+    now the sweep alone answers, as a local one does."""
     pytest.importorskip("dask.distributed")
     import os
     import signal
@@ -475,6 +476,9 @@ def test_ctrl_c_at_a_terminal_stops_a_dask_sweep_without_worker_tracebacks():
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130 and err.endswith("interrupted\n"), err
     assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
+    # Nor the workers' logs of their shutdown under running chunks (cancelled tasks, a
+    # heartbeat to a scheduler already gone).
+    assert "distributed.worker" not in err, err
 
 
 def test_scalar_box_saturation_applies_to_every_input(design):

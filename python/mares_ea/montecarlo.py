@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import logging
 import math
 import os
 import signal
@@ -1133,20 +1134,26 @@ def _store_chunk(spec, start, count, workers, store, plan=None, piece=None, done
     return count
 
 
-def _ignoring_interrupts() -> Any:
-    """A Dask worker plugin that makes its worker ignore SIGINT (made on first use: dask is
-    optional)."""
+def _quiet_on_interrupt() -> Any:
+    """A Dask worker plugin that makes its worker answer SIGINT by going quiet (made on first
+    use: dask is optional)."""
     from distributed.diagnostics.plugin import WorkerPlugin
 
-    class IgnoreInterrupts(WorkerPlugin):
+    def go_quiet(signum: int, frame: Any) -> None:
+        # The sweep's own process answers Ctrl-C and closes this worker under a running
+        # chunk. What the worker would log meanwhile (its cancelled tasks, a heartbeat to a
+        # scheduler already gone, sometimes with a traceback) is noise.
+        logging.getLogger("distributed").setLevel(logging.CRITICAL)
+
+    class QuietOnInterrupt(WorkerPlugin):
         idempotent = True
 
         def setup(self, worker: Any) -> None:
             # Only a process's main thread may set it; elsewhere the worker keeps Ctrl-C.
             with contextlib.suppress(ValueError):
-                signal.signal(signal.SIGINT, signal.SIG_IGN)
+                signal.signal(signal.SIGINT, go_quiet)
 
-    return IgnoreInterrupts()
+    return QuietOnInterrupt()
 
 
 def _warn_if_the_integrator_diverged(result: SweepResult, dt: float) -> None:
@@ -1183,9 +1190,9 @@ def _run_dask(spec, chunks, table, client, workers, bar, store) -> None:
         )
         client = Client(cluster)
         # Ctrl-C at a terminal reaches the whole process group: the workers of our own cluster
-        # would each print a traceback of their interrupted event loop. They ignore it, and
-        # this process, which gets it too, closes them.
-        client.register_plugin(_ignoring_interrupts())
+        # would each print a traceback of their interrupted event loop. They do not stop on
+        # it but go quiet, and this process, which gets it too, closes them.
+        client.register_plugin(_quiet_on_interrupt())
     futures: dict[Any, tuple[int, int]] = {}
     try:
         if store is None:
