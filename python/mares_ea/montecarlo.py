@@ -975,7 +975,7 @@ def monte_carlo(
             )
         from . import store as stored
 
-        writer = stored.Writer(store, overwrite, plan, info, int(n_samples), int(chunk_size))
+        writer = stored._Writer(store, overwrite, plan, info, int(n_samples), int(chunk_size))
         target = (writer.directory, writer.run)
         _run_chunks(spec, plan, chunks, None, backend, client, workers, progress, target, piece)
         return writer.finish()
@@ -1116,7 +1116,7 @@ def _store_chunk(spec, start, count, workers, store, plan=None, piece=None, done
     """One index range written to its file in the store ``(directory, run)``, computed
     ``piece`` samples at a time (default: at once), each reported to ``done``; module-level
     so Dask runs it on the worker, which then sends back only the count."""
-    from .store import write_chunk
+    from .store import _write_chunk
 
     plan = _plan(spec) if plan is None else plan
     piece = count if piece is None else piece
@@ -1126,7 +1126,7 @@ def _store_chunk(spec, start, count, workers, store, plan=None, piece=None, done
         rows[s : s + n] = plan.run(start + s, n, workers)
         if done is not None:
             done(n)
-    if not write_chunk(store[0], plan, start, rows, store[1]):
+    if not _write_chunk(store[0], plan, start, rows, store[1]):
         raise SweepError(
             f"store {store[0]} was replaced by another sweep while this one ran; its results "
             "are not in it"
@@ -1214,7 +1214,7 @@ def _run_dask(spec, chunks, table, client, workers, bar, store) -> None:
     finally:
         # After an error or an interrupt, no queued chunk may start. A running one cannot
         # be stopped: if a new sweep replaces the store before it ends, it discards its file
-        # (store.write_chunk).
+        # (store._write_chunk).
         pending = [f for f in futures if not f.done()]
         if pending and not own:
             # A lost connection must not hide the error that ended the loop.

@@ -99,7 +99,7 @@ def _eigenvalue_columns(n: int) -> list[str]:
     return [f"eigenvalue_{part}_{k}" for k in range(1, n + 1) for part in ("re", "im")]
 
 
-def write_chunk(
+def _write_chunk(
     directory: str | Path, plan: Any, start: int, table: NDArray[np.float64], run: str
 ) -> bool:
     """Write the core's rows ``table`` of samples ``start, start + 1, ...`` of sweep ``run``
@@ -256,7 +256,7 @@ def _prepare(path: str | Path, overwrite: bool) -> Path:
     return directory
 
 
-class Writer:
+class _Writer:
     """The store of one sweep: prepares the directory and records the sweep as incomplete,
     then complete after every chunk's file is in place (:meth:`finish`)."""
 
@@ -290,7 +290,7 @@ class Writer:
     def finish(self) -> StoredSweep:
         """Record the sweep as complete, once every chunk's file is there and this sweep's,
         after removing any chunk file that is not one of its own (one a task of a replaced
-        sweep renamed in the instant before the side file changed; :func:`write_chunk`).
+        sweep renamed in the instant before the side file changed; :func:`_write_chunk`).
         A SweepError, touching nothing, if another sweep replaced the store meanwhile."""
         current = _read_manifest(self.directory)
         if current is None or current.get("run") != self.run:
