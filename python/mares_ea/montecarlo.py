@@ -631,7 +631,10 @@ def monte_carlo(
         ``'dask'`` runs chunks on ``client`` (a ``dask.distributed.Client``) or on a
         ``LocalCluster`` started for the call. Results are identical to ``'local'``.
     chunk_size : int, optional
-        Samples per chunk (progress and Ctrl-C granularity; Dask task size).
+        Samples per chunk (progress and Ctrl-C granularity; Dask task size). Most tracking
+        sweeps fly their samples in groups of 8, a chunk's last group padded, so small chunks
+        cost more per sample: chunks of 8 made a 2,000-sample slope sweep 1.6x slower
+        than the default, chunks of 1 16x.
     progress : bool
         Show a progress bar (tqdm, on stderr).
     saturation : 'thrusters' or Saturation, optional
