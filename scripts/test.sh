@@ -15,7 +15,7 @@ cargo test --quiet
 # Benchmarks are never timed in the test suite; this runs each one once to prove it works.
 cargo test --benches --quiet
 
-python3 -m ruff check python tests benches examples
-python3 -m ruff format --check python tests benches examples
+python3 -m ruff check python tests benches examples scripts
+python3 -m ruff format --check python tests benches examples scripts
 python3 -m mypy.stubtest mares_ea._core --concise
 python3 -m pytest -q
