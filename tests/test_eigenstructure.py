@@ -821,17 +821,20 @@ def test_load_rejects_files_that_are_not_json(tmp_path):
         mares_ea.EigenstructureDesign.load(tmp_path / "missing.json")
 
 
-def test_a_placement_that_fails_numerically_warns():
-    # B 1e-20 times A: the pencil's rank decisions fail and the loop's eigenvalues are not the
-    # requested ones; the design says so instead of returning them silently.
+@pytest.mark.parametrize("scale", [1e-300, 1e-20, 1.0, 1e20, 1e200])
+def test_a_placement_does_not_depend_on_the_scale_of_b(scale):
+    # The achievable eigenvectors come from a null space that does not involve B, so a B 1e20
+    # times smaller or larger than A is placed as accurately (a null space of the whole pencil
+    # failed here at 1e-20, with a 'not_placed' warning), and at 1e200 the controllability
+    # tolerance no longer overflows.
     rng = np.random.default_rng(3)
-    A, B = rng.standard_normal((4, 4)), 1e-20 * rng.standard_normal((4, 1))
-    with pytest.warns(EigenstructureWarning, match="is not placed"):
-        d = assign_eigenstructure(A, B, eigenvalues=[-1.0, -2.0, -3 + 1j, -3 - 1j])
-    assert ("not_placed", None) not in d.warning_kinds
-    assert any(kind == "not_placed" for kind, _ in d.warning_kinds)
-    achieved = np.sort_complex(np.linalg.eigvals(d.closed_loop))
-    assert not np.allclose(achieved, np.sort_complex(d.requested_eigenvalues), rtol=1e-6)
+    A, B = rng.standard_normal((4, 4)), scale * rng.standard_normal((4, 1))
+    requested = np.array([-1.0, -2.0, -3 + 1j, -3 - 1j])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        d = assign_eigenstructure(A, B, eigenvalues=requested)
+    achieved = np.sort_complex(np.linalg.eigvals(A - B @ d.K))
+    np.testing.assert_allclose(achieved, np.sort_complex(requested), rtol=0, atol=1e-12)
 
 
 def test_the_paper_design_is_placed():

@@ -573,7 +573,7 @@ def assign_eigenstructure(
         dimensions, else ``not_met``), specified entries are tied by a row no input drives,
         the eigenvector matrix is ill-conditioned, or an achieved eigenvalue is not the
         requested one (kind ``not_placed``: 1e-6 relative beyond its rounding-level
-        sensitivity; the placement failed numerically, e.g. for a badly scaled ``B``). A
+        sensitivity; the placement failed numerically). A
         column that specifies more entries than inputs but is met (the plant's own rows imply
         the extra ones) does not warn.
         The same texts are in ``design.warnings``.
@@ -596,10 +596,12 @@ def assign_eigenstructure(
     ``method='cls'`` gain by 0.6 % (``free='min_norm'``) or 0.3 % (``free='robust'``, which
     starts from it) beyond ``K / 3``; ``method='projection'`` with ``free='min_norm'`` is
     unchanged by a common scale of ``B`` but not by a per-input one. Give ``B`` in the units
-    whose balance the design should reflect. Placement accuracy falls in proportion to how
-    much larger ``B`` is than ``A``: on random systems the eigenvalue error divided by its
-    condition number was about 1e-15 at a ratio of 1, 5e-13 at 1e4, 4e-11 at 1e6 and 5e-9
-    at 1e8, where ``not_placed`` warnings begin; a much smaller ``B`` costs nothing.
+    whose balance the design should reflect. Placement accuracy does not depend on the scale
+    of ``B``: ``method='cls'`` takes the achievable ``v`` from the null space of
+    ``U2^T (lambda I - A)`` (``U2`` the complement of the range of ``B``), which does not
+    involve ``B``, and each one's ``w`` from ``B w = -(lambda I - A) v``. On 200 random
+    systems with ``B`` scaled by 1e-12 to 1e8, the eigenvalue error divided by its condition
+    number and by ``max(|lambda|, 1)`` was at most 5e-13 for either method.
 
     Examples
     --------

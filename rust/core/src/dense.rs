@@ -229,6 +229,11 @@ impl PivotedQr {
             .unwrap_or(self.rank)
     }
 
+    /// The column of `A` that is column `k` of `A P`.
+    pub fn pivot(&self, k: usize) -> usize {
+        self.perm[k]
+    }
+
     /// Apply `Q^T` to a vector of length `rows` in place.
     pub fn apply_qt(&self, x: &mut [f64]) {
         for step in 0..self.rank {
@@ -363,6 +368,11 @@ pub struct JacobiSvd {
 }
 
 impl JacobiSvd {
+    /// The singular values of the last [`JacobiSvd::compute`], one per column.
+    pub fn sigma(&self) -> &[f64] {
+        &self.sigma
+    }
+
     /// Orthogonalise the columns of `self.a` in place (`A V = U Sigma`); with `want_v`
     /// accumulate `V` in `self.v`. Returns the singular values, unsorted, one per column.
     pub fn compute(&mut self, want_v: bool) -> &[f64] {

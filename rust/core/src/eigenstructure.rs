@@ -182,9 +182,19 @@ pub struct Designer {
     roles: Vec<Role>,
     x: Vec<Vec<f64>>,
     /// `[-A^T; B^T]`, with `0.0 - A` rather than `-A` (zeros `+0.0`, as off the diagonal of
-    /// `mu I - A`): the transposed pencil `[mu I - A | B]^T` but for its diagonal, filled once
-    /// per design.
+    /// `mu I - A`): the transposed pencil `[mu I - A | B]^T` but for its diagonal, filled
+    /// where a PBH rank needs it.
     pencil: Dense,
+    /// `B` factored (pivoted QR, rank at `RANK_RTOL`), for the `w` of an achievable `v`.
+    b_ls: LeastSquares,
+    /// `Q2`, an orthonormal basis of the complement of `range(B)`, and `A^T Q2`: the
+    /// achievable `v` at `mu` are the null space of `Q2^T (mu I - A)`.
+    b_perp: Dense,
+    at_perp: Dense,
+    /// An orthonormal basis of the null space of `B` (no columns for full column rank).
+    b_null: Dense,
+    /// Scratch: the achievable `v` at one eigenvalue.
+    v_basis: Dense,
     coef: Vec<f64>,
     rhs: Vec<f64>,
     work: Vec<f64>,
@@ -293,10 +303,9 @@ impl Designer {
         validate(p)?;
         let n = p.n;
         let names = Names(p.state_names);
-        self.fill_pencil_template(p);
         self.pair_eigenvalues(p)?;
         self.check_controllability(p, &names)?;
-        let rank_b = self.rank_of_b(p);
+        let rank_b = self.factor_b(p);
         self.check_multiplicity(p, rank_b)?;
 
         out.warnings.clear();
@@ -467,15 +476,43 @@ impl Designer {
         Ok(())
     }
 
-    fn rank_of_b(&mut self, p: &Problem) -> usize {
-        self.qr.a.reset(p.n, p.m);
-        for j in 0..p.m {
-            self.qr
-                .a
-                .col_mut(j)
-                .copy_from_slice(&p.b[j * p.n..(j + 1) * p.n]);
+    /// Factor `B` for [`Designer::subspace`]; returns its rank.
+    fn factor_b(&mut self, p: &Problem) -> usize {
+        let (n, m) = (p.n, p.m);
+        let qr = &mut self.b_ls.qr;
+        qr.a.reset(n, m);
+        for j in 0..m {
+            qr.a.col_mut(j).copy_from_slice(&p.b[j * n..(j + 1) * n]);
         }
-        self.qr.factor(RANK_RTOL)
+        let r = self.b_ls.factor(RANK_RTOL);
+        self.b_ls.qr.null_complement(&mut self.b_perp);
+        let np = n - r;
+        self.at_perp.reset(n, np);
+        for c in 0..np {
+            let q = self.b_perp.col(c);
+            for (i, a_i) in p.a.chunks_exact(n).enumerate() {
+                self.at_perp.set(i, c, dot(a_i, q));
+            }
+        }
+        // Null vectors of B: what is left of the unit vectors of the non-pivot columns once
+        // their least-squares part is removed (independent: see the module tests).
+        self.b_null.reset(m, 0);
+        if r < m {
+            self.b_null.reset(m, m - r);
+            self.work.clear();
+            self.work.resize(m, 0.0);
+            for k in r..m {
+                let e = self.b_ls.qr.pivot(k);
+                let mut x = std::mem::take(&mut self.work);
+                self.b_ls.solve(&p.b[e * n..(e + 1) * n], &mut x);
+                x.iter_mut().for_each(|v| *v = -*v);
+                x[e] += 1.0;
+                let added = orthogonalise_into(&mut self.b_null, k - r, &mut x, 0.0);
+                debug_assert!(added, "the null vectors of B are independent");
+                self.work = x;
+            }
+        }
+        r
     }
 
     /// Refuse an eigenvalue requested more often than it can have independent eigenvectors:
@@ -695,8 +732,9 @@ impl Designer {
     fn controllable_basis(&mut self, p: &Problem) -> usize {
         let (n, m) = (p.n, p.m);
         self.ctrb.reset(n, n);
-        let frobenius = |x: &[f64]| x.iter().map(|v| v * v).sum::<f64>().sqrt();
-        let (b_tol, a_tol) = (RANK_RTOL * frobenius(p.b), RANK_RTOL * frobenius(p.a));
+        // `norm`: a plain sum of squares overflows from entries of about 1e154, and an
+        // infinite tolerance made every plant uncontrollable.
+        let (b_tol, a_tol) = (RANK_RTOL * norm(p.b), RANK_RTOL * norm(p.a));
         let mut r = 0;
         for c in 0..m {
             if r == n {
@@ -796,6 +834,7 @@ impl Designer {
 
     /// Rank of `[mu I - A | B]` (twice the complex rank for complex `mu`, via the real form).
     fn pbh_rank(&mut self, p: &Problem, mu: Complex) -> usize {
+        self.fill_pencil_template(p);
         self.fill_pencil_transpose(p, mu);
         self.qr.factor(RANK_RTOL)
     }
@@ -849,16 +888,104 @@ impl Designer {
         }
     }
 
+    /// The CLS basis at eigenvalue `j`: an orthonormal basis of the null space of
+    /// `[(mu I - A) | B]`, computed in two parts so that neither is lost in rounding when
+    /// `B` is much larger or smaller than `A`. The achievable `v` are the null space of
+    /// `Q2^T (mu I - A)`, which does not involve `B`; each one's `w` solves
+    /// `B w = -(mu I - A) v`, to which the null space of `B` adds `[0; z]`. Orthonormalised
+    /// by Gram-Schmidt, every row of the basis is a combination of the same rows of these
+    /// vectors, so the `v` rows keep their accuracy relative to their own size (a QR of the
+    /// whole pencil made them accurate only relative to the larger of `A` and `B`).
+    fn cls_subspace(&mut self, p: &Problem, j: usize) {
+        let (n, m) = (p.n, p.m);
+        let mu = p.eigenvalues[j];
+        let complex = mu.im != 0.0;
+        let np = self.b_perp.cols();
+        // The transpose of Q2^T (mu I - A), in real form for complex mu (as the pencil's).
+        let t = &mut self.qr.a;
+        if complex {
+            t.reset(2 * n, 2 * np);
+        } else {
+            t.reset(n, np);
+        }
+        for c in 0..np {
+            let (q, aq) = (self.b_perp.col(c), self.at_perp.col(c));
+            let col = t.col_mut(c);
+            for i in 0..n {
+                col[i] = mu.re * q[i] - aq[i];
+            }
+            if complex {
+                for i in 0..n {
+                    col[n + i] = -mu.im * q[i];
+                }
+                let col = t.col_mut(np + c);
+                for i in 0..n {
+                    col[i] = mu.im * q[i];
+                    col[n + i] = mu.re * q[i] - aq[i];
+                }
+            }
+        }
+        self.qr.factor(RANK_RTOL);
+        self.qr.null_complement(&mut self.v_basis);
+
+        let halves = if complex { 2 } else { 1 };
+        let (dv, dz) = (self.v_basis.cols(), self.b_null.cols());
+        let basis = &mut self.basis[j];
+        basis.reset(halves * (n + m), dv + halves * dz);
+        let mut x = std::mem::take(&mut self.rhs);
+        let mut y = std::mem::take(&mut self.work);
+        let mut w = std::mem::take(&mut self.coef);
+        y.resize(n, 0.0);
+        w.resize(m, 0.0);
+        let mut count = 0;
+        for c in 0..dv {
+            let v = self.v_basis.col(c);
+            x.clear();
+            x.resize(halves * (n + m), 0.0);
+            for half in 0..halves {
+                // (mu I - A) v, the part of `half` (real, then imaginary).
+                let (own, other) = (&v[half * n..(half + 1) * n], &v[(1 - half) * n..]);
+                for i in 0..n {
+                    y[i] = mu.re * own[i];
+                }
+                for (a_l, &vl) in p.a.chunks_exact(n).zip(own) {
+                    for (yi, &a) in y.iter_mut().zip(a_l) {
+                        *yi -= a * vl;
+                    }
+                }
+                if complex {
+                    let sign = if half == 0 { -mu.im } else { mu.im };
+                    for i in 0..n {
+                        y[i] += sign * other[i];
+                    }
+                }
+                y.iter_mut().for_each(|v| *v = -*v);
+                self.b_ls.solve(&y, &mut w);
+                let at = half * (n + m);
+                x[at..at + n].copy_from_slice(own);
+                x[at + n..at + n + m].copy_from_slice(&w);
+            }
+            count += usize::from(orthogonalise_into(basis, count, &mut x, 0.0));
+        }
+        for c in 0..dz {
+            for half in 0..halves {
+                x.clear();
+                x.resize(halves * (n + m), 0.0);
+                let at = half * (n + m) + n;
+                x[at..at + m].copy_from_slice(self.b_null.col(c));
+                count += usize::from(orthogonalise_into(basis, count, &mut x, 0.0));
+            }
+        }
+        debug_assert_eq!(count, basis.cols(), "the parts are independent");
+        (self.rhs, self.work, self.coef) = (x, y, w);
+    }
+
     /// Basis of the achievable `[v; w]` for governing column `j`, in `self.basis[j]`.
     fn subspace(&mut self, p: &Problem, j: usize) -> Result<(), CoreError> {
         let (n, m) = (p.n, p.m);
         let lam = p.eigenvalues[j];
         match p.method {
-            Method::Cls => {
-                self.fill_pencil_transpose(p, lam);
-                self.qr.factor(RANK_RTOL);
-                self.qr.null_complement(&mut self.basis[j]);
-            }
+            Method::Cls => self.cls_subspace(p, j),
             Method::Projection => {
                 let complex = lam.im != 0.0;
                 let dim = if complex { 2 * n } else { n };
@@ -1367,12 +1494,16 @@ impl Designer {
             self.work[c] = self.svd.v.get(c, best);
         }
         self.ls.qr.apply_q(&mut self.work);
+        if complex {
+            self.spread_pair(n, rv, best, rc);
+        }
         normalise_phase(&mut self.work, n, complex);
 
         // Coefficients reproducing v exactly, then the full [v; w].
         self.coef.clear();
         self.coef.resize(d, 0.0);
         self.ls.solve(&self.work, &mut self.coef);
+        let basis = &self.basis[j];
         let x = &mut self.x[j];
         x.clear();
         x.resize(basis.rows(), 0.0);
@@ -1381,6 +1512,72 @@ impl Designer {
                 *xi += bi * self.coef[c];
             }
         }
+    }
+
+    /// A free complex column's `v` (in `self.work`, real form) gives the pair two columns of
+    /// `V`, `Re v` and `Im v`, which must be independent. Every vector `e^{i phi} v` is as far
+    /// from the chosen span, and where the subspace holds real vectors (as it does for a
+    /// square `B`) a tie can make `v` one of them, and `V` singular. Where another complex
+    /// line ties with `v` (singular value within `TIE_RTOL`), `v + v'` and `v + i v'` (`v'`
+    /// a unit vector of it) are as far, and the one whose parts, projected off the chosen
+    /// span (`rc` columns of `self.qr`), are the most independent is taken.
+    fn spread_pair(&mut self, n: usize, rv: usize, best: usize, rc: usize) {
+        const TIE_RTOL: f64 = 1e-12;
+        let top = self.svd.sigma()[best];
+        let mut other = std::mem::take(&mut self.trial);
+        other.clear();
+        other.resize(2 * n, 0.0);
+        for c in (0..rv).filter(|&c| c != best) {
+            if self.svd.sigma()[c] < top * (1.0 - TIE_RTOL) {
+                continue;
+            }
+            other.iter_mut().for_each(|v| *v = 0.0);
+            for k in 0..rv {
+                other[k] = self.svd.v.get(k, c);
+            }
+            self.ls.qr.apply_q(&mut other);
+            // Off the complex line of v: orthogonal to v and i v (real form [-Im; Re]).
+            let v = &self.work;
+            let along = dot(v, &other);
+            let across = dot(&v[..n], &other[n..]) - dot(&v[n..], &other[..n]);
+            for i in 0..n {
+                other[i] -= along * v[i] - across * v[n + i];
+                other[n + i] -= along * v[n + i] + across * v[i];
+            }
+            let left = norm(&other);
+            if left < 0.5 {
+                continue;
+            }
+            // u = v + v' / |v'| and v + i v' / |v'|: whatever the phase of v', the parts of one
+            // of them are at least half as independent as they can be.
+            let turned = |v: &[f64], turn: bool, i: usize| match (turn, i < n) {
+                (false, _) => v[i] + other[i] / left,
+                (true, true) => v[i] - other[n + i] / left,
+                (true, false) => v[i] + other[i - n] / left,
+            };
+            let scratch = &mut self.coef;
+            let mut u = std::mem::take(&mut self.rhs);
+            let mut kept = (
+                pair_independence(&self.qr, scratch, &self.work, n, rc),
+                None,
+            );
+            for turn in [false, true] {
+                u.clear();
+                u.extend((0..2 * n).map(|i| turned(&self.work, turn, i)));
+                let spread = pair_independence(&self.qr, scratch, &u, n, rc);
+                if spread > kept.0 {
+                    kept = (spread, Some(turn));
+                }
+            }
+            if let Some(turn) = kept.1 {
+                u.clear();
+                u.extend((0..2 * n).map(|i| turned(&self.work, turn, i)));
+                std::mem::swap(&mut self.work, &mut u);
+            }
+            self.rhs = u;
+            break;
+        }
+        self.trial = other;
     }
 
     /// `Free::Robust` (see there). The sweeps visit the governing columns in canonical order,
@@ -1823,15 +2020,10 @@ impl Designer {
                  eigenvalues need different specifications), or move the eigenvalues apart"
                     .to_string()
             } else {
-                let other = match p.method {
-                    Method::Cls => ", or try method='projection'",
-                    Method::Projection => "",
-                };
-                format!(
-                    "none of them is specified, so either the eigenvalues are too close \
-                     together for independent eigenvectors (move them apart) or A and B are too \
-                     differently scaled (rescale the states or inputs{other})"
-                )
+                "none of them is specified, so the eigenvalues are too close together, \
+                 relative to the size of A, for independent eigenvectors in double precision: \
+                 move them apart, or balance the units of the states so that A is smaller"
+                    .to_string()
             };
             return Err(err(format!(
                 "the achieved eigenvector matrix is singular (condition number {cond:.3e}): \
@@ -2167,6 +2359,35 @@ fn sym_top_eigvec(s: &mut [f64], r: usize, vecs: &mut Vec<f64>) -> usize {
     (0..r)
         .max_by(|&a, &b| s[a + a * r].abs().total_cmp(&s[b + b * r].abs()))
         .unwrap_or(0)
+}
+
+/// How independent the halves of `x` (real form, `2 n` long) are off the first `rc` columns
+/// of `chosen`'s factorisation: `det G / (tr G / 2)^2` of their Gram matrix `G`, 1 for
+/// orthogonal halves of equal norm, 0 for dependent ones.
+fn pair_independence(
+    chosen: &PivotedQr,
+    halves: &mut Vec<f64>,
+    x: &[f64],
+    n: usize,
+    rc: usize,
+) -> f64 {
+    halves.clear();
+    halves.extend_from_slice(&x[..2 * n]);
+    if rc > 0 {
+        for seg in halves.chunks_exact_mut(n) {
+            chosen.apply_qt(seg);
+            seg[..rc].iter_mut().for_each(|v| *v = 0.0);
+            chosen.apply_q(seg);
+        }
+    }
+    let (re, im) = halves.split_at(n);
+    let (g11, g22, g12) = (dot(re, re), dot(im, im), dot(re, im));
+    let half_trace = 0.5 * (g11 + g22);
+    if half_trace > 0.0 {
+        (g11 * g22 - g12 * g12) / (half_trace * half_trace)
+    } else {
+        0.0
+    }
 }
 
 /// Deterministic scale and phase for a free column: unit norm, largest entry real positive.
@@ -3109,10 +3330,12 @@ mod tests {
     }
 
     #[test]
-    fn a_failed_placement_reports_the_closed_loop_s_eigenvalues() {
-        // A lone pair (no neighbour: the gap is infinite) on a badly scaled plant whose
-        // placement fails: the residual is as large as the eigenvalues, and the first-order
-        // correction used to report -8.4e17 +/- 7.4e19 j for a loop whose eigenvalues are real.
+    fn a_pair_that_cannot_be_placed_in_double_precision_is_refused() {
+        // A lone pair at 1e-10 on a plant of entries near 1e16: the imaginary parts of its
+        // eigenvectors are about 1e-27 of their real parts, so the eigenvector matrix is
+        // singular to working precision. The null space of the whole pencil, rounded at the
+        // scale of A, had hidden this and produced a gain whose closed loop was far from the
+        // request.
         let a = [
             -2.2805804913112684e16,
             -8.366341736091848e16,
@@ -3123,13 +3346,74 @@ mod tests {
         let z = Complex::new(-8.589145337930585e-11, 1.0854930152398885e-11);
         let lams = [z, Complex::new(z.re, -z.im)];
         let problem = placement(2, 1, &a, &b, &lams);
-        let d = Designer::new().design(&problem).unwrap();
-        let (closed, matched) = solved_closed_loop(&a, &b, 2, 1, &d, &lams);
-        for (got, want) in d.eigenvalues.iter().zip(&matched) {
-            assert!(
-                got.dist(*want) <= 1e-12 * norm(&closed),
-                "{got} against {want}"
-            );
+        let e = Designer::new().design(&problem).unwrap_err();
+        assert!(e.message.contains("singular"), "{}", e.message);
+    }
+
+    /// The accuracy of a placement does not depend on how large `B` is against `A`: the
+    /// achievable `v` are computed without `B` (a null space of the whole pencil lost their
+    /// accuracy in proportion to the ratio, either way: 1e-9 of an eigenvalue's sensitivity
+    /// at a ratio of 1e8 or 1e-8).
+    #[test]
+    fn placement_accuracy_does_not_depend_on_the_scale_of_b() {
+        let mut rng = Rng(0x853c_49e6_748f_ea9b);
+        let mut designer = Designer::new();
+        for _ in 0..60 {
+            let n = 2 + rng.below(7);
+            let m = 1 + rng.below(3.min(n));
+            let (a, b0, lams) = random_system(&mut rng, n, m);
+            for scale in [1e-8, 1.0, 1e8] {
+                let b: Vec<f64> = b0.iter().map(|v| v * scale).collect();
+                for free in [Free::MinNorm, Free::Robust] {
+                    let problem = Problem {
+                        free,
+                        ..placement(n, m, &a, &b, &lams)
+                    };
+                    let d = designer.design(&problem).unwrap();
+                    let (_, achieved) = solved_closed_loop(&a, &b, n, m, &d, &lams);
+                    for ((got, want), kappa) in achieved
+                        .iter()
+                        .zip(&lams)
+                        .zip(&d.eigenvalue_condition_numbers)
+                    {
+                        let error = got.dist(*want) / (kappa.max(1.0) * want.abs().max(1.0));
+                        assert!(
+                            error <= 1e-11,
+                            "scale {scale}, {free:?}: {got} for {want} ({error:.1e})"
+                        );
+                    }
+                }
+            }
+        }
+    }
+
+    /// A free complex pair whose subspace holds real vectors (every `v` for a square `B`)
+    /// gets independent real and imaginary parts, though the farthest directions tie.
+    #[test]
+    fn a_free_pair_of_a_square_b_has_independent_parts() {
+        let mut rng = Rng(0xda94_2042_e4dd_58b5);
+        let mut designer = Designer::new();
+        let z = Complex::new(-1.0, 1.0);
+        let lams = [z, Complex::new(-1.0, -1.0)];
+        let (zero, eye) = ([0.0; 4], [1.0, 0.0, 0.0, 1.0]);
+        for method in [Method::Cls, Method::Projection] {
+            let mut cases = vec![(zero.to_vec(), eye.to_vec())];
+            for scale in [1.0, 1e8] {
+                let a = (0..4).map(|_| rng.normal()).collect();
+                cases.push((a, (0..4).map(|_| scale * rng.normal()).collect()));
+            }
+            for (a, b) in &cases {
+                let problem = Problem {
+                    method,
+                    ..placement(2, 2, a, b, &lams)
+                };
+                let d = designer.design(&problem).unwrap();
+                assert!(
+                    d.condition_number < 10.0,
+                    "{method:?}: condition number {:.3e}",
+                    d.condition_number
+                );
+            }
         }
     }
 
