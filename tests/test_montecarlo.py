@@ -607,7 +607,8 @@ def test_summary_probabilities_count_failed_runs_as_failures():
     assert s.n_failed == 3
     assert s.probability_settled["settling_time_z"] == pytest.approx(1 / 5)
     assert s.probability_no_overshoot["overshoot_z"] == pytest.approx(1 / 5)
-    assert s.probability_stable == pytest.approx(4 / 5)
+    # The two diverged runs' linear loops are stable, but they flew no stable loop.
+    assert s.probability_stable == pytest.approx(2 / 5)
     text = str(s)
     assert "over 5 physical samples" in text and "excluded as non-physical: 1" in text
     assert "among stable samples" not in text

@@ -11,6 +11,7 @@ import pytest
 import mares_ea as ea
 from mares_ea import SweepError, Uniform, mares, monte_carlo, vehicles
 from mares_ea.bottom import Altimeter, FollowScenario, Seabed, follow
+from mares_ea.scenario import paper_scenario
 
 
 @pytest.fixture(scope="module")
@@ -216,3 +217,23 @@ def test_the_nominal_controller_flies_every_vehicle_about_the_design_trim(mares_
             np.testing.assert_array_equal(nominal.trajectories[2].x, tr.x)
     with pytest.raises(SweepError, match="operating_point"):
         monte_carlo(design, unc, operating_point="trimmed", **kw)
+
+
+def test_a_named_slope_on_a_vehicle_descends_at_the_design_speed(mares_vehicle):
+    """As the CLI does: the slope's depth ramp is the descent rate at the trimmed speed."""
+    plant = ea.augment_integrators(mares_vehicle.linearize(1.5), ["theta", "z"])
+    design = ea.assign_eigenstructure(plant, eigenvalues=mares.PAPER_EIGENVALUES)
+    r = monte_carlo(
+        design,
+        mares_vehicle.uncertainty(0.0),
+        scenario="slope",
+        n_samples=1,
+        seed=0,
+        truth=mares_vehicle,
+    )
+    sc = paper_scenario("slope", 1.5)
+    tr = ea.simulate(
+        design, None, sc.reference, sc.t_final, truth=mares_vehicle, trim=r.operating_point(0)
+    )
+    for name, value in tr.metrics().flat().items():
+        np.testing.assert_array_equal(r.metrics[name][0], value, err_msg=name)

@@ -175,6 +175,17 @@ def test_pandas_and_dask_read_the_dataset_directly(tmp_path, design):
     )
 
 
+def test_a_column_selects_by_a_boolean_mask_only(tmp_path, design):
+    stored = monte_carlo(design, wide(), n_samples=50, seed=2, chunk_size=20, store=tmp_path / "s")
+    mask = np.arange(50) % 3 == 0
+    values = stored.column("m33")
+    assert np.array_equal(stored.column("m33", mask), values[mask])
+    # 0/1 integers would index (samples 0 and 1 of each chunk), not select.
+    for wrong in (mask.astype(int), mask.astype(float), mask[:-1]):
+        with pytest.raises(SweepError, match="where must be a boolean mask of n_samples = 50"):
+            stored.column("m33", wrong)
+
+
 def test_a_local_store_computes_a_chunk_in_pieces(tmp_path, design, monkeypatch):
     # So that Ctrl-C and the progress bar wait for a piece (about a second), not a file.
     pieces = []

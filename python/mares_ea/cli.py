@@ -49,7 +49,6 @@ def _sweep(args: argparse.Namespace) -> int:
     from . import mares
     from .eigenstructure import EigenstructureDesign
     from .montecarlo import Fixed, SweepError, Uncertainty, monte_carlo
-    from .scenario import paper_scenario
     from .vehicle import Vehicle
 
     # Checked now: the sweep may run for minutes before it writes.
@@ -79,9 +78,6 @@ def _sweep(args: argparse.Namespace) -> int:
         uncertainty = truth.uncertainty(args.relative)
         varied = [n for n, d in uncertainty.distributions.items() if not isinstance(d, Fixed)]
         what = f"the {len(varied)} hydrodynamic coefficients of the nonlinear {truth.name}"
-        if scenario is not None:
-            # The slope's depth ramp is the descent rate at the speed the vehicle flies.
-            scenario = paper_scenario(scenario, truth.nominal_speed)
         if args.saturation and truth.name == "mares":
             # The vehicle's own limits are the box of the generalised forces; the 10 N of
             # each thruster behind the allocation are tighter.

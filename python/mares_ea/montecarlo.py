@@ -607,7 +607,8 @@ def monte_carlo(
         arrays of the design's plant size (before integrators). Sample ``i`` is plant ``i``
         (``n_samples`` is ``N``); the result has no parameter columns.
     scenario : str, Scenario or bottom.FollowScenario, optional
-        ``"depth_step"`` or ``"slope"`` (the paper's), or a :class:`~mares_ea.Scenario` for
+        ``"depth_step"`` or ``"slope"`` (the paper's; with ``truth``, the slope's depth ramp
+        is at the speed the samples are trimmed at), or a :class:`~mares_ea.Scenario` for
         any plant (references by tracked output name, ``t_final``, ``dt``): simulate each
         sample (RK4 at the scenario's ``dt``) and record its metrics. A
         :class:`~mares_ea.bottom.FollowScenario` flies each sample over the seabed with its
@@ -812,7 +813,9 @@ def monte_carlo(
         sc = scenario
     elif scenario is not None:
         try:
-            sc = paper_scenario(scenario) if isinstance(scenario, str) else scenario
+            # On a vehicle the slope's depth ramp is the descent rate at the speed it flies.
+            named = (scenario,) if trim is None else (scenario, trim.u0)
+            sc = paper_scenario(*named) if isinstance(scenario, str) else scenario
         except SimulationError as exc:
             raise SweepError(f"{exc}, or pass a Scenario or a FollowScenario") from None
         if not isinstance(sc, Scenario):
@@ -1345,8 +1348,11 @@ class SweepSummary:
         criterion: not stable, not settled, overshooting, and (bottom following) a strike.
     ``probability_stable``
         The closed-loop eigenvalues of the *linear* loop in the open left half-plane (of a
-        sampled loop: its poles inside the unit circle). With saturation the loop is
-        nonlinear and ``probability_settled`` is the meaningful check.
+        sampled loop: its poles inside the unit circle) *and* the run not diverged: a run
+        that left the divergence limit (of a saturated loop or of the nonlinear vehicle,
+        whose linear loop can be stable) did not fly a stable loop. ``n_unstable`` counts
+        the linear loops alone. With saturation the loop is nonlinear and
+        ``probability_settled`` is the meaningful check.
     ``probability_no_overshoot[overshoot_<o>]``
         Overshoot of output ``o`` below :data:`NO_OVERSHOOT_TOLERANCE` (% of the reference
         change of the final transition) *and* ``o`` settled by the end of the run (a
@@ -1394,7 +1400,7 @@ class SweepSummary:
             f"unstable {self.n_unstable}, diverged {self.n_diverged} (each counted as failing "
             f"every criterion below); usable {self.n_usable}",
             f"P(stable) = {self.probability_stable:.4f}   ({over}; eigenvalues of the linear "
-            "closed loop; with saturation see P(settled))",
+            "closed loop, and the run not diverged; with saturation see P(settled))",
         ]
         for name, p in self.probability_no_overshoot.items():
             lines.append(
@@ -1412,9 +1418,12 @@ class SweepSummary:
                 "counts as a strike)"
             )
         lines.append("")
+        spectral = [m for m in ("spectral_abscissa", "min_damping") if m in self.statistics]
+        designed = self.n_physical - self.n_design_failed
         lines.append(
-            f"statistics over the {self.n_usable} usable samples (inf = never; worst in the "
-            "direction each metric declares):"
+            f"statistics over the {self.n_usable} usable samples"
+            + (f" ({' and '.join(spectral)}: over the {designed} designed)" if spectral else "")
+            + " (inf = never; worst in the direction each metric declares):"
         )
         lines.append(
             f"{'metric':<28} {'min':>10} {'q05':>10} {'median':>10} {'q95':>10} {'max':>10}"
@@ -1554,7 +1563,7 @@ def _summarize(
         n_design_failed=int((physical & ~designed).sum()),
         n_unstable=int((designed & ~stable).sum()),
         n_diverged=n_stable - int(usable.sum()),
-        probability_stable=float(n_stable / n_physical) if n_physical else math.nan,
+        probability_stable=float(usable.sum() / n_physical) if n_physical else math.nan,
         probability_no_overshoot=no_os,
         probability_settled=settled,
         statistics=stats,

@@ -990,7 +990,7 @@ def _monte_carlo_text(facts: Mapping[str, Mapping[str, Any]], samples: int) -> s
 
     rows = [
         ("failed (design, trim, unstable, diverged)", cell("depth_step", "n_failed")),
-        ("P(stable), linearised loop", cell("depth_step", "probability_stable")),
+        ("P(stable): linearised loop, run not diverged", cell("depth_step", "probability_stable")),
         ("worst min damping", cell("depth_step", "worst_min_damping")),
         ("depth step: P(no overshoot, depth)", cell("depth_step", "probability_no_overshoot_z")),
         ("depth step: median depth overshoot", cell("depth_step", "median_overshoot_z", " %")),

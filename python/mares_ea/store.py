@@ -522,11 +522,14 @@ class StoredSweep:
         """Column ``name`` over all samples, or over those where the boolean mask ``where``
         (``n_samples`` long) is true; read chunk by chunk, so only the selected values are
         kept."""
-        if where is not None and np.shape(where) != (self.n_samples,):
-            raise SweepError(
-                f"where must be a boolean mask of n_samples = {self.n_samples} entries, got "
-                f"shape {np.shape(where)}"
-            )
+        if where is not None:
+            where = np.asarray(where)
+            # An integer array would index, not select: numpy takes 0/1 as sample numbers.
+            if where.shape != (self.n_samples,) or where.dtype != np.bool_:
+                raise SweepError(
+                    f"where must be a boolean mask of n_samples = {self.n_samples} entries, "
+                    f"got {where.dtype} of shape {where.shape}"
+                )
         parts = []
         for start, table in self.chunks([name]):
             values = table.column(0).to_numpy()
