@@ -500,3 +500,15 @@ def test_the_command_line_exports_a_saved_design(design, tmp_path, capsys):
     assert capsys.readouterr().err == (
         f"mares-ea export: error: {missing}: No such file or directory\n"
     )
+
+
+def test_the_command_line_does_not_export_over_its_design(design, tmp_path, capsys):
+    path = tmp_path / "design.json"
+    design.save(path)
+    before = path.read_bytes()
+    args = ["export", "--design", str(path), "--Ts", "0.1", "--format", "json", "--out", str(path)]
+    with pytest.raises(SystemExit) as exc:
+        cli.main(args)
+    assert exc.value.code == 2
+    assert "is the --design file; give another name" in capsys.readouterr().err
+    assert path.read_bytes() == before

@@ -866,6 +866,13 @@ def test_cli_sweep_takes_a_saved_design(tmp_path, capsys):
         (["--design", "@bad.json"], 1, "not a mares-ea design file"),
         (["--out", "@nowhere/s.npz"], 2, "--out .*nowhere/s.npz: directory .*nowhere does not"),
         (["--out", "@"], 2, "is a directory; give a file name in it"),
+        (["--out", "@old.npz"], 2, "--out .*old.npz exists; pass --overwrite to replace it"),
+        (
+            ["--design", "@paper.json", "--out", "@paper.json", "--overwrite"],
+            2,
+            "--out .*paper.json is the --design file; give another name",
+        ),
+        (["--overwrite"], 2, "--overwrite replaces an --out file or a --store dataset"),
     ],
 )
 def test_cli_sweep_refuses_bad_files_and_spreads_before_sweeping(
@@ -874,6 +881,8 @@ def test_cli_sweep_refuses_bad_files_and_spreads_before_sweeping(
     from mares_ea.cli import main
 
     (tmp_path / "bad.json").write_text('{"format": "something else"}')
+    (tmp_path / "old.npz").write_text("kept")
+    mares.paper_design().save(tmp_path / "paper.json")
     args = [a.replace("@", f"{tmp_path}/") for a in args]
     try:
         result = main(["sweep", "--samples", "50", "--quiet", *args])
@@ -884,6 +893,18 @@ def test_cli_sweep_refuses_bad_files_and_spreads_before_sweeping(
     assert captured.out == ""  # no sweep ran: it would print its summary
     (line,) = captured.err.splitlines()
     assert line.startswith("mares-ea sweep: error: ") and re.search(match_, line), line
+    assert (tmp_path / "old.npz").read_text() == "kept"
+    assert ea.EigenstructureDesign.load(tmp_path / "paper.json").K.shape == (3, 7)
+
+
+def test_cli_sweep_replaces_its_out_file_when_told(tmp_path, capsys):
+    from mares_ea.cli import main
+
+    out = tmp_path / "s.npz"
+    out.write_text("an older result")
+    args = ["sweep", "--samples", "20", "--quiet", "--out", str(out), "--overwrite"]
+    assert main(args) == 0
+    assert SweepResult.load(out).n_samples == 20
 
 
 def test_cli_sweep_on_the_nonlinear_mares_is_the_library_truth_sweep(design, tmp_path, capsys):

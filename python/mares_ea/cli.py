@@ -58,8 +58,14 @@ def _sweep(args: argparse.Namespace) -> int:
         _usage_error("sweep", f"--out {args.out} is a directory; give a file name in it")
     if args.out and args.store:
         _usage_error("sweep", "--out and --store both write the result; give one of them")
-    if args.overwrite and not args.store:
-        _usage_error("sweep", "--overwrite replaces a --store dataset; give --store DIR")
+    if args.overwrite and not (args.store or args.out):
+        _usage_error(
+            "sweep", "--overwrite replaces an --out file or a --store dataset; give one of them"
+        )
+    if args.out:
+        _check_output("sweep", args.out, args.design)
+        if Path(args.out).exists() and not args.overwrite:
+            _usage_error("sweep", f"--out {args.out} exists; pass --overwrite to replace it")
     truth = None if args.truth is None else Vehicle(args.truth)
     if args.design:
         design = EigenstructureDesign.load(args.design)
@@ -107,13 +113,10 @@ def _sweep(args: argparse.Namespace) -> int:
         saturation=saturation,
         truth=truth,
         store=args.store,
-        overwrite=args.overwrite,
+        overwrite=bool(args.store) and args.overwrite,
     )
     elapsed = time.perf_counter() - start
     flown = "" if truth is None else f", flown on the nonlinear {truth.name}"
-    if args.out:
-        result.save(args.out)
-        print(f"wrote {args.out}", file=sys.stderr)
     if args.store:
         print(f"wrote the Parquet dataset {args.store} (SweepResult.open)", file=sys.stderr)
     print(
@@ -121,8 +124,23 @@ def _sweep(args: argparse.Namespace) -> int:
         f"mode {args.mode}, scenario {args.scenario or 'none'}, seed {args.seed}{flown}: "
         f"{elapsed:.2f} s ({args.samples / elapsed:,.0f} samples/s)"
     )
-    print(result.summary())
+    # The summary first: a sweep of minutes is not lost entirely if the file cannot be written.
+    print(result.summary(), flush=True)
+    if args.out:
+        result.save(args.out)
+        print(f"wrote {args.out}", file=sys.stderr)
     return 0
+
+
+def _check_output(command: str, out: str, design: str | None) -> None:
+    """Refuse, before any work, an output that would replace the input design or that
+    cannot be written."""
+    path = Path(out)
+    if design is not None and path.exists() and Path(design).exists() and path.samefile(design):
+        _usage_error(command, f"--out {out} is the --design file; give another name")
+    parent = path.absolute().parent
+    if parent.is_dir() and not os.access(parent, os.W_OK):
+        _usage_error(command, f"--out {out}: directory {parent} is not writable")
 
 
 def _follow(args: argparse.Namespace) -> int:
@@ -214,6 +232,7 @@ def _export(args: argparse.Namespace) -> int:
     from . import mares
     from .eigenstructure import EigenstructureDesign
 
+    _check_output("export", args.out, args.design)
     design = EigenstructureDesign.load(args.design)
     saturation = mares.thruster_saturation() if args.thrusters else None
     written = design.export(
@@ -319,7 +338,9 @@ def build_parser() -> argparse.ArgumentParser:
         "it; needs pip install 'mares-ea[store]')",
     )
     p.add_argument(
-        "--overwrite", action="store_true", help="replace the sweep dataset already in --store"
+        "--overwrite",
+        action="store_true",
+        help="replace the --out file or the sweep dataset already in --store",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_sweep)
