@@ -396,7 +396,7 @@ def test_singular_eigenvector_matrix_with_nothing_specified_does_not_ask_for_ent
     with pytest.raises(
         EigenstructureError,
         match=r"columns 0 \(-1\), 1 \(-1.000000000001\) are linearly dependent; none of them is "
-        r"specified, so either the eigenvalues are too close",
+        r"specified, so the eigenvalues are too close together, relative to the size of A",
     ):
         assign_eigenstructure(A, B, eigenvalues=[-1, -1 - 1e-12, -2])
 
@@ -846,3 +846,19 @@ def test_a_redesign_on_a_plant_of_other_states_says_so():
     design = mares.paper_design()
     with pytest.raises(EigenstructureError, match="the plant has 4 states and the design 7"):
         design.redesign(LinearPlant(np.eye(4), np.ones((4, 1))))
+
+
+@pytest.mark.parametrize("method", ["cls", "projection"])
+def test_a_rank_deficient_b_is_placed_and_an_idle_input_gets_no_gain(method):
+    # Inputs 3 (twice input 1) and 4 (zero) add nothing: the achievable subspaces gain the
+    # null space of B, and the minimum-norm fit puts no gain on the zero input.
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        n = int(rng.integers(3, 7))
+        A, b = rng.standard_normal((n, n)), rng.standard_normal((n, 2))
+        B = np.c_[b, 2.0 * b[:, :1], np.zeros(n)]
+        lams = -0.7 * np.arange(1, n + 1)
+        d = assign_eigenstructure(A, B, eigenvalues=lams, method=method, free="min_norm")
+        achieved = np.sort(np.linalg.eigvals(A - B @ d.K).real)
+        np.testing.assert_allclose(achieved, np.sort(lams), atol=1e-10 * d.condition_number)
+        assert np.abs(d.K[3]).max() <= 1e-12 * np.abs(d.K).max()
