@@ -73,8 +73,9 @@ class EigenstructureDesign:
     iterations : int
         Conditioning sweeps done (0 for ``free='min_norm'``).
     converged : bool
-        Whether the sweeps stopped because the condition number settled (always True for
-        ``free='min_norm'``) rather than at their limit.
+        Whether the sweeps stopped because a sweep raised ``|det|`` of the unit-column
+        eigenvector matrix (what each step maximises) by less than 1e-5 relative, rather
+        than at their limit of 100 (always True for ``free='min_norm'``).
     warnings : list of str
         Every way the result falls short of the specification.
     plant : LinearPlant
@@ -588,8 +589,10 @@ def assign_eigenstructure(
     point each holds to rounding, except where the choice for a free column is not unique:
     with ``free='min_norm'`` and two or more inputs, the direction farthest from the columns
     already chosen is often a tie that rounding decides, and any of these changes can move
-    ``K`` far (``'robust'`` narrows this, but its sweeps can end at another local optimum of
-    about the same condition number). What changes the design: the units of the inputs,
+    ``K`` far. ``'robust'`` narrows this, but wherever a column leaves freedom after its fit
+    (a free column, or one specifying fewer entries than it has dimensions) its sweeps can
+    end at another optimum of about the same condition number, with another ``K``. What
+    changes the design: the units of the inputs,
     wherever a column leaves freedom after its fit (a free column, or one specifying fewer
     entries than it has dimensions). The minimum-norm fit minimises the norm of ``[v; w]``,
     eigenvector and input direction together, so scaling ``B`` by 3 moves the paper's

@@ -396,11 +396,13 @@ impl SweepPlan {
         self.plan
             .check_range(start, count as u64)
             .map_err(to_py_err)?;
+        // No more threads than tasks: starting thousands for a few groups took seconds.
+        let threads = workers.min(self.plan.tasks(count)).max(1);
         let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(workers.max(1))
+            .num_threads(threads)
             .build()
             .map_err(|e| {
-                SweepError::new_err(format!("could not start {workers} worker threads: {e}"))
+                SweepError::new_err(format!("could not start {threads} worker threads: {e}"))
             })?;
         let out = py.detach(|| {
             let mut out = vec![0.0; count * width];

@@ -438,6 +438,11 @@ impl Plan {
         Ok(sat)
     }
 
+    /// The tasks [`SweepPlan::run`] splits `rows` samples into: threads beyond them idle.
+    pub fn tasks(&self, rows: usize) -> usize {
+        rows.div_ceil(self.scenario.group().max(1))
+    }
+
     /// Run samples `start..start + rows` into `out` (`rows x width`, row-major) on `pool`.
     ///
     /// Each task takes [`Scenario::group`] consecutive samples: it builds, designs and
