@@ -257,6 +257,34 @@ def test_accepts_python_control_statespace():
     assert LinearPlant.from_statespace(sys).n_states == 2
 
 
+def test_accepts_a_scipy_statespace_and_refuses_a_discrete_one():
+    A, B = DOUBLE_INTEGRATOR
+    C, D = np.eye(2), np.zeros((2, 1))
+    d = assign_eigenstructure(scipy.signal.StateSpace(A, B, C, D), eigenvalues=[-1, -2])
+    assert np.allclose(d.K, [[2.0, 3.0]])
+    with pytest.raises(EigenstructureError, match="only continuous-time systems"):
+        assign_eigenstructure(scipy.signal.StateSpace(A, B, C, D, dt=0.1), eigenvalues=[-1, -2])
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match_"),
+    [
+        ({"eigenvalues": None}, "eigenvalues are required"),
+        ({"eigenvalues": [[-1.0, -2.0]]}, r"1-D sequence of numbers, got shape \(1, 2\)"),
+        (
+            {"eigenvalues": [-1.0, -2.0], "weights": np.ones((2, 2)) * (1 + 1j)},
+            "weights must be real numbers: got complex values",
+        ),
+    ],
+)
+def test_eigenvalues_and_weights_of_the_wrong_kind_are_refused(kwargs, match_):
+    A, B = DOUBLE_INTEGRATOR
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # not numpy's ComplexWarning
+        with pytest.raises(EigenstructureError, match=match_):
+            assign_eigenstructure(A, B, **kwargs)
+
+
 @pytest.mark.filterwarnings("ignore::mares_ea.EigenstructureWarning")
 def test_redesign_reuses_specification():
     d = mares.paper_design()

@@ -371,6 +371,17 @@ def test_bad_distributions(spec, match_):
         Uncertainty(spec)
 
 
+def test_a_relative_spread_is_a_number_of_any_real_type_but_not_a_bool_or_a_string():
+    numbers = Uncertainty({"m33": np.float32(0.1), "m11": np.int64(0), "m55": 0.2})
+    nominal = dict(zip(numbers.parameter_names, numbers.nominal, strict=True))["m33"]
+    assert numbers.distributions["m33"] == Uniform.relative(nominal, np.float32(0.1))
+    for wrong in (True, "0.2"):
+        with pytest.raises(SweepError):
+            Uncertainty({"m33": wrong})
+    with pytest.raises(SweepError, match="must be a number in"):
+        mares.uncertainty("0.2")
+
+
 def test_uncertainty_must_match_design():
     A = np.array([[0.0, 1.0], [0.0, 0.0]])
     d = ea.assign_eigenstructure(A, [[0.0], [1.0]], eigenvalues=[-1, -2])

@@ -624,14 +624,24 @@ def assign_eigenstructure(
         raise EigenstructureError(
             f"unknown method {method!r}: use 'cls' (constrained least squares) or 'projection'"
         )
+    if eigenvalues is None:
+        raise EigenstructureError("eigenvalues are required: one per state")
     try:
-        lams = np.array(eigenvalues, dtype=np.complex128).reshape(-1)
+        lams = np.array(eigenvalues, dtype=np.complex128)
     except (TypeError, ValueError, OverflowError) as exc:
         raise EigenstructureError(f"eigenvalues must be numbers: {exc}") from None
+    if lams.ndim == 0:
+        lams = lams.reshape(1)
+    if lams.ndim != 1:
+        raise EigenstructureError(
+            f"eigenvalues must be a 1-D sequence of numbers, got shape {lams.shape}"
+        )
     D = _desired_matrix(desired, plant)
     W = None
     if weights is not None:
         try:
+            if np.iscomplexobj(weights):
+                raise TypeError("got complex values")
             W = np.array(weights, dtype=np.float64)
         except (TypeError, ValueError, OverflowError) as exc:
             raise EigenstructureError(f"weights must be real numbers: {exc}") from None

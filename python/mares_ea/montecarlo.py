@@ -195,6 +195,8 @@ def relative_spread(fraction: float) -> float:
     flip the sign of the parameter (a damping would become a drive); give such a range
     explicitly as ``Uniform(low, high)`` if it is meant.
     """
+    if isinstance(fraction, (str, bytes, bool, np.bool_)):
+        raise SweepError(f"relative uncertainty must be a number in [0, 1], got {fraction!r}")
     value = to_float(fraction, "relative uncertainty", SweepError)
     if not 0 <= value <= 1:
         raise SweepError(
@@ -283,7 +285,10 @@ class Uncertainty:
         self.distributions: dict[str, Distribution] = {}
         for name, nom in zip(self.parameter_names, self.nominal, strict=True):
             d = given.get(name, Fixed(float(nom)))
-            if isinstance(d, (int, float)):
+            # A number is a relative spread; True would be a spread of 100 %, so not a number.
+            if isinstance(d, (int, float, np.integer, np.floating)) and not isinstance(
+                d, (bool, np.bool_)
+            ):
                 try:
                     d = Uniform.relative(float(nom), d)
                 except SweepError as exc:

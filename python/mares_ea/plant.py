@@ -185,7 +185,8 @@ class LinearPlant:
     # -- constructors ----------------------------------------------------------------------
     @classmethod
     def from_statespace(cls, sys: Any) -> LinearPlant:
-        """Build from a python-control ``StateSpace`` (uses ``A``, ``B`` and the labels).
+        """Build from a python-control or ``scipy.signal`` ``StateSpace`` (uses ``A``, ``B``
+        and python-control's labels); a discrete-time system is refused.
 
         ``C`` and ``D`` are not used: the designs here are full-state feedback.
         """
@@ -195,8 +196,14 @@ class LinearPlant:
             raise TypeError(
                 f"expected a python-control StateSpace (with .A and .B), got {type(sys).__name__}"
             ) from None
-        if not getattr(sys, "isctime", lambda: True)():
-            raise MaresEaError("only continuous-time systems are supported (sys.dt must be 0)")
+        # python-control says isctime(); scipy.signal's StateSpace has only dt (None when
+        # continuous).
+        isctime = getattr(sys, "isctime", None)
+        continuous = isctime() if callable(isctime) else getattr(sys, "dt", None) in (None, 0)
+        if not continuous:
+            raise MaresEaError(
+                f"only continuous-time systems are supported, got dt = {getattr(sys, 'dt', '?')}"
+            )
         states = getattr(sys, "state_labels", None)
         inputs = getattr(sys, "input_labels", None)
         return cls(A, B, list(states) if states else None, list(inputs) if inputs else None)
