@@ -890,3 +890,22 @@ def test_a_rank_deficient_b_is_placed_and_an_idle_input_gets_no_gain(method):
         achieved = np.sort(np.linalg.eigvals(A - B @ d.K).real)
         np.testing.assert_allclose(achieved, np.sort(lams), atol=1e-10 * d.condition_number)
         assert np.abs(d.K[3]).max() <= 1e-12 * np.abs(d.K).max()
+
+
+@pytest.mark.parametrize("scale", [1.0, 1e11])
+def test_an_uncontrollable_mode_s_multiplicity_does_not_depend_on_the_scale_of_b(scale):
+    # x0 is undriven and uncoupled: the mode at -1 has one eigenvector that needs no input, so
+    # with one input it can be requested at most twice, whatever B's scale (the rank test on
+    # the whole pencil had counted 3 at 1e11). Not at 1e-11: the free columns' choice then
+    # sees the driven direction's v part (1e-11 of its unit [v; w]) as rank-deficient, and the
+    # request twice is refused as singular (before this change too).
+    rng = np.random.default_rng(7)
+    A = np.zeros((4, 4))
+    A[0, 0] = -1.0
+    A[1:, 1:] = rng.standard_normal((3, 3))
+    B = scale * np.r_[[[0.0]], rng.standard_normal((3, 1))]
+    d = assign_eigenstructure(A, B, eigenvalues=[-1.0, -1.0, -2.0, -3.0])
+    achieved = np.sort(np.linalg.eigvals(A - B @ d.K).real)
+    np.testing.assert_allclose(achieved, [-3.0, -2.0, -1.0, -1.0], atol=1e-8)
+    with pytest.raises(EigenstructureError, match=r"requested 3 times but rank\(B\) = 1 and it is"):
+        assign_eigenstructure(A, B, eigenvalues=[-1.0, -1.0, -1.0, -3.0])

@@ -589,15 +589,14 @@ def assign_eigenstructure(
     point each holds to rounding, except where the choice for a free column is not unique:
     with ``free='min_norm'`` and two or more inputs, the direction farthest from the columns
     already chosen is often a tie that rounding decides, and any of these changes can move
-    ``K`` far. ``'robust'`` narrows this, but wherever a column leaves freedom after its fit
-    (a free column, or one specifying fewer entries than it has dimensions) its sweeps can
-    end at another optimum of about the same condition number, with another ``K``. What
-    changes the design: the units of the inputs,
-    wherever a column leaves freedom after its fit (a free column, or one specifying fewer
-    entries than it has dimensions). The minimum-norm fit minimises the norm of ``[v; w]``,
-    eigenvector and input direction together, so scaling ``B`` by 3 moves the paper's
-    ``method='cls'`` gain by 0.6 % (``free='min_norm'``) or 0.3 % (``free='robust'``, which
-    starts from it) beyond ``K / 3``; ``method='projection'`` with ``free='min_norm'`` is
+    ``K`` far. Call a column *free to move* where it leaves freedom after its fit (a free
+    column, or one specifying fewer entries than it has dimensions). ``'robust'`` narrows
+    this, but wherever a column is free to move its sweeps can end at another optimum of
+    about the same condition number, with another ``K``. What changes the design: the units
+    of the inputs, wherever a column is free to move. The minimum-norm fit minimises the norm
+    of ``[v; w]``, eigenvector and input direction together, so scaling ``B`` by 3 moves the
+    paper's ``method='cls'`` gain by 0.6 % (``free='min_norm'``) or 0.3 % (``free='robust'``,
+    which starts from it) beyond ``K / 3``; ``method='projection'`` with ``free='min_norm'`` is
     unchanged by a common scale of ``B`` but not by a per-input one. Give ``B`` in the units
     whose balance the design should reflect. Placement accuracy does not depend on the scale
     of ``B``: ``method='cls'`` takes the achievable ``v`` from the null space of

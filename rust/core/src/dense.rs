@@ -60,6 +60,12 @@ impl Dense {
         &mut self.data[j * self.rows..(j + 1) * self.rows]
     }
 
+    /// Keep the first `cols` columns.
+    pub fn truncate_cols(&mut self, cols: usize) {
+        self.cols = self.cols.min(cols);
+        self.data.truncate(self.rows * self.cols);
+    }
+
     /// Swap columns `a < b`.
     fn swap_cols(&mut self, a: usize, b: usize) {
         debug_assert!(a < b);

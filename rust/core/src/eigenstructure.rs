@@ -181,10 +181,6 @@ pub struct Designer {
     spec_scale: Vec<f64>,
     roles: Vec<Role>,
     x: Vec<Vec<f64>>,
-    /// `[-A^T; B^T]`, with `0.0 - A` rather than `-A` (zeros `+0.0`, as off the diagonal of
-    /// `mu I - A`): the transposed pencil `[mu I - A | B]^T` but for its diagonal, filled
-    /// where a PBH rank needs it.
-    pencil: Dense,
     /// `B` factored (pivoted QR, rank at `RANK_RTOL`).
     b_ls: LeastSquares,
     /// `B^+` and `B^+ A` (`m x n`), from that factorisation: the `w` of an achievable `v`
@@ -308,8 +304,8 @@ impl Designer {
         let n = p.n;
         let names = Names(p.state_names);
         self.pair_eigenvalues(p)?;
+        let rank_b = self.factor_b(p)?;
         self.check_controllability(p, &names)?;
-        let rank_b = self.factor_b(p);
         self.check_multiplicity(p, rank_b)?;
 
         out.warnings.clear();
@@ -480,9 +476,9 @@ impl Designer {
         Ok(())
     }
 
-    /// Factor `B` (for the CLS method, with what [`Designer::cls_subspace`] needs of it);
-    /// returns its rank.
-    fn factor_b(&mut self, p: &Problem) -> usize {
+    /// Factor `B`, and form `Q2` and `A^T Q2` (for the PBH ranks) and, for the CLS method,
+    /// what [`Designer::cls_subspace`] needs of it; returns its rank.
+    fn factor_b(&mut self, p: &Problem) -> Result<usize, CoreError> {
         let (n, m) = (p.n, p.m);
         let qr = &mut self.b_ls.qr;
         qr.a.reset(n, m);
@@ -490,9 +486,6 @@ impl Designer {
             qr.a.col_mut(j).copy_from_slice(&p.b[j * n..(j + 1) * n]);
         }
         let r = self.b_ls.factor(RANK_RTOL);
-        if p.method != Method::Cls {
-            return r;
-        }
         self.b_ls.qr.null_complement(&mut self.b_perp);
         let np = n - r;
         self.at_perp.reset(n, np);
@@ -501,6 +494,9 @@ impl Designer {
             for (i, a_i) in p.a.chunks_exact(n).enumerate() {
                 self.at_perp.set(i, c, dot(a_i, q));
             }
+        }
+        if p.method != Method::Cls {
+            return Ok(r);
         }
         self.b_pinv.reset(m, n);
         self.work.clear();
@@ -524,6 +520,14 @@ impl Designer {
                 }
             }
         }
+        let finite = |d: &Dense| (0..d.cols()).all(|c| d.col(c).iter().all(|v| v.is_finite()));
+        if !(finite(&self.b_pinv) && finite(&self.pinv_a)) {
+            return Err(err(
+                "B is too small against A for its pseudo-inverse B^+ A (the gain's scale) to be \
+                 represented in double precision: express the inputs in larger units"
+                    .to_string(),
+            ));
+        }
         // Null vectors of B: what is left of the unit vectors of the non-pivot columns once
         // their part in the row space of B is removed. They are independent: a combination
         // of those unit vectors in the row space is zero in the pivot columns' entries, and
@@ -544,7 +548,7 @@ impl Designer {
                 self.work = x;
             }
         }
-        r
+        Ok(r)
     }
 
     /// Refuse an eigenvalue requested more often than it can have independent eigenvectors:
@@ -854,86 +858,26 @@ impl Designer {
     }
 
     /// Number of independent eigenvectors at `mu` that no input reaches: the rank deficiency
-    /// of `[mu I - A | B]` (complex rank for complex `mu`).
+    /// of `[mu I - A | B]` (complex rank for complex `mu`), which is that of
+    /// `Q2^T (mu I - A)` (`rank [mu I - A | B] = rank B + rank Q2^T (mu I - A)`), decided
+    /// without `B`'s scale as the CLS subspace is ([`Designer::cls_subspace`]).
     fn pbh_deficiency(&mut self, p: &Problem, mu: Complex) -> usize {
-        let rank = self.pbh_rank(p, mu);
+        self.fill_reduced_pencil(p, mu);
+        let rank = self.qr.factor(RANK_RTOL);
+        let unreached = self.b_perp.cols();
         if mu.im == 0.0 {
-            p.n - rank
+            unreached - rank
         } else {
-            (2 * p.n - rank) / 2
+            (2 * unreached - rank) / 2
         }
     }
 
-    /// Rank of `[mu I - A | B]` (twice the complex rank for complex `mu`, via the real form).
-    fn pbh_rank(&mut self, p: &Problem, mu: Complex) -> usize {
-        self.fill_pencil_template(p);
-        self.fill_pencil_transpose(p, mu);
-        self.qr.factor(RANK_RTOL)
-    }
-
-    /// Fill [`Designer::pencil`] for `p`.
-    fn fill_pencil_template(&mut self, p: &Problem) {
-        let (n, m) = (p.n, p.m);
-        self.pencil.reset(n + m, n);
-        for i in 0..n {
-            let col = self.pencil.col_mut(i);
-            for (j, x) in col[..n].iter_mut().enumerate() {
-                *x = 0.0 - p.a[i + j * n];
-            }
-            for (r, x) in col[n..].iter_mut().enumerate() {
-                *x = p.b[i + r * n];
-            }
-        }
-    }
-
-    /// Place `S^T` in `self.qr.a`, where `S = [(mu I - A) | B]` (real form for complex `mu`),
-    /// from [`Designer::pencil`].
-    fn fill_pencil_transpose(&mut self, p: &Problem, mu: Complex) {
+    /// Place the transpose of `Q2^T (mu I - A)` in `self.qr.a` (real form for complex `mu`,
+    /// `[[Tr, -Ti], [Ti, Tr]]` for `T = Tr + i Ti`, transposed, as the pencil's).
+    fn fill_reduced_pencil(&mut self, p: &Problem, mu: Complex) {
         let n = p.n;
-        let nm = self.pencil.rows();
-        debug_assert_eq!(
-            (nm, self.pencil.cols()),
-            (n + p.m, n),
-            "template of another problem"
-        );
-        let s = &mut self.qr.a;
-        if mu.im == 0.0 {
-            s.reset_from(&self.pencil);
-            for i in 0..n {
-                s.set(i, i, mu.re - p.a[i + i * n]);
-            }
-            return;
-        }
-        // The real form [[Sr, -Si], [Si, Sr]] with Sr = [(a I - A) | B], Si = [b I | 0].
-        s.reset(2 * nm, 2 * n);
-        for i in 0..n {
-            let diagonal = mu.re - p.a[i + i * n];
-            let row = self.pencil.col(i);
-            let col = s.col_mut(i);
-            col[..nm].copy_from_slice(row);
-            col[i] = diagonal;
-            col[nm + i] = -mu.im;
-            let col = s.col_mut(n + i);
-            col[i] = mu.im;
-            col[nm..].copy_from_slice(row);
-            col[nm + i] = diagonal;
-        }
-    }
-
-    /// The CLS basis at eigenvalue `j`: an orthonormal basis of the null space of
-    /// `[(mu I - A) | B]`, computed in two parts so that neither is lost in rounding when
-    /// `B` is much larger or smaller than `A`. The achievable `v` are the null space of
-    /// `Q2^T (mu I - A)`, which does not involve `B`; each one's `w` solves
-    /// `B w = -(mu I - A) v`, to which the null space of `B` adds `[0; z]`. Orthonormalised
-    /// by Gram-Schmidt, every row of the basis is a combination of the same rows of these
-    /// vectors, so the `v` rows keep their accuracy relative to their own size (a QR of the
-    /// whole pencil made them accurate only relative to the larger of `A` and `B`).
-    fn cls_subspace(&mut self, p: &Problem, j: usize) {
-        let (n, m) = (p.n, p.m);
-        let mu = p.eigenvalues[j];
         let complex = mu.im != 0.0;
         let np = self.b_perp.cols();
-        // The transpose of Q2^T (mu I - A), in real form for complex mu (as the pencil's).
         let t = &mut self.qr.a;
         if complex {
             t.reset(2 * n, 2 * np);
@@ -957,6 +901,21 @@ impl Designer {
                 }
             }
         }
+    }
+
+    /// The CLS basis at eigenvalue `j`: an orthonormal basis of the null space of
+    /// `[(mu I - A) | B]`, computed in two parts so that neither is lost in rounding when
+    /// `B` is much larger or smaller than `A`. The achievable `v` are the null space of
+    /// `Q2^T (mu I - A)`, which does not involve `B`; each one's `w` solves
+    /// `B w = -(mu I - A) v`, to which the null space of `B` adds `[0; z]`. Orthonormalised
+    /// by Gram-Schmidt, every row of the basis is a combination of the same rows of these
+    /// vectors, so the `v` rows keep their accuracy relative to their own size (a QR of the
+    /// whole pencil made them accurate only relative to the larger of `A` and `B`).
+    fn cls_subspace(&mut self, p: &Problem, j: usize) {
+        let (n, m) = (p.n, p.m);
+        let mu = p.eigenvalues[j];
+        let complex = mu.im != 0.0;
+        self.fill_reduced_pencil(p, mu);
         self.qr.factor(RANK_RTOL);
         self.qr.null_complement(&mut self.v_basis);
 
@@ -997,7 +956,9 @@ impl Designer {
                 count += usize::from(orthogonalise_into(basis, count, &mut x, 0.0));
             }
         }
-        debug_assert_eq!(count, basis.cols(), "the parts are independent");
+        // The parts are independent by construction; should one still come out zero, the
+        // basis keeps only the columns it got.
+        basis.truncate_cols(count);
         self.rhs = x;
     }
 
@@ -2128,8 +2089,8 @@ impl Designer {
 
     /// Warn for each achieved eigenvalue (a pair once) farther from the requested one than
     /// 1e-6 relative plus its rounding-level sensitivity `64 n eps kappa_j |A - B K|_F`: the
-    /// gain does not place it, typically because `B` or the states are scaled so that the
-    /// pencil's rank decisions fail (e.g. `B` 1e-20 times `A`).
+    /// gain does not place it (a numerical failure; none is known since the CLS subspace no
+    /// longer depends on the scale of `B`, so this is a safety net).
     fn check_placement(&self, p: &Problem, out: &mut Design) {
         let m_norm = norm(&self.eig_in);
         for j in 0..p.n {
@@ -3219,10 +3180,21 @@ mod tests {
                         (x - y).abs() <= 1e-9 * scale
                     }
                 };
+                // A met column's residual is rounding noise: compare it on the targets' scale.
+                // The residual is the fit's optimum, whatever the sweeps below do.
+                let r = desired[column * n..(column + 1) * n]
+                    .iter()
+                    .filter(|d| !d.re.is_nan())
+                    .fold(one.residuals[column], |t, d| t.max(d.abs()));
+                assert!(
+                    close(one.residuals[column] * s, two.residuals[column], r * s),
+                    "scale {s}"
+                );
                 if !bitwise && two.iterations != one.iterations {
                     // The conditioning sweeps stop on a threshold, which the rounded targets
-                    // can cross at another sweep (here 26 against 19): K differs, the
-                    // condition number is about the same.
+                    // can cross at another sweep (here 26 against 19): both converged, K
+                    // differs, the condition number is about the same.
+                    assert!(one.converged && two.converged, "scale {s}");
                     assert!(
                         (two.condition_number - one.condition_number).abs()
                             <= 1e-3 * one.condition_number,
@@ -3240,15 +3212,6 @@ mod tests {
                         two.k
                     );
                 }
-                // A met column's residual is rounding noise: compare it on the targets' scale.
-                let r = desired[column * n..(column + 1) * n]
-                    .iter()
-                    .filter(|d| !d.re.is_nan())
-                    .fold(one.residuals[column], |t, d| t.max(d.abs()));
-                assert!(
-                    close(one.residuals[column] * s, two.residuals[column], r * s),
-                    "scale {s}"
-                );
                 for i in 0..n {
                     let (x, y) = (
                         one.eigenvectors[i + column * n],
@@ -3382,6 +3345,35 @@ mod tests {
         let problem = placement(2, 1, &a, &b, &lams);
         let e = Designer::new().design(&problem).unwrap_err();
         assert!(e.message.contains("singular"), "{}", e.message);
+    }
+
+    /// A gain that does not place its eigenvalues (here one entry of a good gain moved) is
+    /// reported with the closed loop's eigenvalues, from an eigensolve (the first-order
+    /// correction, with residuals as large as the eigenvalues, had reported -8.4e17 +/- 7.4e19j
+    /// for a real loop), and warned about for each one.
+    #[test]
+    fn a_gain_that_does_not_place_is_reported_and_warned_about() {
+        let mut rng = Rng(0x1234_5678_9abc_def1);
+        let (a, b, lams) = random_system(&mut rng, 4, 1);
+        let problem = placement(4, 1, &a, &b, &lams);
+        let mut designer = Designer::new();
+        let mut out = Design::default();
+        designer.design_into(&problem, &mut out).unwrap();
+        assert!(out.warnings.is_empty());
+        out.k[0] += 1.0;
+        designer.achieved_eigenvalues(&problem, &mut out).unwrap();
+        designer.check_placement(&problem, &mut out);
+        let (closed, matched) = solved_closed_loop(&a, &b, 4, 1, &out, &lams);
+        for (got, want) in out.eigenvalues.iter().zip(&matched) {
+            assert!(
+                got.dist(*want) <= 1e-12 * norm(&closed),
+                "{got} against {want}"
+            );
+        }
+        assert!(out
+            .warnings
+            .iter()
+            .any(|w| w.kind == WarningKind::NotPlaced && w.message.contains("is not placed")));
     }
 
     /// The accuracy of a placement does not depend on how large `B` is against `A`: the

@@ -438,7 +438,7 @@ impl Plan {
         Ok(sat)
     }
 
-    /// The tasks [`SweepPlan::run`] splits `rows` samples into: threads beyond them idle.
+    /// The tasks [`Plan::run`] splits `rows` samples into: threads beyond them idle.
     pub fn tasks(&self, rows: usize) -> usize {
         rows.div_ceil(self.scenario.group().max(1))
     }
