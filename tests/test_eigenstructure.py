@@ -892,6 +892,13 @@ def test_a_rank_deficient_b_is_placed_and_an_idle_input_gets_no_gain(method):
         assert np.abs(d.K[3]).max() <= 1e-12 * np.abs(d.K).max()
 
 
+def test_a_b_whose_pseudo_inverse_overflows_is_refused_as_such():
+    rng = np.random.default_rng(3)
+    A, B = rng.standard_normal((4, 4)), 1e-310 * rng.standard_normal((4, 1))
+    with pytest.raises(EigenstructureError, match="B is too small against A for its pseudo"):
+        assign_eigenstructure(A, B, eigenvalues=[-1.0, -2.0, -3 + 1j, -3 - 1j])
+
+
 @pytest.mark.parametrize("scale", [1.0, 1e11])
 def test_an_uncontrollable_mode_s_multiplicity_does_not_depend_on_the_scale_of_b(scale):
     # x0 is undriven and uncoupled: the mode at -1 has one eigenvector that needs no input, so
