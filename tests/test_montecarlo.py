@@ -322,6 +322,9 @@ def test_load_rejects_other_files(tmp_path):
     np.savez(path, info=np.array('{"format": "other"}'))
     with pytest.raises(SweepError, match="not a mares-ea sweep"):
         SweepResult.load(path)
+    np.save(tmp_path / "x.npy", np.zeros(3))
+    with pytest.raises(SweepError, match=r"is a single \.npy array, not a mares-ea sweep file"):
+        SweepResult.load(tmp_path / "x.npy")
 
 
 @pytest.mark.parametrize(
@@ -401,8 +404,9 @@ def test_cli_sweep(tmp_path, capsys):
     assert SweepResult.load(out).n_samples == 200
 
 
-# Re-simulating a redesigned sample redoes the paper's design, whose known unmet entries warn.
-@pytest.mark.filterwarnings("ignore::mares_ea.EigenstructureWarning")
+# Re-simulating a redesigned sample redoes the paper's design, whose known unmet entries
+# would warn: as the sweep's own redesigns, silently (every warning is an error here).
+@pytest.mark.filterwarnings("error")
 def test_kept_trajectories_match_sweep_metrics(design):
     for mode in ("fixed", "redesign"):
         r = monte_carlo(

@@ -43,7 +43,7 @@ from . import _core
 from ._checks import is_int, positive_finite, to_float
 from ._core import SimulationError, SweepError
 from .bottom import FollowScenario
-from .eigenstructure import EigenstructureDesign
+from .eigenstructure import EigenstructureDesign, EigenstructureWarning
 from .plant import LinearPlant
 from .reference import ReferenceWarning
 from .scenario import Scenario, paper_scenario
@@ -1047,7 +1047,10 @@ def _resimulate(
     ``(law, gain, measured)``; ``ff``: the design's feedforward, recomputed for a
     redesign)."""
     plant = design.plant.with_matrices(base.A, base.B)
-    K = design.K if mode == "fixed" else design.redesign(plant).K
+    with warnings.catch_warnings():
+        # The sweep's own redesign of the sample is silent; its diagnostics are in the row.
+        warnings.simplefilter("ignore", EigenstructureWarning)
+        K = design.K if mode == "fixed" else design.redesign(plant).K
     limits = plan.sample_saturation(i)
     sat = (
         None
@@ -1773,9 +1776,10 @@ class SweepResult:
                 "with SweepResult.open"
             )
         try:
-            with np.load(path, allow_pickle=False) as z:
-                if not hasattr(z, "files"):
-                    raise SweepError(f"{path} is a single .npy array, not a mares-ea sweep file")
+            loaded = np.load(path, allow_pickle=False)
+            if not hasattr(loaded, "files"):
+                raise SweepError(f"{path} is a single .npy array, not a mares-ea sweep file")
+            with loaded as z:
                 return cls._from_npz(path, z)
         except (OSError, SweepError):
             raise
