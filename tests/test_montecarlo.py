@@ -876,7 +876,13 @@ def test_cli_sweep_takes_a_saved_design(tmp_path, capsys):
 @pytest.mark.parametrize(
     ("args", "code", "match_"),
     [
-        (["--relative", "1.5"], 1, r"relative uncertainty must be in \[0, 1\]"),
+        (
+            ["--relative", "1.5"],
+            1,
+            r"--relative must be in \[0, 1\], got 1.5: above 1 it would flip the sign of the "
+            r"parameter$",
+        ),
+        (["--workers", "0"], 1, "--workers must be positive"),
         (["--design", "@missing.json"], 1, "No such file"),
         (["--design", "@bad.json"], 1, "not a mares-ea design file"),
         (["--out", "@nowhere/s.npz"], 2, "--out .*nowhere/s.npz: directory .*nowhere does not"),

@@ -491,6 +491,10 @@ _SWEEP_FLAGS = (
     ("with store='DIR'", "with --store DIR"),
     ("backend='dask' needs", "--backend dask needs"),
     ("n_samples must be", "--samples must be"),
+    ("workers must be", "--workers must be"),
+    ("relative uncertainty must be", "--relative must be"),
+    # The command line has no way to give a distribution: only the range is advice.
+    ("; give Uniform(low, high) for such a range", ""),
 )
 _FLAGS_OF_ARGUMENTS: dict[str, tuple[tuple[str, str], ...]] = {
     "sweep": _SWEEP_FLAGS,
