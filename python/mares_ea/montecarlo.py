@@ -930,8 +930,10 @@ def monte_carlo(
         if plan.snapped:
             warn_snapped(sc.dt)
     width = len(plan.columns)
-    # About a second's work: the in-memory chunk, and a store's piece (below).
-    piece = 1024 * workers if sc is not None else 16384 * workers
+    # About a second's work: the in-memory chunk, and a store's piece (below). A sample on
+    # the nonlinear vehicle or with actuator limits costs 5-8 times a linear one.
+    per_thread = 128 if truth is not None or saturation is not None else 1024
+    piece = per_thread * workers if sc is not None else 16384 * workers
     if chunk_size is None:
         # With a store, one file per chunk: fewer, larger files read faster and still bound
         # memory.
