@@ -916,3 +916,21 @@ def test_an_uncontrollable_mode_s_multiplicity_does_not_depend_on_the_scale_of_b
     np.testing.assert_allclose(achieved, [-3.0, -2.0, -1.0, -1.0], atol=1e-8)
     with pytest.raises(EigenstructureError, match=r"requested 3 times but rank\(B\) = 1 and it is"):
         assign_eigenstructure(A, B, eigenvalues=[-1.0, -1.0, -1.0, -3.0])
+
+
+@pytest.mark.parametrize("s", [1.0, 1e-9, 1e-13])
+def test_a_time_scale_pairs_the_same_eigenvalues_and_finds_the_same_modes(s):
+    # The pairing and mode tolerances are relative (they were absolute below 1: at 1e-11 the
+    # conjugates of two pairs were paired crosswise, at 1e-9 an uncontrollable mode was split).
+    rng = np.random.default_rng(5)
+    A, B = rng.standard_normal((4, 4)), rng.standard_normal((4, 2))
+    lams = np.array([-1 + 2j, -1.5 - 2.5j, -1.5 + 2.5j, -1 - 2j])
+    d = assign_eigenstructure(s * A, s * B, eigenvalues=s * lams, method="projection")
+    np.testing.assert_allclose(d.eigenvalues / s, lams, atol=1e-9)
+    # x2 is undriven: its mode at -pi must be requested, at any time scale.
+    A = np.array([[0.0, 1, 0], [-2, -1, 0.5], [0, 0, -np.pi]])
+    B = np.array([[0.0], [1], [0]])
+    d = assign_eigenstructure(s * A, s * B, eigenvalues=s * np.array([-np.pi, -3, -4]))
+    np.testing.assert_allclose(np.sort(d.eigenvalues.real) / s, [-4, -np.pi, -3], rtol=1e-9)
+    with pytest.raises(EigenstructureError, match=r"the mode at -3.14159265(e-\d+)? \(x2\) cannot"):
+        assign_eigenstructure(s * A, s * B, eigenvalues=s * np.array([-2.0, -3, -4]))

@@ -27,8 +27,8 @@ const RESIDUAL_RTOL: f64 = 1e-8;
 pub const ILL_CONDITIONED: f64 = 1e6;
 /// Condition number above which the eigenvector matrix is treated as singular.
 const SINGULAR: f64 = 1e13;
-/// Computed uncontrollable modes closer than this (relative to the largest entry of `A`, at
-/// least 1) are one mode: a defective mode of multiplicity 3 is computed spread by ~1e-5.
+/// Computed uncontrollable modes closer than this (relative to the largest entry of `A`)
+/// are one mode: a defective mode of multiplicity 3 is computed spread by ~1e-5.
 const MODE_CLUSTER_RTOL: f64 = 1e-4;
 /// A requested eigenvalue this close (same scale) to an uncontrollable mode requests it.
 const MODE_MATCH_RTOL: f64 = 1e-8;
@@ -209,7 +209,7 @@ pub struct Designer {
     t_unc: Dense,
     a_unc: Vec<f64>,
     eig_unc: Option<Eigensolver>,
-    /// Largest entry of `A` (at least 1), the scale of the mode tolerances.
+    /// Largest entry of `A` (1 for an `A` of zeros), the scale of the mode tolerances.
     a_scale: f64,
     /// Requested values that stand for an uncontrollable mode.
     uncontrollable: Vec<Complex>,
@@ -440,7 +440,8 @@ impl Designer {
             if lam.im < 0.0 {
                 continue;
             }
-            let tol = 1e-10 * lam.abs().max(1.0);
+            // Relative: a time scale (s A, s B, s lambda) pairs the same values.
+            let tol = 1e-10 * lam.abs();
             let partner = (0..n).find(|&k| {
                 !taken[k]
                     && k != j
@@ -599,7 +600,10 @@ impl Designer {
     /// rank, while the uncontrollable block `A_uc` isolates exactly the modes no input reaches.
     fn check_controllability(&mut self, p: &Problem, names: &Names) -> Result<(), CoreError> {
         let n = p.n;
-        self.a_scale = p.a.iter().fold(0.0f64, |s, v| s.max(v.abs())).max(1.0);
+        // Relative to A alone, so that a time scale (s A, s B, s lambda) finds the same
+        // modes; an A of zeros has its modes exactly at 0.
+        let largest = p.a.iter().fold(0.0f64, |s, v| s.max(v.abs()));
+        self.a_scale = if largest > 0.0 { largest } else { 1.0 };
         self.uncontrollable.clear();
         let r = self.controllable_basis(p);
         if r == n {
