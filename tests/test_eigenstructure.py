@@ -934,3 +934,15 @@ def test_a_time_scale_pairs_the_same_eigenvalues_and_finds_the_same_modes(s):
     np.testing.assert_allclose(np.sort(d.eigenvalues.real) / s, [-4, -np.pi, -3], rtol=1e-9)
     with pytest.raises(EigenstructureError, match=r"the mode at -3.14159265(e-\d+)? \(x2\) cannot"):
         assign_eigenstructure(s * A, s * B, eigenvalues=s * np.array([-2.0, -3, -4]))
+
+
+def test_a_request_near_an_uncontrollable_mode_says_where_the_mode_is():
+    # -pi to 10 digits is within the match tolerance (1e-8) but not the rank test's (1e-10):
+    # no Jordan block, a value to type exactly (the message's, typed back, is placed).
+    A = np.array([[0.0, 1, 0], [-2, -1, 0.5], [0, 0, -np.pi]])
+    B = np.array([[0.0], [1], [0]])
+    with pytest.raises(EigenstructureError, match="is close to it but not at it") as exc:
+        assign_eigenstructure(A, B, eigenvalues=[round(-np.pi, 9), -3, -4])
+    value = float(str(exc.value).rsplit(", ", 1)[1])
+    assert value == -np.pi
+    assign_eigenstructure(A, B, eigenvalues=[value, -3, -4])

@@ -743,6 +743,16 @@ impl Designer {
             }
             if deficiency < multiplicity {
                 let states = self.cluster_states(p, &upper, names);
+                if multiplicity == 1 {
+                    // Not a Jordan block: a request near the mode but not at it, which the
+                    // rank test (1e-10) tells from the mode where the match (1e-8) did not.
+                    return Err(err(format!(
+                        "{what} ({states}) is uncontrollable and the requested {} is close to it \
+                         but not at it: [lambda*I - A | B] keeps full rank there, and the mode \
+                         stays where it is whatever K is; request it at its value, {}",
+                        self.uncontrollable[start], mu
+                    )));
+                }
                 return Err(err(if differ {
                     format!(
                         "{what} ({states}): [lambda*I - A | B] loses rank only {deficiency} at the \
