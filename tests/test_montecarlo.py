@@ -1088,3 +1088,10 @@ def test_thrusters_of_a_fixed_lever_arm_equal_the_fixed_thruster_saturation(desi
     fixed = monte_carlo(design, unc, saturation=mares.thruster_saturation(), **kw)
     assert same(own, fixed)
     assert np.nanmax(own.metrics["saturated_fraction_Z"]) > 0
+
+
+def test_a_non_physical_sample_has_no_plant_and_says_so(design):
+    r = monte_carlo(design, Uncertainty({"m33": Uniform(-100.0, 10.0)}), n_samples=20, seed=0)
+    i = int(np.flatnonzero(r.metrics["valid"] == 0)[0])
+    with pytest.raises(SweepError, match=f"sample {i} has no plant: MaresParameters.m33 must be"):
+        r.plant(i)

@@ -1665,11 +1665,15 @@ class SweepResult:
                 "a sweep over given plants does not keep them: sample i is (A_batch[i], "
                 "B_batch[i]) of the plants you passed"
             )
-        if self.info["model"] == "mares":
-            A, B = _core.mares_diving_model(list(row))
-            return LinearPlant(A, B, _core.MARES_STATE_NAMES, _core.MARES_INPUT_NAMES)
-        if self.info["model"] == "vehicle":
-            return self.vehicle(i).linearize(self.info["u0"])
+        try:
+            if self.info["model"] == "mares":
+                A, B = _core.mares_diving_model(list(row))
+                return LinearPlant(A, B, _core.MARES_STATE_NAMES, _core.MARES_INPUT_NAMES)
+            if self.info["model"] == "vehicle":
+                return self.vehicle(i).linearize(self.info["u0"])
+        except SimulationError as exc:
+            # A non-physical sample (its row's valid flag is 0) has no plant.
+            raise SweepError(f"sample {i} has no plant: {exc}") from None
         A = np.array(self.info["base_A"])
         B = np.array(self.info["base_B"])
         for (in_b, r, c), v in zip(self.info["entries"], row, strict=True):
@@ -1756,7 +1760,9 @@ class SweepResult:
         reading the dataset directly).
 
         Raises ``SweepError`` for a directory that is not a complete mares-ea sweep dataset
-        of this format version, and when pyarrow is missing (the ``store`` extra).
+        of this format version, and when pyarrow is missing (the ``store`` extra). The chunk
+        files' contents are checked when they are read (a damaged or foreign file is a
+        ``SweepError`` then), so opening a large dataset reads only its side file.
         """
         from .store import StoredSweep, _pyarrow
 
