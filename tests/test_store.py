@@ -268,6 +268,9 @@ def test_open_refuses_what_is_not_a_complete_dataset_of_this_version(tmp_path, d
         opened_with(format="something-else")
     with pytest.raises(SweepError, match="did not finish"):
         opened_with(complete=False)
+    for damaged in ({"info": {}}, {"n_eigenvalues": -3}):
+        with pytest.raises(SweepError, match="does not describe a sweep's columns"):
+            opened_with(**damaged)
     assert opened_with().n_samples == 300
     (path / "part-0000000000000000100-0000000000000000200.parquet").unlink()
     with pytest.raises(SweepError, match="lacks 1 of its 3"):

@@ -431,7 +431,13 @@ class StoredSweep:
         except (KeyError, TypeError, ValueError) as exc:
             raise SweepError(f"{self.path / MANIFEST} lacks or mistypes {exc}") from None
         missing = (_FLAGS | {"spectral_abscissa", "min_damping"}) - set(self.metric_names)
-        if missing or self.n_samples < 1 or chunk < 1 or -(-self.n_samples // chunk) > MAX_CHUNKS:
+        described = self.n_samples >= 1 and chunk >= 1 and self.n_eigenvalues >= 0
+        if (
+            missing
+            or not described
+            or -(-self.n_samples // chunk) > MAX_CHUNKS
+            or "model" not in self.info
+        ):
             raise SweepError(f"{self.path / MANIFEST} does not describe a sweep's columns")
         run = manifest.get("run")
         # Stores written before runs were named have none to check.
