@@ -24,14 +24,6 @@ impl Dense {
         self.data.resize(rows * cols, 0.0);
     }
 
-    /// Become a copy of `other`, reusing the existing capacity.
-    pub fn reset_from(&mut self, other: &Dense) {
-        self.rows = other.rows;
-        self.cols = other.cols;
-        self.data.clear();
-        self.data.extend_from_slice(&other.data);
-    }
-
     pub fn rows(&self) -> usize {
         self.rows
     }
