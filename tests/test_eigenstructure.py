@@ -946,3 +946,16 @@ def test_a_request_near_an_uncontrollable_mode_says_where_the_mode_is():
     value = float(str(exc.value).rsplit(", ", 1)[1])
     assert value == -np.pi
     assign_eigenstructure(A, B, eigenvalues=[value, -3, -4])
+
+
+@pytest.mark.parametrize("method", ["cls", "projection"])
+def test_an_entry_no_achievable_vector_has_is_the_zero_vector_for_both_methods(method):
+    # At -1 the chain's first state is exactly 0 in every achievable eigenvector. The
+    # projection basis holds rounding noise there, which its fit took for a direction
+    # (residual 0, eigenvector entries of 2e15); its rank is now judged against the basis.
+    n = 10
+    A, B = np.triu(np.ones((n, n)), 1), np.eye(n)[:, -1:]
+    D = np.full((n, n), np.nan)
+    D[0, 0] = 1.0
+    with pytest.raises(EigenstructureError, match="closest achievable eigenvector is the zero"):
+        assign_eigenstructure(A, B, eigenvalues=-np.arange(1.0, 11), desired=D, method=method)

@@ -125,6 +125,13 @@ impl PivotedQr {
     /// Factor the matrix currently stored in `self.a`; returns the numerical rank, the number
     /// of diagonal entries of `R` above `rtol * |R[0, 0]|`.
     pub fn factor(&mut self, rtol: f64) -> usize {
+        self.factor_above(rtol, 0.0)
+    }
+
+    /// As [`PivotedQr::factor`], with diagonal entries up to `floor` counted as zero too:
+    /// for a matrix that is part of a larger one, whose own largest entry may be rounding
+    /// noise.
+    pub fn factor_above(&mut self, rtol: f64, floor: f64) -> usize {
         let (m, n) = (self.a.rows, self.a.cols);
         let k = m.min(n);
         self.tau.clear();
@@ -182,7 +189,7 @@ impl PivotedQr {
             if step == 0 {
                 r00 = alpha_norm;
             }
-            if alpha_norm <= rtol * r00 || alpha_norm == 0.0 {
+            if alpha_norm <= (rtol * r00).max(floor) || alpha_norm == 0.0 {
                 // The rest of the matrix is numerically zero.
                 for j in step..n {
                     for i in step..m {
@@ -299,8 +306,13 @@ pub struct LeastSquares {
 impl LeastSquares {
     /// Factor the matrix placed in `self.qr.a`; returns its numerical rank.
     pub fn factor(&mut self, rtol: f64) -> usize {
+        self.factor_above(rtol, 0.0)
+    }
+
+    /// As [`LeastSquares::factor`], with the rank of [`PivotedQr::factor_above`].
+    pub fn factor_above(&mut self, rtol: f64, floor: f64) -> usize {
         let n = self.qr.a.cols;
-        let r = self.qr.factor(rtol);
+        let r = self.qr.factor_above(rtol, floor);
         if r > 0 && r < n {
             // [R11 R12] has full row rank r; with [R11 R12]^T P2 = Z [L; 0] its minimum-norm
             // solution is y = Z [L^-T P2^T c; 0].

@@ -1159,7 +1159,24 @@ impl Designer {
             }
             self.rhs.push(s.weight * s.target);
         }
-        self.ls.factor(1e-12);
+        // The specified rows' rank relative to the whole basis's v rows too: rows that are
+        // rounding noise of entries no achievable vector has (a state the inputs cannot reach
+        // at this eigenvalue) are not a direction to fit with huge coefficients.
+        let (n, m) = (p.n, p.m);
+        let v_size = (0..d)
+            .map(|c| {
+                let col = basis.col(c);
+                if complex {
+                    norm(&col[..n]).hypot(norm(&col[n + m..2 * n + m]))
+                } else {
+                    norm(&col[..n])
+                }
+            })
+            .fold(0.0f64, f64::max);
+        let heaviest = specs.iter().fold(0.0f64, |w, s| w.max(s.weight));
+        let floor = 1e-12 * v_size * heaviest;
+        self.ls
+            .factor_above(1e-12, if floor.is_finite() { floor } else { 0.0 });
         self.coef.clear();
         self.coef.resize(d, 0.0);
         self.ls.solve(&self.rhs, &mut self.coef);
