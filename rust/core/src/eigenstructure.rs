@@ -1162,19 +1162,17 @@ impl Designer {
         // The specified rows' rank relative to the whole basis's v rows too: rows that are
         // rounding noise of entries no achievable vector has (a state the inputs cannot reach
         // at this eigenvalue) are not a direction to fit with huge coefficients.
-        let (n, m) = (p.n, p.m);
-        let v_size = (0..d)
+        let v_rows: f64 = (0..d)
             .map(|c| {
                 let col = basis.col(c);
-                if complex {
-                    norm(&col[..n]).hypot(norm(&col[n + m..2 * n + m]))
-                } else {
-                    norm(&col[..n])
-                }
+                Self::v_rows(p, complex)
+                    .map(|i| col[i] * col[i])
+                    .sum::<f64>()
             })
-            .fold(0.0f64, f64::max);
+            .sum();
         let heaviest = specs.iter().fold(0.0f64, |w, s| w.max(s.weight));
-        let floor = 1e-12 * v_size * heaviest;
+        // The v rows' Frobenius norm; should it overflow, no floor.
+        let floor = 1e-12 * v_rows.sqrt() * heaviest;
         self.ls
             .factor_above(1e-12, if floor.is_finite() { floor } else { 0.0 });
         self.coef.clear();
