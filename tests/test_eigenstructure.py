@@ -959,3 +959,32 @@ def test_an_entry_no_achievable_vector_has_is_the_zero_vector_for_both_methods(m
     D[0, 0] = 1.0
     with pytest.raises(EigenstructureError, match="closest achievable eigenvector is the zero"):
         assign_eigenstructure(A, B, eigenvalues=-np.arange(1.0, 11), desired=D, method=method)
+
+
+@pytest.mark.parametrize("method", ["cls", "projection"])
+def test_the_order_of_the_inputs_permutes_the_rows_of_k(method):
+    # Every column specifies as many entries as there are inputs, so each eigenvector is
+    # unique: the gain of the permuted inputs is the permuted gain, to rounding (the CLS
+    # subspace now pivots and inverts B, whose column order must not matter).
+    rng = np.random.default_rng(11)
+    checked = 0
+    for _ in range(40):
+        n, m = int(rng.integers(3, 7)), int(rng.integers(2, 4))
+        A, B = rng.standard_normal((n, n)), rng.standard_normal((n, m))
+        lams = -rng.uniform(0.5, 5.0, n)
+        D = np.full((n, n), np.nan)
+        for j in range(n):
+            D[rng.choice(n, m, replace=False), j] = rng.standard_normal(m)
+        perm = rng.permutation(m)
+        try:
+            one = assign_quiet(A, B, eigenvalues=lams, desired=D, method=method, free="min_norm")
+        except EigenstructureError:
+            continue
+        if one.condition_number > 1e6:
+            continue
+        two = assign_quiet(
+            A, B[:, perm], eigenvalues=lams, desired=D, method=method, free="min_norm"
+        )
+        np.testing.assert_allclose(two.K, one.K[perm], rtol=0, atol=1e-8 * np.abs(one.K).max())
+        checked += 1
+    assert checked > 20
